@@ -1,0 +1,224 @@
+"""Command-line entry point ``multigrain``.
+
+Contract
+--------
+``multigrain run SCRIPT.py [--threads N] [ARGS ...]``
+    Run a Python script as ``__main__`` with ``sys.argv == [SCRIPT.py, *ARGS]``,
+    its folder first on ``sys.path`` (as ``python SCRIPT.py`` does). With
+    ``--threads N``, given as the first argument after the script or before it
+    (``multigrain run --threads N SCRIPT.py ARGS``, which passes a later
+    ``--threads`` on to the script), the Numba thread count is set to ``N``
+    before the script starts: if Numba's thread pool has not been launched yet,
+    ``NUMBA_NUM_THREADS`` is set to ``N`` too, so the pool has exactly ``N``
+    threads and child processes inherit the setting. ``N`` must lie in
+    ``[1, numba.config.NUMBA_NUM_THREADS]``.
+``multigrain info``
+    Print the versions of multigrain and its main dependencies, the Numba
+    thread settings, threading layer and cache folder.
+
+Errors in the command line (unknown command, missing script, bad thread
+count) exit with status 2 and a message on stderr, like every ``argparse``
+error. ``python -m dem_core.cli`` is the same as ``multigrain``.
+"""
+from __future__ import annotations
+
+import argparse
+import importlib
+import importlib.metadata
+import os
+import platform
+import runpy
+import sys
+from collections.abc import Sequence
+
+_DEPENDENCIES = ("numpy", "scipy", "numba", "h5py", "meshio")
+
+
+def _multigrain_version() -> str:
+    """Installed version of the ``multigrain`` distribution, or ``"unknown"``."""
+    try:
+        return importlib.metadata.version("multigrain")
+    except importlib.metadata.PackageNotFoundError:
+        return "unknown"
+
+
+def _module_version(name: str) -> str:
+    """``__version__`` of an importable module, or why it is not available."""
+    try:
+        module = importlib.import_module(name)
+    except ImportError as error:
+        return f"not available ({error})"
+    return str(getattr(module, "__version__", "unknown"))
+
+
+def _build_parser() -> tuple[argparse.ArgumentParser, argparse.ArgumentParser]:
+    """The ``multigrain`` parser and its ``run`` sub-parser (used for errors)."""
+    parser = argparse.ArgumentParser(
+        prog="multigrain",
+        description="multigrain: discrete element toolkit on Numba.",
+    )
+    commands = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
+
+    run = commands.add_parser(
+        "run",
+        help="run a Python script, optionally with a given Numba thread count",
+        description=(
+            "Run SCRIPT as __main__ with sys.argv = [SCRIPT, *ARGS]. "
+            "--threads may be given before SCRIPT or as the first argument after it; "
+            "all other arguments, including a --threads after one given before "
+            "SCRIPT, are passed to the script."
+        ),
+    )
+    run.add_argument(
+        "--threads", type=int, metavar="N", default=None,
+        help="number of Numba threads, 1 <= N <= numba.config.NUMBA_NUM_THREADS",
+    )
+    run.add_argument("script", metavar="SCRIPT", help="path of the Python script")
+    run.add_argument("args", nargs=argparse.REMAINDER, metavar="ARGS",
+                     help="arguments passed to the script")
+
+    commands.add_parser(
+        "info",
+        help="print versions, Numba threads and cache settings",
+        description="Print versions, Numba thread settings and the Numba cache folder.",
+    )
+    return parser, run
+
+
+def _split_threads(parser: argparse.ArgumentParser, namespace: argparse.Namespace) -> None:
+    """Move a ``--threads N`` that directly follows the script into ``namespace.threads``.
+
+    Left to the script when ``--threads`` was already given before it.
+    """
+    args = list(namespace.args)
+    if not args or namespace.threads is not None:
+        return
+    value = None
+    if args[0] == "--threads":
+        if len(args) < 2:
+            parser.error("argument --threads: expected one argument")
+        value, args = args[1], args[2:]
+    elif args[0].startswith("--threads="):
+        value, args = args[0].split("=", 1)[1], args[1:]
+    if value is None:
+        return
+    try:
+        namespace.threads = int(value)
+    except ValueError:
+        parser.error(f"argument --threads: invalid int value: {value!r}")
+    namespace.args = args
+
+
+def _set_threads(parser: argparse.ArgumentParser, n_threads: int) -> None:
+    """Validate and apply a Numba thread count; ``parser.error`` (exit 2) if invalid.
+
+    Parameters
+    ----------
+    parser : argparse.ArgumentParser
+        Parser used to report the error.
+    n_threads : int
+        Requested number of threads.
+
+    Notes
+    -----
+    The upper bound is the size of Numba's thread pool,
+    ``numba.config.NUMBA_NUM_THREADS`` (the ``NUMBA_NUM_THREADS`` environment
+    variable, or the number of usable CPUs). Importing Numba does not launch
+    the pool, so while it is not launched the environment variable and Numba's
+    configuration are set to ``n_threads`` and the pool is created with exactly
+    that many threads. Once launched, its size cannot change and only
+    ``numba.set_num_threads`` is applied.
+    """
+    import numba
+    from numba.np.ufunc import parallel
+
+    limit = numba.config.NUMBA_NUM_THREADS
+    if not 1 <= n_threads <= limit:
+        parser.error(
+            f"argument --threads: must be between 1 and {limit} "
+            f"(numba.config.NUMBA_NUM_THREADS), got {n_threads}"
+        )
+    # `_is_initialized` is private; assume a launched pool if it ever disappears.
+    if not getattr(parallel, "_is_initialized", True):
+        os.environ["NUMBA_NUM_THREADS"] = str(n_threads)
+        numba.config.reload_config()
+    numba.set_num_threads(n_threads)
+
+
+def _run(parser: argparse.ArgumentParser, namespace: argparse.Namespace) -> int:
+    _split_threads(parser, namespace)
+    script = namespace.script
+    if not os.path.isfile(script):
+        parser.error(f"script not found: {script!r}")
+    if namespace.threads is not None:
+        _set_threads(parser, namespace.threads)
+
+    saved_argv, saved_path = sys.argv, list(sys.path)
+    sys.argv = [script, *namespace.args]
+    sys.path.insert(0, os.path.dirname(os.path.abspath(script)))
+    try:
+        runpy.run_path(script, run_name="__main__")
+    finally:
+        sys.argv = saved_argv
+        sys.path[:] = saved_path
+    return 0
+
+
+def _info() -> int:
+    rows = [
+        ("multigrain", _multigrain_version()),
+        ("python", f"{platform.python_version()} ({sys.executable})"),
+    ]
+    rows += [(name, _module_version(name)) for name in _DEPENDENCIES]
+    try:
+        import numba
+    except ImportError:
+        rows.append(("numba threads", "numba not available"))
+    else:
+        rows.append(("numba threads",
+                     f"{numba.get_num_threads()} in use, "
+                     f"{numba.config.NUMBA_NUM_THREADS} max (NUMBA_NUM_THREADS)"))
+        requested = numba.config.THREADING_LAYER
+        try:
+            layer = numba.threading_layer()
+        except ValueError:
+            layer = "not initialised"
+        rows.append(("numba threading layer", f"{layer} (requested: {requested})"))
+        cache_dir = numba.config.CACHE_DIR
+        rows.append(("numba cache dir",
+                     cache_dir or "__pycache__ next to each module (default)"))
+    width = max(len(key) for key, _ in rows)
+    for key, value in rows:
+        print(f"{key:<{width}} : {value}")
+    return 0
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Run the ``multigrain`` command line.
+
+    Parameters
+    ----------
+    argv : sequence of str, optional
+        Arguments without the program name; ``sys.argv[1:]`` if omitted.
+
+    Returns
+    -------
+    int
+        Exit status, 0 on success.
+
+    Raises
+    ------
+    SystemExit
+        With status 2 on a command-line error (unknown command, missing script,
+        thread count out of range); a ``SystemExit`` raised by the script run
+        with ``multigrain run`` propagates unchanged.
+    """
+    parser, run_parser = _build_parser()
+    namespace = parser.parse_args(None if argv is None else list(argv))
+    if namespace.command == "run":
+        return _run(run_parser, namespace)
+    return _info()
+
+
+if __name__ == "__main__":
+    sys.exit(main())

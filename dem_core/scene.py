@@ -1,0 +1,714 @@
+"""The :class:`Scene`: a thin Python object over the SoA state and the kernels.
+
+Lifecycle
+---------
+1. ``Scene(gravity, damping)``; add bodies with :meth:`Scene.add_spheres`,
+   :meth:`Scene.add_wall`, :meth:`Scene.add_box` (each takes a
+   :class:`~dem_core.materials.Material`).
+2. Advance with :meth:`Scene.step` (one step) or :meth:`Scene.run` (many, with a
+   progress bar and callbacks). A time step above :meth:`Scene.critical_dt` is
+   refused.
+3. Couple through :attr:`Scene.exchange`; measure with :meth:`Scene.energy`,
+   :meth:`Scene.stress`, :meth:`Scene.coordination_number`, :meth:`Scene.porosity`;
+   write with :meth:`Scene.write_vtk` and checkpoint with :meth:`Scene.save` /
+   :meth:`Scene.load` (a restart continues bit for bit, with the same thread count).
+
+One step
+--------
+::
+
+    if some sphere moved > verlet_distance/2 (or a wall/sphere moved + ... > margin):
+        rebuild candidate lists, carry tangential history over
+    sphere-sphere and sphere-wall contact forces -> per-thread buffers
+    leapfrog: sum buffers + external + gravity, local damping, blocked DOFs
+    walls move with their prescribed velocity; time += dt; callbacks
+"""
+from __future__ import annotations
+
+import json
+import math
+import os
+from typing import Callable
+
+import numpy as np
+
+from . import materials as mat
+from ._jit import get_num_threads
+from .exchange import Exchange, Field
+from .kernels import forces, integrate, neighbors
+from .materials import Material
+from .state import DOF_NAMES, ContactState, ParticleState, WallState
+
+FORMAT_VERSION = 1
+
+_PARTICLE_FIELDS = [
+    Field("position", "particles", (3,), "m", False, "rw"),
+    Field("velocity", "particles", (3,), "m/s", False, "rw"),
+    Field("angular_velocity", "particles", (3,), "rad/s", False, "rw"),
+    Field("radius", "particles", (), "m", False, "rw"),
+    Field("mass", "particles", (), "kg", True, "r"),
+    Field("external_force", "particles", (3,), "N", True, "rw"),
+    Field("external_torque", "particles", (3,), "N m", True, "rw"),
+    Field("force", "particles", (3,), "N", True, "r"),
+    Field("torque", "particles", (3,), "N m", True, "r"),
+    Field("temperature", "particles", (), "K", False, "rw"),
+    Field("wall_force", "walls", (3,), "N", True, "r"),
+    Field("wall_velocity", "walls", (3,), "m/s", False, "rw"),
+]
+
+_ENERGY_KEYS = ("kinetic", "gravitational", "elastic_normal", "elastic_shear",
+                "dissipated_damping", "dissipated_friction", "dissipated_viscous",
+                "work_external", "work_walls", "work_constraints")
+
+
+def _vector3(name, value):
+    try:
+        arr = np.asarray(value, dtype=np.float64)
+    except (TypeError, ValueError):
+        raise TypeError(f"{name} must be a 3-vector of numbers, got {value!r}") from None
+    if arr.shape != (3,):
+        raise ValueError(f"{name} must have shape (3,), got {arr.shape}")
+    if not np.all(np.isfinite(arr)):
+        raise ValueError(f"{name} must be finite, got {arr}")
+    return arr
+
+
+def _positive_dt(dt):
+    if isinstance(dt, bool) or not isinstance(dt, (int, float, np.floating, np.integer)):
+        raise TypeError(f"dt must be a number, got {dt!r}")
+    dt = float(dt)
+    if not math.isfinite(dt) or dt <= 0.0:
+        raise ValueError(f"dt must be finite and > 0 s, got {dt!r}")
+    return dt
+
+
+class Scene:
+    """A DEM scene of spheres and planar walls.
+
+    Parameters
+    ----------
+    gravity : (3,) array_like
+        Gravitational acceleration [m/s^2].
+    damping : float
+        Cundall's local (non-viscous) damping coefficient in [0, 1).
+    verlet_distance : float, optional
+        Verlet margin [m] of the candidate lists; default 0.3 × the smallest
+        radius at the first step.
+    track_energy : bool
+        Accumulate the energy terms reported by :meth:`energy` (costs a few %).
+    """
+
+    def __init__(self, gravity=(0.0, 0.0, -9.81), damping=0.0, verlet_distance=None,
+                 track_energy=False):
+        self.gravity = _vector3("gravity", gravity)
+        if isinstance(damping, bool) or not isinstance(damping, (int, float)) or not 0.0 <= damping < 1.0:
+            raise ValueError(f"damping must lie in [0, 1), got {damping!r}")
+        self.damping = float(damping)
+        if verlet_distance is not None:
+            verlet_distance = float(verlet_distance)
+            if not math.isfinite(verlet_distance) or verlet_distance <= 0:
+                raise ValueError(f"verlet_distance must be > 0 m, got {verlet_distance!r}")
+        self.verlet_distance = verlet_distance
+        self.track_energy = bool(track_energy)
+        self.materials: list[Material] = []
+        self.particles = ParticleState()
+        self.walls = WallState()
+        self.contacts = ContactState()
+        self.boxes: list[list[int]] = []
+        self.time = 0.0
+        self.step_count = 0
+        self.dt: float | None = None
+        self.rebuild_count = 0
+        self._table = np.zeros((0, 0, mat.N_COLUMNS))
+        self._pair_start = np.zeros(1, np.int64)
+        self._wall_start = np.zeros(1, np.int64)
+        self._reference = np.zeros((0, 3))
+        self._wall_reference = np.zeros((0, 3))
+        self._need_rebuild = True
+        self._critical_dt: float | None = None
+        self._callbacks: list[tuple[int, Callable]] = []
+        self._energy = dict.fromkeys(_ENERGY_KEYS, 0.0)
+        self._bufs = None
+        self.exchange = Exchange(_PARTICLE_FIELDS, self._field_get, self._field_set, self._count)
+
+    # ------------------------------------------------------------------ bodies
+    def _material_id(self, material: Material) -> int:
+        if not isinstance(material, Material):
+            raise TypeError(f"material must be a dem_core.Material, got {type(material).__name__}")
+        for k, m in enumerate(self.materials):
+            if m is material or m == material:
+                return k
+        self.materials.append(material)
+        self._table = mat.pair_table(self.materials)
+        self._critical_dt = None
+        return len(self.materials) - 1
+
+    def _check_law(self, mid: int, mask: int) -> None:
+        law = self.materials[mid].law
+        used = np.concatenate([self.particles.material, self.walls.material]).astype(np.int64)
+        masks = np.concatenate([self.particles.group_mask, self.walls.group_mask]).astype(np.int64)
+        for k, m in enumerate(self.materials):
+            if m.law != law:
+                sel = used == k
+                if sel.any() and (np.bitwise_or.reduce(masks[sel]) & mask):
+                    raise ValueError(
+                        f"material {self.materials[mid].name or mid!r} ({law}) would touch material "
+                        f"{m.name or k!r} ({m.law}); bodies that can touch must share a contact law "
+                        "(separate them with group masks)")
+
+    def add_spheres(self, centers, radii, material: Material, velocity=None, group_mask=1,
+                    temperature=293.15) -> np.ndarray:
+        """Add spheres; returns their indices.
+
+        Parameters
+        ----------
+        centers : (n, 3) array_like
+            Centres [m].
+        radii : float or (n,) array_like
+            Radii [m], > 0.
+        material : Material
+        velocity : (3,) or (n, 3) array_like, optional
+            Initial velocity [m/s].
+        group_mask : int
+            Interaction mask (bodies interact when masks share a bit).
+        temperature : float or (n,) array_like
+            Initial temperature [K], > 0.
+        """
+        c = np.asarray(centers, dtype=np.float64)
+        if c.ndim == 1 and c.shape == (3,):
+            c = c[None, :]
+        if c.ndim != 2 or c.shape[1] != 3:
+            raise ValueError(f"centers must have shape (n, 3), got {c.shape}")
+        n = c.shape[0]
+        if not np.all(np.isfinite(c)):
+            raise ValueError(f"centers must be finite; first bad row {np.argwhere(~np.isfinite(c))[0, 0]}")
+        r = np.asarray(radii, dtype=np.float64)
+        if r.ndim == 0:
+            r = np.full(n, float(r))
+        if r.shape != (n,):
+            raise ValueError(f"radii must be a number or have shape ({n},), got {r.shape}")
+        if n and (not np.all(np.isfinite(r)) or r.min() <= 0):
+            bad = r[~(np.isfinite(r) & (r > 0))][0]
+            raise ValueError(f"radius must be finite and > 0 m, got {bad!r}")
+        v = np.zeros((n, 3)) if velocity is None else np.asarray(velocity, dtype=np.float64)
+        v = np.broadcast_to(v, (n, 3)) if v.shape in ((3,), (n, 3)) else None
+        if v is None:
+            raise ValueError(f"velocity must have shape (3,) or ({n}, 3)")
+        if not np.all(np.isfinite(v)):
+            raise ValueError("velocity must be finite")
+        temp = np.broadcast_to(np.asarray(temperature, dtype=np.float64), (n,))
+        if n and (not np.all(np.isfinite(temp)) or temp.min() <= 0):
+            raise ValueError(f"temperature must be > 0 K, got {temp.min()!r}")
+        mask = int(group_mask)
+        if mask <= 0 or mask >= 2 ** 32:
+            raise ValueError(f"group_mask must be a positive 32-bit mask, got {group_mask!r}")
+        mid = self._material_id(material)
+        self._check_law(mid, mask)
+        mass = material.density * 4.0 / 3.0 * np.pi * r ** 3
+        q = np.zeros((n, 4))
+        q[:, 0] = 1.0
+        z3 = np.zeros((n, 3))
+        first = self.particles.n
+        self.particles.append(
+            position=c, velocity=v, angular_velocity=z3, orientation=q, force=z3, torque=z3,
+            external_force=z3, external_torque=z3, prescribed_velocity=z3, radius=r, mass=mass,
+            inertia=0.4 * mass * r ** 2, temperature=temp, material=np.full(n, mid),
+            blocked=np.zeros(n), group_mask=np.full(n, mask))
+        self._structure_changed()
+        return np.arange(first, first + n)
+
+    def add_wall(self, point, normal, material: Material, velocity=(0.0, 0.0, 0.0), group_mask=1) -> int:
+        """Add an infinite plane through ``point``; spheres touch it from the ``normal`` side."""
+        p = _vector3("point", point)
+        nrm = _vector3("normal", normal)
+        length = np.linalg.norm(nrm)
+        if length == 0:
+            raise ValueError("normal must be a non-zero vector")
+        mask = int(group_mask)
+        if mask <= 0 or mask >= 2 ** 32:
+            raise ValueError(f"group_mask must be a positive 32-bit mask, got {group_mask!r}")
+        mid = self._material_id(material)
+        self._check_law(mid, mask)
+        self.walls.append(point=p[None], normal=(nrm / length)[None],
+                          velocity=_vector3("velocity", velocity)[None], force=np.zeros((1, 3)),
+                          material=[mid], group_mask=[mask])
+        self._structure_changed()
+        return self.walls.n - 1
+
+    def add_box(self, lo, hi, material: Material, group_mask=1) -> list[int]:
+        """Six inward-facing walls bounding ``[lo, hi]``; returns ids (x-, x+, y-, y+, z-, z+)."""
+        lo = _vector3("lo", lo)
+        hi = _vector3("hi", hi)
+        if np.any(hi <= lo):
+            raise ValueError(f"box needs lo < hi in every axis, got lo={lo}, hi={hi}")
+        ids = []
+        for axis in range(3):
+            n = np.zeros(3)
+            n[axis] = 1.0
+            ids.append(self.add_wall(lo, n, material, group_mask=group_mask))
+            ids.append(self.add_wall(hi, -n, material, group_mask=group_mask))
+        self.boxes.append(ids)
+        return ids
+
+    def box_bounds(self, box: int = 0) -> tuple[np.ndarray, np.ndarray]:
+        """Current ``(lo, hi)`` of box ``box`` (its walls may have moved)."""
+        if not self.boxes:
+            raise ValueError("the scene has no box; pass lo and hi explicitly")
+        ids = self.boxes[box]
+        lo = np.array([self.walls.point[ids[2 * a], a] for a in range(3)])
+        hi = np.array([self.walls.point[ids[2 * a + 1], a] for a in range(3)])
+        return lo, hi
+
+    def set_wall_velocity(self, wall: int, velocity) -> None:
+        """Prescribe the translation velocity [m/s] of a wall."""
+        if not 0 <= int(wall) < self.walls.n:
+            raise ValueError(f"no wall {wall!r}; the scene has {self.walls.n}")
+        self.walls.velocity[int(wall)] = _vector3("velocity", velocity)
+
+    def block(self, ids, dofs: str = "xyz", velocity=None) -> None:
+        """Block DOFs (``"xyz"``, ``"rxryrz"``, e.g. ``"xyzrxryrz"``) of spheres ``ids``.
+
+        Blocked translational DOFs move with ``velocity`` (default 0 m/s);
+        blocked rotational DOFs keep their current angular velocity.
+        """
+        ids = np.atleast_1d(np.asarray(ids, dtype=np.int64))
+        if ids.size and (ids.min() < 0 or ids.max() >= self.particles.n):
+            raise ValueError(f"particle index out of range 0..{self.particles.n - 1}: {ids}")
+        bits = 0
+        s = dofs
+        for name in ("rx", "ry", "rz", "x", "y", "z"):
+            if name in s:
+                bits |= DOF_NAMES[name]
+                s = s.replace(name, "", 1)
+        if s.strip():
+            raise ValueError(f"unknown DOF names in {dofs!r}; use x, y, z, rx, ry, rz")
+        self.particles.blocked[ids] |= np.uint8(bits)
+        if velocity is not None:
+            self.particles.prescribed_velocity[ids] = np.broadcast_to(_vector3("velocity", velocity), (ids.size, 3))
+
+    def add_callback(self, func: Callable[["Scene"], None], every: int = 1) -> None:
+        """Call ``func(scene)`` after every ``every``-th step (recorders, plots, servos)."""
+        if not callable(func):
+            raise TypeError(f"callback must be callable, got {func!r}")
+        if int(every) < 1:
+            raise ValueError(f"every must be >= 1, got {every!r}")
+        self._callbacks.append((int(every), func))
+
+    def _structure_changed(self) -> None:
+        self._need_rebuild = True
+        self._critical_dt = None
+        self._bufs = None
+
+    # ---------------------------------------------------------------- exchange
+    def _count(self, location: str) -> int:
+        return self.walls.n if location == "walls" else self.particles.n
+
+    def _field_get(self, name: str) -> np.ndarray:
+        if name == "wall_force":
+            return self.walls.force
+        if name == "wall_velocity":
+            return self.walls.velocity
+        return getattr(self.particles, name)
+
+    def _field_set(self, name: str, values: np.ndarray) -> None:
+        if name == "wall_velocity":
+            self.walls.velocity[:] = values
+            return
+        if name == "radius":
+            if values.size and values.min() <= 0:
+                raise ValueError(f"radius must be > 0 m, got {values.min()!r}")
+            self.particles.radius[:] = values
+            self.particles.inertia[:] = 0.4 * self.particles.mass * values ** 2
+            self._need_rebuild = True
+            self._critical_dt = None
+            return
+        if name == "temperature" and values.size and values.min() <= 0:
+            raise ValueError(f"temperature must be > 0 K, got {values.min()!r}")
+        getattr(self.particles, name)[:] = values
+        if name == "position":
+            self._need_rebuild = True
+
+    # -------------------------------------------------------------- time step
+    def critical_dt(self) -> float:
+        """Critical time step [s]: P-wave (linear), Rayleigh (Hertz), ``sqrt(m/k)/2`` (viscoelastic)."""
+        if self._critical_dt is None:
+            dt = math.inf
+            for k, m in enumerate(self.materials):
+                sel = self.particles.material == k
+                if sel.any():
+                    dt = min(dt, mat.critical_dt_material(m, self.particles.radius[sel], self.particles.mass[sel]))
+            self._critical_dt = dt
+        return self._critical_dt
+
+    def _check_dt(self, dt: float) -> float:
+        dt = _positive_dt(dt)
+        crit = self.critical_dt()
+        if dt > crit:
+            raise ValueError(f"dt = {dt:.4g} s is above the critical time step {crit:.4g} s")
+        return dt
+
+    def _buffers(self):
+        nt = get_num_threads()
+        n = self.particles.n
+        b = self._bufs
+        if b is None or b["f"].shape[0] != nt or b["f"].shape[1] != n or b["w"].shape[1] != self.walls.n:
+            self._fold_energy()
+            b = dict(f=np.zeros((nt, n, 3)), t=np.zeros((nt, n, 3)), w=np.zeros((nt, self.walls.n, 3)),
+                     ec=np.zeros((nt, 4)), ei=np.zeros((nt, 5)), disp=np.zeros(nt))
+            self._bufs = b
+        return b
+
+    def _margin(self) -> float:
+        if self.verlet_distance is None:
+            self.verlet_distance = 0.3 * float(self.particles.radius.min()) if self.particles.n else 1.0
+        return self.verlet_distance
+
+    def rebuild(self) -> None:
+        """Rebuild the candidate lists now, keeping the history of persisting pairs."""
+        ps, ws, cs = self.particles, self.walls, self.contacts
+        n = ps.n
+        margin = self._margin()
+        use_rolling = bool(np.any(self._table[..., mat.C_ROLL_K] > 0))
+        start, pi, pj = neighbors.build_pairs(ps.position, ps.radius, ps.group_mask, margin)
+        shear = np.zeros((pi.size, 3))
+        force = np.zeros((pi.size, 3))
+        rolling = np.zeros((pi.size if use_rolling else 0, 3))
+        old_start = self._pair_start if self._pair_start.size == n + 1 else neighbors.row_starts(cs.pair_i, n)
+        if cs.pair_i.size and pi.size:
+            neighbors.transfer_history(old_start, cs.pair_j, cs.shear, cs.rolling, cs.pair_force,
+                                       start, pj, shear, rolling, force)
+        wstart, wi, ww = neighbors.build_wall_pairs(ps.position, ps.radius, ps.group_mask, margin,
+                                                    ws.point, ws.normal, ws.group_mask)
+        wshear = np.zeros((wi.size, 3))
+        wforce = np.zeros((wi.size, 3))
+        wrolling = np.zeros((wi.size if use_rolling else 0, 3))
+        old_wstart = self._wall_start if self._wall_start.size == n + 1 else neighbors.row_starts(cs.wall_particle, n)
+        if cs.wall_particle.size and wi.size:
+            neighbors.transfer_history(old_wstart, cs.wall_index, cs.wall_shear, cs.wall_rolling, cs.wall_force,
+                                       wstart, ww, wshear, wrolling, wforce)
+        self.contacts = ContactState(pi, pj, shear, rolling, force, wi, ww, wshear, wrolling, wforce)
+        self._pair_start, self._wall_start = start, wstart
+        self._reference = ps.position.copy()
+        self._wall_reference = ws.point.copy()
+        self._need_rebuild = False
+        self.rebuild_count += 1
+
+    def step(self, dt: float | None = None) -> None:
+        """Advance the scene by one time step ``dt`` [s] (default :attr:`dt` or half the critical)."""
+        dt = self._check_dt(self._default_dt() if dt is None else dt)
+        self._step(dt)
+        self._after_step()
+
+    def _default_dt(self) -> float:
+        return self.dt if self.dt is not None else 0.5 * self.critical_dt()
+
+    def _step(self, dt: float) -> None:
+        ps, ws = self.particles, self.walls
+        if ps.n == 0:
+            ws.point += ws.velocity * dt
+            self.time += dt
+            self.step_count += 1
+            return
+        if self._need_rebuild:
+            self.rebuild()
+        b = self._buffers()
+        cs = self.contacts
+        use_rolling = cs.rolling.shape[0] > 0 or (cs.wall_rolling.shape[0] > 0)
+        if not use_rolling and np.any(self._table[..., mat.C_ROLL_K] > 0):
+            self.rebuild()
+            cs = self.contacts
+            use_rolling = True
+        forces.sphere_sphere_forces(ps.position, ps.velocity, ps.angular_velocity, ps.radius, ps.mass,
+                                    ps.material, self._table, cs.pair_i, cs.pair_j, cs.shear, cs.rolling,
+                                    cs.pair_force, use_rolling, dt, b["f"], b["t"], b["ec"])
+        if cs.wall_particle.size:
+            forces.sphere_wall_forces(ps.position, ps.velocity, ps.angular_velocity, ps.radius, ps.mass,
+                                      ps.material, ws.point, ws.normal, ws.velocity, ws.material,
+                                      self._table, cs.wall_particle, cs.wall_index, cs.wall_shear,
+                                      cs.wall_rolling, cs.wall_force, use_rolling, dt, b["f"], b["t"],
+                                      b["w"], b["ec"])
+            ws.force[:] = b["w"].sum(axis=0)
+            b["w"][:] = 0.0
+        elif ws.n:
+            ws.force[:] = 0.0
+        integrate.leapfrog(ps.position, ps.velocity, ps.angular_velocity, ps.orientation, ps.force,
+                           ps.torque, ps.external_force, ps.external_torque, ps.prescribed_velocity,
+                           ps.mass, ps.inertia, ps.blocked, b["f"], b["t"], self.gravity, self.damping,
+                           dt, self._reference, self.track_energy, b["disp"], b["ei"])
+        if ws.n:
+            if self.track_energy:
+                self._energy["work_walls"] -= float(np.sum(ws.force * ws.velocity)) * dt
+            ws.point += ws.velocity * dt
+        if self.track_energy:
+            self._fold_energy()
+        margin = self.verlet_distance
+        disp = math.sqrt(float(b["disp"].max()))
+        if ws.n:
+            wdisp = float(np.max(np.abs(np.einsum("ij,ij->i", ws.point - self._wall_reference, ws.normal))))
+        else:
+            wdisp = 0.0
+        if 2.0 * disp > margin or disp + wdisp > margin:
+            self._need_rebuild = True
+        self.time += dt
+        self.step_count += 1
+
+    def _after_step(self) -> None:
+        for every, func in self._callbacks:
+            if self.step_count % every == 0:
+                func(self)
+
+    def run(self, n_steps: int, dt: float | None = None, progress: bool = True) -> None:
+        """Run ``n_steps`` steps of ``dt`` [s] (default :attr:`dt`, else half the critical step).
+
+        Raises
+        ------
+        ValueError
+            If ``dt`` is above :meth:`critical_dt` or ``n_steps`` is negative.
+        """
+        if isinstance(n_steps, bool) or not isinstance(n_steps, (int, np.integer)):
+            raise TypeError(f"n_steps must be an int, got {n_steps!r}")
+        if n_steps < 0:
+            raise ValueError(f"n_steps must be >= 0, got {n_steps}")
+        dt = self._check_dt(self._default_dt() if dt is None else dt)
+        bar = None
+        if progress and n_steps >= 100:
+            from tqdm.auto import tqdm
+            bar = tqdm(total=n_steps, unit="step", mininterval=0.5, leave=False)
+        chunk = max(1, n_steps // 200)
+        for k in range(n_steps):
+            self._step(dt)
+            if self._callbacks:
+                self._after_step()
+            if bar is not None and (k + 1) % chunk == 0:
+                bar.update(chunk)
+        if bar is not None:
+            bar.update(n_steps - bar.n)
+            bar.close()
+
+    # ---------------------------------------------------------------- measures
+    def _fold_energy(self) -> None:
+        b = self._bufs
+        if b is None:
+            return
+        e = self._energy
+        ec, ei = b["ec"], b["ei"]
+        e["elastic_normal"] = float(ec[:, 0].sum())
+        e["elastic_shear"] = float(ec[:, 1].sum())
+        e["dissipated_friction"] += float(ec[:, 2].sum())
+        e["dissipated_viscous"] += float(ec[:, 3].sum())
+        ec[:, 2:] = 0.0
+        if self.track_energy:
+            e["kinetic"] = float(ei[:, 0].sum())
+            e["gravitational"] = float(ei[:, 1].sum())
+        e["dissipated_damping"] += float(ei[:, 2].sum())
+        e["work_external"] += float(ei[:, 3].sum())
+        e["work_constraints"] += float(ei[:, 4].sum())
+        ei[:, 2:] = 0.0
+
+    def energy(self) -> dict[str, float]:
+        """Energy terms [J] at the last force evaluation and their balance.
+
+        ``total = kinetic + gravitational + elastic + dissipated - work`` is
+        constant when the energy is conserved. Needs ``track_energy=True``.
+        """
+        if not self.track_energy:
+            raise ValueError("energy tracking is off; create the Scene with track_energy=True")
+        e = dict(self._energy)
+        e["elastic"] = e["elastic_normal"] + e["elastic_shear"]
+        e["dissipated"] = e["dissipated_damping"] + e["dissipated_friction"] + e["dissipated_viscous"]
+        e["work"] = e["work_external"] + e["work_walls"] + e["work_constraints"]
+        e["total"] = e["kinetic"] + e["gravitational"] + e["elastic"] + e["dissipated"] - e["work"]
+        return e
+
+    def contact_mask(self) -> np.ndarray:
+        """Boolean mask of the candidate sphere pairs that touch."""
+        ps, cs = self.particles, self.contacts
+        d = ps.position[cs.pair_j] - ps.position[cs.pair_i]
+        return np.einsum("ij,ij->i", d, d) < (ps.radius[cs.pair_i] + ps.radius[cs.pair_j]) ** 2
+
+    def stress(self, volume: float | None = None, kinetic: bool = True) -> np.ndarray:
+        r"""Love–Weber stress tensor [Pa] of the sphere assembly (tension positive).
+
+        .. math:: \sigma = \frac1V\Big(\sum_c f^c \otimes l^c - \sum_p m_p v_p\otimes v_p\Big)
+
+        with :math:`f^c` the force on ``i`` and :math:`l^c = x_j - x_i` the branch
+        vector of each sphere–sphere contact; ``V`` defaults to the volume of the
+        first box. Compression gives negative normal stresses (YADE's sign).
+
+        References
+        ----------
+        .. [1] Love (1927), A Treatise on the Mathematical Theory of Elasticity.
+        .. [2] Weber (1966), Bull. Liaison P. et Ch. 20:1.
+        """
+        if volume is None:
+            lo, hi = self.box_bounds()
+            volume = float(np.prod(hi - lo))
+        if not volume > 0:
+            raise ValueError(f"volume must be > 0 m^3, got {volume!r}")
+        ps, cs = self.particles, self.contacts
+        l = ps.position[cs.pair_j] - ps.position[cs.pair_i]
+        s = np.einsum("ka,kb->ab", cs.pair_force, l)
+        if kinetic:
+            s -= np.einsum("k,ka,kb->ab", ps.mass, ps.velocity, ps.velocity)
+        return s / volume
+
+    def coordination_number(self, mechanical: bool = False) -> float:
+        """Mean number of sphere–sphere contacts per sphere (``2 N_c / N_p``).
+
+        ``mechanical=True`` excludes rattlers (spheres with fewer than 2 contacts,
+        counting walls) and their contacts (Thornton 2000).
+        """
+        ps, cs = self.particles, self.contacts
+        if ps.n == 0:
+            return 0.0
+        touch = self.contact_mask()
+        i, j = cs.pair_i[touch], cs.pair_j[touch]
+        if not mechanical:
+            return 2.0 * i.size / ps.n
+        wall_touch = np.zeros(ps.n, np.int64)
+        if cs.wall_particle.size:
+            wd = np.einsum("ij,ij->i", ps.position[cs.wall_particle] - self.walls.point[cs.wall_index],
+                           self.walls.normal[cs.wall_index])
+            np.add.at(wall_touch, cs.wall_particle[wd < ps.radius[cs.wall_particle]], 1)
+        keep = np.ones(ps.n, bool)
+        while True:
+            z = np.bincount(i[keep[i] & keep[j]], minlength=ps.n) + np.bincount(j[keep[i] & keep[j]], minlength=ps.n)
+            new = keep & (z + wall_touch >= 2)
+            if np.array_equal(new, keep):
+                break
+            keep = new
+        sel = keep[i] & keep[j]
+        return 2.0 * sel.sum() / max(int(keep.sum()), 1)
+
+    def porosity(self, lo=None, hi=None) -> float:
+        """Porosity of the box ``[lo, hi]`` (default: the first box), spheres cut at its faces."""
+        from .measures_geometry import porosity_in_box
+
+        if lo is None or hi is None:
+            lo, hi = self.box_bounds()
+        return float(porosity_in_box(self.particles.position, self.particles.radius,
+                                     np.asarray(lo, float), np.asarray(hi, float)))
+
+    def unbalanced_force(self) -> float:
+        """Mean resultant force on spheres over mean contact force (YADE's ``unbalancedForce``)."""
+        ps, cs = self.particles, self.contacts
+        touch = self.contact_mask()
+        fc = np.linalg.norm(cs.pair_force[touch], axis=1)
+        if fc.size == 0:
+            return math.inf
+        res = ps.force + ps.external_force + ps.mass[:, None] * self.gravity
+        free = ps.blocked == 0
+        return float(np.linalg.norm(res[free], axis=1).mean() / fc.mean())
+
+    # ------------------------------------------------------------------ output
+    def write_vtk(self, folder: str) -> str:
+        """Write spheres, walls and contacts as ``.vtu`` and append them to ``.pvd`` series.
+
+        Returns the path of the particle file. Files are numbered by output
+        (``particles_000000.vtu`` ...); ``particles.pvd``, ``walls.pvd`` and
+        ``contacts.pvd`` open as time series in ParaView.
+        """
+        from .io import vtk
+
+        os.makedirs(folder, exist_ok=True)
+        series = self.__dict__.setdefault("_vtk_series", {})
+        key = os.path.abspath(folder)
+        if key not in series:
+            series[key] = {k: vtk.PVDSeries(os.path.join(folder, f"{k}.pvd"))
+                           for k in ("particles", "walls", "contacts")}
+        pvd = series[key]
+        k = len(pvd["particles"].entries) if hasattr(pvd["particles"], "entries") else self.step_count
+        ps, ws, cs = self.particles, self.walls, self.contacts
+        name = f"particles_{k:06d}.vtu"
+        vtk.write_particles_vtu(os.path.join(folder, name), ps.position, ps.radius, {
+            "velocity": ps.velocity, "angular_velocity": ps.angular_velocity, "force": ps.force,
+            "mass": ps.mass, "material": ps.material.astype(np.float64),
+            "temperature": ps.temperature, "id": np.arange(ps.n, dtype=np.float64)})
+        pvd["particles"].add(self.time, name)
+        if ws.n:
+            if self.boxes:
+                lo, hi = self.box_bounds()
+            elif ps.n:
+                lo = ps.position.min(0) - ps.radius.max()
+                hi = ps.position.max(0) + ps.radius.max()
+            else:
+                lo, hi = -np.ones(3), np.ones(3)
+            wname = f"walls_{k:06d}.vtu"
+            vtk.write_walls_vtu(os.path.join(folder, wname), ws.point, ws.normal, lo, hi,
+                                {"force": ws.force, "velocity": ws.velocity})
+            pvd["walls"].add(self.time, wname)
+        touch = self.contact_mask() if cs.pair_i.size else np.zeros(0, bool)
+        i, j = cs.pair_i[touch], cs.pair_j[touch]
+        if i.size:
+            f = cs.pair_force[touch]
+            nrm = ps.position[j] - ps.position[i]
+            nrm /= np.linalg.norm(nrm, axis=1)[:, None]
+            fn = -np.einsum("ij,ij->i", f, nrm)
+            cname = f"contacts_{k:06d}.vtu"
+            vtk.write_contacts_vtu(os.path.join(folder, cname), ps.position[i], ps.position[j],
+                                   {"normal_force": fn, "force": f})
+            pvd["contacts"].add(self.time, cname)
+        return os.path.join(folder, name)
+
+    def save(self, path: str) -> None:
+        """Checkpoint everything needed to continue into an HDF5 file (atomic write)."""
+        from .io.hdf5 import save_checkpoint
+
+        self._fold_energy()
+        groups = {
+            "particles": self.particles.arrays(),
+            "walls": self.walls.arrays(),
+            "contacts": self.contacts.arrays(),
+            "scene": {"gravity": self.gravity, "reference": self._reference,
+                      "wall_reference": self._wall_reference, "pair_start": self._pair_start,
+                      "wall_start": self._wall_start},
+        }
+        attrs = {
+            "time": self.time, "step_count": self.step_count, "damping": self.damping,
+            "verlet_distance": -1.0 if self.verlet_distance is None else self.verlet_distance,
+            "track_energy": int(self.track_energy), "need_rebuild": int(self._need_rebuild),
+            "rebuild_count": self.rebuild_count, "dt": -1.0 if self.dt is None else self.dt,
+            "materials": json.dumps([m.to_dict() for m in self.materials]),
+            "boxes": json.dumps(self.boxes), "energy": json.dumps(self._energy),
+            "threads": get_num_threads(), "scene_format_version": FORMAT_VERSION,
+        }
+        save_checkpoint(os.fspath(path), groups, attrs)
+
+    @classmethod
+    def load(cls, path: str) -> "Scene":
+        """Restore a scene written by :meth:`save` (callbacks are not stored)."""
+        from .io.hdf5 import load_checkpoint
+
+        groups, attrs = load_checkpoint(os.fspath(path))
+        need = {"particles", "walls", "contacts", "scene"}
+        if not need <= set(groups) or "materials" not in attrs:
+            raise ValueError(f"{path!r} is a multigrain checkpoint but not of a DEM scene")
+        s = cls(gravity=groups["scene"]["gravity"], damping=float(attrs["damping"]))
+        vd = float(attrs["verlet_distance"])
+        s.verlet_distance = None if vd < 0 else vd
+        s.track_energy = bool(int(attrs["track_energy"]))
+        s.materials = [Material(**d) for d in json.loads(attrs["materials"])]
+        s._table = mat.pair_table(s.materials)
+        for name, arr in groups["particles"].items():
+            setattr(s.particles, name, np.ascontiguousarray(arr))
+        for name, arr in groups["walls"].items():
+            setattr(s.walls, name, np.ascontiguousarray(arr))
+        s.contacts = ContactState(**{k: np.ascontiguousarray(v) for k, v in groups["contacts"].items()})
+        sc = groups["scene"]
+        s._reference = sc["reference"]
+        s._wall_reference = sc["wall_reference"]
+        s._pair_start = sc["pair_start"]
+        s._wall_start = sc["wall_start"]
+        s.time = float(attrs["time"])
+        s.step_count = int(attrs["step_count"])
+        s.rebuild_count = int(attrs["rebuild_count"])
+        dt = float(attrs["dt"])
+        s.dt = None if dt < 0 else dt
+        s.boxes = json.loads(attrs["boxes"])
+        s._energy.update(json.loads(attrs["energy"]))
+        s._need_rebuild = bool(int(attrs["need_rebuild"]))
+        return s
+
+    def __repr__(self) -> str:
+        return (f"Scene(n_particles={self.particles.n}, n_walls={self.walls.n}, "
+                f"time={self.time:.6g} s, step={self.step_count})")

@@ -1,0 +1,125 @@
+"""Tests of the ``multigrain`` command line (:mod:`dem_core.cli`)."""
+import json
+import os
+import re
+import subprocess
+import sys
+from pathlib import Path
+
+import numba
+import numpy as np
+import pytest
+
+from dem_core.cli import main
+
+REPO = Path(__file__).resolve().parents[1]
+
+SCRIPT = """\
+import json, os, sys
+import numba
+with open(os.path.join(os.path.dirname(__file__), "out.json"), "w") as f:
+    json.dump({"argv": sys.argv, "name": __name__,
+               "env": os.environ.get("NUMBA_NUM_THREADS"),
+               "threads": numba.get_num_threads(),
+               "path0": sys.path[0]}, f)
+"""
+
+
+@pytest.fixture
+def script(tmp_path):
+    path = tmp_path / "job.py"
+    path.write_text(SCRIPT)
+    return path
+
+
+def test_info_prints_versions_threads_and_cache(capsys):
+    assert main(["info"]) == 0
+    out = capsys.readouterr().out
+    for line in ("multigrain", "python", "numba threads", "numba threading layer",
+                 "numba cache dir"):
+        assert line in out
+    assert re.search(rf"^numpy\s+: {re.escape(np.__version__)}$", out, re.MULTILINE)
+    assert f"{numba.config.NUMBA_NUM_THREADS} max" in out
+
+
+def test_run_executes_script_as_main_with_argv(script, tmp_path):
+    saved_argv = list(sys.argv)
+    assert main(["run", str(script), "a", "--flag", "-x"]) == 0
+    out = json.loads((tmp_path / "out.json").read_text())
+    assert out["argv"] == [str(script), "a", "--flag", "-x"]
+    assert out["name"] == "__main__"
+    assert out["path0"] == str(tmp_path)
+    assert sys.argv == saved_argv                      # restored
+
+
+def test_run_script_system_exit_propagates(tmp_path):
+    path = tmp_path / "fail.py"
+    path.write_text("import sys\nsys.exit(3)\n")
+    with pytest.raises(SystemExit) as error:
+        main(["run", str(path)])
+    assert error.value.code == 3
+
+
+@pytest.mark.parametrize("position", ["before", "after"])
+@pytest.mark.parametrize("n_threads", [0, -1, numba.config.NUMBA_NUM_THREADS + 1])
+def test_run_rejects_thread_count_out_of_range(script, capsys, n_threads, position):
+    option = ["--threads", str(n_threads)]
+    argv = (["run", *option, str(script)] if position == "before"
+            else ["run", str(script), *option])
+    with pytest.raises(SystemExit) as error:
+        main(argv)
+    assert error.value.code == 2
+    assert f"got {n_threads}" in capsys.readouterr().err
+
+
+def test_run_rejects_non_integer_thread_count(script, capsys):
+    with pytest.raises(SystemExit) as error:
+        main(["run", str(script), "--threads=two"])
+    assert error.value.code == 2
+    assert "invalid int value" in capsys.readouterr().err
+
+
+def test_run_missing_script(tmp_path, capsys):
+    missing = tmp_path / "missing.py"
+    with pytest.raises(SystemExit) as error:
+        main(["run", str(missing)])
+    assert error.value.code == 2
+    assert "script not found" in capsys.readouterr().err
+
+
+def test_no_command_is_an_error(capsys):
+    with pytest.raises(SystemExit) as error:
+        main([])
+    assert error.value.code == 2
+
+
+def _run_module(*args):
+    """``python -m dem_core.cli ARGS`` in a fresh process (thread settings are global)."""
+    env = dict(os.environ)
+    env.pop("NUMBA_NUM_THREADS", None)
+    env["PYTHONPATH"] = os.pathsep.join([str(REPO), env.get("PYTHONPATH", "")])
+    return subprocess.run([sys.executable, "-m", "dem_core.cli", *args], cwd=REPO, env=env,
+                          capture_output=True, text=True, timeout=120)
+
+
+def test_module_run_sets_numba_threads(script, tmp_path):
+    result = _run_module("run", str(script), "--threads", "1", "x")
+    assert result.returncode == 0, result.stderr
+    out = json.loads((tmp_path / "out.json").read_text())
+    assert out["argv"] == [str(script), "x"]
+    assert out["env"] == "1"
+    assert out["threads"] == 1
+
+
+def test_module_run_passes_later_threads_option_to_script(script, tmp_path):
+    result = _run_module("run", "--threads", "1", str(script), "--threads", "7")
+    assert result.returncode == 0, result.stderr
+    out = json.loads((tmp_path / "out.json").read_text())
+    assert out["argv"] == [str(script), "--threads", "7"]
+    assert out["threads"] == 1
+
+
+def test_module_info_exit_status():
+    result = _run_module("info")
+    assert result.returncode == 0, result.stderr
+    assert "numba cache dir" in result.stdout
