@@ -35,7 +35,7 @@ import numpy as np
 from . import materials as mat
 from ._jit import get_num_threads
 from .exchange import Exchange, Field
-from .kernels import forces, integrate, neighbors
+from .kernels import neighbors, stepper
 from .materials import Material
 from .state import DOF_NAMES, ContactState, ParticleState, WallState
 
@@ -129,6 +129,8 @@ class Scene:
         self._callbacks: list[tuple[int, Callable]] = []
         self._energy = dict.fromkeys(_ENERGY_KEYS, 0.0)
         self._bufs = None
+        self._external_dirty = True
+        self._external_nonzero = False
         self.exchange = Exchange(_PARTICLE_FIELDS, self._field_get, self._field_set, self._count)
 
     # ------------------------------------------------------------------ bodies
@@ -325,6 +327,8 @@ class Scene:
         if name == "temperature" and values.size and values.min() <= 0:
             raise ValueError(f"temperature must be > 0 K, got {values.min()!r}")
         getattr(self.particles, name)[:] = values
+        if name in ("external_force", "external_torque"):
+            self._external_dirty = True
         if name == "position":
             self._need_rebuild = True
 
@@ -354,7 +358,7 @@ class Scene:
         if b is None or b["f"].shape[0] != nt or b["f"].shape[1] != n or b["w"].shape[1] != self.walls.n:
             self._fold_energy()
             b = dict(f=np.zeros((nt, n, 3)), t=np.zeros((nt, n, 3)), w=np.zeros((nt, self.walls.n, 3)),
-                     ec=np.zeros((nt, 4)), ei=np.zeros((nt, 5)), disp=np.zeros(nt))
+                     ec=np.zeros((nt, 4)), ei=np.zeros((nt, 5)), disp=np.zeros(nt), ww=np.zeros(1))
             self._bufs = b
         return b
 
@@ -396,66 +400,60 @@ class Scene:
     def step(self, dt: float | None = None) -> None:
         """Advance the scene by one time step ``dt`` [s] (default :attr:`dt` or half the critical)."""
         dt = self._check_dt(self._default_dt() if dt is None else dt)
-        self._step(dt)
+        self._external_dirty = True
+        self._advance(1, dt)
         self._after_step()
 
     def _default_dt(self) -> float:
         return self.dt if self.dt is not None else 0.5 * self.critical_dt()
 
-    def _step(self, dt: float) -> None:
+    def _advance(self, n_steps: int, dt: float) -> None:
+        """Run ``n_steps`` steps, rebuilding the candidate lists whenever needed."""
         ps, ws = self.particles, self.walls
         if ps.n == 0:
-            ws.point += ws.velocity * dt
-            self.time += dt
-            self.step_count += 1
+            for _ in range(n_steps):
+                ws.point += ws.velocity * dt
+                self.time += dt
+                self.step_count += 1
             return
-        if self._need_rebuild:
-            self.rebuild()
-        b = self._buffers()
-        cs = self.contacts
-        use_rolling = cs.rolling.shape[0] > 0 or (cs.wall_rolling.shape[0] > 0)
-        if not use_rolling and np.any(self._table[..., mat.C_ROLL_K] > 0):
-            self.rebuild()
+        use_rolling = bool(np.any(self._table[..., mat.C_ROLL_K] > 0))
+        done = 0
+        while done < n_steps:
+            if self._need_rebuild or (use_rolling and self.contacts.rolling.shape[0] != self.contacts.pair_i.shape[0]):
+                self.rebuild()
+            b = self._buffers()
             cs = self.contacts
-            use_rolling = True
-        forces.sphere_sphere_forces(ps.position, ps.velocity, ps.angular_velocity, ps.radius, ps.mass,
-                                    ps.material, self._table, cs.pair_i, cs.pair_j, cs.shear, cs.rolling,
-                                    cs.pair_force, use_rolling, dt, b["f"], b["t"], b["ec"])
-        if cs.wall_particle.size:
-            forces.sphere_wall_forces(ps.position, ps.velocity, ps.angular_velocity, ps.radius, ps.mass,
-                                      ps.material, ws.point, ws.normal, ws.velocity, ws.material,
-                                      self._table, cs.wall_particle, cs.wall_index, cs.wall_shear,
-                                      cs.wall_rolling, cs.wall_force, use_rolling, dt, b["f"], b["t"],
-                                      b["w"], b["ec"])
-            ws.force[:] = b["w"].sum(axis=0)
-            b["w"][:] = 0.0
-        elif ws.n:
-            ws.force[:] = 0.0
-        integrate.leapfrog(ps.position, ps.velocity, ps.angular_velocity, ps.orientation, ps.force,
-                           ps.torque, ps.external_force, ps.external_torque, ps.prescribed_velocity,
-                           ps.mass, ps.inertia, ps.blocked, b["f"], b["t"], self.gravity, self.damping,
-                           dt, self._reference, self.track_energy, b["disp"], b["ei"])
-        if ws.n:
-            if self.track_energy:
-                self._energy["work_walls"] -= float(np.sum(ws.force * ws.velocity)) * dt
-            ws.point += ws.velocity * dt
+            clock = np.array([self.time, float(self.step_count)])
+            k, again = stepper.advance(
+                n_steps - done, dt, ps.position, ps.velocity, ps.angular_velocity, ps.orientation,
+                ps.force, ps.torque, ps.external_force, ps.external_torque, ps.prescribed_velocity,
+                ps.radius, ps.mass, ps.inertia, ps.material, ps.blocked, self._table,
+                cs.pair_i, cs.pair_j, cs.shear, cs.rolling, cs.pair_force,
+                ws.point, ws.normal, ws.velocity, ws.material, ws.force,
+                cs.wall_particle, cs.wall_index, cs.wall_shear, cs.wall_rolling, cs.wall_force,
+                use_rolling, self.gravity, self.damping, self._reference, self._wall_reference,
+                self.verlet_distance, self._has_external(), self.track_energy,
+                b["f"], b["t"], b["w"], b["ec"], b["ei"], b["disp"], clock, b["ww"])
+            self.time = float(clock[0])
+            self.step_count = int(clock[1])
+            done += k
+            if again:
+                self._need_rebuild = True
         if self.track_energy:
             self._fold_energy()
-        margin = self.verlet_distance
-        disp = math.sqrt(float(b["disp"].max()))
-        if ws.n:
-            wdisp = float(np.max(np.abs(np.einsum("ij,ij->i", ws.point - self._wall_reference, ws.normal))))
-        else:
-            wdisp = 0.0
-        if 2.0 * disp > margin or disp + wdisp > margin:
-            self._need_rebuild = True
-        self.time += dt
-        self.step_count += 1
+
+    def _has_external(self) -> bool:
+        if self._external_dirty:
+            ps = self.particles
+            self._external_nonzero = bool(np.any(ps.external_force) or np.any(ps.external_torque))
+            self._external_dirty = False
+        return self._external_nonzero
 
     def _after_step(self) -> None:
         for every, func in self._callbacks:
             if self.step_count % every == 0:
                 func(self)
+                self._external_dirty = True  # a callback may have set external forces
 
     def run(self, n_steps: int, dt: float | None = None, progress: bool = True) -> None:
         """Run ``n_steps`` steps of ``dt`` [s] (default :attr:`dt`, else half the critical step).
@@ -470,19 +468,25 @@ class Scene:
         if n_steps < 0:
             raise ValueError(f"n_steps must be >= 0, got {n_steps}")
         dt = self._check_dt(self._default_dt() if dt is None else dt)
+        self._external_dirty = True
         bar = None
         if progress and n_steps >= 100:
             from tqdm.auto import tqdm
             bar = tqdm(total=n_steps, unit="step", mininterval=0.5, leave=False)
-        chunk = max(1, n_steps // 200)
-        for k in range(n_steps):
-            self._step(dt)
+        done = 0
+        while done < n_steps:
+            k = n_steps - done
+            for every, _ in self._callbacks:
+                k = min(k, every - self.step_count % every)
+            if bar is not None:
+                k = min(k, max(1, n_steps // 100))
+            self._advance(k, dt)
+            done += k
             if self._callbacks:
                 self._after_step()
-            if bar is not None and (k + 1) % chunk == 0:
-                bar.update(chunk)
+            if bar is not None:
+                bar.update(k)
         if bar is not None:
-            bar.update(n_steps - bar.n)
             bar.close()
 
     # ---------------------------------------------------------------- measures
@@ -504,6 +508,8 @@ class Scene:
         e["work_external"] += float(ei[:, 3].sum())
         e["work_constraints"] += float(ei[:, 4].sum())
         ei[:, 2:] = 0.0
+        e["work_walls"] += float(b["ww"][0])
+        b["ww"][0] = 0.0
 
     def energy(self) -> dict[str, float]:
         """Energy terms [J] at the last force evaluation and their balance.
@@ -616,6 +622,8 @@ class Scene:
         if key not in series:
             series[key] = {k: vtk.PVDSeries(os.path.join(folder, f"{k}.pvd"))
                            for k in ("particles", "walls", "contacts")}
+            for ser in series[key].values():  # a new run (or a restart) replaces later frames
+                ser.truncate(np.nextafter(self.time, -np.inf))
         pvd = series[key]
         k = len(pvd["particles"].entries) if hasattr(pvd["particles"], "entries") else self.step_count
         ps, ws, cs = self.particles, self.walls, self.contacts

@@ -20,15 +20,33 @@ from __future__ import annotations
 
 import math
 
-from .._jit import JIT_PARALLEL, njit, prange
+from .._jit import JIT, JIT_PARALLEL, njit, prange
+
+
+@njit(**JIT)
+def _component(v, f, inv_m, dt, damping, fixed, v_fixed):
+    """Damped force and new velocity of one DOF: returns ``(f_damped, v_new)``."""
+    if damping > 0.0:
+        s = f * (v + 0.5 * dt * f * inv_m)
+        if s > 0.0:
+            f *= 1.0 - damping
+        elif s < 0.0:
+            f *= 1.0 + damping
+    if fixed:
+        return f, v_fixed
+    return f, v + dt * f * inv_m
 
 
 @njit(**JIT_PARALLEL)
 def leapfrog(position, velocity, angular_velocity, orientation, force, torque, external_force,
              external_torque, prescribed_velocity, mass, inertia, blocked, fbuf, tbuf,
-             gravity, damping, dt, reference, track_energy, disp2, ebuf):
+             gravity, damping, dt, reference, has_external, track_energy, disp2, ebuf):
     """Advance every sphere by ``dt``; zero the force buffers; ``disp2[t]`` = max squared
-    displacement from ``reference`` over thread ``t``'s spheres."""
+    displacement from ``reference`` over chunk ``t``'s spheres.
+
+    ``has_external`` False skips reading the external force/torque arrays (they
+    must then be zero).
+    """
     n = position.shape[0]
     n_threads = fbuf.shape[0]
     n_chunks = disp2.shape[0]
@@ -48,90 +66,135 @@ def leapfrog(position, velocity, angular_velocity, orientation, force, torque, e
             inv_m = 1.0 / m
             inv_i = 1.0 / inertia[i]
             b = blocked[i]
-            for d in range(3):
-                fc = 0.0
-                tc = 0.0
-                for s in range(n_threads):
-                    fc += fbuf[s, i, d]
-                    tc += tbuf[s, i, d]
-                    fbuf[s, i, d] = 0.0
-                    tbuf[s, i, d] = 0.0
-                force[i, d] = fc
-                torque[i, d] = tc
-            for d in range(3):
-                g = gx if d == 0 else (gy if d == 1 else gz)
-                v = velocity[i, d]
-                f = force[i, d] + external_force[i, d] + m * g
-                f0 = f
-                if damping > 0.0:
-                    s = f * (v + 0.5 * dt * f * inv_m)
-                    if s > 0.0:
-                        f *= 1.0 - damping
-                    elif s < 0.0:
-                        f *= 1.0 + damping
-                if b & (1 << d):
-                    vnew = prescribed_velocity[i, d]
-                else:
-                    vnew = v + dt * f * inv_m
-                if track_energy:
-                    vm = 0.5 * (v + vnew)
-                    e_kin += 0.5 * m * vm * vm
-                    e_pot -= m * g * position[i, d]
-                    w_damp += (f0 - f) * vm * dt
-                    w_ext += external_force[i, d] * vm * dt
-                    if b & (1 << d):
-                        w_con += (m * (vnew - v) / dt - f0) * vm * dt
-                velocity[i, d] = vnew
-                x = position[i, d] + dt * vnew
-                position[i, d] = x
-            dd = 0.0
-            for d in range(3):
-                dx = position[i, d] - reference[i, d]
-                dd += dx * dx
+            fx = fbuf[0, i, 0]
+            fy = fbuf[0, i, 1]
+            fz = fbuf[0, i, 2]
+            tx = tbuf[0, i, 0]
+            ty = tbuf[0, i, 1]
+            tz = tbuf[0, i, 2]
+            fbuf[0, i, 0] = 0.0
+            fbuf[0, i, 1] = 0.0
+            fbuf[0, i, 2] = 0.0
+            tbuf[0, i, 0] = 0.0
+            tbuf[0, i, 1] = 0.0
+            tbuf[0, i, 2] = 0.0
+            for s in range(1, n_threads):
+                fx += fbuf[s, i, 0]
+                fy += fbuf[s, i, 1]
+                fz += fbuf[s, i, 2]
+                tx += tbuf[s, i, 0]
+                ty += tbuf[s, i, 1]
+                tz += tbuf[s, i, 2]
+                fbuf[s, i, 0] = 0.0
+                fbuf[s, i, 1] = 0.0
+                fbuf[s, i, 2] = 0.0
+                tbuf[s, i, 0] = 0.0
+                tbuf[s, i, 1] = 0.0
+                tbuf[s, i, 2] = 0.0
+            force[i, 0] = fx
+            force[i, 1] = fy
+            force[i, 2] = fz
+            torque[i, 0] = tx
+            torque[i, 1] = ty
+            torque[i, 2] = tz
+            ex = 0.0
+            ey = 0.0
+            ez = 0.0
+            if has_external:
+                ex = external_force[i, 0]
+                ey = external_force[i, 1]
+                ez = external_force[i, 2]
+                tx += external_torque[i, 0]
+                ty += external_torque[i, 1]
+                tz += external_torque[i, 2]
+            fx += ex + m * gx
+            fy += ey + m * gy
+            fz += ez + m * gz
+            vx = velocity[i, 0]
+            vy = velocity[i, 1]
+            vz = velocity[i, 2]
+            px = vy_ = pz = 0.0
+            if b & 7:
+                px = prescribed_velocity[i, 0]
+                vy_ = prescribed_velocity[i, 1]
+                pz = prescribed_velocity[i, 2]
+            dfx, nvx = _component(vx, fx, inv_m, dt, damping, b & 1, px)
+            dfy, nvy = _component(vy, fy, inv_m, dt, damping, b & 2, vy_)
+            dfz, nvz = _component(vz, fz, inv_m, dt, damping, b & 4, pz)
+            velocity[i, 0] = nvx
+            velocity[i, 1] = nvy
+            velocity[i, 2] = nvz
+            x = position[i, 0]
+            y = position[i, 1]
+            z = position[i, 2]
+            if track_energy:
+                mx = 0.5 * (vx + nvx)
+                my = 0.5 * (vy + nvy)
+                mz = 0.5 * (vz + nvz)
+                e_kin += 0.5 * m * (mx * mx + my * my + mz * mz)
+                e_pot -= m * (gx * x + gy * y + gz * z)
+                w_damp += ((fx - dfx) * mx + (fy - dfy) * my + (fz - dfz) * mz) * dt
+                w_ext += (ex * mx + ey * my + ez * mz) * dt
+                if b & 1:
+                    w_con += (m * (nvx - vx) / dt - fx) * mx * dt
+                if b & 2:
+                    w_con += (m * (nvy - vy) / dt - fy) * my * dt
+                if b & 4:
+                    w_con += (m * (nvz - vz) / dt - fz) * mz * dt
+            x += dt * nvx
+            y += dt * nvy
+            z += dt * nvz
+            position[i, 0] = x
+            position[i, 1] = y
+            position[i, 2] = z
+            ddx = x - reference[i, 0]
+            ddy = y - reference[i, 1]
+            ddz = z - reference[i, 2]
+            dd = ddx * ddx + ddy * ddy + ddz * ddz
             if dd > dmax:
                 dmax = dd
-            for d in range(3):
-                w = angular_velocity[i, d]
-                tq = torque[i, d] + external_torque[i, d]
-                t0 = tq
-                if damping > 0.0:
-                    s = tq * (w + 0.5 * dt * tq * inv_i)
-                    if s > 0.0:
-                        tq *= 1.0 - damping
-                    elif s < 0.0:
-                        tq *= 1.0 + damping
-                if b & (8 << d):
-                    wnew = w
-                else:
-                    wnew = w + dt * tq * inv_i
-                if track_energy:
-                    wm = 0.5 * (w + wnew)
-                    e_kin += 0.5 * inertia[i] * wm * wm
-                    w_damp += (t0 - tq) * wm * dt
-                    w_ext += external_torque[i, d] * wm * dt
-                    if b & (8 << d):
-                        w_con += (inertia[i] * (wnew - w) / dt - t0) * wm * dt
-                angular_velocity[i, d] = wnew
-            # orientation: q <- exp(w dt / 2) q
             wx = angular_velocity[i, 0]
             wy = angular_velocity[i, 1]
             wz = angular_velocity[i, 2]
-            wn = math.sqrt(wx * wx + wy * wy + wz * wz)
+            dtx, nwx = _component(wx, tx, inv_i, dt, damping, b & 8, wx)
+            dty, nwy = _component(wy, ty, inv_i, dt, damping, b & 16, wy)
+            dtz, nwz = _component(wz, tz, inv_i, dt, damping, b & 32, wz)
+            if track_energy:
+                ax = 0.5 * (wx + nwx)
+                ay = 0.5 * (wy + nwy)
+                az = 0.5 * (wz + nwz)
+                e_kin += 0.5 * inertia[i] * (ax * ax + ay * ay + az * az)
+                w_damp += ((tx - dtx) * ax + (ty - dty) * ay + (tz - dtz) * az) * dt
+                if has_external:
+                    w_ext += (external_torque[i, 0] * ax + external_torque[i, 1] * ay
+                              + external_torque[i, 2] * az) * dt
+                if b & 8:
+                    w_con -= tx * ax * dt
+                if b & 16:
+                    w_con -= ty * ay * dt
+                if b & 32:
+                    w_con -= tz * az * dt
+            if nwx != wx or nwy != wy or nwz != wz:
+                angular_velocity[i, 0] = nwx
+                angular_velocity[i, 1] = nwy
+                angular_velocity[i, 2] = nwz
+            wn = math.sqrt(nwx * nwx + nwy * nwy + nwz * nwz)
             if wn > 0.0:
+                # orientation: q <- exp(w dt / 2) q
                 half = 0.5 * wn * dt
-                s = math.sin(half) / wn
+                sn = math.sin(half) / wn
                 c = math.cos(half)
-                ax = wx * s
-                ay = wy * s
-                az = wz * s
+                qx_ = nwx * sn
+                qy_ = nwy * sn
+                qz_ = nwz * sn
                 qw = orientation[i, 0]
                 qx = orientation[i, 1]
                 qy = orientation[i, 2]
                 qz = orientation[i, 3]
-                rw = c * qw - ax * qx - ay * qy - az * qz
-                rx = c * qx + ax * qw + ay * qz - az * qy
-                ry = c * qy - ax * qz + ay * qw + az * qx
-                rz = c * qz + ax * qy - ay * qx + az * qw
+                rw = c * qw - qx_ * qx - qy_ * qy - qz_ * qz
+                rx = c * qx + qx_ * qw + qy_ * qz - qz_ * qy
+                ry = c * qy - qx_ * qz + qy_ * qw + qz_ * qx
+                rz = c * qz + qx_ * qy - qy_ * qx + qz_ * qw
                 qn = 1.0 / math.sqrt(rw * rw + rx * rx + ry * ry + rz * rz)
                 orientation[i, 0] = rw * qn
                 orientation[i, 1] = rx * qn

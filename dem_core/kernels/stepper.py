@@ -1,0 +1,68 @@
+"""Many time steps in one compiled call.
+
+:func:`advance` runs the step sequence (contact forces, leapfrog, wall motion,
+Verlet check) up to ``n_steps`` times without returning to Python, and stops
+early when the candidate lists must be rebuilt. This keeps the per-step cost of
+small scenes at the cost of the kernels instead of the Python dispatch.
+"""
+from __future__ import annotations
+
+import math
+
+from .._jit import JIT, njit
+from .forces import sphere_sphere_forces, sphere_wall_forces
+from .integrate import leapfrog
+
+
+@njit(**JIT)
+def advance(n_steps, dt, position, velocity, angular_velocity, orientation, force, torque,
+            external_force, external_torque, prescribed_velocity, radius, mass, inertia, material,
+            blocked, table, pair_i, pair_j, shear, rolling, pair_force,
+            wall_point, wall_normal, wall_velocity, wall_material, wall_force_total,
+            wall_particle, wall_index, wall_shear, wall_rolling, wall_force,
+            use_rolling, gravity, damping, reference, wall_reference, margin, has_external,
+            track_energy, fbuf, tbuf, wbuf, ec, ei, disp2, clock, work_walls):
+    """Advance up to ``n_steps`` steps; returns ``(steps_done, needs_rebuild)``.
+
+    ``clock = [time, step_count]`` is updated in place; ``work_walls[0]``
+    accumulates the work done by moving walls on the spheres [J].
+    """
+    n_walls = wall_point.shape[0]
+    for k in range(n_steps):
+        sphere_sphere_forces(position, velocity, angular_velocity, radius, mass, material, table,
+                             pair_i, pair_j, shear, rolling, pair_force, use_rolling, dt, fbuf, tbuf, ec)
+        if wall_particle.shape[0] > 0:
+            sphere_wall_forces(position, velocity, angular_velocity, radius, mass, material,
+                               wall_point, wall_normal, wall_velocity, wall_material, table,
+                               wall_particle, wall_index, wall_shear, wall_rolling, wall_force,
+                               use_rolling, dt, fbuf, tbuf, wbuf, ec)
+        for w in range(n_walls):
+            for d in range(3):
+                s = 0.0
+                for t in range(wbuf.shape[0]):
+                    s += wbuf[t, w, d]
+                    wbuf[t, w, d] = 0.0
+                wall_force_total[w, d] = s
+        leapfrog(position, velocity, angular_velocity, orientation, force, torque, external_force,
+                 external_torque, prescribed_velocity, mass, inertia, blocked, fbuf, tbuf,
+                 gravity, damping, dt, reference, has_external, track_energy, disp2, ei)
+        wdisp = 0.0
+        for w in range(n_walls):
+            if track_energy:
+                work_walls[0] -= (wall_force_total[w, 0] * wall_velocity[w, 0]
+                                  + wall_force_total[w, 1] * wall_velocity[w, 1]
+                                  + wall_force_total[w, 2] * wall_velocity[w, 2]) * dt
+            dn = 0.0
+            for d in range(3):
+                wall_point[w, d] += wall_velocity[w, d] * dt
+                dn += (wall_point[w, d] - wall_reference[w, d]) * wall_normal[w, d]
+            wdisp = max(wdisp, abs(dn))
+        clock[0] += dt
+        clock[1] += 1.0
+        dmax = 0.0
+        for t in range(disp2.shape[0]):
+            dmax = max(dmax, disp2[t])
+        disp = math.sqrt(dmax)
+        if 2.0 * disp > margin or disp + wdisp > margin:
+            return k + 1, True
+    return n_steps, False

@@ -1,0 +1,68 @@
+"""Gravity deposition of a polydisperse cloud of glass beads into a box.
+
+Shows: a random loose cloud (:func:`dem_core.packing.random_cloud`), the
+linear Cundall–Strack law with local damping, a progress bar, VTK/PVD output
+every few milliseconds of simulated time and an HDF5 checkpoint at the end.
+Prints the settled porosity, coordination number and the bottom-wall force
+against the weight of the packing.
+
+Open ``results/gravity_deposition/particles.pvd`` in ParaView (Glyph filter,
+sphere glyphs scaled by ``radius``) to watch the deposition.
+"""
+import os
+
+import numpy as np
+
+from dem_core import Material, Scene
+from dem_core.packing import random_cloud
+
+SMOKE = os.environ.get("MULTIGRAIN_SMOKE") == "1"
+
+# --- parameters (SI) -----------------------------------------------------
+RADIUS_RANGE = (0.8e-3, 1.2e-3)        # [m]
+BOX = (np.zeros(3), np.array([0.02, 0.02, 0.05]) if not SMOKE else np.array([0.01, 0.01, 0.02]))
+CLOUD_POROSITY = 0.8                   # initial loose cloud [-]
+YOUNG, POISSON, DENSITY, FRICTION = 1e7, 0.25, 2500.0, 0.4
+DAMPING = 0.3                          # Cundall local damping [-]
+DURATION = 0.25 if not SMOKE else 0.08  # simulated time [s]
+N_FRAMES = 25 if not SMOKE else 4
+OUT = os.path.join("results", "gravity_deposition")
+
+
+def main():
+    lo, hi = BOX
+    beads = Material(YOUNG, POISSON, DENSITY, FRICTION, law="linear", name="glass")
+    walls = Material(YOUNG, POISSON, DENSITY, 0.0, law="linear", name="smooth wall")
+    centers, radii = random_cloud(lo, hi, porosity=CLOUD_POROSITY, radius_range=RADIUS_RANGE, seed=1)
+
+    scene = Scene(gravity=(0.0, 0.0, -9.81), damping=DAMPING)
+    scene.add_spheres(centers, radii, beads)
+    box = scene.add_box(lo, hi, walls)
+    dt = 0.5 * scene.critical_dt()
+    n_steps = int(DURATION / dt)
+    every = max(1, n_steps // N_FRAMES)
+    print(f"{scene.particles.n} spheres, dt = {dt:.3g} s (half the P-wave step), {n_steps} steps")
+
+    os.makedirs(OUT, exist_ok=True)
+    scene.add_callback(lambda s: s.write_vtk(OUT), every=every)
+    scene.write_vtk(OUT)
+    scene.run(n_steps, dt=dt, progress=True)
+
+    weight = -scene.particles.mass.sum() * scene.gravity[2]
+    bottom = scene.walls.force[box[4], 2]
+    top = scene.particles.position[:, 2].max()
+    sub_lo = lo + np.array([2, 2, 2]) * RADIUS_RANGE[1]
+    sub_hi = np.array([hi[0], hi[1], top]) - np.array([2, 2, 4]) * RADIUS_RANGE[1]
+    print(f"simulated {scene.time:.3f} s, {scene.rebuild_count} neighbour-list rebuilds")
+    print(f"unbalanced force ratio     {scene.unbalanced_force():.3g}")
+    print(f"porosity (core of the bed) {scene.porosity(sub_lo, sub_hi):.3f}")
+    print(f"coordination number        {scene.coordination_number():.2f}")
+    print(f"bottom-wall force / weight {-bottom / weight:.4f}")
+    path = os.path.join(OUT, "deposited.h5")
+    scene.save(path)
+    print(f"VTK series in {OUT}/particles.pvd, checkpoint {path}")
+    return scene
+
+
+if __name__ == "__main__":
+    main()
