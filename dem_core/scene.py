@@ -647,15 +647,14 @@ class Scene:
             pvd["walls"].add(self.time, wname)
         touch = self.contact_mask() if cs.pair_i.size else np.zeros(0, bool)
         i, j = cs.pair_i[touch], cs.pair_j[touch]
-        if i.size:
-            f = cs.pair_force[touch]
-            nrm = ps.position[j] - ps.position[i]
-            nrm /= np.linalg.norm(nrm, axis=1)[:, None]
-            fn = -np.einsum("ij,ij->i", f, nrm)
-            cname = f"contacts_{k:06d}.vtu"
-            vtk.write_contacts_vtu(os.path.join(folder, cname), ps.position[i], ps.position[j],
-                                   {"normal_force": fn, "force": f})
-            pvd["contacts"].add(self.time, cname)
+        f = cs.pair_force[touch]
+        nrm = ps.position[j] - ps.position[i]
+        nrm /= np.maximum(np.linalg.norm(nrm, axis=1), 1e-300)[:, None]
+        fn = -np.einsum("ij,ij->i", f, nrm)
+        cname = f"contacts_{k:06d}.vtu"
+        vtk.write_contacts_vtu(os.path.join(folder, cname), ps.position[i], ps.position[j],
+                               {"normal_force": fn, "force": f})
+        pvd["contacts"].add(self.time, cname)
         return os.path.join(folder, name)
 
     def save(self, path: str) -> None:
