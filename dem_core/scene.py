@@ -33,7 +33,7 @@ from typing import Callable
 import numpy as np
 
 from . import materials as mat
-from ._jit import get_num_threads
+from ._jit import get_num_threads, set_num_threads
 from .exchange import Exchange, Field
 from .kernels import neighbors, stepper
 from .materials import Material
@@ -129,6 +129,8 @@ class Scene:
         self._callbacks: list[tuple[int, Callable]] = []
         self._energy = dict.fromkeys(_ENERGY_KEYS, 0.0)
         self._bufs = None
+        #: scenes with fewer spheres run on one thread
+        self.parallel_threshold = 2000
         self._external_dirty = True
         self._external_nonzero = False
         self.exchange = Exchange(_PARTICLE_FIELDS, self._field_get, self._field_set, self._count)
@@ -351,8 +353,15 @@ class Scene:
             raise ValueError(f"dt = {dt:.4g} s is above the critical time step {crit:.4g} s")
         return dt
 
+    def threads(self) -> int:
+        """Threads the kernels use: Numba's current count, or 1 for scenes smaller than
+        :attr:`parallel_threshold` spheres (where a parallel launch costs more than it saves)."""
+        if self.particles.n < self.parallel_threshold:
+            return 1
+        return get_num_threads()
+
     def _buffers(self):
-        nt = get_num_threads()
+        nt = get_num_threads()  # set by _advance from threads()
         n = self.particles.n
         b = self._bufs
         if b is None or b["f"].shape[0] != nt or b["f"].shape[1] != n or b["w"].shape[1] != self.walls.n:
@@ -417,28 +426,36 @@ class Scene:
                 self.step_count += 1
             return
         use_rolling = bool(np.any(self._table[..., mat.C_ROLL_K] > 0))
-        done = 0
-        while done < n_steps:
-            if self._need_rebuild or (use_rolling and self.contacts.rolling.shape[0] != self.contacts.pair_i.shape[0]):
-                self.rebuild()
-            b = self._buffers()
-            cs = self.contacts
-            clock = np.array([self.time, float(self.step_count)])
-            k, again = stepper.advance(
-                n_steps - done, dt, ps.position, ps.velocity, ps.angular_velocity, ps.orientation,
-                ps.force, ps.torque, ps.external_force, ps.external_torque, ps.prescribed_velocity,
-                ps.radius, ps.mass, ps.inertia, ps.material, ps.blocked, self._table,
-                cs.pair_i, cs.pair_j, cs.shear, cs.rolling, cs.pair_force,
-                ws.point, ws.normal, ws.velocity, ws.material, ws.force,
-                cs.wall_particle, cs.wall_index, cs.wall_shear, cs.wall_rolling, cs.wall_force,
-                use_rolling, self.gravity, self.damping, self._reference, self._wall_reference,
-                self.verlet_distance, self._has_external(), self.track_energy,
-                b["f"], b["t"], b["w"], b["ec"], b["ei"], b["disp"], clock, b["ww"])
-            self.time = float(clock[0])
-            self.step_count = int(clock[1])
-            done += k
-            if again:
-                self._need_rebuild = True
+        global_threads = get_num_threads()
+        threads = self.threads()
+        if threads != global_threads:
+            set_num_threads(threads)
+        try:
+            done = 0
+            while done < n_steps:
+                if self._need_rebuild or (use_rolling and self.contacts.rolling.shape[0] != self.contacts.pair_i.shape[0]):
+                    self.rebuild()
+                b = self._buffers()
+                cs = self.contacts
+                clock = np.array([self.time, float(self.step_count)])
+                k, again = stepper.advance(
+                    n_steps - done, dt, ps.position, ps.velocity, ps.angular_velocity, ps.orientation,
+                    ps.force, ps.torque, ps.external_force, ps.external_torque, ps.prescribed_velocity,
+                    ps.radius, ps.mass, ps.inertia, ps.material, ps.blocked, self._table,
+                    cs.pair_i, cs.pair_j, cs.shear, cs.rolling, cs.pair_force,
+                    ws.point, ws.normal, ws.velocity, ws.material, ws.force,
+                    cs.wall_particle, cs.wall_index, cs.wall_shear, cs.wall_rolling, cs.wall_force,
+                    use_rolling, self.gravity, self.damping, self._reference, self._wall_reference,
+                    self.verlet_distance, self._has_external(), self.track_energy,
+                    b["f"], b["t"], b["w"], b["ec"], b["ei"], b["disp"], clock, b["ww"])
+                self.time = float(clock[0])
+                self.step_count = int(clock[1])
+                done += k
+                if again:
+                    self._need_rebuild = True
+        finally:
+            if threads != global_threads:
+                set_num_threads(global_threads)
         if self.track_energy:
             self._fold_energy()
 
