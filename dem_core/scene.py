@@ -407,14 +407,19 @@ class Scene:
         self.rebuild_count += 1
 
     def step(self, dt: float | None = None) -> None:
-        """Advance the scene by one time step ``dt`` [s] (default :attr:`dt` or half the critical)."""
+        """Advance the scene by one time step ``dt`` [s] (default: see :meth:`_default_dt`)."""
         dt = self._check_dt(self._default_dt() if dt is None else dt)
         self._external_dirty = True
         self._advance(1, dt)
         self._after_step()
 
     def _default_dt(self) -> float:
-        return self.dt if self.dt is not None else 0.5 * self.critical_dt()
+        """:attr:`dt` if set, else half the critical step (a quarter with Hertz–Mindlin,
+        whose Rayleigh estimate ignores the stiffening of fast impacts)."""
+        if self.dt is not None:
+            return self.dt
+        hertz = any(m.law == "hertz_mindlin" for m in self.materials)
+        return (0.25 if hertz else 0.5) * self.critical_dt()
 
     def _advance(self, n_steps: int, dt: float) -> None:
         """Run ``n_steps`` steps, rebuilding the candidate lists whenever needed."""
@@ -446,7 +451,7 @@ class Scene:
                     ws.point, ws.normal, ws.velocity, ws.material, ws.force,
                     cs.wall_particle, cs.wall_index, cs.wall_shear, cs.wall_rolling, cs.wall_force,
                     use_rolling, self.gravity, self.damping, self._reference, self._wall_reference,
-                    self.verlet_distance, self._has_external(), self.track_energy,
+                    self.verlet_distance, self._has_external(), self.track_energy, self._has_dashpots(),
                     b["f"], b["t"], b["w"], b["ec"], b["ei"], b["disp"], clock, b["ww"])
                 self.time = float(clock[0])
                 self.step_count = int(clock[1])
@@ -458,6 +463,12 @@ class Scene:
                 set_num_threads(global_threads)
         if self.track_energy:
             self._fold_energy()
+
+    def _has_dashpots(self) -> bool:
+        t = self._table
+        hertz = (t[..., mat.C_LAW] == mat.LAWS["hertz_mindlin"]) & (t[..., mat.C2] > 0)
+        visco = t[..., mat.C_LAW] == mat.LAWS["viscoelastic"]
+        return bool(np.any(hertz) or np.any(visco))
 
     def _has_external(self) -> bool:
         if self._external_dirty:
@@ -473,7 +484,7 @@ class Scene:
                 self._external_dirty = True  # a callback may have set external forces
 
     def run(self, n_steps: int, dt: float | None = None, progress: bool = True) -> None:
-        """Run ``n_steps`` steps of ``dt`` [s] (default :attr:`dt`, else half the critical step).
+        """Run ``n_steps`` steps of ``dt`` [s] (default :attr:`dt`, else a safe fraction of the critical step).
 
         Raises
         ------

@@ -68,8 +68,13 @@ def rotate_spring(sx, sy, sz, nx, ny, nz, twist):
 
 
 @njit(**JIT)
-def contact_law(p, delta, nx, ny, nz, vn, vtx, vty, vtz, r1, r2, r_eff, m_eff, sx, sy, sz, dt):
+def contact_law(p, delta, nx, ny, nz, vtx, vty, vtz, vn, wtx, wty, wtz, r1, r2, r_eff, m_eff,
+                sx, sy, sz, dt):
     """One contact: returns ``(fn, ftx, fty, ftz, sx, sy, sz, ks, e_n, e_s, d_fric, d_visc)``.
+
+    ``vt`` (tangential relative velocity at ``t - dt/2``) increments the spring;
+    ``vn, wt`` (normal and tangential relative velocity at ``t``, predicted by the
+    caller where dashpots act) drive the dashpots.
 
     ``fn`` is the repulsive normal force magnitude [N] (the force on ``i`` is
     ``-fn n + ft``), ``ft`` the total tangential force on ``i`` [N], ``s`` the new
@@ -142,10 +147,10 @@ def contact_law(p, delta, nx, ny, nz, vn, vtx, vty, vtz, r1, r2, r_eff, m_eff, s
         sz *= scale
         ftx, fty, ftz = sx, sy, sz
     else:
-        ftx = sx + ct * vtx
-        fty = sy + ct * vty
-        ftz = sz + ct * vtz
-        d_visc += ct * (vtx * vtx + vty * vty + vtz * vtz) * dt
+        ftx = sx + ct * wtx
+        fty = sy + ct * wty
+        ftz = sz + ct * wtz
+        d_visc += ct * (wtx * wtx + wty * wty + wtz * wtz) * dt
     e_s = 0.0
     if ks > 0.0:
         e_s = 0.5 * (sx * sx + sy * sy + sz * sz) / ks

@@ -15,14 +15,48 @@ from __future__ import annotations
 import math
 
 from .._jit import JIT_PARALLEL, njit, prange
+from .._jit import JIT
 from .contact_laws import contact_law, rolling_moment, rotate_spring
+
+
+@njit(**JIT)
+def relative_velocity(vix, viy, viz, wix, wiy, wiz, vjx, vjy, vjz, wjx, wjy, wjz, nx, ny, nz, ai, aj):
+    """Velocity of ``j`` relative to ``i`` at the contact point ``x_i + ai n = x_j - aj n``."""
+    vx = vjx - vix - aj * (wjy * nz - wjz * ny) - ai * (wiy * nz - wiz * ny)
+    vy = vjy - viy - aj * (wjz * nx - wjx * nz) - ai * (wiz * nx - wix * nz)
+    vz = vjz - viz - aj * (wjx * ny - wjy * nx) - ai * (wix * ny - wiy * nx)
+    return vx, vy, vz
+
+
+@njit(**JIT)
+def predicted_velocity(k, velocity, angular_velocity, force, torque, mass, inertia, blocked, gravity, dt):
+    """``v(t) ~ v(t - dt/2) + dt/2 a(t - dt)`` of sphere ``k`` (blocked DOFs unchanged).
+
+    External forces are left out. The dashpots use it, which makes damped collisions second-order accurate in
+    ``dt`` (the spring increments use ``v(t - dt/2)``, which is exact for them).
+    """
+    h = 0.5 * dt / mass[k]
+    g = 0.5 * dt / inertia[k]
+    b = blocked[k]
+    vx = velocity[k, 0] + (0.0 if b & 1 else h * force[k, 0] + 0.5 * dt * gravity[0])
+    vy = velocity[k, 1] + (0.0 if b & 2 else h * force[k, 1] + 0.5 * dt * gravity[1])
+    vz = velocity[k, 2] + (0.0 if b & 4 else h * force[k, 2] + 0.5 * dt * gravity[2])
+    wx = angular_velocity[k, 0] + (0.0 if b & 8 else g * torque[k, 0])
+    wy = angular_velocity[k, 1] + (0.0 if b & 16 else g * torque[k, 1])
+    wz = angular_velocity[k, 2] + (0.0 if b & 32 else g * torque[k, 2])
+    return vx, vy, vz, wx, wy, wz
 
 
 @njit(**JIT_PARALLEL)
 def sphere_sphere_forces(position, velocity, angular_velocity, radius, mass, material, table,
                          pair_i, pair_j, shear, rolling, pair_force, use_rolling, dt,
-                         fbuf, tbuf, ebuf):
-    """Add sphere–sphere contact forces of all candidate pairs to the buffers."""
+                         fbuf, tbuf, ebuf, predict, force, torque, inertia, blocked, gravity):
+    """Add sphere–sphere contact forces of all candidate pairs to the buffers.
+
+    ``predict`` (any law with dashpots): the dashpots see the predicted
+    velocities of :func:`predicted_velocity`, computed from ``force, torque``
+    (the contact force and torque of the previous step).
+    """
     n_threads = fbuf.shape[0]
     n_pairs = pair_i.shape[0]
     chunk = (n_pairs + n_threads - 1) // n_threads
@@ -69,22 +103,36 @@ def sphere_sphere_forces(position, velocity, angular_velocity, radius, mass, mat
             wjx = angular_velocity[j, 0]
             wjy = angular_velocity[j, 1]
             wjz = angular_velocity[j, 2]
-            # velocity of j relative to i at the contact point: v_j + w_j x (-aj n) - v_i - w_i x (ai n)
-            vx = velocity[j, 0] - velocity[i, 0] - aj * (wjy * nz - wjz * ny) - ai * (wiy * nz - wiz * ny)
-            vy = velocity[j, 1] - velocity[i, 1] - aj * (wjz * nx - wjx * nz) - ai * (wiz * nx - wix * nz)
-            vz = velocity[j, 2] - velocity[i, 2] - aj * (wjx * ny - wjy * nx) - ai * (wix * ny - wiy * nx)
+            vx, vy, vz = relative_velocity(velocity[i, 0], velocity[i, 1], velocity[i, 2], wix, wiy, wiz,
+                                           velocity[j, 0], velocity[j, 1], velocity[j, 2], wjx, wjy, wjz,
+                                           nx, ny, nz, ai, aj)
             vn = vx * nx + vy * ny + vz * nz
             vtx = vx - vn * nx
             vty = vy - vn * ny
             vtz = vz - vn * nz
+            if predict:
+                a0, a1, a2, a3, a4, a5 = predicted_velocity(i, velocity, angular_velocity, force, torque,
+                                                            mass, inertia, blocked, gravity, dt)
+                b0, b1, b2, b3, b4, b5 = predicted_velocity(j, velocity, angular_velocity, force, torque,
+                                                            mass, inertia, blocked, gravity, dt)
+                ux, uy, uz = relative_velocity(a0, a1, a2, a3, a4, a5, b0, b1, b2, b3, b4, b5, nx, ny, nz, ai, aj)
+                un = ux * nx + uy * ny + uz * nz
+                utx = ux - un * nx
+                uty = uy - un * ny
+                utz = uz - un * nz
+            else:
+                un = vn
+                utx = vtx
+                uty = vty
+                utz = vtz
             twist = 0.5 * dt * ((wix + wjx) * nx + (wiy + wjy) * ny + (wiz + wjz) * nz)
             sx, sy, sz = rotate_spring(shear[k, 0], shear[k, 1], shear[k, 2], nx, ny, nz, twist)
             mi = mass[i]
             mj = mass[j]
             p = table[material[i], material[j]]
             fn, ftx, fty, ftz, sx, sy, sz, ks, en, es, df, dv = contact_law(
-                p, delta, nx, ny, nz, vn, vtx, vty, vtz, ri, rj, ri * rj / rs, mi * mj / (mi + mj),
-                sx, sy, sz, dt)
+                p, delta, nx, ny, nz, vtx, vty, vtz, un, utx, uty, utz, ri, rj, ri * rj / rs,
+                mi * mj / (mi + mj), sx, sy, sz, dt)
             shear[k, 0] = sx
             shear[k, 1] = sy
             shear[k, 2] = sz
@@ -141,7 +189,7 @@ def sphere_sphere_forces(position, velocity, angular_velocity, radius, mass, mat
 def sphere_wall_forces(position, velocity, angular_velocity, radius, mass, material,
                        wall_point, wall_normal, wall_velocity, wall_material, table,
                        wall_particle, wall_index, shear, rolling, wall_force, use_rolling, dt,
-                       fbuf, tbuf, wbuf, ebuf):
+                       fbuf, tbuf, wbuf, ebuf, predict, force, torque, inertia, blocked, gravity):
     """Add sphere–wall contact forces; ``wbuf[t, w]`` collects the force on wall ``w``.
 
     The wall is the body ``j`` of the contact, with infinite radius and mass:
@@ -185,18 +233,32 @@ def sphere_wall_forces(position, velocity, angular_velocity, radius, mass, mater
             wix = angular_velocity[i, 0]
             wiy = angular_velocity[i, 1]
             wiz = angular_velocity[i, 2]
-            vx = wall_velocity[w, 0] - velocity[i, 0] - ai * (wiy * nz - wiz * ny)
-            vy = wall_velocity[w, 1] - velocity[i, 1] - ai * (wiz * nx - wix * nz)
-            vz = wall_velocity[w, 2] - velocity[i, 2] - ai * (wix * ny - wiy * nx)
+            vx, vy, vz = relative_velocity(velocity[i, 0], velocity[i, 1], velocity[i, 2], wix, wiy, wiz,
+                                           wall_velocity[w, 0], wall_velocity[w, 1], wall_velocity[w, 2],
+                                           0.0, 0.0, 0.0, nx, ny, nz, ai, 0.0)
             vn = vx * nx + vy * ny + vz * nz
             vtx = vx - vn * nx
             vty = vy - vn * ny
             vtz = vz - vn * nz
+            if predict:
+                a0, a1, a2, a3, a4, a5 = predicted_velocity(i, velocity, angular_velocity, force, torque,
+                                                            mass, inertia, blocked, gravity, dt)
+                ux, uy, uz = relative_velocity(a0, a1, a2, a3, a4, a5, wall_velocity[w, 0], wall_velocity[w, 1],
+                                               wall_velocity[w, 2], 0.0, 0.0, 0.0, nx, ny, nz, ai, 0.0)
+                un = ux * nx + uy * ny + uz * nz
+                utx = ux - un * nx
+                uty = uy - un * ny
+                utz = uz - un * nz
+            else:
+                un = vn
+                utx = vtx
+                uty = vty
+                utz = vtz
             twist = 0.5 * dt * (wix * nx + wiy * ny + wiz * nz)
             sx, sy, sz = rotate_spring(shear[k, 0], shear[k, 1], shear[k, 2], nx, ny, nz, twist)
             p = table[material[i], wall_material[w]]
             fn, ftx, fty, ftz, sx, sy, sz, ks, en, es, df, dv = contact_law(
-                p, delta, nx, ny, nz, vn, vtx, vty, vtz, ri, ri, ri, mass[i], sx, sy, sz, dt)
+                p, delta, nx, ny, nz, vtx, vty, vtz, un, utx, uty, utz, ri, ri, ri, mass[i], sx, sy, sz, dt)
             shear[k, 0] = sx
             shear[k, 1] = sy
             shear[k, 2] = sz
