@@ -38,32 +38,34 @@ LAW_LINEAR, LAW_HERTZ, LAW_VISCOELASTIC = 0, 1, 2
 
 @njit(**JIT)
 def rotate_spring(sx, sy, sz, nx, ny, nz, twist):
-    """Carry a tangential vector into the new tangent plane.
+    r"""Carry a tangential vector into the new tangent plane.
 
-    The component along the new normal is removed and the length is restored
-    (a rotation by the change of the normal), then the vector is turned by the
-    angle ``twist`` [rad] about the normal (the mean spin of the two bodies).
+    The vector is first turned by the small angle ``twist`` [rad] about the
+    normal (the mean spin of the two bodies during the step, to first order:
+    :math:`s \mathrel{+}= \theta\, n\times s`), then its component along the new
+    normal is removed and its length restored, which rotates it with the
+    change of the contact normal and keeps the stored elastic energy.
     """
     s2 = sx * sx + sy * sy + sz * sz
     if s2 == 0.0:
         return 0.0, 0.0, 0.0
+    if twist != 0.0:
+        cx = ny * sz - nz * sy
+        cy = nz * sx - nx * sz
+        cz = nx * sy - ny * sx
+        sx += twist * cx
+        sy += twist * cy
+        sz += twist * cz
     sn = sx * nx + sy * ny + sz * nz
     sx -= sn * nx
     sy -= sn * ny
     sz -= sn * nz
     p2 = sx * sx + sy * sy + sz * sz
-    if p2 > 0.0:
+    if p2 > 0.0 and p2 != s2:
         f = math.sqrt(s2 / p2)
         sx *= f
         sy *= f
         sz *= f
-    if twist != 0.0:
-        c = math.cos(twist)
-        s = math.sin(twist)
-        cx = ny * sz - nz * sy
-        cy = nz * sx - nx * sz
-        cz = nx * sy - ny * sx
-        sx, sy, sz = c * sx + s * cx, c * sy + s * cy, c * sz + s * cz
     return sx, sy, sz
 
 
