@@ -15,17 +15,18 @@ import numpy as np
 
 from dem_core import Material, Scene
 from dem_core.packing import random_cloud
+from dem_core.preparation import gravity_deposition
 
 SMOKE = os.environ.get("MULTIGRAIN_SMOKE") == "1"
 
 # --- parameters (SI) -----------------------------------------------------
 RADIUS_RANGE = (0.8e-3, 1.2e-3)        # [m]
-BOX = (np.zeros(3), np.array([0.02, 0.02, 0.05]) if not SMOKE else np.array([0.01, 0.01, 0.02]))
-CLOUD_POROSITY = 0.8                   # initial loose cloud [-]
+BOX = (np.zeros(3), np.array([0.02, 0.02, 0.04]) if not SMOKE else np.array([0.01, 0.01, 0.02]))
+CLOUD_POROSITY = 0.7                   # initial loose cloud [-]
 YOUNG, POISSON, DENSITY, FRICTION = 1e7, 0.25, 2500.0, 0.4
 DAMPING = 0.3                          # Cundall local damping [-]
-DURATION = 0.25 if not SMOKE else 0.08  # simulated time [s]
-N_FRAMES = 25 if not SMOKE else 4
+MAX_STEPS = 200_000 if not SMOKE else 4_000
+FRAME_EVERY = 2_000                    # steps between VTK frames
 OUT = os.path.join("results", "gravity_deposition")
 
 
@@ -39,14 +40,19 @@ def main():
     scene.add_spheres(centers, radii, beads)
     box = scene.add_box(lo, hi, walls)
     dt = 0.5 * scene.critical_dt()
-    n_steps = int(DURATION / dt)
-    every = max(1, n_steps // N_FRAMES)
-    print(f"{scene.particles.n} spheres, dt = {dt:.3g} s (half the P-wave step), {n_steps} steps")
+    print(f"{scene.particles.n} spheres, dt = {dt:.3g} s (half the P-wave step)")
 
     os.makedirs(OUT, exist_ok=True)
-    scene.add_callback(lambda s: s.write_vtk(OUT), every=every)
+    scene.add_callback(lambda s: s.write_vtk(OUT), every=FRAME_EVERY)
     scene.write_vtk(OUT)
-    scene.run(n_steps, dt=dt, progress=True)
+    try:
+        summary = gravity_deposition(scene, max_steps=MAX_STEPS, dt=dt, progress=True)
+    except RuntimeError as error:   # ConvergenceError: report and keep the state
+        if not SMOKE:
+            raise
+        summary = error.summary
+    scene.write_vtk(OUT)
+    print(f"settled: {summary['converged']} after {summary['steps']} steps")
 
     weight = -scene.particles.mass.sum() * scene.gravity[2]
     bottom = scene.walls.force[box[4], 2]

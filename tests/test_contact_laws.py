@@ -35,7 +35,6 @@ References
 """
 import math
 
-import numba
 import numpy as np
 import pytest
 from scipy.integrate import quad
@@ -57,20 +56,6 @@ DT_FRACTION = 0.01
 #: tolerances stated by the validation issue
 DURATION_RTOL = 0.02
 RESTITUTION_RTOL = 0.01
-
-
-@pytest.fixture(autouse=True, scope="module")
-def one_thread():
-    """Run these one- and two-sphere scenes on one thread, then restore the count.
-
-    The physics does not depend on the thread count (1- and 2-thread runs agree
-    to round-off, tested elsewhere); with one thread the per-step thread-pool
-    synchronisation, which dominates tiny scenes on a loaded machine, is avoided.
-    """
-    n_threads = numba.get_num_threads()
-    numba.set_num_threads(1)
-    yield
-    numba.set_num_threads(n_threads)
 
 
 def _sphere_mass(material, radius=RADIUS):

@@ -23,7 +23,6 @@ References
 """
 import math
 
-import numba
 import numpy as np
 import pytest
 
@@ -33,20 +32,6 @@ G = 9.81                                # [m/s^2]
 RADIUS = 0.01                           # [m]
 SOFT = dict(young=1e7, poisson=0.3, density=2500.0)
 LAWS = ["linear", "hertz_mindlin", "viscoelastic"]
-
-
-@pytest.fixture(autouse=True, scope="module")
-def one_thread():
-    """Run these one-sphere scenes on one thread, then restore the count.
-
-    The physics does not depend on the thread count (1- and 2-thread runs agree
-    to round-off, tested elsewhere); with one thread the per-step thread-pool
-    synchronisation, which dominates tiny scenes on a loaded machine, is avoided.
-    """
-    n_threads = numba.get_num_threads()
-    numba.set_num_threads(1)
-    yield
-    numba.set_num_threads(n_threads)
 
 
 # --------------------------------------------------------------- free flight

@@ -14,7 +14,6 @@ physics, not parallel reductions (those are tested with the kernels), and a
 """
 import math
 
-import numba
 import numpy as np
 import pytest
 
@@ -35,14 +34,6 @@ GRAIN = Material(young=1e8, poisson=0.3, density=2600.0, friction=0.3, name="gra
 WALL = Material(young=1e8, poisson=0.3, density=2600.0, friction=0.0, name="wall")
 
 
-@pytest.fixture(autouse=True, scope="module")
-def one_thread():
-    old = numba.get_num_threads()
-    numba.set_num_threads(1)
-    yield
-    numba.set_num_threads(old)
-
-
 def loose_box_scene(n=500, porosity=0.7, seed=1):
     """Polydisperse (1:1.5) random loose cloud in a cube, no gravity."""
     side = (n * 4.0 / 3.0 * math.pi * R0 ** 3 / (1.0 - porosity)) ** (1.0 / 3.0)
@@ -55,7 +46,7 @@ def loose_box_scene(n=500, porosity=0.7, seed=1):
 
 
 @pytest.fixture(scope="module")
-def compressed(one_thread):
+def compressed():
     scene = loose_box_scene()
     summary = isotropic_compression(scene, TARGET, max_steps=40_000, progress=False)
     return scene, summary
