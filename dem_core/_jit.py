@@ -45,6 +45,10 @@ _configure_cache()
 
 JIT = dict(cache=True, nogil=True)
 JIT_PARALLEL = dict(cache=True, nogil=True, parallel=True)
+# For branch-free arithmetic loops meant to be vectorized by LLVM: the "python" error
+# model puts a zero check (and an exception exit) on every float division, which keeps
+# such a loop scalar; with "numpy" a division by zero gives inf/nan (IEEE results are
+# otherwise identical), so these kernels must select such values away.
 JIT_VECTOR = dict(cache=True, nogil=True, error_model="numpy")
 
 __all__ = ["JIT", "JIT_PARALLEL", "JIT_VECTOR", "njit", "prange", "get_num_threads", "set_num_threads"]

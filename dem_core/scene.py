@@ -8,7 +8,9 @@ Lifecycle
 2. Advance with :meth:`Scene.step` (one step) or :meth:`Scene.run` (many, with a
    progress bar and callbacks). A time step above :meth:`Scene.critical_dt` is
    refused.
-3. Couple through :attr:`Scene.exchange`; measure with :meth:`Scene.energy`,
+3. Couple through :attr:`Scene.exchange` (writing ``radius`` keeps each sphere's
+   mass, as thermal expansion does, and updates its inertia; writing ``position``
+   or ``radius`` rebuilds the candidate lists); measure with :meth:`Scene.energy`,
    :meth:`Scene.stress`, :meth:`Scene.coordination_number`, :meth:`Scene.porosity`;
    write with :meth:`Scene.write_vtk` and checkpoint with :meth:`Scene.save` /
    :meth:`Scene.load` (a restart continues bit for bit, with the same thread count).
@@ -35,7 +37,7 @@ import numpy as np
 from . import materials as mat
 from ._jit import get_num_threads, set_num_threads
 from .exchange import Exchange, Field
-from .kernels import neighbors, stepper
+from .kernels import forces, neighbors, stepper
 from .materials import Material
 from .state import DOF_NAMES, ContactState, ParticleState, WallState
 
@@ -45,7 +47,7 @@ _PARTICLE_FIELDS = [
     Field("position", "particles", (3,), "m", False, "rw"),
     Field("velocity", "particles", (3,), "m/s", False, "rw"),
     Field("angular_velocity", "particles", (3,), "rad/s", False, "rw"),
-    Field("radius", "particles", (), "m", False, "rw"),
+    Field("radius", "particles", (), "m", False, "rw"),  # mass kept, inertia 2/5 m r^2 updated
     Field("mass", "particles", (), "kg", True, "r"),
     Field("external_force", "particles", (3,), "N", True, "rw"),
     Field("external_torque", "particles", (3,), "N m", True, "rw"),
@@ -193,7 +195,7 @@ class Scene:
             raise ValueError(f"radii must be a number or have shape ({n},), got {r.shape}")
         if n and (not np.all(np.isfinite(r)) or r.min() <= 0):
             bad = r[~(np.isfinite(r) & (r > 0))][0]
-            raise ValueError(f"radius must be finite and > 0 m, got {bad!r}")
+            raise ValueError(f"radius must be finite and > 0 m, got {float(bad)!r}")
         v = np.zeros((n, 3)) if velocity is None else np.asarray(velocity, dtype=np.float64)
         v = np.broadcast_to(v, (n, 3)) if v.shape in ((3,), (n, 3)) else None
         if v is None:
@@ -202,7 +204,7 @@ class Scene:
             raise ValueError("velocity must be finite")
         temp = np.broadcast_to(np.asarray(temperature, dtype=np.float64), (n,))
         if n and (not np.all(np.isfinite(temp)) or temp.min() <= 0):
-            raise ValueError(f"temperature must be > 0 K, got {temp.min()!r}")
+            raise ValueError(f"temperature must be > 0 K, got {float(temp.min())!r}")
         mask = int(group_mask)
         if mask <= 0 or mask >= 2 ** 32:
             raise ValueError(f"group_mask must be a positive 32-bit mask, got {group_mask!r}")
@@ -320,14 +322,14 @@ class Scene:
             return
         if name == "radius":
             if values.size and values.min() <= 0:
-                raise ValueError(f"radius must be > 0 m, got {values.min()!r}")
+                raise ValueError(f"radius must be > 0 m, got {float(values.min())!r}")
             self.particles.radius[:] = values
             self.particles.inertia[:] = 0.4 * self.particles.mass * values ** 2
             self._need_rebuild = True
             self._critical_dt = None
             return
         if name == "temperature" and values.size and values.min() <= 0:
-            raise ValueError(f"temperature must be > 0 K, got {values.min()!r}")
+            raise ValueError(f"temperature must be > 0 K, got {float(values.min())!r}")
         getattr(self.particles, name)[:] = values
         if name in ("external_force", "external_torque"):
             self._external_dirty = True
@@ -367,7 +369,9 @@ class Scene:
         if b is None or b["f"].shape[0] != nt or b["f"].shape[1] != n or b["w"].shape[1] != self.walls.n:
             self._fold_energy()
             b = dict(f=np.zeros((nt, n, 3)), t=np.zeros((nt, n, 3)), w=np.zeros((nt, self.walls.n, 3)),
-                     ec=np.zeros((nt, 4)), ei=np.zeros((nt, 5)), disp=np.zeros(nt), ww=np.zeros(1))
+                     ec=np.zeros((nt, 4)), ei=np.zeros((nt, 5)), disp=np.zeros(nt), ww=np.zeros(1),
+                     scratch=np.zeros((nt, forces.N_SCRATCH * forces.BLOCK)),
+                     selected=np.zeros((nt, forces.BLOCK), np.int64))
             self._bufs = b
         return b
 
@@ -431,6 +435,8 @@ class Scene:
                 self.step_count += 1
             return
         use_rolling = bool(np.any(self._table[..., mat.C_ROLL_K] > 0))
+        predict = self._has_dashpots()
+        fast_linear = self._fast_linear(use_rolling, predict)
         global_threads = get_num_threads()
         threads = self.threads()
         if threads != global_threads:
@@ -451,8 +457,9 @@ class Scene:
                     ws.point, ws.normal, ws.velocity, ws.material, ws.force,
                     cs.wall_particle, cs.wall_index, cs.wall_shear, cs.wall_rolling, cs.wall_force,
                     use_rolling, self.gravity, self.damping, self._reference, self._wall_reference,
-                    self.verlet_distance, self._has_external(), self.track_energy, self._has_dashpots(),
-                    b["f"], b["t"], b["w"], b["ec"], b["ei"], b["disp"], clock, b["ww"])
+                    self.verlet_distance, self._has_external(), self.track_energy, predict,
+                    b["f"], b["t"], b["w"], b["ec"], b["ei"], b["disp"], clock, b["ww"],
+                    fast_linear, b["scratch"], b["selected"])
                 self.time = float(clock[0])
                 self.step_count = int(clock[1])
                 done += k
@@ -463,6 +470,13 @@ class Scene:
                 set_num_threads(global_threads)
         if self.track_energy:
             self._fold_energy()
+
+    def _fast_linear(self, use_rolling: bool, predict: bool) -> bool:
+        """Whether the sphere–sphere forces may take the linear-law fast path
+        (:func:`~dem_core.kernels.forces.linear_sphere_sphere_forces`): every material
+        pair uses the linear law, no rolling resistance, no dashpots, no energy tracking."""
+        linear = bool(np.all(self._table[..., mat.C_LAW] == mat.LAWS["linear"]))
+        return linear and not use_rolling and not predict and not self.track_energy
 
     def _has_dashpots(self) -> bool:
         t = self._table
@@ -544,6 +558,14 @@ class Scene:
 
         ``total = kinetic + gravitational + elastic + dissipated - work`` is
         constant when the energy is conserved. Needs ``track_energy=True``.
+
+        Accuracy (tests/test_energy.py): kinetic energy uses mid-step velocities,
+        local damping and external work are exact for the leapfrog update, slip
+        is integrated with the trapezoid rule and the springs of opening contacts
+        count as dissipated, dashpot work uses predicted mid-step velocities. The
+        balance closes to < 0.1 % for an elastic gas and < 1 % with friction and
+        damping at half the critical step; with Hertz–Mindlin dashpots use
+        ``dt <= 0.1`` of the Rayleigh step for 1 %.
         """
         if not self.track_energy:
             raise ValueError("energy tracking is off; create the Scene with track_energy=True")
@@ -555,7 +577,9 @@ class Scene:
         return e
 
     def contact_mask(self) -> np.ndarray:
-        """Boolean mask of the candidate sphere pairs that touch."""
+        """Boolean mask of the candidate sphere pairs that touch (``contacts.pair_i/j``)."""
+        if self._need_rebuild and self.particles.n:
+            self.rebuild()  # what the next step would do anyway; keeps restarts identical
         ps, cs = self.particles, self.contacts
         d = ps.position[cs.pair_j] - ps.position[cs.pair_i]
         return np.einsum("ij,ij->i", d, d) < (ps.radius[cs.pair_i] + ps.radius[cs.pair_j]) ** 2
@@ -592,10 +616,11 @@ class Scene:
         ``mechanical=True`` excludes rattlers (spheres with fewer than 2 contacts,
         counting walls) and their contacts (Thornton 2000).
         """
-        ps, cs = self.particles, self.contacts
+        ps = self.particles
         if ps.n == 0:
             return 0.0
         touch = self.contact_mask()
+        cs = self.contacts
         i, j = cs.pair_i[touch], cs.pair_j[touch]
         if not mechanical:
             return 2.0 * i.size / ps.n
@@ -625,8 +650,9 @@ class Scene:
 
     def unbalanced_force(self) -> float:
         """Mean resultant force on spheres over mean contact force (YADE's ``unbalancedForce``)."""
-        ps, cs = self.particles, self.contacts
+        ps = self.particles
         touch = self.contact_mask()
+        cs = self.contacts
         fc = np.linalg.norm(cs.pair_force[touch], axis=1)
         if fc.size == 0:
             return math.inf
@@ -673,7 +699,8 @@ class Scene:
             vtk.write_walls_vtu(os.path.join(folder, wname), ws.point, ws.normal, lo, hi,
                                 {"force": ws.force, "velocity": ws.velocity})
             pvd["walls"].add(self.time, wname)
-        touch = self.contact_mask() if cs.pair_i.size else np.zeros(0, bool)
+        touch = self.contact_mask()
+        cs = self.contacts
         i, j = cs.pair_i[touch], cs.pair_j[touch]
         f = cs.pair_force[touch]
         nrm = ps.position[j] - ps.position[i]
@@ -706,34 +733,88 @@ class Scene:
             "materials": json.dumps([m.to_dict() for m in self.materials]),
             "boxes": json.dumps(self.boxes), "energy": json.dumps(self._energy),
             "threads": get_num_threads(), "scene_format_version": FORMAT_VERSION,
+            "parallel_threshold": self.parallel_threshold,
         }
         save_checkpoint(os.fspath(path), groups, attrs)
 
     @classmethod
     def load(cls, path: str) -> "Scene":
-        """Restore a scene written by :meth:`save` (callbacks are not stored)."""
+        """Restore a scene written by :meth:`save` (callbacks are not stored).
+
+        Raises
+        ------
+        ValueError
+            If the file is not a multigrain DEM checkpoint, or an item is missing
+            or has the wrong dtype or shape (the message names it).
+        """
+        from dataclasses import fields as dc_fields
+
         from .io.hdf5 import load_checkpoint
 
-        groups, attrs = load_checkpoint(os.fspath(path))
+        path = os.fspath(path)
+        groups, attrs = load_checkpoint(path)
         need = {"particles", "walls", "contacts", "scene"}
         if not need <= set(groups) or "materials" not in attrs:
             raise ValueError(f"{path!r} is a multigrain checkpoint but not of a DEM scene")
-        s = cls(gravity=groups["scene"]["gravity"], damping=float(attrs["damping"]))
+        for key in ("time", "step_count", "damping", "verlet_distance", "track_energy", "need_rebuild",
+                    "rebuild_count", "dt", "boxes", "energy"):
+            if key not in attrs:
+                raise ValueError(f"{path!r}: attribute {key!r} is missing")
+
+        def checked(group: str, cls_, counts: dict[str, int]):
+            values = {}
+            template = cls_()
+            for f in dc_fields(cls_):
+                if f.name not in groups[group]:
+                    raise ValueError(f"{path!r}: dataset {group}/{f.name} is missing")
+                arr = np.ascontiguousarray(groups[group][f.name])
+                ref = getattr(template, f.name)
+                if arr.dtype != ref.dtype or arr.shape[1:] != ref.shape[1:]:
+                    raise ValueError(f"{path!r}: dataset {group}/{f.name} has dtype {arr.dtype} shape "
+                                     f"{arr.shape}, expected {ref.dtype} (n{', ' if ref.ndim > 1 else ''}"
+                                     f"{', '.join(map(str, ref.shape[1:]))})")
+                values[f.name] = arr
+            for name, arr in values.items():
+                n = counts.get(name, counts.get("*"))
+                if n is not None and arr.shape[0] != n and not (name.endswith("rolling") and arr.shape[0] == 0):
+                    raise ValueError(f"{path!r}: dataset {group}/{name} has {arr.shape[0]} rows, expected {n}")
+            return cls_(**values)
+
+        n = groups["particles"].get("position", np.zeros((0, 3))).shape[0]
+        m = groups["walls"].get("point", np.zeros((0, 3))).shape[0]
+        s = cls(gravity=groups["scene"].get("gravity", np.zeros(3)), damping=float(attrs["damping"]))
+        s.particles = checked("particles", ParticleState, {"*": n})
+        s.walls = checked("walls", WallState, {"*": m})
+        cg = groups["contacts"]
+        n_p = cg.get("pair_i", np.zeros(0)).shape[0]
+        n_w = cg.get("wall_particle", np.zeros(0)).shape[0]
+        s.contacts = checked("contacts", ContactState, {
+            "pair_i": n_p, "pair_j": n_p, "shear": n_p, "rolling": n_p, "pair_force": n_p,
+            "wall_particle": n_w, "wall_index": n_w, "wall_shear": n_w, "wall_rolling": n_w, "wall_force": n_w})
+        sc = groups["scene"]
+        for key, shape in (("gravity", (3,)), ("reference", (n, 3)), ("wall_reference", (m, 3)),
+                           ("pair_start", None), ("wall_start", None)):
+            if key not in sc:
+                raise ValueError(f"{path!r}: dataset scene/{key} is missing")
+            if shape is not None and sc[key].shape != shape and not (key == "reference" and sc[key].shape == (0, 3)):
+                raise ValueError(f"{path!r}: dataset scene/{key} has shape {sc[key].shape}, expected {shape}")
+        if n and (s.particles.material.max() >= len(json.loads(attrs["materials"])) or s.particles.material.min() < 0):
+            raise ValueError(f"{path!r}: particle material ids do not match the stored materials")
+        if (n_p and (s.contacts.pair_j.max() >= n or s.contacts.pair_i.min() < 0)) or \
+                (n_w and (s.contacts.wall_index.max() >= m or s.contacts.wall_particle.max() >= n)):
+            raise ValueError(f"{path!r}: contact indices out of range")
         vd = float(attrs["verlet_distance"])
         s.verlet_distance = None if vd < 0 else vd
         s.track_energy = bool(int(attrs["track_energy"]))
-        s.materials = [Material(**d) for d in json.loads(attrs["materials"])]
+        try:
+            s.materials = [Material(**d) for d in json.loads(attrs["materials"])]
+        except (TypeError, ValueError) as error:
+            raise ValueError(f"{path!r}: stored materials are invalid: {error}") from None
         s._table = mat.pair_table(s.materials)
-        for name, arr in groups["particles"].items():
-            setattr(s.particles, name, np.ascontiguousarray(arr))
-        for name, arr in groups["walls"].items():
-            setattr(s.walls, name, np.ascontiguousarray(arr))
-        s.contacts = ContactState(**{k: np.ascontiguousarray(v) for k, v in groups["contacts"].items()})
-        sc = groups["scene"]
-        s._reference = sc["reference"]
-        s._wall_reference = sc["wall_reference"]
-        s._pair_start = sc["pair_start"]
-        s._wall_start = sc["wall_start"]
+        s._reference = np.ascontiguousarray(sc["reference"])
+        s._wall_reference = np.ascontiguousarray(sc["wall_reference"])
+        s._pair_start = np.ascontiguousarray(sc["pair_start"], dtype=np.int64)
+        s._wall_start = np.ascontiguousarray(sc["wall_start"], dtype=np.int64)
         s.time = float(attrs["time"])
         s.step_count = int(attrs["step_count"])
         s.rebuild_count = int(attrs["rebuild_count"])
@@ -741,7 +822,9 @@ class Scene:
         s.dt = None if dt < 0 else dt
         s.boxes = json.loads(attrs["boxes"])
         s._energy.update(json.loads(attrs["energy"]))
-        s._need_rebuild = bool(int(attrs["need_rebuild"]))
+        s._need_rebuild = bool(int(attrs["need_rebuild"])) or s._reference.shape != (n, 3)
+        if "parallel_threshold" in attrs:
+            s.parallel_threshold = int(attrs["parallel_threshold"])
         return s
 
     def __repr__(self) -> str:

@@ -131,6 +131,9 @@ def contact_law(p, delta, nx, ny, nz, vtx, vty, vtz, vn, wtx, wty, wtz, r1, r2, 
     d_visc = (fel - fn) * vn * dt  # dashpot power: -(F_d) . v
 
     # incremental elastic spring, then Coulomb
+    ox = sx
+    oy = sy
+    oz = sz
     sx += ks * vtx * dt
     sy += ks * vty * dt
     sz += ks * vtz * dt
@@ -143,7 +146,8 @@ def contact_law(p, delta, nx, ny, nz, vtx, vty, vtz, vn, wtx, wty, wtz, r1, r2, 
         s = math.sqrt(s2)
         scale = fmax / s
         if ks > 0.0:
-            d_fric = (s - fmax) * fmax / ks
+            # work of the mean spring force on the slip, (s_trial - s_new).(s_old + s_new) / (2 ks)
+            d_fric = 0.5 * (s - fmax) * (fmax + (ox * sx + oy * sy + oz * sz) / s) / ks
         sx *= scale
         sy *= scale
         sz *= scale
@@ -172,6 +176,9 @@ def rolling_moment(p, ks, fn, r_eff, wx, wy, wz, mx, my, mz, dt):
     kr = p[9] * ks * r_eff * r_eff
     if kr <= 0.0:
         return 0.0, 0.0, 0.0, 0.0, 0.0
+    ox = mx
+    oy = my
+    oz = mz
     mx += kr * wx * dt
     my += kr * wy * dt
     mz += kr * wz * dt
@@ -182,10 +189,46 @@ def rolling_moment(p, ks, fn, r_eff, wx, wy, wz, mx, my, mz, dt):
     d_r = 0.0
     if m2 > mmax * mmax:
         m = math.sqrt(m2)
-        d_r = (m - mmax) * mmax / kr
+        d_r = 0.5 * (m - mmax) * (mmax + (ox * mx + oy * my + oz * mz) / m) / kr
         f = mmax / m
         mx *= f
         my *= f
         mz *= f
     e_r = 0.5 * (mx * mx + my * my + mz * mz) / kr
     return mx, my, mz, e_r, d_r
+
+
+@njit(**JIT)
+def released_energy(p, r1, r2, r_eff, m_eff, sx, sy, sz, mx, my, mz):
+    r"""Elastic energy [J] left in the tangential and rolling springs of a contact that opens.
+
+    The springs are reset when the bodies separate, so this energy is counted as
+    dissipated. Linear and viscoelastic springs have a constant stiffness;
+    a Hertz–Mindlin spring is bounded by :math:`\mu F_n \to 0` with a stiffness
+    :math:`\propto \sqrt\delta`, so its energy vanishes as :math:`\delta^{5/2}`
+    (returned as 0).
+    """
+    s2 = sx * sx + sy * sy + sz * sz
+    m2 = mx * mx + my * my + mz * mz
+    if s2 == 0.0 and m2 == 0.0:
+        return 0.0
+    law = int(p[0])
+    if law == LAW_LINEAR:
+        a1 = p[4] * r1
+        a2 = p[5] * r2
+        ks = 0.0 if a1 + a2 == 0.0 else 2.0 * a1 * a2 / (a1 + a2)
+    elif law == LAW_VISCOELASTIC:
+        if p[2] > 0.0:
+            let = math.log(p[4])
+            ks = (2.0 / 7.0) * m_eff * (math.pi * math.pi + let * let) / (p[2] * p[2])
+        else:
+            ks = p[7]
+    else:
+        return 0.0
+    if ks <= 0.0:
+        return 0.0
+    e = 0.5 * s2 / ks
+    kr = p[9] * ks * r_eff * r_eff
+    if kr > 0.0:
+        e += 0.5 * m2 / kr
+    return e

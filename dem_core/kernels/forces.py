@@ -9,14 +9,21 @@ summed per thread first, so 1- and 2-thread results agree to round-off.
 Energy buffer ``ebuf`` (``n_threads, 4``): elastic normal and elastic shear +
 rolling energy of the current configuration [J] (overwritten every call),
 friction and viscous dissipation [J] (accumulated).
+
+Fast path (:func:`linear_sphere_sphere_forces`, chosen by ``fast_linear``):
+the linear law without rolling resistance, dashpots or energies, computed per
+block of candidates as gather + compaction of the touching pairs into a
+structure-of-arrays scratch, one branch-free loop over the scratch that LLVM
+vectorizes (``JIT_VECTOR``), and a scatter into the buffers. It performs the
+generic kernel's floating-point operations in the same order: identical results.
 """
 from __future__ import annotations
 
 import math
 
 from .._jit import JIT_PARALLEL, njit, prange
-from .._jit import JIT
-from .contact_laws import contact_law, rolling_moment, rotate_spring
+from .._jit import JIT, JIT_VECTOR
+from .contact_laws import contact_law, released_energy, rolling_moment, rotate_spring
 
 
 @njit(**JIT)
@@ -50,13 +57,27 @@ def predicted_velocity(k, velocity, angular_velocity, force, torque, mass, inert
 @njit(**JIT_PARALLEL)
 def sphere_sphere_forces(position, velocity, angular_velocity, radius, mass, material, table,
                          pair_i, pair_j, shear, rolling, pair_force, use_rolling, dt,
-                         fbuf, tbuf, ebuf, predict, force, torque, inertia, blocked, gravity):
+                         fbuf, tbuf, ebuf, predict, force, torque, inertia, blocked, gravity,
+                         fast_linear, scratch, selected):
     """Add sphere–sphere contact forces of all candidate pairs to the buffers.
 
     ``predict`` (any law with dashpots): the dashpots see the predicted
     velocities of :func:`predicted_velocity`, computed from ``force, torque``
     (the contact force and torque of the previous step).
+
+    ``fast_linear`` (every pair uses the linear law, no rolling resistance, no
+    dashpots, energies not tracked): run :func:`linear_sphere_sphere_forces`
+    instead, which gives the same forces, springs and buffers bit for bit but
+    computes no energies (``ebuf[:, :2]`` is zeroed, the dissipation columns are
+    left); ``scratch, selected`` are its work arrays (see there).
     """
+    if fast_linear:
+        linear_sphere_sphere_forces(position, velocity, angular_velocity, radius, material, table,
+                                    pair_i, pair_j, shear, pair_force, dt, fbuf, tbuf, scratch, selected)
+        for t in range(ebuf.shape[0]):
+            ebuf[t, 0] = 0.0
+            ebuf[t, 1] = 0.0
+        return
     n_threads = fbuf.shape[0]
     n_pairs = pair_i.shape[0]
     chunk = (n_pairs + n_threads - 1) // n_threads
@@ -78,6 +99,13 @@ def sphere_sphere_forces(position, velocity, angular_velocity, radius, mass, mat
             rj = radius[j]
             rs = ri + rj
             if d2 >= rs * rs or d2 == 0.0:
+                if shear[k, 0] != 0.0 or shear[k, 1] != 0.0 or shear[k, 2] != 0.0:
+                    mx = rolling[k, 0] if use_rolling else 0.0
+                    my = rolling[k, 1] if use_rolling else 0.0
+                    mz = rolling[k, 2] if use_rolling else 0.0
+                    d_f += released_energy(table[material[i], material[j]], ri, rj, ri * rj / rs,
+                                           mass[i] * mass[j] / (mass[i] + mass[j]),
+                                           shear[k, 0], shear[k, 1], shear[k, 2], mx, my, mz)
                 shear[k, 0] = 0.0
                 shear[k, 1] = 0.0
                 shear[k, 2] = 0.0
@@ -218,6 +246,12 @@ def sphere_wall_forces(position, velocity, angular_velocity, radius, mass, mater
             ri = radius[i]
             delta = ri - dist
             if delta <= 0.0 or dist <= -ri:
+                if shear[k, 0] != 0.0 or shear[k, 1] != 0.0 or shear[k, 2] != 0.0:
+                    mx = rolling[k, 0] if use_rolling else 0.0
+                    my = rolling[k, 1] if use_rolling else 0.0
+                    mz = rolling[k, 2] if use_rolling else 0.0
+                    d_f += released_energy(table[material[i], wall_material[w]], ri, ri, ri, mass[i],
+                                           shear[k, 0], shear[k, 1], shear[k, 2], mx, my, mz)
                 shear[k, 0] = 0.0
                 shear[k, 1] = 0.0
                 shear[k, 2] = 0.0
@@ -298,3 +332,303 @@ def sphere_wall_forces(position, velocity, angular_velocity, radius, mass, mater
         ebuf[t, 1] += e_s
         ebuf[t, 2] += d_f
         ebuf[t, 3] += d_v
+
+
+# ---------------------------------------------------------------------------
+# Fast path: linear Cundall–Strack law only, no rolling, no dashpots, no energy
+# ---------------------------------------------------------------------------
+#: candidate pairs per block of the fast path (the scratch of one block stays in L1)
+BLOCK = 128
+# rows of the per-thread scratch (each BLOCK long): gathered inputs, then law outputs
+(_D2, _DX, _DY, _DZ, _RI, _RJ, _VX, _VY, _VZ, _WIX, _WIY, _WIZ, _WJX, _WJY, _WJZ,
+ _SX, _SY, _SZ, _E1, _E2, _S1, _S2, _MU,
+ _FX, _FY, _FZ, _TIX, _TIY, _TIZ, _TJX, _TJY, _TJZ, _OX, _OY, _OZ) = range(35)
+#: length of one thread's scratch row: ``N_SCRATCH * BLOCK`` floats
+N_SCRATCH = 35
+
+
+@njit(**JIT)
+def _gather_linear(k0, k1, position, velocity, angular_velocity, radius, material, table,
+                   pair_i, pair_j, shear, pair_force, uniform, sparse, s, sel):
+    """Gather the inputs of the touching candidates ``k0 <= k < k1`` into the scratch ``s``;
+    returns ``(m, q)``, the number of touching pairs and of listed others.
+
+    Pass 1 finds the touching pairs (``0 < d^2 < (r_i + r_j)^2``), lists them
+    in pair order in ``sel[:m]`` and writes their geometry to rows ``0..m-1``.
+    Without ``sparse`` it is branch-free: every candidate is written to
+    ``sel[m]`` and row ``m``, and ``m`` advances only for a touching pair; the
+    others are listed in ``sel[BLOCK - q:]`` (reversed) for
+    :func:`_scatter_linear` to reset. With ``sparse`` (few touching pairs, as
+    in the previous block: the branch is predictable) the others are reset
+    here and ``q = 0``. Pass 2 adds velocities, spins, springs and, unless
+    ``uniform`` (one material for all spheres: rows filled once by the caller),
+    the pair parameters of the touching pairs.
+    """
+    m = 0
+    q = 0
+    if sparse:
+        for k in range(k0, k1):
+            i = pair_i[k]
+            j = pair_j[k]
+            dx = position[j, 0] - position[i, 0]
+            dy = position[j, 1] - position[i, 1]
+            dz = position[j, 2] - position[i, 2]
+            d2 = dx * dx + dy * dy + dz * dz
+            rs = radius[i] + radius[j]
+            if d2 >= rs * rs or d2 == 0.0:
+                shear[k, 0] = 0.0
+                shear[k, 1] = 0.0
+                shear[k, 2] = 0.0
+                pair_force[k, 0] = 0.0
+                pair_force[k, 1] = 0.0
+                pair_force[k, 2] = 0.0
+            else:
+                sel[m] = k
+                s[_D2 * BLOCK + m] = d2
+                s[_DX * BLOCK + m] = dx
+                s[_DY * BLOCK + m] = dy
+                s[_DZ * BLOCK + m] = dz
+                s[_RI * BLOCK + m] = radius[i]
+                s[_RJ * BLOCK + m] = radius[j]
+                m += 1
+    else:
+        for k in range(k0, k1):
+            i = pair_i[k]
+            j = pair_j[k]
+            dx = position[j, 0] - position[i, 0]
+            dy = position[j, 1] - position[i, 1]
+            dz = position[j, 2] - position[i, 2]
+            d2 = dx * dx + dy * dy + dz * dz
+            rs = radius[i] + radius[j]
+            far = (d2 >= rs * rs) | (d2 == 0.0)
+            sel[m] = k
+            sel[BLOCK - 1 - q] = k
+            s[_D2 * BLOCK + m] = d2
+            s[_DX * BLOCK + m] = dx
+            s[_DY * BLOCK + m] = dy
+            s[_DZ * BLOCK + m] = dz
+            s[_RI * BLOCK + m] = radius[i]
+            s[_RJ * BLOCK + m] = radius[j]
+            m += 1 - far
+            q += far
+    for r in range(m):
+        k = sel[r]
+        i = pair_i[k]
+        j = pair_j[k]
+        s[_VX * BLOCK + r] = velocity[j, 0] - velocity[i, 0]
+        s[_VY * BLOCK + r] = velocity[j, 1] - velocity[i, 1]
+        s[_VZ * BLOCK + r] = velocity[j, 2] - velocity[i, 2]
+        s[_WIX * BLOCK + r] = angular_velocity[i, 0]
+        s[_WIY * BLOCK + r] = angular_velocity[i, 1]
+        s[_WIZ * BLOCK + r] = angular_velocity[i, 2]
+        s[_WJX * BLOCK + r] = angular_velocity[j, 0]
+        s[_WJY * BLOCK + r] = angular_velocity[j, 1]
+        s[_WJZ * BLOCK + r] = angular_velocity[j, 2]
+        s[_SX * BLOCK + r] = shear[k, 0]
+        s[_SY * BLOCK + r] = shear[k, 1]
+        s[_SZ * BLOCK + r] = shear[k, 2]
+        if not uniform:
+            a = material[i]
+            b = material[j]
+            s[_E1 * BLOCK + r] = table[a, b, 2]
+            s[_E2 * BLOCK + r] = table[a, b, 3]
+            s[_S1 * BLOCK + r] = table[a, b, 4]
+            s[_S2 * BLOCK + r] = table[a, b, 5]
+            s[_MU * BLOCK + r] = table[a, b, 1]
+    return m, q
+
+
+@njit(**JIT_VECTOR)
+def _linear_law_block(m, dt, s):
+    r"""Linear Cundall–Strack contacts of scratch rows ``0..m-1`` (branch-free, vectorizable).
+
+    The same operations, in the same order, as :func:`sphere_sphere_forces`
+    with :func:`rotate_spring` and law 0 of :func:`contact_law` (without
+    dashpots: :math:`c_n = c_t = 0`), so the results agree bit for bit:
+
+    .. math::
+        n = d/|d|,\quad \delta = r_i + r_j - |d|,\quad
+        k_n = \frac{2 E_1 r_i E_2 r_j}{E_1 r_i + E_2 r_j},\quad
+        k_s = \frac{2 S_1 r_i S_2 r_j}{S_1 r_i + S_2 r_j},
+
+        F_s \leftarrow R(F_s) + k_s v_t\,dt,\quad
+        F_s \leftarrow F_s \min(1, \mu k_n\delta/|F_s|),\quad
+        F_i = -k_n\delta\, n + F_s,
+
+    with ``R`` the spring rotation (twist ``dt/2 (w_i + w_j).n`` about ``n``,
+    projection on the tangent plane, length restored). Outputs: force on ``i``
+    (rows ``_FX..``), torques ``a_i n x F``, ``a_j n x F`` (``_TIX.., _TJX..``),
+    new spring (``_OX..``).
+    """
+    hdt = 0.5 * dt
+    for r in range(m):
+        d2 = s[_D2 * BLOCK + r]
+        ri = s[_RI * BLOCK + r]
+        rj = s[_RJ * BLOCK + r]
+        rs = ri + rj
+        d = math.sqrt(d2)
+        inv = 1.0 / d
+        nx = s[_DX * BLOCK + r] * inv
+        ny = s[_DY * BLOCK + r] * inv
+        nz = s[_DZ * BLOCK + r] * inv
+        delta = rs - d
+        ai = ri - 0.5 * delta
+        aj = rj - 0.5 * delta
+        wix = s[_WIX * BLOCK + r]
+        wiy = s[_WIY * BLOCK + r]
+        wiz = s[_WIZ * BLOCK + r]
+        wjx = s[_WJX * BLOCK + r]
+        wjy = s[_WJY * BLOCK + r]
+        wjz = s[_WJZ * BLOCK + r]
+        vx = s[_VX * BLOCK + r] - aj * (wjy * nz - wjz * ny) - ai * (wiy * nz - wiz * ny)
+        vy = s[_VY * BLOCK + r] - aj * (wjz * nx - wjx * nz) - ai * (wiz * nx - wix * nz)
+        vz = s[_VZ * BLOCK + r] - aj * (wjx * ny - wjy * nx) - ai * (wix * ny - wiy * nx)
+        vn = vx * nx + vy * ny + vz * nz
+        vtx = vx - vn * nx
+        vty = vy - vn * ny
+        vtz = vz - vn * nz
+        twist = hdt * ((wix + wjx) * nx + (wiy + wjy) * ny + (wiz + wjz) * nz)
+        # rotate_spring
+        sx = s[_SX * BLOCK + r]
+        sy = s[_SY * BLOCK + r]
+        sz = s[_SZ * BLOCK + r]
+        s2 = sx * sx + sy * sy + sz * sz
+        cx = ny * sz - nz * sy
+        cy = nz * sx - nx * sz
+        cz = nx * sy - ny * sx
+        sx += twist * cx
+        sy += twist * cy
+        sz += twist * cz
+        sn = sx * nx + sy * ny + sz * nz
+        sx -= sn * nx
+        sy -= sn * ny
+        sz -= sn * nz
+        p2 = sx * sx + sy * sy + sz * sz
+        f = math.sqrt(s2 / p2) if (p2 > 0.0) & (p2 != s2) else 1.0
+        f = 0.0 if s2 == 0.0 else f
+        sx *= f
+        sy *= f
+        sz *= f
+        # contact_law, law 0
+        e1r1 = s[_E1 * BLOCK + r] * ri
+        e2r2 = s[_E2 * BLOCK + r] * rj
+        kn = 2.0 * e1r1 * e2r2 / (e1r1 + e2r2)
+        a1 = s[_S1 * BLOCK + r] * ri
+        a2 = s[_S2 * BLOCK + r] * rj
+        a12 = a1 + a2
+        ks = 2.0 * a1 * a2 / a12 if a12 != 0.0 else 0.0
+        fn = kn * delta
+        sx += ks * vtx * dt
+        sy += ks * vty * dt
+        sz += ks * vtz * dt
+        s2 = sx * sx + sy * sy + sz * sz
+        fmax = s[_MU * BLOCK + r] * fn
+        scale = fmax / math.sqrt(s2) if s2 > fmax * fmax else 1.0
+        sx *= scale
+        sy *= scale
+        sz *= scale
+        fx = -fn * nx + sx
+        fy = -fn * ny + sy
+        fz = -fn * nz + sz
+        cx = ny * fz - nz * fy
+        cy = nz * fx - nx * fz
+        cz = nx * fy - ny * fx
+        s[_FX * BLOCK + r] = fx
+        s[_FY * BLOCK + r] = fy
+        s[_FZ * BLOCK + r] = fz
+        s[_TIX * BLOCK + r] = ai * cx
+        s[_TIY * BLOCK + r] = ai * cy
+        s[_TIZ * BLOCK + r] = ai * cz
+        s[_TJX * BLOCK + r] = aj * cx
+        s[_TJY * BLOCK + r] = aj * cy
+        s[_TJZ * BLOCK + r] = aj * cz
+        s[_OX * BLOCK + r] = sx
+        s[_OY * BLOCK + r] = sy
+        s[_OZ * BLOCK + r] = sz
+
+
+@njit(**JIT)
+def _scatter_linear(m, q, t, pair_i, pair_j, shear, pair_force, fbuf, tbuf, s, sel):
+    """Store springs and pair forces of the block and add forces/torques to row ``t``
+    of the buffers (touching pairs in pair order); zero the ``q`` others listed."""
+    for r in range(m):
+        k = sel[r]
+        i = pair_i[k]
+        j = pair_j[k]
+        fx = s[_FX * BLOCK + r]
+        fy = s[_FY * BLOCK + r]
+        fz = s[_FZ * BLOCK + r]
+        shear[k, 0] = s[_OX * BLOCK + r]
+        shear[k, 1] = s[_OY * BLOCK + r]
+        shear[k, 2] = s[_OZ * BLOCK + r]
+        pair_force[k, 0] = fx
+        pair_force[k, 1] = fy
+        pair_force[k, 2] = fz
+        fbuf[t, i, 0] += fx
+        fbuf[t, i, 1] += fy
+        fbuf[t, i, 2] += fz
+        fbuf[t, j, 0] -= fx
+        fbuf[t, j, 1] -= fy
+        fbuf[t, j, 2] -= fz
+        tbuf[t, i, 0] += s[_TIX * BLOCK + r]
+        tbuf[t, i, 1] += s[_TIY * BLOCK + r]
+        tbuf[t, i, 2] += s[_TIZ * BLOCK + r]
+        tbuf[t, j, 0] += s[_TJX * BLOCK + r]
+        tbuf[t, j, 1] += s[_TJY * BLOCK + r]
+        tbuf[t, j, 2] += s[_TJZ * BLOCK + r]
+    for r in range(BLOCK - q, BLOCK):
+        k = sel[r]
+        shear[k, 0] = 0.0
+        shear[k, 1] = 0.0
+        shear[k, 2] = 0.0
+        pair_force[k, 0] = 0.0
+        pair_force[k, 1] = 0.0
+        pair_force[k, 2] = 0.0
+
+
+@njit(**JIT_PARALLEL)
+def linear_sphere_sphere_forces(position, velocity, angular_velocity, radius, material, table,
+                                pair_i, pair_j, shear, pair_force, dt, fbuf, tbuf, scratch, selected):
+    """:func:`sphere_sphere_forces` for the linear law without rolling, dashpots or energies.
+
+    Each thread's chunk of candidates is processed in blocks of ``BLOCK``:
+    gather + compaction of the touching pairs into the thread's scratch row
+    (:func:`_gather_linear`), the law over the compacted rows as one
+    branch-free loop that LLVM vectorizes (:func:`_linear_law_block`), then
+    the scatter into the thread's buffers (:func:`_scatter_linear`); a block
+    follows a block with fewer than 1/8 touching candidates in ``sparse`` mode
+    (a loose packing, a gas). Same chunks and summation order as the generic
+    kernel: identical results.
+    ``scratch`` is ``(n_threads, N_SCRATCH * BLOCK)`` float64, ``selected``
+    ``(n_threads, BLOCK)`` int64. When all spheres share one material, its
+    parameters are written to the scratch once instead of gathered per pair.
+    """
+    n_threads = fbuf.shape[0]
+    n_pairs = pair_i.shape[0]
+    chunk = (n_pairs + n_threads - 1) // n_threads
+    n = material.shape[0]
+    m0 = material[0] if n > 0 else 0
+    n_same = 0
+    for i in range(n):
+        n_same += material[i] == m0
+    uniform = n_same == n
+    for t in prange(n_threads):
+        k0 = t * chunk
+        k1 = min(n_pairs, k0 + chunk)
+        s = scratch[t]
+        sel = selected[t]
+        if uniform and n > 0:
+            for r in range(BLOCK):
+                s[_E1 * BLOCK + r] = table[m0, m0, 2]
+                s[_E2 * BLOCK + r] = table[m0, m0, 3]
+                s[_S1 * BLOCK + r] = table[m0, m0, 4]
+                s[_S2 * BLOCK + r] = table[m0, m0, 5]
+                s[_MU * BLOCK + r] = table[m0, m0, 1]
+        sparse = False
+        for b0 in range(k0, k1, BLOCK):
+            b1 = min(k1, b0 + BLOCK)
+            m, q = _gather_linear(b0, b1, position, velocity, angular_velocity, radius, material, table,
+                                  pair_i, pair_j, shear, pair_force, uniform, sparse, s, sel)
+            _linear_law_block(m, dt, s)
+            _scatter_linear(m, q, t, pair_i, pair_j, shear, pair_force, fbuf, tbuf, s, sel)
+            sparse = 8 * m < b1 - b0

@@ -5,7 +5,8 @@ r"""Leapfrog (central difference) integration of translation and sphere rotation
     x^{t+dt} = x^t + dt\,v^{t+dt/2},
 
 the same for the angular velocity with the torque and the scalar inertia of a
-sphere; the orientation quaternion is turned by :math:`\omega\,dt` exactly.
+sphere; the orientation quaternion is turned by :math:`\omega\,dt` exactly (small angles
+by Taylor series exact to round-off, :func:`_half_turn`).
 Cundall's non-viscous local damping (YADE ``NewtonIntegrator``) scales every
 force component by :math:`1 - \lambda\,\mathrm{sign}(F_k\,(v_k + \tfrac12 dt F_k/m))`.
 Blocked translational DOFs get their prescribed velocity, blocked rotational
@@ -25,16 +26,45 @@ from .._jit import JIT, JIT_PARALLEL, njit, prange
 
 @njit(**JIT)
 def _component(v, f, inv_m, dt, damping, fixed, v_fixed):
-    """Damped force and new velocity of one DOF: returns ``(f_damped, v_new)``."""
+    r"""Damped force and new velocity of one DOF: returns ``(f_damped, v_new)``.
+
+    The damping factor :math:`1 - \lambda\,\mathrm{sign}(s)` is formed without a branch
+    (the sign of the power is random from sphere to sphere, a branch would be mispredicted
+    half the time): ``copysign`` and a select give exactly ``1 - damping``,
+    ``1 + damping`` or 1 (``s = 0``).
+    """
     if damping > 0.0:
         s = f * (v + 0.5 * dt * f * inv_m)
-        if s > 0.0:
-            f *= 1.0 - damping
-        elif s < 0.0:
-            f *= 1.0 + damping
+        g = 1.0 - damping * math.copysign(1.0, s)
+        f *= 1.0 if s == 0.0 else g
     if fixed:
         return f, v_fixed
     return f, v + dt * f * inv_m
+
+
+@njit(**JIT)
+def _half_turn(w2, dt):
+    r"""``(cos h, sin(h) / |w|)`` with :math:`h = |w|\,dt/2`, from :math:`|w|^2` = ``w2`` > 0.
+
+    For :math:`|h| < 0.05` (every step of a stable DEM run) the Taylor series
+
+    .. math::
+        \cos h = \sum_{k=0}^{5} \frac{(-h^2)^k}{(2k)!},\qquad
+        \frac{\sin h}{|w|} = \frac{dt}{2}\sum_{k=0}^{5} \frac{(-h^2)^k}{(2k+1)!}
+
+    (truncation below :math:`10^{-24}`, i.e. exact to round-off) replace the
+    square root, ``sin``, ``cos`` and the division; larger angles use them.
+    """
+    h2 = 0.25 * dt * dt * w2
+    if h2 < 2.5e-3:
+        c = 1.0 - h2 * (1.0 / 2.0 - h2 * (1.0 / 24.0 - h2 * (1.0 / 720.0 - h2 * (
+            1.0 / 40320.0 - h2 * (1.0 / 3628800.0)))))
+        s = 1.0 - h2 * (1.0 / 6.0 - h2 * (1.0 / 120.0 - h2 * (1.0 / 5040.0 - h2 * (
+            1.0 / 362880.0 - h2 * (1.0 / 39916800.0)))))
+        return c, 0.5 * dt * s
+    wn = math.sqrt(w2)
+    half = 0.5 * wn * dt
+    return math.cos(half), math.sin(half) / wn
 
 
 @njit(**JIT_PARALLEL)
@@ -178,12 +208,10 @@ def leapfrog(position, velocity, angular_velocity, orientation, force, torque, e
                 angular_velocity[i, 0] = nwx
                 angular_velocity[i, 1] = nwy
                 angular_velocity[i, 2] = nwz
-            wn = math.sqrt(nwx * nwx + nwy * nwy + nwz * nwz)
-            if wn > 0.0:
+            wn2 = nwx * nwx + nwy * nwy + nwz * nwz
+            if wn2 > 0.0:
                 # orientation: q <- exp(w dt / 2) q
-                half = 0.5 * wn * dt
-                sn = math.sin(half) / wn
-                c = math.cos(half)
+                c, sn = _half_turn(wn2, dt)
                 qx_ = nwx * sn
                 qy_ = nwy * sn
                 qz_ = nwz * sn

@@ -21,17 +21,21 @@ def advance(n_steps, dt, position, velocity, angular_velocity, orientation, forc
             wall_point, wall_normal, wall_velocity, wall_material, wall_force_total,
             wall_particle, wall_index, wall_shear, wall_rolling, wall_force,
             use_rolling, gravity, damping, reference, wall_reference, margin, has_external,
-            track_energy, predict, fbuf, tbuf, wbuf, ec, ei, disp2, clock, work_walls):
+            track_energy, predict, fbuf, tbuf, wbuf, ec, ei, disp2, clock, work_walls,
+            fast_linear, scratch, selected):
     """Advance up to ``n_steps`` steps; returns ``(steps_done, needs_rebuild)``.
 
     ``clock = [time, step_count]`` is updated in place; ``work_walls[0]``
     accumulates the work done by moving walls on the spheres [J].
+    ``fast_linear, scratch, selected``: the linear-law fast path of
+    :func:`~dem_core.kernels.forces.sphere_sphere_forces` and its work arrays.
     """
     n_walls = wall_point.shape[0]
     for k in range(n_steps):
         sphere_sphere_forces(position, velocity, angular_velocity, radius, mass, material, table,
                              pair_i, pair_j, shear, rolling, pair_force, use_rolling, dt, fbuf, tbuf, ec,
-                             predict, force, torque, inertia, blocked, gravity)
+                             predict, force, torque, inertia, blocked, gravity,
+                             fast_linear, scratch, selected)
         if wall_particle.shape[0] > 0:
             sphere_wall_forces(position, velocity, angular_velocity, radius, mass, material,
                                wall_point, wall_normal, wall_velocity, wall_material, table,
