@@ -28,13 +28,6 @@ RTOL = 1e-12
 N_STEPS = 100
 
 
-@pytest.fixture
-def restore_threads():
-    before = numba.get_num_threads()
-    yield
-    numba.set_num_threads(before)
-
-
 def _packing(two_materials: bool):
     """~630 spheres settled under gravity, a lid moving down onto them, random spins."""
     lo, hi = np.zeros(3), np.array([0.015, 0.015, 0.04])

@@ -29,14 +29,6 @@ RTOL = 1e-10
 N_STEPS = 60
 
 
-@pytest.fixture
-def restore_threads():
-    """Restore Numba's thread count after the test, whatever it set."""
-    before = numba.get_num_threads()
-    yield
-    numba.set_num_threads(before)
-
-
 @pytest.fixture(scope="module")
 def packing():
     """~1100 frictional spheres settled for 6000 steps under gravity (Z ~ 3.4), then a lid

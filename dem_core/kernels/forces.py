@@ -36,6 +36,13 @@ def relative_velocity(vix, viy, viz, wix, wiy, wiz, vjx, vjy, vjz, wjx, wjy, wjz
 
 
 @njit(**JIT)
+def split_normal(vx, vy, vz, nx, ny, nz):
+    """Normal component and tangential part of ``v`` for the unit normal ``n``."""
+    vn = vx * nx + vy * ny + vz * nz
+    return vn, vx - vn * nx, vy - vn * ny, vz - vn * nz
+
+
+@njit(**JIT)
 def predicted_velocity(k, velocity, angular_velocity, force, torque, mass, inertia, blocked, gravity, dt):
     """``v(t) ~ v(t - dt/2) + dt/2 a(t - dt)`` of sphere ``k`` (blocked DOFs unchanged).
 
@@ -134,20 +141,14 @@ def sphere_sphere_forces(position, velocity, angular_velocity, radius, mass, mat
             vx, vy, vz = relative_velocity(velocity[i, 0], velocity[i, 1], velocity[i, 2], wix, wiy, wiz,
                                            velocity[j, 0], velocity[j, 1], velocity[j, 2], wjx, wjy, wjz,
                                            nx, ny, nz, ai, aj)
-            vn = vx * nx + vy * ny + vz * nz
-            vtx = vx - vn * nx
-            vty = vy - vn * ny
-            vtz = vz - vn * nz
+            vn, vtx, vty, vtz = split_normal(vx, vy, vz, nx, ny, nz)
             if predict:
                 a0, a1, a2, a3, a4, a5 = predicted_velocity(i, velocity, angular_velocity, force, torque,
                                                             mass, inertia, blocked, gravity, dt)
                 b0, b1, b2, b3, b4, b5 = predicted_velocity(j, velocity, angular_velocity, force, torque,
                                                             mass, inertia, blocked, gravity, dt)
                 ux, uy, uz = relative_velocity(a0, a1, a2, a3, a4, a5, b0, b1, b2, b3, b4, b5, nx, ny, nz, ai, aj)
-                un = ux * nx + uy * ny + uz * nz
-                utx = ux - un * nx
-                uty = uy - un * ny
-                utz = uz - un * nz
+                un, utx, uty, utz = split_normal(ux, uy, uz, nx, ny, nz)
             else:
                 un = vn
                 utx = vtx
@@ -270,19 +271,13 @@ def sphere_wall_forces(position, velocity, angular_velocity, radius, mass, mater
             vx, vy, vz = relative_velocity(velocity[i, 0], velocity[i, 1], velocity[i, 2], wix, wiy, wiz,
                                            wall_velocity[w, 0], wall_velocity[w, 1], wall_velocity[w, 2],
                                            0.0, 0.0, 0.0, nx, ny, nz, ai, 0.0)
-            vn = vx * nx + vy * ny + vz * nz
-            vtx = vx - vn * nx
-            vty = vy - vn * ny
-            vtz = vz - vn * nz
+            vn, vtx, vty, vtz = split_normal(vx, vy, vz, nx, ny, nz)
             if predict:
                 a0, a1, a2, a3, a4, a5 = predicted_velocity(i, velocity, angular_velocity, force, torque,
                                                             mass, inertia, blocked, gravity, dt)
                 ux, uy, uz = relative_velocity(a0, a1, a2, a3, a4, a5, wall_velocity[w, 0], wall_velocity[w, 1],
                                                wall_velocity[w, 2], 0.0, 0.0, 0.0, nx, ny, nz, ai, 0.0)
-                un = ux * nx + uy * ny + uz * nz
-                utx = ux - un * nx
-                uty = uy - un * ny
-                utz = uz - un * nz
+                un, utx, uty, utz = split_normal(ux, uy, uz, nx, ny, nz)
             else:
                 un = vn
                 utx = vtx
