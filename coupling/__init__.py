@@ -1,17 +1,27 @@
-"""Staggered coupling of multigrain solvers (not implemented yet; see issue 4).
+"""Staggered coupling of multigrain solvers (issue 4).
 
 Contract
 --------
-A ``CouplingManager`` advances a set of participants through time windows. It
-sees each participant only through its ``step(dt)`` method, its ``max_dt()``
-stability limit, ``save_state()`` / ``load_state()`` for implicit iterations
-and restarts, and its ``exchange`` (named fields with a location, shape, unit,
-access mode and an extensive/intensive flag). Participants are run one after the
-other within a window (staggered, explicit or implicit with relaxation), and
-data are mapped between them so that extensive fields (forces, heat rates)
-conserve their sums and intensive fields (pressure, temperature) are
-interpolated. This package imports no physics package.
+A :class:`~coupling.manager.CouplingManager` advances a set of participants
+through time windows. It sees each participant only through its ``step(dt)``
+method, its ``max_dt()`` stability limit, ``save_state()`` / ``load_state()``
+for implicit iterations and restarts, and its ``exchange`` (named fields with a
+location, shape, unit, access mode and an extensive/intensive flag; see
+:mod:`coupling.field`). Participants are run one after the other within a
+window (explicit serial or parallel staggering, or implicit with Aitken
+relaxation), and data are passed between them through user mappings (identity
+by default; a mapping should conserve the sums of extensive fields such as
+forces and heat rates and interpolate intensive ones such as pressure and
+temperature). The manager also schedules HDF5 time series, VTK output and
+checkpoints, and times each participant. This package imports no physics
+package.
 
 An OpenFOAM participant (``coupling.openfoam``) is one more participant behind
 the same interface (not implemented yet; see issue 7).
 """
+from .field import ArrayExchange, Exchange, Field, Participant
+from .manager import (Coupling, CouplingConvergenceError, CouplingConvergenceWarning,
+                      CouplingManager)
+
+__all__ = ["ArrayExchange", "Coupling", "CouplingConvergenceError", "CouplingConvergenceWarning",
+           "CouplingManager", "Exchange", "Field", "Participant"]

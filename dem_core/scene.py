@@ -830,3 +830,68 @@ class Scene:
     def __repr__(self) -> str:
         return (f"Scene(n_particles={self.particles.n}, n_walls={self.walls.n}, "
                 f"time={self.time:.6g} s, step={self.step_count})")
+
+    # ------------------------------------------------------- coupling participant
+    #: participant name seen by :class:`coupling.manager.CouplingManager` (set per scene to couple several)
+    name = "dem"
+
+    #: attributes copied by :meth:`save_state`: the SoA dataclasses, clock, energy
+    #: accumulators, candidate-list references and everything a step reads
+    _STATE_ATTRS = ("particles", "walls", "contacts", "materials", "boxes", "gravity", "damping",
+                    "verlet_distance", "track_energy", "time", "step_count", "dt", "rebuild_count",
+                    "_table", "_pair_start", "_wall_start", "_reference", "_wall_reference",
+                    "_need_rebuild", "_critical_dt", "_energy", "parallel_threshold")
+
+    def max_dt(self) -> float:
+        """Largest step [s] a coupling manager may take: :meth:`_default_dt`
+        (:attr:`dt` if set, else a safe fraction of :meth:`critical_dt`)."""
+        return self._default_dt()
+
+    def save_state(self) -> dict:
+        """In-memory snapshot for implicit coupling iterations and coupled checkpoints.
+
+        Returns
+        -------
+        dict
+            ``copy.deepcopy`` of the particle, wall and contact state dataclasses,
+            the materials and boxes, time, step count, dt, the energy accumulators
+            (folded from the per-thread buffers first, as :meth:`save` does), the
+            candidate-list references and row starts, and the flags a step reads
+            (see ``_STATE_ATTRS``). Shares no array with the scene and pickles.
+            Callbacks, VTK series and scratch buffers are not included.
+
+        Notes
+        -----
+        :meth:`load_state` of this snapshot, then the same steps, reproduce the
+        run bit for bit (same thread count), as :meth:`save` / :meth:`load` do.
+        """
+        import copy
+
+        self._fold_energy()
+        return copy.deepcopy({key: getattr(self, key) for key in self._STATE_ATTRS})
+
+    def load_state(self, state: dict) -> None:
+        """Restore a snapshot of :meth:`save_state` (which may be loaded again later).
+
+        Per-thread buffers restart from zero (as after :meth:`load`) and the next
+        :meth:`write_vtk` resumes its ``.pvd`` series, dropping frames after the
+        restored time. Callbacks are kept.
+
+        Raises
+        ------
+        ValueError
+            If ``state`` is not a dict from :meth:`save_state` (names the missing key).
+        """
+        import copy
+
+        if not isinstance(state, dict):
+            raise ValueError(f"state must be a dict from Scene.save_state(), got {type(state).__name__}")
+        missing = [key for key in self._STATE_ATTRS if key not in state]
+        if missing:
+            raise ValueError(f"state from Scene.save_state() lacks {missing[0]!r}")
+        for key, value in copy.deepcopy(state).items():
+            if key in self._STATE_ATTRS:
+                setattr(self, key, value)
+        self._bufs = None  # scratch and per-thread accumulators restart from zero, as after load()
+        self._external_dirty = True
+        self.__dict__.pop("_vtk_series", None)  # the next write_vtk resumes its .pvd, dropping later frames

@@ -1,0 +1,784 @@
+r"""Time-window coupling of participants: explicit (serial, parallel) and implicit schemes.
+
+Contract
+--------
+A :class:`CouplingManager` advances participants (:class:`coupling.field.Participant`)
+through fixed time windows of length ``window`` [s]. A :class:`Coupling` copies one
+field read from a *source* participant into one field of a *target* participant,
+optionally through a user mapping (default identity); units must agree (SI, never
+converted). Within a window each participant sub-cycles with its own time step.
+Writers (HDF5 time series, VTK/PVD per participant, checkpoints) run at the end of
+the windows they are due in. The manager imports no physics package: it sees only
+``name``, ``exchange``, ``max_dt()``, ``step(dt)``, ``save_state()``,
+``load_state(s)`` and optionally ``write_vtk(folder)``.
+
+Schemes (preCICE vocabulary [1]_)
+---------------------------------
+``"serial"``
+    Explicit Gauss–Seidel staggering: participants run one after the other in the
+    order given; a participant reads the *end-of-window* values of the participants
+    before it and the *start-of-window* values of those after it. First order in
+    the window length.
+``"parallel"``
+    Explicit Jacobi: every participant reads the start-of-window values of all
+    others, then all run (here one after the other, but independently). First order.
+``"implicit"``
+    The window is repeated until the coupled values are consistent: every state
+    is saved at the window start and reloaded before each repetition, and the
+    exchanged values are under-relaxed (constant or Aitken [2]_) until their
+    relative change falls below ``tol``. With ``implicit_order="serial"``
+    (default, preCICE *serial-implicit*) only the couplings read by a participant
+    before their source has run are iterated ("backward" couplings); with
+    ``"parallel"`` all couplings are iterated (*parallel-implicit*).
+
+Fixed point of the implicit scheme
+----------------------------------
+Let :math:`v` be the values carried by the iterated couplings at the *end* of the
+window and :math:`H(v)` the values the sources produce when the window is run with
+the targets holding :math:`v` constant over the window. The implicit scheme solves
+:math:`H(v) = v` by
+
+.. math::
+
+    r_k = H(v_k) - v_k, \qquad v_{k+1} = v_k + \omega_k r_k, \qquad
+    \omega_k = -\omega_{k-1}\,
+        \frac{r_{k-1}\cdot(r_k - r_{k-1})}{\lVert r_k - r_{k-1}\rVert^2}
+
+(Aitken's :math:`\Delta^2` method, vector form of Irons & Tuck [2]_, [3]_), with
+:math:`\omega_0` the initial relaxation capped by the last factor of the previous
+window, :math:`\omega_0 \leftarrow \operatorname{sign}(\omega_{prev})
+\min(|\omega_{prev}|, \omega_0)` (as in preCICE). Convergence:
+:math:`\lVert r_k\rVert_2 / \lVert H(v_k)\rVert_2 <` ``tol`` (absolute when
+:math:`H(v_k) = 0`). The converged solution is the *monolithic* solution of the
+coupled problem with each participant's own time discretisation and the coupled
+values held at their end-of-window values (e.g. a backward-Euler-like coupling of
+two exactly integrated ODEs; see ``tests/test_coupling.py``).
+
+References
+----------
+.. [1] Bungartz, H.-J. et al. (2016). preCICE – A fully parallel library for
+   multi-physics surface coupling. Computers & Fluids 141:250–258.
+.. [2] Irons, B. M. & Tuck, R. C. (1969). A version of the Aitken accelerator for
+   computer iteration. Int. J. Numer. Methods Eng. 1:275–277.
+.. [3] Küttler, U. & Wall, W. A. (2008). Fixed-point fluid–structure interaction
+   solvers with dynamic relaxation. Comput. Mech. 43:61–72.
+"""
+from __future__ import annotations
+
+import math
+import os
+import pickle
+import shutil
+import time as _time
+import warnings
+from dataclasses import dataclass
+from typing import Any, Callable, Mapping, Sequence
+
+import numpy as np
+
+SCHEMES = ("serial", "parallel", "implicit")
+CHECKPOINT_FORMAT = "multigrain-coupling-checkpoint"
+CHECKPOINT_VERSION = 1
+#: sub-steps shorter than this fraction of the window are merged into the previous one
+_WINDOW_EPS = 1e-12
+
+
+class CouplingConvergenceWarning(RuntimeWarning):
+    """An implicit window reached ``max_iterations`` without converging."""
+
+
+class CouplingConvergenceError(RuntimeError):
+    """An implicit window did not converge and ``on_nonconvergence="raise"``."""
+
+
+@dataclass(frozen=True)
+class Coupling:
+    """Copy ``source.source_field`` into ``target.target_field`` each window.
+
+    Parameters
+    ----------
+    source, target : str
+        Participant names.
+    source_field, target_field : str
+        Field names in the source's and the target's exchange.
+    mapping : callable(ndarray) -> ndarray, optional
+        Maps the source array ``(n_source, *shape)`` to the target array
+        ``(n_target, *shape)``; default identity. It must not convert units.
+    """
+
+    source: str
+    source_field: str
+    target: str
+    target_field: str
+    mapping: Callable[[np.ndarray], np.ndarray] | None = None
+
+    def label(self) -> str:
+        return f"{self.source}.{self.source_field} -> {self.target}.{self.target_field}"
+
+
+def _as_coupling(c) -> Coupling:
+    if isinstance(c, Coupling):
+        return c
+    if isinstance(c, Mapping):
+        return Coupling(**c)
+    if isinstance(c, (tuple, list)) and len(c) in (4, 5):
+        return Coupling(*c)
+    raise TypeError("a coupling must be a Coupling, a dict of its fields or a tuple "
+                    f"(source, source_field, target, target_field[, mapping]); got {c!r}")
+
+
+class _Schedule:
+    """Due every ``every`` windows or whenever the time crosses a multiple of ``interval`` [s]."""
+
+    def __init__(self, every, interval):
+        if (every is None) == (interval is None):
+            raise ValueError("give exactly one of every (windows) and interval (seconds)")
+        if every is not None and (isinstance(every, bool) or not isinstance(every, (int, np.integer)) or every < 1):
+            raise ValueError(f"every must be an int >= 1 (windows), got {every!r}")
+        if interval is not None and not (isinstance(interval, (int, float)) and math.isfinite(interval)
+                                         and interval > 0):
+            raise ValueError(f"interval must be finite and > 0 s, got {interval!r}")
+        self.every = None if every is None else int(every)
+        self.interval = None if interval is None else float(interval)
+
+    def due(self, window_index: int, t_before: float, t_after: float) -> bool:
+        if self.every is not None:
+            return window_index % self.every == 0
+        k0 = math.floor(t_before / self.interval + 1e-9)
+        k1 = math.floor(t_after / self.interval + 1e-9)
+        return k1 > k0
+
+
+def _atomic_replace(tmp: str, path: str) -> None:
+    fd = os.open(tmp, os.O_RDONLY)
+    try:
+        os.fsync(fd)
+    finally:
+        os.close(fd)
+    os.replace(tmp, path)
+
+
+class HDF5Recorder:
+    """Appends chosen fields and scalars to an HDF5 time series (see :meth:`CouplingManager.record`).
+
+    File layout: datasets ``time`` (n,) [s] and ``window`` (n,), ``fields/<participant>/<field>``
+    ``(n, n_items, *shape)`` with attribute ``unit``, ``scalars/<name>`` (n,); all
+    resizable along axis 0 (``maxshape=None``), chunked.
+
+    Crash safety: each write copies the file to ``path + ".tmp-<pid>"``, appends
+    there, closes and fsyncs it and renames it over ``path`` (:func:`os.replace`),
+    so ``path`` is always a complete file holding either the old or the new rows.
+    The copy costs O(file size) per write; record every N windows for long runs.
+    Rows at or after the time of a new row (left by a run restarted from an
+    earlier checkpoint) are dropped, so a restart continues the series cleanly.
+    """
+
+    def __init__(self, path, fields, scalars, schedule):
+        self.path = os.fspath(path)
+        folder = os.path.dirname(os.path.abspath(self.path))
+        if not os.path.isdir(folder):
+            raise ValueError(f"cannot record to {self.path!r}: folder {folder!r} does not exist")
+        self.fields = list(fields)
+        self.scalars = dict(scalars)
+        self.schedule = schedule
+
+    def write(self, manager: "CouplingManager") -> None:
+        import h5py
+
+        t = manager.time
+        rows = {}
+        for pname, fname in self.fields:
+            p = manager.participants[pname]
+            rows[f"fields/{pname}/{fname}"] = (np.asarray(p.exchange.read(fname), dtype=np.float64),
+                                               getattr(p.exchange.fields[fname], "unit", ""))
+        for name, func in self.scalars.items():
+            value = float(func(manager))
+            rows[f"scalars/{name}"] = (np.asarray(value), "")
+        tmp = f"{self.path}.tmp-{os.getpid()}"
+        try:
+            if os.path.exists(self.path):
+                shutil.copyfile(self.path, tmp)
+            with h5py.File(tmp, "a") as f:
+                if "time" in f:
+                    keep = int(np.count_nonzero(f["time"][...] < t))
+                else:
+                    f.create_dataset("time", shape=(0,), maxshape=(None,), dtype="f8", chunks=(256,))
+                    f.create_dataset("window", shape=(0,), maxshape=(None,), dtype="i8", chunks=(256,))
+                    for key, (arr, unit) in rows.items():
+                        ds = f.create_dataset(key, shape=(0, *arr.shape), maxshape=(None, *arr.shape),
+                                              dtype="f8", chunks=True)
+                        ds.attrs["unit"] = unit
+                    keep = 0
+                for key, (arr, _) in rows.items():
+                    if key not in f:
+                        raise ValueError(f"{self.path!r} has no dataset {key!r}; record into a new file")
+                    if f[key].shape[1:] != arr.shape:
+                        raise ValueError(f"{key!r} has item shape {arr.shape}, the series in "
+                                         f"{self.path!r} has {f[key].shape[1:]}")
+                for key in ["time", "window", *rows]:
+                    f[key].resize(keep + 1, axis=0)
+                f["time"][keep] = t
+                f["window"][keep] = manager.window_index
+                for key, (arr, _) in rows.items():
+                    f[key][keep] = arr
+            _atomic_replace(tmp, self.path)
+        except BaseException:
+            if os.path.exists(tmp):
+                os.remove(tmp)
+            raise
+
+
+class VTKWriter:
+    """Calls ``p.write_vtk(folder/<name>)`` for each participant that offers it."""
+
+    def __init__(self, folder, names, schedule):
+        self.folder = os.fspath(folder)
+        self.names = list(names)
+        self.schedule = schedule
+
+    def write(self, manager: "CouplingManager") -> None:
+        for name in self.names:
+            sub = os.path.join(self.folder, name)
+            os.makedirs(sub, exist_ok=True)
+            manager.participants[name].write_vtk(sub)
+
+
+class CheckpointWriter:
+    """Calls :meth:`CouplingManager.checkpoint` with a path formatted from ``pattern``
+    (``{window}`` and ``{time}`` are replaced; a fixed name is overwritten atomically)."""
+
+    def __init__(self, pattern, schedule):
+        self.pattern = os.fspath(pattern)
+        self.schedule = schedule
+
+    def write(self, manager: "CouplingManager") -> None:
+        manager.checkpoint(self.pattern.format(window=manager.window_index, time=manager.time))
+
+
+class CouplingManager:
+    r"""Run coupled participants through time windows.
+
+    Parameters
+    ----------
+    participants : sequence of Participant
+        Solvers with unique ``name``; their order is the staggering order.
+    couplings : sequence of Coupling, dict or tuple
+        ``(source, source_field, target, target_field[, mapping])``; at most one
+        coupling per target field.
+    window : float
+        Time-window length :math:`W` [s], > 0.
+    scheme : {"serial", "parallel", "implicit"}
+        See the module docstring.
+    tol : float
+        Relative convergence tolerance of the implicit scheme, > 0.
+    max_iterations : int
+        Maximum repetitions of an implicit window, >= 1.
+    relaxation : tuple or None
+        ``("aitken", omega0)`` (default ``("aitken", 0.5)``), ``("constant", omega)``
+        or ``None`` (plain fixed point, :math:`\omega = 1`); ``0 < omega <= 1``.
+    implicit_order : {"serial", "parallel"}
+        Gauss–Seidel or Jacobi sweep inside an implicit window.
+    substeps : mapping name -> int, optional
+        Fixed number of equal sub-steps :math:`W/n` per window for some
+        participants (each must satisfy ``W/n <= max_dt()``); the others
+        sub-cycle with ``dt = min(p.max_dt(), W - tau)``.
+    on_nonconvergence : {"warn", "raise"}
+        ``"warn"``: a :class:`CouplingConvergenceWarning`, then the window is
+        accepted with its last iterate. ``"raise"``: :class:`CouplingConvergenceError`
+        (the participants are left at the end of the last iteration).
+    start_time : float
+        Time [s] of window 0.
+
+    Attributes
+    ----------
+    time : float
+        Current time [s], ``start_time + window_index * window``.
+    window_index : int
+        Number of completed windows.
+    convergence : list of dict
+        One entry per implicit window: ``window``, ``time`` (end) [s],
+        ``iterations``, ``residual`` (last relative change), ``converged``.
+    timing : dict
+        See :attr:`timing`.
+
+    Raises
+    ------
+    TypeError
+        A participant lacks a protocol member (named), a coupling is malformed.
+    ValueError
+        Duplicate or unknown participant names, unknown field names, a field
+        without the needed access, unit, shape or extensive/intensive mismatch,
+        a window <= 0, an
+        unknown scheme, bad ``tol``/``max_iterations``/``relaxation``/``substeps``.
+    """
+
+    def __init__(self, participants: Sequence[Any], couplings: Sequence[Any], window: float,
+                 scheme: str = "serial", tol: float = 1e-8, max_iterations: int = 50,
+                 relaxation=("aitken", 0.5), implicit_order: str = "serial",
+                 substeps: Mapping[str, int] | None = None, on_nonconvergence: str = "warn",
+                 start_time: float = 0.0):
+        self.participants: dict[str, Any] = {}
+        for p in participants:
+            for attr in ("name", "exchange", "max_dt", "step", "save_state", "load_state"):
+                if not hasattr(p, attr):
+                    raise TypeError(f"participant {getattr(p, 'name', p)!r} has no {attr!r} "
+                                    "(see coupling.field.Participant)")
+            for attr in ("fields", "read", "write"):
+                if not hasattr(p.exchange, attr):
+                    raise TypeError(f"participant {p.name!r}: exchange has no {attr!r}")
+            if not isinstance(p.name, str) or not p.name:
+                raise ValueError(f"participant name must be a non-empty str, got {p.name!r}")
+            if p.name in self.participants:
+                raise ValueError(f"duplicate participant name {p.name!r}")
+            self.participants[p.name] = p
+        if not self.participants:
+            raise ValueError("at least one participant is needed")
+        self.order = list(self.participants)
+        if isinstance(window, bool) or not isinstance(window, (int, float, np.floating)) \
+                or not math.isfinite(window) or window <= 0:
+            raise ValueError(f"window must be finite and > 0 s, got {window!r}")
+        self.window = float(window)
+        if scheme not in SCHEMES:
+            raise ValueError(f"unknown scheme {scheme!r}; use one of {SCHEMES}")
+        self.scheme = scheme
+        if implicit_order not in ("serial", "parallel"):
+            raise ValueError(f"implicit_order must be 'serial' or 'parallel', got {implicit_order!r}")
+        self.implicit_order = implicit_order
+        if not (isinstance(tol, (int, float)) and math.isfinite(tol) and tol > 0):
+            raise ValueError(f"tol must be finite and > 0, got {tol!r}")
+        self.tol = float(tol)
+        if isinstance(max_iterations, bool) or not isinstance(max_iterations, (int, np.integer)) \
+                or max_iterations < 1:
+            raise ValueError(f"max_iterations must be an int >= 1, got {max_iterations!r}")
+        self.max_iterations = int(max_iterations)
+        self.relaxation = self._check_relaxation(relaxation)
+        if on_nonconvergence not in ("warn", "raise"):
+            raise ValueError(f"on_nonconvergence must be 'warn' or 'raise', got {on_nonconvergence!r}")
+        self.on_nonconvergence = on_nonconvergence
+        self.substeps: dict[str, int] = {}
+        for name, n in dict(substeps or {}).items():
+            if name not in self.participants:
+                raise ValueError(f"substeps: unknown participant {name!r}; known: {self.order}")
+            if isinstance(n, bool) or not isinstance(n, (int, np.integer)) or n < 1:
+                raise ValueError(f"substeps[{name!r}] must be an int >= 1, got {n!r}")
+            self.substeps[name] = int(n)
+        if not (isinstance(start_time, (int, float)) and math.isfinite(start_time)):
+            raise ValueError(f"start_time must be a finite number of seconds, got {start_time!r}")
+        self.start_time = float(start_time)
+        self.couplings = [_as_coupling(c) for c in couplings]
+        self._check_couplings()
+        rank = {name: k for k, name in enumerate(self.order)}
+        parallel = scheme == "parallel" or (scheme == "implicit" and implicit_order == "parallel")
+        self._parallel = parallel
+        #: couplings whose values are fixed before the sweep (and iterated when implicit)
+        self._iterated = [c for c in self.couplings if parallel or rank[c.source] >= rank[c.target]]
+        self.window_index = 0
+        self.omega = self.relaxation[1]
+        self.convergence: list[dict] = []
+        self.writers: list = []
+        self._wall = dict.fromkeys(self.order, 0.0)
+        self._steps = dict.fromkeys(self.order, 0)
+        self._wall_total = 0.0
+
+    # ------------------------------------------------------------ validation
+    @staticmethod
+    def _check_relaxation(relaxation):
+        if relaxation is None:
+            return ("constant", 1.0)
+        if not isinstance(relaxation, (tuple, list)) or len(relaxation) != 2 \
+                or relaxation[0] not in ("aitken", "constant"):
+            raise ValueError(f"relaxation must be ('aitken', omega0), ('constant', omega) or None, got {relaxation!r}")
+        omega = relaxation[1]
+        if isinstance(omega, bool) or not isinstance(omega, (int, float)) or not 0 < omega <= 1:
+            raise ValueError(f"relaxation factor must lie in (0, 1], got {omega!r}")
+        return (relaxation[0], float(omega))
+
+    def _field(self, pname: str, fname: str, mode: str):
+        if pname not in self.participants:
+            raise ValueError(f"unknown participant {pname!r}; known: {self.order}")
+        fields = self.participants[pname].exchange.fields
+        if fname not in fields:
+            raise ValueError(f"participant {pname!r} has no field {fname!r}; available: {sorted(fields)}")
+        f = fields[fname]
+        if mode not in f.access:
+            kind = "readable" if mode == "r" else "writable"
+            raise ValueError(f"field {pname}.{fname} is not {kind} (access {f.access!r})")
+        return f
+
+    def _check_couplings(self) -> None:
+        targets = set()
+        for c in self.couplings:
+            if c.mapping is not None and not callable(c.mapping):
+                raise TypeError(f"coupling {c.label()}: mapping must be callable, got {c.mapping!r}")
+            fs = self._field(c.source, c.source_field, "r")
+            ft = self._field(c.target, c.target_field, "w")
+            if c.source == c.target:
+                raise ValueError(f"coupling {c.label()} couples a participant with itself")
+            if (c.target, c.target_field) in targets:
+                raise ValueError(f"field {c.target}.{c.target_field} is the target of two couplings")
+            targets.add((c.target, c.target_field))
+            if fs.unit != ft.unit:
+                raise ValueError(f"coupling {c.label()}: unit {fs.unit!r} of the source differs from "
+                                 f"{ft.unit!r} of the target (units are not converted)")
+            if bool(fs.extensive) != bool(ft.extensive):
+                kinds = {True: "extensive", False: "intensive"}
+                raise ValueError(f"coupling {c.label()}: the source is {kinds[bool(fs.extensive)]}, the target "
+                                 f"{kinds[bool(ft.extensive)]}")
+            if c.mapping is None and tuple(fs.shape) != tuple(ft.shape):
+                raise ValueError(f"coupling {c.label()}: item shape {tuple(fs.shape)} of the source differs "
+                                 f"from {tuple(ft.shape)} of the target")
+            values = self._pull(c)
+            if "r" in ft.access:
+                expected = tuple(np.shape(self.participants[c.target].exchange.read(c.target_field)))
+                ok = values.shape == expected
+            else:  # the item count of a write-only target is unknown here; write() checks it
+                expected = ("n", *ft.shape)
+                ok = values.ndim == len(expected) and values.shape[1:] == tuple(ft.shape)
+            if not ok:
+                raise ValueError(f"coupling {c.label()}: the (mapped) source has shape {values.shape}, "
+                                 f"the target expects {expected}")
+
+    def _pull(self, c: Coupling) -> np.ndarray:
+        values = self.participants[c.source].exchange.read(c.source_field)
+        if c.mapping is not None:
+            values = c.mapping(values)
+        return np.array(values, dtype=np.float64, copy=True)
+
+    # ------------------------------------------------------------ writers
+    def record(self, path, fields: Sequence = (), scalars: Mapping[str, Callable] | None = None,
+               every: int | None = None, interval: float | None = None) -> HDF5Recorder:
+        """Record fields and scalars into an HDF5 time series (see :class:`HDF5Recorder`).
+
+        Parameters
+        ----------
+        path : str or os.PathLike
+            HDF5 file; its folder must exist.
+        fields : sequence of (participant, field) or "participant.field"
+            Readable fields to store.
+        scalars : mapping name -> callable(manager) -> float, optional
+        every, interval : int or float
+            Exactly one: every ``every`` windows, or each time the time crosses a
+            multiple of ``interval`` [s] (checked at window ends).
+        """
+        pairs = []
+        for item in fields:
+            if isinstance(item, str):
+                if "." not in item:
+                    raise ValueError(f"field {item!r} must be written 'participant.field'")
+                item = tuple(item.split(".", 1))
+            pname, fname = item
+            self._field(pname, fname, "r")
+            pairs.append((pname, fname))
+        scalars = dict(scalars or {})
+        for name, func in scalars.items():
+            if not callable(func):
+                raise TypeError(f"scalar {name!r} must be a callable(manager) -> float")
+        w = HDF5Recorder(path, pairs, scalars, _Schedule(every, interval))
+        self.writers.append(w)
+        return w
+
+    def write_vtk(self, folder, participants: Sequence[str] | None = None,
+                  every: int | None = None, interval: float | None = None) -> VTKWriter:
+        """Call ``write_vtk(folder/<name>)`` of the participants that offer it (default all of them)."""
+        names = [n for n in self.order if hasattr(self.participants[n], "write_vtk")] \
+            if participants is None else list(participants)
+        for n in names:
+            if n not in self.participants:
+                raise ValueError(f"unknown participant {n!r}; known: {self.order}")
+            if not callable(getattr(self.participants[n], "write_vtk", None)):
+                raise ValueError(f"participant {n!r} has no write_vtk(folder)")
+        w = VTKWriter(folder, names, _Schedule(every, interval))
+        self.writers.append(w)
+        return w
+
+    def checkpoint_every(self, pattern, every: int | None = None,
+                         interval: float | None = None) -> CheckpointWriter:
+        """Schedule :meth:`checkpoint` to ``pattern`` (may contain ``{window}``, ``{time}``)."""
+        w = CheckpointWriter(pattern, _Schedule(every, interval))
+        self.writers.append(w)
+        return w
+
+    # ------------------------------------------------------------ checkpoint
+    def checkpoint(self, path) -> None:
+        """Save the whole coupled state, for :meth:`restore` (atomic write).
+
+        Stores each participant's ``save_state()``, the manager's time, window
+        index, Aitken factor and convergence history in one pickle, written to a
+        temporary file, fsynced and renamed over ``path``: a crash leaves the
+        previous checkpoint intact. Only restore files you wrote (pickle).
+
+        Raises
+        ------
+        TypeError
+            If a participant's state cannot be pickled (the message names it).
+        """
+        path = os.fspath(path)
+        states = {}
+        for name in self.order:
+            s = self.participants[name].save_state()
+            try:
+                pickle.dumps(s, protocol=pickle.HIGHEST_PROTOCOL)
+            except Exception as error:  # noqa: BLE001 - re-raised as TypeError naming the participant
+                raise TypeError(f"state of participant {name!r} cannot be pickled: {error}") from None
+            states[name] = s
+        payload = {"format": CHECKPOINT_FORMAT, "version": CHECKPOINT_VERSION, "window": self.window,
+                   "scheme": self.scheme, "window_index": self.window_index, "start_time": self.start_time,
+                   "omega": self.omega, "convergence": list(self.convergence), "participants": states}
+        tmp = f"{path}.tmp-{os.getpid()}"
+        try:
+            with open(tmp, "wb") as f:
+                pickle.dump(payload, f, protocol=pickle.HIGHEST_PROTOCOL)
+            _atomic_replace(tmp, path)
+        except BaseException:
+            if os.path.exists(tmp):
+                os.remove(tmp)
+            raise
+
+    def restore(self, path) -> None:
+        """Load a :meth:`checkpoint` into these participants; the run continues bit for bit.
+
+        Raises
+        ------
+        ValueError
+            If the file is not a coupling checkpoint, or its participants or
+            window length differ from this manager's.
+        """
+        path = os.fspath(path)
+        try:
+            with open(path, "rb") as f:
+                payload = pickle.load(f)
+        except (pickle.UnpicklingError, EOFError, AttributeError, ImportError) as error:
+            raise ValueError(f"{path!r} is not a readable coupling checkpoint: {error}") from None
+        if not isinstance(payload, dict) or payload.get("format") != CHECKPOINT_FORMAT:
+            raise ValueError(f"{path!r} is not a multigrain coupling checkpoint")
+        if payload["version"] > CHECKPOINT_VERSION:
+            raise ValueError(f"{path!r} has checkpoint version {payload['version']}, newer than {CHECKPOINT_VERSION}")
+        if sorted(payload["participants"]) != sorted(self.order):
+            raise ValueError(f"{path!r} holds participants {sorted(payload['participants'])}, "
+                             f"this manager has {sorted(self.order)}")
+        if payload["window"] != self.window:
+            raise ValueError(f"{path!r} was written with window {payload['window']!r} s, this manager "
+                             f"uses {self.window!r} s")
+        for name in self.order:
+            self.participants[name].load_state(payload["participants"][name])
+        self.window_index = int(payload["window_index"])
+        self.start_time = float(payload["start_time"])
+        self.omega = float(payload["omega"])
+        self.convergence = list(payload["convergence"])
+
+    # ------------------------------------------------------------ running
+    @property
+    def time(self) -> float:
+        """Current time [s]."""
+        return self.start_time + self.window_index * self.window
+
+    @property
+    def timing(self) -> dict[str, dict[str, float]]:
+        """Wall time per participant since construction.
+
+        ``{name: {"wall_time": s, "steps": n, "wall_time_per_step": s, "share": f}}``,
+        plus ``"manager"`` (exchange, relaxation, save/load, writers; ``steps`` =
+        windows). Shares are fractions of the total wall time in :meth:`run` and sum to 1.
+        """
+        total = self._wall_total
+        out = {}
+        for name in self.order:
+            w, n = self._wall[name], self._steps[name]
+            out[name] = {"wall_time": w, "steps": n, "wall_time_per_step": w / n if n else 0.0,
+                         "share": w / total if total > 0 else 0.0}
+        other = max(total - sum(self._wall.values()), 0.0)
+        out["manager"] = {"wall_time": other, "steps": self.window_index,
+                          "wall_time_per_step": other / self.window_index if self.window_index else 0.0,
+                          "share": other / total if total > 0 else 0.0}
+        return out
+
+    def timing_table(self) -> str:
+        """:attr:`timing` as a text table."""
+        lines = [f"{'participant':<16}{'steps':>10}{'wall [s]':>12}{'per step [s]':>14}{'share':>8}"]
+        for name, t in self.timing.items():
+            lines.append(f"{name:<16}{t['steps']:>10d}{t['wall_time']:>12.4g}"
+                         f"{t['wall_time_per_step']:>14.4g}{100 * t['share']:>7.1f}%")
+        return "\n".join(lines)
+
+    def _subcycle(self, name: str) -> None:
+        p = self.participants[name]
+        W = self.window
+        n_fixed = self.substeps.get(name)
+        clock = _time.perf_counter
+        if n_fixed is not None:
+            dt = W / n_fixed
+            limit = float(p.max_dt())
+            if dt > limit * (1 + _WINDOW_EPS):
+                raise ValueError(f"participant {name!r}: {n_fixed} sub-steps give dt = {dt:.4g} s, "
+                                 f"above its max_dt() = {limit:.4g} s")
+            for _ in range(n_fixed):
+                t0 = clock()
+                p.step(dt)
+                self._wall[name] += clock() - t0
+            self._steps[name] += n_fixed
+            return
+        tau = 0.0
+        while W - tau > _WINDOW_EPS * W:
+            limit = p.max_dt()
+            if isinstance(limit, bool) or not isinstance(limit, (int, float, np.floating, np.integer)) \
+                    or not limit > 0:  # math.inf: no limit, one step per window
+                raise ValueError(f"participant {name!r}: max_dt() must be > 0 s, got {limit!r}")
+            remaining = W - tau
+            dt = remaining if remaining - limit <= _WINDOW_EPS * W else float(limit)
+            t0 = clock()
+            p.step(dt)
+            self._wall[name] += clock() - t0
+            self._steps[name] += 1
+            tau += dt
+
+    def _sweep(self, fixed: dict[int, np.ndarray]) -> None:
+        """Run every participant once over the window; ``fixed`` holds the iterated couplings' values."""
+        if self._parallel:
+            for c in self.couplings:
+                self.participants[c.target].exchange.write(c.target_field, fixed[id(c)])
+            for name in self.order:
+                self._subcycle(name)
+            return
+        for name in self.order:
+            for c in self.couplings:
+                if c.target == name:
+                    values = fixed[id(c)] if id(c) in fixed else self._pull(c)
+                    self.participants[name].exchange.write(c.target_field, values)
+            self._subcycle(name)
+
+    def _window(self) -> None:
+        implicit = self.scheme == "implicit"
+        names = self.order
+        states = {n: self.participants[n].save_state() for n in names} if implicit else None
+        fixed = {id(c): self._pull(c) for c in self._iterated}
+        if not implicit or not self._iterated:
+            self._sweep(fixed)
+            if implicit:
+                self.convergence.append({"window": self.window_index + 1, "time": self.time + self.window,
+                                         "iterations": 1, "residual": 0.0, "converged": True})
+            return
+        kind, omega0 = self.relaxation
+        omega = math.copysign(min(abs(self.omega), omega0), self.omega) if kind == "aitken" else omega0
+        keys = [id(c) for c in self._iterated]
+        v = np.concatenate([fixed[k].ravel() for k in keys])
+        sizes = [fixed[k].size for k in keys]
+        shapes = [fixed[k].shape for k in keys]
+        r_prev = None
+        residual = math.inf
+        converged = False
+        for it in range(1, self.max_iterations + 1):
+            if it > 1:
+                for n in names:
+                    self.participants[n].load_state(states[n])
+            self._sweep(fixed)
+            h = np.concatenate([self._pull(c).ravel() for c in self._iterated])
+            r = h - v
+            norm_h = float(np.linalg.norm(h))
+            residual = float(np.linalg.norm(r)) / (norm_h if norm_h > 0 else 1.0)
+            if residual < self.tol:
+                converged = True
+                break
+            if it == self.max_iterations:
+                break
+            if kind == "aitken" and r_prev is not None:
+                dr = r - r_prev
+                denom = float(dr @ dr)
+                if denom > 0:
+                    omega = -omega * float(r_prev @ dr) / denom
+                if not math.isfinite(omega) or omega == 0.0:
+                    omega = omega0
+            v = v + omega * r
+            r_prev = r
+            parts = np.split(v, np.cumsum(sizes)[:-1])
+            fixed = {k: part.reshape(shape) for k, part, shape in zip(keys, parts, shapes)}
+        self.omega = omega
+        entry = {"window": self.window_index + 1, "time": self.time + self.window, "iterations": it,
+                 "residual": residual, "converged": converged}
+        self.convergence.append(entry)
+        if not converged:
+            msg = (f"implicit window {entry['window']} (t = {entry['time']:.6g} s) did not converge in "
+                   f"{it} iterations: relative change {residual:.3g} >= tol {self.tol:.3g}")
+            if self.on_nonconvergence == "raise":
+                raise CouplingConvergenceError(msg)
+            warnings.warn(msg, CouplingConvergenceWarning, stacklevel=3)
+
+    def run(self, t_end: float | None = None, n_windows: int | None = None, progress: bool = True) -> None:
+        r"""Advance ``n_windows`` windows, or until the first window end >= ``t_end`` [s].
+
+        The loop (``W`` = :attr:`window`; *iterated* couplings: all of them for the
+        ``"parallel"`` scheme and ``implicit_order="parallel"``, else those whose
+        source comes at or after their target in the participant order)::
+
+            for each window [t, t + W):
+                if implicit: s[p] = p.save_state() for every p
+                v = mapped(source.read(f)) for every iterated coupling   # start values
+                repeat (iteration k = 1, 2, ...):
+                    if k > 1: p.load_state(s[p]) for every p
+                    for p in order:                                   # serial: Gauss-Seidel
+                        for each coupling into p:
+                            p.exchange.write(f, v if iterated else mapped(q.exchange.read(g)))
+                        tau = 0
+                        while tau < W:                                # sub-cycling
+                            dt = W / n_p if n_p fixed else min(p.max_dt(), W - tau)
+                            p.step(dt); tau += dt
+                    (parallel: all writes first, then every p sub-cycles)
+                    if explicit: break
+                    h = mapped(source.read(f)) for every iterated coupling
+                    r = h - v
+                    if |r| / |h| < tol: break                         # converged
+                    if k == max_iterations: warn or raise             # on_nonconvergence
+                    omega = Aitken(omega, r, r_prev); v = v + omega r
+                t += W; window_index += 1
+                for each writer due this window: write (HDF5, VTK, checkpoint)
+
+        Parameters
+        ----------
+        t_end : float, optional
+            End time [s]; the run stops at the first window end ``>= t_end``
+            (windows are never shortened, so restarts stay bit for bit).
+        n_windows : int, optional
+            Number of windows; give exactly one of ``t_end`` and ``n_windows``.
+        progress : bool
+            Show a progress bar over windows and print :meth:`timing_table` at the end.
+
+        Raises
+        ------
+        ValueError
+            Both or neither of ``t_end``/``n_windows``, ``n_windows < 0``, a
+            non-finite ``t_end``, a participant whose ``max_dt()`` is not > 0
+            (``math.inf`` means no limit) or whose fixed sub-steps exceed it,
+            invalid values written into an exchange (raised by the exchange).
+        CouplingConvergenceError
+            An implicit window did not converge and ``on_nonconvergence="raise"``.
+        """
+        if (t_end is None) == (n_windows is None):
+            raise ValueError("give exactly one of t_end and n_windows")
+        if n_windows is not None:
+            if isinstance(n_windows, bool) or not isinstance(n_windows, (int, np.integer)) or n_windows < 0:
+                raise ValueError(f"n_windows must be an int >= 0, got {n_windows!r}")
+            n = int(n_windows)
+        else:
+            if isinstance(t_end, bool) or not isinstance(t_end, (int, float, np.floating)) or not math.isfinite(t_end):
+                raise ValueError(f"t_end must be a finite time in s, got {t_end!r}")
+            n = max(0, math.ceil((t_end - self.time) / self.window - 1e-9))
+        bar = None
+        if progress and n > 1:
+            from tqdm.auto import tqdm
+            bar = tqdm(total=n, unit="window", mininterval=0.5, leave=False)
+        t_start = _time.perf_counter()
+        try:
+            for _ in range(n):
+                t_before = self.time
+                self._window()
+                self.window_index += 1
+                for w in self.writers:
+                    if w.schedule.due(self.window_index, t_before, self.time):
+                        w.write(self)
+                if bar is not None:
+                    bar.update(1)
+        finally:
+            self._wall_total += _time.perf_counter() - t_start
+            if bar is not None:
+                bar.close()
+        if progress:
+            print(self.timing_table())
