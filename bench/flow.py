@@ -1,0 +1,144 @@
+r"""PFV flow benchmark: triangulation, geometry, factorisation and solves.
+
+Usage::
+
+    python bench/flow.py                      # n = 1000, 10000, 100000
+    python bench/flow.py --n 10000 --repeat 5 --out bench/results/mine.json
+
+Packing: polydisperse spheres (r uniform in [0.8, 1.2] mm) of a random loose
+cloud (:func:`dem_core.packing.random_cloud`, porosity 0.7) in a cube; the flow
+timings depend on the number of cells (~6.3 per sphere), not on the density.
+Boundary conditions: 1 Pa on ``y_lo``, 0 on ``y_hi``, other faces no-flow.
+Timed stages (best of ``--repeat`` runs, wall seconds):
+
+* ``triangulate``: :func:`flow.regular_triangulation` (Qhull, 4-D lower hull);
+* ``geometry``: :class:`flow.PoreNetwork` (pore/throat geometry, conductances,
+  Laplacian);
+* ``factorize``: nested-dissection ordering + SuperLU of the reduced Laplacian;
+* ``solve``: first solve (rhs assembly + triangular solves);
+* ``resolve``: a new pressure value on ``y_lo`` with the reused factor (the
+  per-step cost of a coupled step with an unchanged triangulation);
+* ``cg``: the iterative fallback (Jacobi-preconditioned CG, rtol 1e-10)
+  from a zero initial guess;
+* ``total_direct`` = triangulate + geometry + factorize + solve;
+  ``total_cg`` = triangulate + geometry + cg.
+
+Direct factorisation is skipped above ``--direct-limit`` unknown pores
+(default 2e5: the SuperLU factor of a 3-D network grows as ~n^{4/3} in memory
+and ~n^2 in time). Peak RSS is recorded. Targets (issue 4): total < 1 s and
+resolve < 20 ms at 10 000 spheres; 100 000 spheres within 12 GB.
+"""
+
+import argparse
+import json
+import os
+import platform
+import resource
+import sys
+import time
+
+import numpy as np
+
+HERE = os.path.dirname(os.path.abspath(__file__))
+sys.path.insert(0, os.path.dirname(HERE))
+
+from dem_core.io.atomic import atomic_write          # noqa: E402
+from dem_core.packing import random_cloud            # noqa: E402
+from flow import PoreNetwork, StokesSolver, regular_triangulation   # noqa: E402
+
+DEFAULT_OUT = os.path.join(HERE, "results", "flow.json")
+SIZES = (1000, 10000, 100000)
+R0 = 1e-3
+
+
+def packing(n, seed=1):
+    side = (n * 4.0 / 3.0 * np.pi * R0 ** 3 / (1.0 - 0.7)) ** (1.0 / 3.0)
+    centers, radii = random_cloud((0, 0, 0), (side,) * 3, n=n, radius_range=(0.8 * R0, 1.2 * R0),
+                                  seed=seed)
+    return centers, radii, np.zeros(3), np.full(3, side)
+
+
+def clock(fn):
+    t = time.perf_counter()
+    out = fn()
+    return time.perf_counter() - t, out
+
+
+def run(n, repeat, direct_limit):
+    centers, radii, lo, hi = packing(n)
+    best = {}
+
+    def keep(name, seconds):
+        best[name] = min(best.get(name, np.inf), seconds)
+
+    for _ in range(repeat):
+        t, tri = clock(lambda: regular_triangulation(centers, radii, lo, hi))
+        keep("triangulate", t)
+        t, net = clock(lambda: (lambda m: (m.laplacian(), m)[1])(PoreNetwork(tri)))
+        keep("geometry", t)
+        unknown = int((~(net.boundary[:, 2] | net.boundary[:, 3])).sum())
+        if unknown <= direct_limit:
+            solver = StokesSolver(net, method="direct")
+            solver.set_face_pressure("y_lo", 1.0)
+            solver.set_face_pressure("y_hi", 0.0)
+            keep("factorize", clock(solver.factorize)[0])
+            t, p = clock(solver.solve)
+            keep("solve", t)
+            solver.set_face_pressure("y_lo", 2.0)
+            t, p2 = clock(solver.solve)
+            keep("resolve", t)
+            assert solver.n_factorizations == 1
+        cg = StokesSolver(net, method="cg", rtol=1e-10)
+        cg.set_face_pressure("y_lo", 1.0)
+        cg.set_face_pressure("y_hi", 0.0)
+        keep("cg", clock(cg.solve)[0])
+    result = dict(n_spheres=n, n_cells=int(tri.n_cells), n_pores=int(net.n_pores),
+                  n_throats=int(net.n_throats), n_unknowns=unknown, repeat=repeat, **best)
+    if "factorize" in best:
+        result["total_direct"] = best["triangulate"] + best["geometry"] + best["factorize"] \
+            + best["solve"]
+    result["total_cg"] = best["triangulate"] + best["geometry"] + best["cg"]
+    result["peak_rss_gb"] = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1e6
+    return result
+
+
+def table(rows):
+    cols = ["n_spheres", "n_pores", "triangulate", "geometry", "factorize", "solve", "resolve",
+            "cg", "total_direct", "total_cg", "peak_rss_gb"]
+    lines = ["  ".join(f"{c:>12}" for c in cols)]
+    for r in rows:
+        cells = []
+        for c in cols:
+            v = r.get(c)
+            cells.append(f"{'-':>12}" if v is None else
+                         f"{v:>12d}" if isinstance(v, int) else f"{v:>12.4f}")
+        lines.append("  ".join(cells))
+    return "\n".join(lines)
+
+
+def main(argv=None):
+    p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    p.add_argument("--n", type=int, nargs="*", default=list(SIZES))
+    p.add_argument("--repeat", type=int, default=3)
+    p.add_argument("--direct-limit", type=int, default=200_000)
+    p.add_argument("--out", default=DEFAULT_OUT)
+    args = p.parse_args(argv)
+    rows = []
+    for n in args.n:
+        rows.append(run(n, args.repeat if n <= 10000 else 1, args.direct_limit))
+        print(table(rows[-1:]).splitlines()[-1] if len(rows) > 1 else table(rows), flush=True)
+        doc = dict(meta=dict(machine=platform.machine(), python=platform.python_version(),
+                             numpy=np.__version__, load_1min=os.getloadavg()[0],
+                             time=time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime())),
+                   units="seconds (best of repeat), GB", runs=rows)
+        os.makedirs(os.path.dirname(os.path.abspath(args.out)), exist_ok=True)
+        with atomic_write(args.out) as tmp:
+            with open(tmp, "w") as f:
+                json.dump(doc, f, indent=1)
+    print()
+    print(table(rows))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

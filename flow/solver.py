@@ -1,0 +1,406 @@
+r"""Steady incompressible pore-network (PFV) pressure solver.
+
+Contract
+--------
+Mass balance of every pore, :math:`\sum_j g_{ij}(p_i - p_j) = s_i`
+(:math:`s_i` [m³/s]: fluid injected into pore i through an imposed-flux wall),
+i.e. :math:`\mathsf{L} p = s` with the Laplacian of :mod:`flow.network`.
+Pores with imposed pressure (Dirichlet, [Pa]) are eliminated:
+
+.. math:: \mathsf{L}_{uu}\, p_u = s_u - \mathsf{L}_{uk}\, p_k .
+
+Boundary conditions per box face (order :data:`flow.triangulation.FACES`):
+imposed pressure on all pores touching the face, imposed total flux into the
+box distributed over the face's pores by their wall area, or no-flow (the
+default); plus imposed pressure on chosen pores, which overrides the faces.
+A pore on an edge between two pressure faces gets the mean of their values.
+
+The factorisation of :math:`\mathsf{L}_{uu}` depends only on the conductances
+and on *which* pores are Dirichlet; it is kept on the solver and reused when
+only values (pressures, fluxes) change. Changing the set of Dirichlet pores
+refactorises; a new packing needs a new :class:`~flow.network.PoreNetwork`
+and solver. ``n_factorizations`` counts the factorisations.
+
+:func:`solve_reduced` and :func:`reduce_system` are pure; :class:`StokesSolver`
+is the thin stateful layer the transient and coupled solvers will extend.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import scipy.sparse as sp
+import scipy.sparse.linalg as spla
+from scipy.sparse.csgraph import connected_components
+
+from .network import PoreNetwork
+from .triangulation import FACES, face_index
+
+#: above this many unknowns ``method="auto"`` uses preconditioned CG
+DIRECT_LIMIT = 2_000_000
+
+
+def nested_dissection(adjacency, position, leaf_size=32):
+    r"""Geometric nested-dissection ordering of a sparse graph.
+
+    Parameters
+    ----------
+    adjacency : scipy.sparse.csr_matrix, shape (n, n)
+        Symmetric sparsity pattern (values ignored).
+    position : ndarray, shape (n, 3)
+        A point per node [m] (pore centres).
+    leaf_size : int
+        Sets of at most this many nodes are not split further.
+
+    Returns
+    -------
+    ndarray of int64, shape (n,)
+        Permutation: eliminate ``perm[0]`` first.
+
+    Notes
+    -----
+    Recursive coordinate bisection at the median of the widest axis; the
+    nodes of one half adjacent to the other half (the smaller of the two such
+    sets) form the separator, numbered after both halves [1]_. On 3-D pore networks it gives several
+    times less fill than SuperLU's minimum-degree orderings.
+
+    References
+    ----------
+    .. [1] George, A. (1973). Nested dissection of a regular finite element
+       mesh. SIAM J. Numer. Anal. 10, 345-363.
+    """
+    adjacency = sp.csr_matrix(adjacency)
+    indptr, indices = adjacency.indptr, adjacency.indices
+    n = position.shape[0]
+    side = np.zeros(n, dtype=np.int8)
+    out = []
+    stack = [(np.arange(n), False)]
+    while stack:                                # explicit stack: post-order L, R, separator
+        nodes, done = stack.pop()
+        if done or nodes.size <= leaf_size:
+            out.append(nodes)
+            continue
+        p = position[nodes]
+        axis = int(np.argmax(p.max(axis=0) - p.min(axis=0)))
+        upper = p[:, axis] > np.median(p[:, axis])
+        low, high = nodes[~upper], nodes[upper]
+        if low.size == 0 or high.size == 0:
+            out.append(nodes)
+            continue
+        seps = []
+        for mine, theirs in ((low, high), (high, low)):
+            side[theirs] = 2
+            starts = indptr[mine]
+            count = indptr[mine + 1] - starts
+            rows = np.repeat(np.arange(mine.size), count)
+            offsets = np.arange(count.sum()) - np.repeat(np.cumsum(count) - count, count)
+            neighbour = indices[np.repeat(starts, count) + offsets]
+            hit = np.zeros(mine.size, dtype=bool)
+            hit[rows[side[neighbour] == 2]] = True
+            side[theirs] = 0
+            seps.append(hit)
+        if seps[0].sum() <= seps[1].sum():      # the smaller one-sided separator
+            low, high, hit = low, high, seps[0]
+        else:
+            low, high, hit = high, low, seps[1]
+        stack.append((low[hit], True))          # popped last: numbered last
+        stack.append((high, False))
+        stack.append((low[~hit], False))
+    return np.concatenate(out)
+
+
+def factorize(matrix, position=None):
+    r"""Sparse LU of a symmetric positive definite matrix (SuperLU, symmetric mode).
+
+    Parameters
+    ----------
+    matrix : sparse matrix, shape (n, n)
+    position : ndarray, shape (n, 3), optional
+        Node positions for a :func:`nested_dissection` ordering; without them
+        SuperLU's COLAMD ordering is used (much more fill in 3-D).
+
+    Returns
+    -------
+    callable
+        ``solve(b)`` for right-hand sides of shape (n,).
+    """
+    matrix = sp.csr_matrix(matrix)
+    options = dict(diag_pivot_thresh=0.0, options=dict(SymmetricMode=True))
+    if position is None:
+        return spla.splu(matrix.tocsc(), **options).solve
+    perm = nested_dissection(matrix, position)
+    lu = spla.splu(matrix[perm][:, perm].tocsc(), permc_spec="NATURAL", **options)
+
+    def solve(b):
+        x = np.empty_like(b, dtype=np.float64)
+        x[perm] = lu.solve(np.ascontiguousarray(b[perm], dtype=np.float64))
+        return x
+    return solve
+
+
+def reduce_system(lap, fixed, fixed_values, source):
+    r"""Eliminate Dirichlet nodes from :math:`\mathsf{L} p = s`.
+
+    Parameters
+    ----------
+    lap : scipy.sparse matrix, shape (n, n)
+        Laplacian.
+    fixed : ndarray of bool, shape (n,)
+        Dirichlet nodes.
+    fixed_values : ndarray, shape (n,)
+        Imposed values on fixed nodes (others ignored) [Pa].
+    source : ndarray, shape (n,)
+        Source :math:`s` [m³/s].
+
+    Returns
+    -------
+    a_uu : csr_matrix
+        :math:`\mathsf{L}_{uu}`.
+    rhs : ndarray
+        :math:`s_u - \mathsf{L}_{uk} p_k`.
+    a_uk : csr_matrix
+        :math:`\mathsf{L}_{uk}` (to rebuild the rhs for new values).
+    """
+    free = ~fixed
+    rows = lap[free]
+    a_uu = rows[:, free].tocsr()
+    a_uk = rows[:, fixed].tocsr()
+    rhs = source[free] - a_uk @ fixed_values[fixed]
+    return a_uu, rhs, a_uk
+
+
+def solve_reduced(solve, a_uu, rhs, *, method="direct", x0=None, rtol=1e-12, maxiter=None):
+    """Solve :math:`\\mathsf{L}_{uu} x = b` with a factor ``solve`` or Jacobi-preconditioned CG."""
+    if method == "direct":
+        return solve(rhs)
+    diag = a_uu.diagonal()
+    precond = spla.LinearOperator(a_uu.shape, matvec=lambda v: v / diag, dtype=np.float64)
+    x, info = spla.cg(a_uu, rhs, x0=x0, rtol=rtol, atol=0.0, M=precond, maxiter=maxiter)
+    if info != 0:
+        raise RuntimeError(f"conjugate gradients did not converge (info={info})")
+    return x
+
+
+class StokesSolver:
+    """Steady pressure field of a :class:`~flow.network.PoreNetwork`.
+
+    Parameters
+    ----------
+    network : PoreNetwork
+    method : {"auto", "direct", "cg"}
+        ``"direct"``: SuperLU factor reused across solves; ``"cg"``: conjugate
+        gradients with a Jacobi preconditioner, warm-started from the last
+        solution; ``"auto"``: direct up to :data:`DIRECT_LIMIT` unknowns.
+    rtol : float
+        Relative residual tolerance of CG.
+
+    Notes
+    -----
+    Set boundary conditions with :meth:`set_face_pressure`,
+    :meth:`set_face_flux`, :meth:`set_pore_pressure`; then :meth:`solve`.
+    Preconditions of :meth:`solve`: a pressure is imposed somewhere, otherwise
+    the system is singular and ``ValueError`` is raised. Groups of pores
+    connected (through throats of non-zero conductance) to no imposed pressure
+    -- pores sealed by overlapping spheres -- carry no flow; they are listed in
+    the mask ``isolated``, get pressure 0 and receive no imposed flux.
+    """
+
+    def __init__(self, network: PoreNetwork, method="auto", rtol=1e-12):
+        if method not in ("auto", "direct", "cg"):
+            raise ValueError(f"method must be 'auto', 'direct' or 'cg', got {method!r}")
+        self.network = network
+        self.method = method
+        self.rtol = float(rtol)
+        self.face_pressure = [None] * 6
+        self.face_flux = [None] * 6
+        self.pore_pressure = {}
+        self.pressure = None
+        self.n_factorizations = 0
+        self._factor_key = None
+        self._factor = None
+        self._a_uu = None
+        self._a_uk = None
+        self._components = None
+        self.isolated = None
+
+    # -- boundary conditions -------------------------------------------------------------
+    def set_face_pressure(self, face, pressure):
+        """Impose ``pressure`` [Pa] on every pore touching ``face`` (name or 0..5)."""
+        f = face_index(face)
+        pressure = float(pressure)
+        if not np.isfinite(pressure):
+            raise ValueError(f"pressure on {FACES[f]} must be finite, got {pressure!r}")
+        self.face_pressure[f] = pressure
+        self.face_flux[f] = None
+
+    def set_face_flux(self, face, flux):
+        """Impose the total volumetric flux ``flux`` [m³/s] *into* the box through ``face``."""
+        f = face_index(face)
+        flux = float(flux)
+        if not np.isfinite(flux):
+            raise ValueError(f"flux on {FACES[f]} must be finite, got {flux!r}")
+        self.face_flux[f] = flux
+        self.face_pressure[f] = None
+
+    def set_no_flow(self, face):
+        """Make ``face`` impermeable (the default)."""
+        f = face_index(face)
+        self.face_pressure[f] = None
+        self.face_flux[f] = None
+
+    def set_pore_pressure(self, pores, pressure):
+        """Impose pressures [Pa] on chosen pores (overrides face pressures)."""
+        pores = np.atleast_1d(np.asarray(pores, dtype=np.int64))
+        values = np.broadcast_to(np.asarray(pressure, dtype=np.float64), pores.shape)
+        n = self.network.n_pores
+        if pores.size and (pores.min() < 0 or pores.max() >= n):
+            raise ValueError(f"pore indices must be in 0..{n - 1}, "
+                             f"got {pores.min()}..{pores.max()}")
+        if not np.all(np.isfinite(values)):
+            raise ValueError("pore pressures must be finite")
+        for p, v in zip(pores.tolist(), values.tolist()):
+            self.pore_pressure[p] = v
+
+    def clear_pore_pressure(self):
+        self.pore_pressure = {}
+
+    # -- assembly ------------------------------------------------------------------------
+    def _dirichlet(self):
+        net = self.network
+        n = net.n_pores
+        total = np.zeros(n)
+        count = np.zeros(n)
+        for f, value in enumerate(self.face_pressure):
+            if value is not None:
+                on = net.boundary[:, f]
+                total[on] += value
+                count[on] += 1.0
+        fixed = count > 0
+        values = np.where(fixed, total / np.maximum(count, 1.0), 0.0)
+        if self.pore_pressure:
+            idx = np.fromiter(self.pore_pressure.keys(), dtype=np.int64)
+            fixed[idx] = True
+            values[idx] = np.fromiter(self.pore_pressure.values(), dtype=np.float64)
+        isolated = self._isolated(fixed)
+        self.isolated = isolated
+        return fixed | isolated, values
+
+    def _source(self, fixed):
+        net = self.network
+        source = np.zeros(net.n_pores)
+        for f, flux in enumerate(self.face_flux):
+            if flux is None or flux == 0.0:
+                continue
+            area = np.where(fixed, 0.0, net.wall_area[:, f])
+            if area.sum() <= 0.0:
+                raise ValueError(f"flux imposed on {FACES[f]} but none of its pores is free "
+                                 "(all carry an imposed pressure)")
+            source += flux * area / area.sum()
+        return source
+
+    def _isolated(self, fixed):
+        """Pores in groups connected to no imposed pressure; ``ValueError`` if all are."""
+        net = self.network
+        if not np.any(fixed):
+            raise ValueError("no pressure imposed anywhere: the incompressible system is "
+                             "singular; impose a pressure on a face or a pore")
+        if self._components is None:
+            open_ = net.conductance > 0.0
+            graph = sp.coo_matrix((np.ones(int(open_.sum())), tuple(net.throats[open_].T)),
+                                  shape=(net.n_pores, net.n_pores))
+            self._components = connected_components(graph, directed=False)[1]
+        comp = self._components
+        has = np.zeros(comp.max() + 1, dtype=bool)
+        has[comp[fixed]] = True
+        return ~has[comp]
+
+    def _method(self, n_free):
+        if self.method == "auto":
+            return "direct" if n_free <= DIRECT_LIMIT else "cg"
+        return self.method
+
+    def factorize(self):
+        """Assemble and factorise :math:`\\mathsf{L}_{uu}` for the current Dirichlet set.
+
+        Called by :meth:`solve` when needed; a no-op while the Dirichlet set is unchanged.
+        """
+        fixed, _ = self._dirichlet()
+        key = fixed.tobytes()
+        if key == self._factor_key:
+            return
+        lap = self.network.laplacian()
+        free = ~fixed
+        zeros = np.zeros(lap.shape[0])
+        self._a_uu, _, self._a_uk = reduce_system(lap, fixed, zeros, zeros)
+        if self._method(int(free.sum())) == "direct":
+            centre = self.network.geometry["centre"][self.network.cells]
+            self._factor = factorize(self._a_uu, centre[free])
+            self.n_factorizations += 1
+        else:
+            self._factor = None
+        self._factor_key = key
+
+    def solve(self):
+        """Solve for the pore pressures [Pa], shape (n_pores,); also stored as ``pressure``."""
+        fixed, values = self._dirichlet()
+        for f in range(6):
+            if self.face_pressure[f] is not None and self.face_flux[f] is not None:
+                raise ValueError(f"face {FACES[f]} has both a pressure and a flux")
+        self.factorize()
+        source = self._source(fixed)
+        free = ~fixed
+        rhs = source[free] - self._a_uk @ values[fixed]
+        method = self._method(int(free.sum()))
+        x0 = None if self.pressure is None else self.pressure[free]
+        x = solve_reduced(self._factor, self._a_uu, rhs, method=method, x0=x0, rtol=self.rtol)
+        p = values.copy()
+        p[free] = x
+        self.pressure = p
+        self._fixed = fixed
+        self._source_last = source
+        return p
+
+    # -- results ---------------------------------------------------------------------------
+    def pore_inflow(self):
+        r"""Net inflow from outside the network into each pore [m³/s]: :math:`(\mathsf{L}p)_i`."""
+        if self.pressure is None:
+            raise RuntimeError("call solve() first")
+        return self.network.laplacian() @ self.pressure
+
+    def throat_flux(self):
+        """Flux through each throat from ``throats[:, 0]`` to ``throats[:, 1]`` [m³/s]."""
+        if self.pressure is None:
+            raise RuntimeError("call solve() first")
+        t = self.network.throats
+        return self.network.conductance * (self.pressure[t[:, 0]] - self.pressure[t[:, 1]])
+
+    def face_fluxes(self) -> dict:
+        """Volumetric flux *into* the box through each face [m³/s], and through ``"pores"``.
+
+        Pressure faces: the sum over their pores of :meth:`pore_inflow` (a pore
+        on two pressure faces counts half for each); flux faces: the imposed
+        flux that reached free pores; no-flow faces: 0. ``"pores"``: inflow at
+        pores with an individually imposed pressure. The values sum to zero up
+        to solver precision (mass conservation).
+        """
+        inflow = self.pore_inflow()
+        net = self.network
+        fixed = self._fixed
+        on_pressure_face = np.zeros(net.n_pores)
+        for f, v in enumerate(self.face_pressure):
+            if v is not None:
+                on_pressure_face += net.boundary[:, f]
+        chosen = np.zeros(net.n_pores, dtype=bool)
+        if self.pore_pressure:
+            chosen[np.fromiter(self.pore_pressure.keys(), dtype=np.int64)] = True
+        out = {}
+        for f, name in enumerate(FACES):
+            if self.face_pressure[f] is not None:
+                on = net.boundary[:, f] & fixed & ~chosen
+                out[name] = float((inflow[on] / on_pressure_face[on]).sum())
+            elif self.face_flux[f] is not None:
+                area = np.where(fixed, 0.0, net.wall_area[:, f])
+                out[name] = float(self.face_flux[f]) if area.sum() > 0 else 0.0
+            else:
+                out[name] = 0.0
+        out["pores"] = float(inflow[chosen].sum())
+        return out

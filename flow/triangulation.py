@@ -1,0 +1,276 @@
+r"""Regular (weighted, power) Delaunay triangulation of spheres in a box.
+
+Contract
+--------
+:func:`regular_triangulation` takes sphere centres ``(n, 3)`` [m], radii
+``(n,)`` [m] and an axis-aligned box ``[lo, hi]`` [m] and returns a
+:class:`Triangulation` of plain arrays. Vertices ``0 .. n-1`` are the spheres;
+vertices ``n + f`` (``f = 0..5``, order :data:`FACES`) are six *fictitious
+boundary spheres*, one per wall. Nothing here knows about fluids; the pore
+geometry is in :mod:`flow.geometry`.
+
+Construction
+------------
+The regular triangulation of weighted points :math:`(c_i, w_i = r_i^2)` is the
+dual of their power (Laguerre) diagram; it is the projection of the lower
+convex hull of the lifted points
+
+.. math:: \hat c_i = (x_i, y_i, z_i, |c_i|^2 - r_i^2) \in \mathbb{R}^4,
+
+i.e. of the hull facets whose outward normal has a negative 4th component [1]_.
+Qhull (``scipy.spatial.ConvexHull``, option ``Qt``: triangulated output) does
+the hull. Coordinates are centred on the box and scaled by its largest side
+first, so that Qhull's tolerances are relative to the packing.
+
+Walls are closed as in YADE's FlowEngine [2]_: each wall is a sphere of radius
+:math:`R` (``wall_radius_factor`` times the largest box side) whose centre lies
+at distance :math:`R` outside the wall plane, opposite the box centre, so that
+its surface touches the wall at the centre of the face. As :math:`R \to \infty`
+its power function :math:`|x - c|^2 - R^2 \approx 2 R\,\delta(x)` (δ: distance
+from the wall into the box) makes its power cell the half-space beyond the wall,
+and every power cell of a real sphere is clipped exactly by the walls. Only the
+*combinatorics* are taken from the finite-:math:`R` triangulation; all
+geometry (:mod:`flow.geometry`) is evaluated in the limit :math:`R \to \infty`,
+where a fictitious vertex is a direction (the outward wall normal) and a plane,
+so a cell with real vertices ``a, b, c`` and one wall is the prism between
+triangle ``abc`` and its projection onto the wall. The sagitta of the finite
+sphere, :math:`s^2 / 2R` at distance :math:`s` from the face centre, bounds the
+wall misplacement seen by the combinatorics (``L/4000`` at the corners with the
+default factor 1e3).
+
+Cells are classified by their number ``k`` of fictitious vertices: ``k = 0``
+interior, ``k = 1`` face, ``k = 2`` edge, ``k = 3`` corner cells. Cells with
+four fictitious vertices lie outside the box and are marked inactive. A cell
+touching two *opposite* walls means a packing one sphere thick; it is rejected.
+
+Limitations: spheres whose power cell is empty (small rattlers hidden by their
+neighbours) are not vertices of any cell (``hidden`` lists them); periodic
+boundaries are not supported.
+
+References
+----------
+.. [1] Edelsbrunner, H. & Shah, N. R. (1996). Incremental topological flipping
+   works for regular triangulations. Algorithmica 15, 223-241.
+.. [2] Chareyre, B., Cortis, A., Catalano, E. & Barthélemy, E. (2012).
+   Pore-scale modeling of viscous flow and induced forces in dense sphere
+   packings. Transp. Porous Media 94, 595-615.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.spatial import ConvexHull
+
+#: wall (face) names in the order of the fictitious vertices ``n + f``
+FACES = ("x_lo", "x_hi", "y_lo", "y_hi", "z_lo", "z_hi")
+#: outward unit normal of every face, shape (6, 3)
+FACE_NORMALS = np.array([[-1, 0, 0], [1, 0, 0], [0, -1, 0], [0, 1, 0], [0, 0, -1], [0, 0, 1]],
+                        dtype=np.float64)
+#: local vertex indices of the facet opposite vertex k of a tetrahedron
+FACET_VERTICES = np.array([[1, 2, 3], [0, 2, 3], [0, 1, 3], [0, 1, 2]], dtype=np.int64)
+
+
+def face_index(face) -> int:
+    """Index 0..5 of a face given as an int or a name like ``"y_lo"``."""
+    if isinstance(face, (int, np.integer)):
+        if not 0 <= int(face) < 6:
+            raise ValueError(f"face index must be in 0..5, got {face}")
+        return int(face)
+    if face not in FACES:
+        raise ValueError(f"face must be one of {FACES}, got {face!r}")
+    return FACES.index(face)
+
+
+def face_plane_offsets(lo, hi) -> np.ndarray:
+    r"""Offsets :math:`h_f` of the six wall planes :math:`n_f \cdot x = h_f` [m], shape (6,)."""
+    lo = np.asarray(lo, dtype=np.float64)
+    hi = np.asarray(hi, dtype=np.float64)
+    return np.array([-lo[0], hi[0], -lo[1], hi[1], -lo[2], hi[2]])
+
+
+@dataclass(frozen=True)
+class Triangulation:
+    """Regular triangulation of spheres in a box (arrays only).
+
+    Attributes
+    ----------
+    centers : ndarray, shape (n_spheres, 3)
+        Sphere centres [m] (a copy of the input).
+    radii : ndarray, shape (n_spheres,)
+        Sphere radii [m].
+    lo, hi : ndarray, shape (3,)
+        Box corners [m].
+    tetra : ndarray of int64, shape (n_cells, 4)
+        Vertex indices of each cell, positively oriented (finite-R geometry);
+        an index ``>= n_spheres`` is the fictitious sphere of face
+        ``index - n_spheres``.
+    neighbours : ndarray of int64, shape (n_cells, 4)
+        Cell across the facet opposite local vertex ``k``; -1 on the hull.
+    n_fictitious : ndarray of int64, shape (n_cells,)
+        Number ``k`` of fictitious vertices of each cell.
+    active : ndarray of bool, shape (n_cells,)
+        Cells that are pores inside the box (``k <= 3``).
+    boundary : ndarray of bool, shape (n_cells, 6)
+        ``boundary[c, f]``: cell ``c`` touches wall ``f``.
+    facets : ndarray of int64, shape (n_facets, 3)
+        Vertex indices of each facet between two active cells (each once).
+    facet_cells : ndarray of int64, shape (n_facets, 2)
+        The two cells sharing each facet, ``facet_cells[:, 0] < facet_cells[:, 1]``.
+    hidden : ndarray of int64
+        Spheres that are vertices of no cell (empty power cell).
+    """
+
+    centers: np.ndarray
+    radii: np.ndarray
+    lo: np.ndarray
+    hi: np.ndarray
+    tetra: np.ndarray
+    neighbours: np.ndarray
+    n_fictitious: np.ndarray
+    active: np.ndarray
+    boundary: np.ndarray
+    facets: np.ndarray
+    facet_cells: np.ndarray
+    hidden: np.ndarray
+
+    @property
+    def n_spheres(self) -> int:
+        return self.centers.shape[0]
+
+    @property
+    def n_cells(self) -> int:
+        return self.tetra.shape[0]
+
+    @property
+    def n_facets(self) -> int:
+        return self.facets.shape[0]
+
+
+def validate_packing(centers, radii, lo, hi):
+    """Check and convert a packing; raise ``ValueError`` naming the bad value.
+
+    Returns ``(centers (n, 3), radii (n,), lo (3,), hi (3,))`` as float64 arrays.
+    """
+    centers = np.ascontiguousarray(centers, dtype=np.float64)
+    radii = np.ascontiguousarray(radii, dtype=np.float64)
+    lo = np.asarray(lo, dtype=np.float64).reshape(-1)
+    hi = np.asarray(hi, dtype=np.float64).reshape(-1)
+    if centers.ndim != 2 or centers.shape[1] != 3:
+        raise ValueError(f"centers must have shape (n, 3), got {centers.shape}")
+    n = centers.shape[0]
+    if radii.shape != (n,):
+        raise ValueError(f"radii must have shape ({n},), got {radii.shape}")
+    if n < 4:
+        raise ValueError(f"need at least 4 spheres to triangulate, got {n}")
+    if lo.shape != (3,) or hi.shape != (3,):
+        raise ValueError(f"lo and hi must have 3 components, got {lo.shape} and {hi.shape}")
+    if not (np.all(np.isfinite(lo)) and np.all(np.isfinite(hi)) and np.all(lo < hi)):
+        raise ValueError(f"box needs finite lo < hi on every axis, got lo={lo}, hi={hi}")
+    if not np.all(np.isfinite(centers)):
+        bad = np.flatnonzero(~np.all(np.isfinite(centers), axis=1))[0]
+        raise ValueError(f"centers must be finite, got {centers[bad]} for sphere {bad}")
+    if not np.all(np.isfinite(radii)) or np.any(radii <= 0.0):
+        bad = np.flatnonzero(~(np.isfinite(radii) & (radii > 0.0)))[0]
+        raise ValueError(f"radius must be finite and > 0 m, got {radii[bad]!r} for sphere {bad}")
+    outside = np.any((centers <= lo) | (centers >= hi), axis=1)
+    if np.any(outside):
+        bad = np.flatnonzero(outside)[0]
+        raise ValueError(f"sphere {bad} with centre {centers[bad]} m is outside the box "
+                         f"lo={lo}, hi={hi}")
+    uniq, inverse, counts = np.unique(centers, axis=0, return_inverse=True, return_counts=True)
+    if uniq.shape[0] < n:
+        dup = np.flatnonzero(counts[inverse.reshape(-1)] > 1)[:2]
+        raise ValueError(f"duplicate centres: spheres {dup[0]} and {dup[1]} at {centers[dup[0]]} m")
+    return centers, radii, lo, hi
+
+
+def regular_triangulation(centers, radii, lo, hi, *, wall_radius_factor=1e3) -> Triangulation:
+    r"""Regular triangulation of spheres in the box ``[lo, hi]`` with wall spheres.
+
+    Parameters
+    ----------
+    centers : array_like, shape (n, 3)
+        Sphere centres [m], strictly inside the box, distinct; ``n >= 4``.
+    radii : array_like, shape (n,)
+        Sphere radii [m], finite and > 0.
+    lo, hi : array_like, shape (3,)
+        Box corners [m], ``lo < hi``.
+    wall_radius_factor : float
+        Radius of the fictitious wall spheres in units of the largest box side
+        (module Notes); > 1.
+
+    Returns
+    -------
+    Triangulation
+
+    Raises
+    ------
+    ValueError
+        Bad input (too few spheres, duplicate centres, centres outside the
+        box, non-finite or non-positive radius), a degenerate packing that
+        Qhull cannot triangulate, or a cell touching opposite walls.
+    """
+    centers, radii, lo, hi = validate_packing(centers, radii, lo, hi)
+    if not wall_radius_factor > 1.0:
+        raise ValueError(f"wall_radius_factor must be > 1, got {wall_radius_factor}")
+    n = centers.shape[0]
+    mid = 0.5 * (lo + hi)
+    scale = float(np.max(hi - lo))
+    x = (centers - mid) / scale
+    r = radii / scale
+    half = 0.5 * (hi - lo) / scale
+    big = float(wall_radius_factor)
+    # wall sphere f: centre (h_f + R) n_f, radius R  ->  weight |c|^2 - R^2 = h_f^2 + 2 h_f R
+    h = np.repeat(half, 2)
+    wall_centres = FACE_NORMALS * (h + big)[:, None]
+    wall_weight = h * h + 2.0 * h * big
+    lifted = np.empty((n + 6, 4))
+    lifted[:n, :3] = x
+    lifted[:n, 3] = np.einsum("ij,ij->i", x, x) - r * r
+    lifted[n:, :3] = wall_centres
+    lifted[n:, 3] = wall_weight
+    try:
+        hull = ConvexHull(lifted, qhull_options="Qt")
+    except Exception as exc:  # scipy.spatial.QhullError: degenerate input
+        raise ValueError(f"packing cannot be triangulated (degenerate): {exc}") from None
+    lower = hull.equations[:, 3] < 0.0
+    index = np.full(hull.simplices.shape[0], -1, dtype=np.int64)
+    index[lower] = np.arange(int(lower.sum()))
+    tetra = hull.simplices[lower].astype(np.int64)
+    neighbours = index[hull.neighbors[lower]]
+    # orient positively in the finite geometry (swap local vertices 0 and 1 if needed)
+    p = lifted[:, :3][tetra]
+    det = np.einsum("ij,ij->i", p[:, 1] - p[:, 0], np.cross(p[:, 2] - p[:, 0], p[:, 3] - p[:, 0]))
+    flip = det < 0.0
+    tetra[flip, :2] = tetra[flip, 1::-1]
+    neighbours[flip, :2] = neighbours[flip, 1::-1]
+
+    fict = tetra >= n
+    n_fict = fict.sum(axis=1)
+    boundary = np.zeros((tetra.shape[0], 6), dtype=bool)
+    rows, cols = np.nonzero(fict)
+    boundary[rows, tetra[rows, cols] - n] = True
+    active = n_fict <= 3
+    opposite = (boundary[:, 0::2] & boundary[:, 1::2]).any(axis=1) & active
+    if np.any(opposite):
+        raise ValueError(f"packing is too thin: {int(opposite.sum())} cells touch two opposite "
+                         "walls; add spheres or shrink the box")
+
+    # facets between two active cells, each once
+    cell = np.repeat(np.arange(tetra.shape[0]), 4)
+    local = np.tile(np.arange(4), tetra.shape[0])
+    other = neighbours.reshape(-1)
+    keep = (other > cell) & active[cell] & active[np.maximum(other, 0)]
+    cell, local, other = cell[keep], local[keep], other[keep]
+    facets = tetra[cell[:, None], FACET_VERTICES[local]]
+    facet_cells = np.stack([cell, other], axis=1)
+
+    used = np.zeros(n, dtype=bool)
+    real = tetra[active & (n_fict < 4)]
+    used[real[real < n]] = True
+    return Triangulation(centers=centers.copy(), radii=radii.copy(), lo=lo.copy(), hi=hi.copy(),
+                         tetra=tetra, neighbours=neighbours, n_fictitious=n_fict, active=active,
+                         boundary=boundary, facets=facets, facet_cells=facet_cells,
+                         hidden=np.flatnonzero(~used))

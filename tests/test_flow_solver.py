@@ -1,0 +1,118 @@
+"""Steady pressure solve: mass conservation, factor reuse, errors (flow.solver)."""
+import numpy as np
+import pytest
+
+from flow import PoreNetwork, StokesSolver
+from flow.network import laplacian
+
+LO, HI = np.zeros(3), np.full(3, 1e-2)
+
+
+def random_network(n=300, seed=0):
+    rng = np.random.default_rng(seed)
+    centers = LO + 0.05e-2 + rng.random((n, 3)) * (HI - LO - 0.1e-2)
+    radii = 3e-4 + 4e-4 * rng.random(n)
+    return PoreNetwork.from_packing(centers, radii, LO, HI, viscosity=1e-3)
+
+
+def test_laplacian_has_zero_row_sums_and_is_symmetric():
+    lap = laplacian(4, np.array([[0, 1], [1, 2], [2, 3], [0, 3]]), np.array([1.0, 2.0, 3.0, 4.0]))
+    np.testing.assert_allclose(lap @ np.ones(4), 0.0)
+    np.testing.assert_allclose((lap - lap.T).toarray(), 0.0)
+    assert lap[0, 0] == 5.0 and lap[0, 1] == -1.0
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_boundary_fluxes_sum_to_zero(seed):
+    """Mass conservation (OpenPNM SubclassedTransportTest idea): inflow + outflow = 0
+    to solver precision (1e-10 of the largest face flux) for random packings,
+    with pressure, flux and pore-pressure conditions mixed."""
+    net = random_network(seed=seed)
+    solver = StokesSolver(net)
+    solver.set_face_pressure("x_lo", 3.0)
+    solver.set_face_pressure("z_hi", -1.0)
+    solver.set_face_flux("y_lo", 2e-9)
+    solver.set_pore_pressure([net.n_pores // 2], 5.0)
+    p = solver.solve()
+    assert np.all(np.isfinite(p))
+    fluxes = solver.face_fluxes()
+    scale = max(abs(v) for v in fluxes.values())
+    assert abs(sum(fluxes.values())) < 1e-10 * scale
+    assert fluxes["y_lo"] == 2e-9 and fluxes["x_hi"] == 0.0
+    # the balance of every free pore holds: its net outflow equals its source
+    inflow = solver.pore_inflow()
+    free = ~solver._fixed
+    np.testing.assert_allclose(inflow[free], solver._source_last[free], atol=1e-12 * scale)
+
+
+def test_factor_is_reused_when_only_values_change():
+    net = random_network(seed=4)
+    solver = StokesSolver(net, method="direct")
+    solver.set_face_pressure("y_lo", 1.0)
+    solver.set_face_pressure("y_hi", 0.0)
+    p1 = solver.solve()
+    solver.set_face_pressure("y_lo", 2.0)
+    solver.set_face_flux("x_lo", 1e-10)
+    p2 = solver.solve()
+    assert solver.n_factorizations == 1
+    solver.set_no_flow("x_lo")
+    np.testing.assert_allclose(solver.solve(), 2 * p1, rtol=1e-10)   # linearity, same factor
+    assert solver.n_factorizations == 1
+    solver.set_face_pressure("z_lo", 0.0)                            # new Dirichlet set
+    solver.solve()
+    assert solver.n_factorizations == 2
+    assert not np.allclose(p1, p2)
+
+
+def test_cg_fallback_matches_direct():
+    net = random_network(seed=5)
+    results = []
+    for method in ("direct", "cg"):
+        solver = StokesSolver(net, method=method)
+        solver.set_face_pressure("z_lo", 1.0)
+        solver.set_face_pressure("z_hi", 0.0)
+        results.append(solver.solve())
+    np.testing.assert_allclose(results[1], results[0], atol=1e-8)
+
+
+def test_no_imposed_pressure_is_singular():
+    solver = StokesSolver(random_network(seed=6))
+    with pytest.raises(ValueError, match="singular"):
+        solver.solve()
+    solver.set_face_flux("x_lo", 1e-9)
+    solver.set_face_flux("x_hi", -1e-9)
+    with pytest.raises(ValueError, match="singular"):
+        solver.solve()
+
+
+def test_bad_arguments():
+    net = random_network(seed=7)
+    with pytest.raises(ValueError, match="face"):
+        StokesSolver(net).set_face_pressure("w_lo", 1.0)
+    with pytest.raises(ValueError, match="method"):
+        StokesSolver(net, method="lu")
+    with pytest.raises(ValueError, match="pore indices"):
+        StokesSolver(net).set_pore_pressure([net.n_pores], 1.0)
+    with pytest.raises(ValueError, match="viscosity"):
+        PoreNetwork.from_packing(net.triangulation.centers, net.triangulation.radii, LO, HI,
+                                 viscosity=-1.0)
+
+
+def test_series_throats_flux_is_pressure_drop_over_summed_resistance():
+    """A chain of 5 pores (4 throats in series), pressures on both ends:
+    Q = dp / sum(1/g_i) exactly (series hydraulic resistances; 1e-12 round-off)."""
+    from types import SimpleNamespace
+    g = np.array([1e-12, 3e-12, 0.5e-12, 2e-12])
+    throats = np.array([[0, 1], [1, 2], [2, 3], [3, 4]])
+    lap = laplacian(5, throats, g)
+    chain = SimpleNamespace(n_pores=5, throats=throats, conductance=g,
+                            boundary=np.zeros((5, 6), bool), wall_area=np.zeros((5, 6)),
+                            cells=np.arange(5), geometry=dict(centre=np.c_[np.arange(5.0),
+                                                                          np.zeros((5, 2))]),
+                            laplacian=lambda: lap)
+    solver = StokesSolver(chain)
+    solver.set_pore_pressure([0, 4], [10.0, 0.0])
+    solver.solve()
+    q = 10.0 / (1.0 / g).sum()
+    np.testing.assert_allclose(solver.throat_flux(), q, rtol=1e-12)
+    assert solver.face_fluxes()["pores"] == pytest.approx(0.0, abs=1e-12 * q)
