@@ -1,0 +1,314 @@
+r"""Transient (compressible) PFV flow: pore pressures of a deforming packing.
+
+Contract
+--------
+Mass balance of every pore of a :class:`~flow.network.PoreNetwork` filled with
+a slightly compressible fluid of bulk modulus :math:`K_f` [Pa]:
+
+.. math::
+    \frac{V_i}{K_f}\,\frac{dp_i}{dt} = \sum_j g_{ij}(p_j - p_i) - \frac{dV_i}{dt} + s_i,
+
+with :math:`V_i` the pore void volume [m³], :math:`dV_i/dt` [m³/s] its rate of
+change from the sphere (and wall) velocities (:func:`pore_volume_rate`) and
+:math:`s_i` [m³/s] a source from imposed-flux faces. Pores with an imposed
+pressure (faces or chosen pores, as in :class:`~flow.solver.StokesSolver`) are
+eliminated. Backward Euler in time,
+
+.. math::
+    \Big(\tfrac{1}{\Delta t}\mathsf{C} + \mathsf{L}\Big)\, p^{n+1}
+      = \tfrac{1}{\Delta t}\mathsf{C}\, p^n + s - \dot V,
+    \qquad \mathsf{C} = \operatorname{diag}(V_i / K_f),
+
+is unconditionally stable; the factorisation of the reduced matrix is kept
+while ``dt`` and the Dirichlet set are unchanged (``n_factorizations`` counts
+them); one step of iterative refinement per solve recovers the digits lost to
+the condition number of the matrix (:math:`\sim \Delta t\, g K_f / V`, large
+for large steps). A new packing (re-triangulation) needs a new network and solver. No
+pressure needs to be imposed anywhere: :math:`\mathsf{C} > 0` makes the system
+regular (a sealed packing).
+
+Summing the balance over the pores (:math:`\mathbf 1^T\mathsf L = 0`) gives,
+for a sealed packing, the exact discrete law of the volume-weighted mean
+pressure :math:`\bar p = \sum V_i p_i / \sum V_i`:
+
+.. math:: \frac{\bar p^{n+1} - \bar p^n}{\Delta t} = -K_f \frac{\sum_i \dot V_i}{\sum_i V_i}.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import scipy.sparse as sp
+
+from .geometry import cell_volumes
+from .network import PoreNetwork
+from .solver import factorize, reduce_system
+from .triangulation import FACES, face_index
+
+#: relative finite-difference step of :func:`pore_volume_rate` (of the box size)
+REL_STEP = 1e-6
+
+
+def void_volumes(triangulation, centers, lo, hi, cells=None):
+    """Void volume [m³] of cells of ``triangulation`` with moved ``centers`` and box ``[lo, hi]``.
+
+    The combinatorics (which spheres and walls form each cell) are those of
+    ``triangulation``; only positions change. ``cells`` defaults to the active ones.
+    """
+    tri = triangulation
+    cells = np.flatnonzero(tri.active) if cells is None else np.asarray(cells)
+    vert = tri.tetra[cells]
+    n = tri.n_spheres
+    real = vert < n
+    idx = np.where(real, vert, 0)
+    position = np.where(real[..., None], np.asarray(centers, dtype=np.float64)[idx], 0.0)
+    radius = np.where(real, tri.radii[idx], 0.0)
+    wall = np.where(real, -1, vert - n)
+    return cell_volumes(position, radius, wall, lo, hi)[2]
+
+
+def pore_volume_rate(triangulation, velocity, lo_velocity=None, hi_velocity=None, *,
+                     rel_step=REL_STEP, cells=None):
+    r"""Rate of change of the pore void volumes from sphere and wall velocities [m³/s].
+
+    Parameters
+    ----------
+    triangulation : Triangulation
+    velocity : array_like, shape (n_spheres, 3)
+        Sphere centre velocities [m/s].
+    lo_velocity, hi_velocity : array_like, shape (3,), optional
+        Velocities of the box corners [m/s] (moving walls); default 0.
+    rel_step : float
+        Finite-difference displacement as a fraction of the largest box side.
+    cells : array_like of int, optional
+        Cells to evaluate (default: the active cells, i.e. the pores in order).
+
+    Returns
+    -------
+    ndarray, shape (n_cells,)
+        :math:`\dot V_i`, positive when the pore opens.
+
+    Notes
+    -----
+    The void volume :math:`V_i(x)` (:func:`flow.geometry.cell_volumes`, cell
+    volume minus sphere sectors) is a smooth function of the vertex positions
+    and wall offsets for fixed combinatorics. Its time derivative is the
+    directional derivative along the velocity field, evaluated by a central
+    difference of the pure geometry function,
+
+    .. math:: \dot V_i = \frac{V_i(x + h v) - V_i(x - h v)}{2h} + O(h^2),
+
+    with :math:`h = \epsilon L / \max|v|` [s] (:math:`\epsilon` = ``rel_step``),
+    i.e. displacements of :math:`\epsilon L`. Both the tetrahedron volumes
+    (cubic polynomials) and the solid angles are differentiated consistently,
+    so :math:`\sum_i \dot V_i` equals the rate of the box volume minus that of
+    the (rigid) spheres inside it, up to the :math:`O(h^2)` term.
+    """
+    tri = triangulation
+    velocity = np.asarray(velocity, dtype=np.float64)
+    if velocity.shape != tri.centers.shape:
+        raise ValueError(f"velocity must have shape {tri.centers.shape}, got {velocity.shape}")
+    vlo = np.zeros(3) if lo_velocity is None else np.asarray(lo_velocity, dtype=np.float64)
+    vhi = np.zeros(3) if hi_velocity is None else np.asarray(hi_velocity, dtype=np.float64)
+    if vlo.shape != (3,) or vhi.shape != (3,):
+        raise ValueError("lo_velocity and hi_velocity must have 3 components")
+    if not all(np.all(np.isfinite(a)) for a in (velocity, vlo, vhi)):
+        raise ValueError("velocities must be finite")
+    if not rel_step > 0.0:
+        raise ValueError(f"rel_step must be > 0, got {rel_step!r}")
+    n_out = np.flatnonzero(tri.active).size if cells is None else np.asarray(cells).size
+    vmax = max(float(np.abs(velocity).max(initial=0.0)), float(np.abs(vlo).max()),
+               float(np.abs(vhi).max()))
+    if vmax == 0.0:
+        return np.zeros(n_out)
+    h = rel_step * float(np.max(tri.hi - tri.lo)) / vmax
+    plus = void_volumes(tri, tri.centers + h * velocity, tri.lo + h * vlo, tri.hi + h * vhi, cells)
+    minus = void_volumes(tri, tri.centers - h * velocity, tri.lo - h * vlo, tri.hi - h * vhi,
+                         cells)
+    return (plus - minus) / (2.0 * h)
+
+
+class TransientSolver:
+    r"""Backward-Euler compressible pressure solver on a frozen pore network.
+
+    Parameters
+    ----------
+    network : PoreNetwork
+    bulk_modulus : float
+        Fluid bulk modulus :math:`K_f` [Pa], > 0 (water: 2.2e9).
+    pressure : array_like, shape (n_pores,), optional
+        Initial pore pressures [Pa] (default 0).
+
+    Notes
+    -----
+    Set boundary conditions with :meth:`set_face_pressure`,
+    :meth:`set_face_flux`, :meth:`set_pore_pressure` (the conventions of
+    :class:`~flow.solver.StokesSolver`; no-flow by default), then call
+    :meth:`step` with the pore volume rates of the step. Preconditions of
+    :meth:`step`: ``dt > 0`` and finite; ``volume_rate`` of shape (n_pores,).
+    Dirichlet pores take their imposed value at the end of the step.
+    """
+
+    def __init__(self, network: PoreNetwork, bulk_modulus, pressure=None):
+        bulk_modulus = float(bulk_modulus)
+        if not (np.isfinite(bulk_modulus) and bulk_modulus > 0.0):
+            raise ValueError(f"bulk_modulus must be finite and > 0 Pa, got {bulk_modulus!r}")
+        self.network = network
+        self.bulk_modulus = bulk_modulus
+        n = network.n_pores
+        self.storage = network.void_volume / bulk_modulus
+        if np.any(self.storage <= 0.0):
+            bad = int(np.flatnonzero(self.storage <= 0.0)[0])
+            raise ValueError(f"pore {bad} has void volume {network.void_volume[bad]:.3g} m^3 "
+                             "<= 0; the storage matrix would be singular")
+        if pressure is None:
+            self.pressure = np.zeros(n)
+        else:
+            self.pressure = np.array(np.broadcast_to(np.asarray(pressure, dtype=np.float64), (n,)))
+        self.time = 0.0
+        self.face_pressure = [None] * 6
+        self.face_flux = [None] * 6
+        self.pore_pressure = {}
+        self.n_factorizations = 0
+        self._factor_key = None
+        self._factor = None
+        self._a_uu = None
+        self._a_uk = None
+        self._fixed = np.zeros(n, dtype=bool)
+
+    # -- boundary conditions (StokesSolver conventions) ------------------------------------
+    def set_face_pressure(self, face, pressure):
+        """Impose ``pressure`` [Pa] on every pore touching ``face``."""
+        f = face_index(face)
+        pressure = float(pressure)
+        if not np.isfinite(pressure):
+            raise ValueError(f"pressure on {FACES[f]} must be finite, got {pressure!r}")
+        self.face_pressure[f] = pressure
+        self.face_flux[f] = None
+
+    def set_face_flux(self, face, flux):
+        """Impose the total flux [m³/s] *into* the box through ``face`` (by wall area)."""
+        f = face_index(face)
+        flux = float(flux)
+        if not np.isfinite(flux):
+            raise ValueError(f"flux on {FACES[f]} must be finite, got {flux!r}")
+        self.face_flux[f] = flux
+        self.face_pressure[f] = None
+
+    def set_no_flow(self, face):
+        f = face_index(face)
+        self.face_pressure[f] = None
+        self.face_flux[f] = None
+
+    def set_pore_pressure(self, pores, pressure):
+        """Impose pressures [Pa] on chosen pores (overrides faces)."""
+        pores = np.atleast_1d(np.asarray(pores, dtype=np.int64))
+        values = np.broadcast_to(np.asarray(pressure, dtype=np.float64), pores.shape)
+        n = self.network.n_pores
+        if pores.size and (pores.min() < 0 or pores.max() >= n):
+            raise ValueError(f"pore indices must be in 0..{n - 1}, "
+                             f"got {pores.min()}..{pores.max()}")
+        if not np.all(np.isfinite(values)):
+            raise ValueError("pore pressures must be finite")
+        for p, v in zip(pores.tolist(), values.tolist()):
+            self.pore_pressure[p] = v
+
+    def _dirichlet(self):
+        net = self.network
+        n = net.n_pores
+        total = np.zeros(n)
+        count = np.zeros(n)
+        for f, value in enumerate(self.face_pressure):
+            if value is not None:
+                total[net.boundary[:, f]] += value
+                count[net.boundary[:, f]] += 1.0
+        fixed = count > 0
+        values = np.where(fixed, total / np.maximum(count, 1.0), 0.0)
+        if self.pore_pressure:
+            idx = np.fromiter(self.pore_pressure.keys(), dtype=np.int64)
+            fixed[idx] = True
+            values[idx] = np.fromiter(self.pore_pressure.values(), dtype=np.float64)
+        return fixed, values
+
+    def _source(self, fixed):
+        net = self.network
+        source = np.zeros(net.n_pores)
+        for f, flux in enumerate(self.face_flux):
+            if flux is None or flux == 0.0:
+                continue
+            area = np.where(fixed, 0.0, net.wall_area[:, f])
+            if area.sum() <= 0.0:
+                raise ValueError(f"flux imposed on {FACES[f]} but none of its pores is free")
+            source += flux * area / area.sum()
+        return source
+
+    # -- time stepping ---------------------------------------------------------------------
+    def matrix(self, dt):
+        r""":math:`\mathsf{C}/\Delta t + \mathsf{L}` [m³/(Pa s)], CSR, shape (n_pores, n_pores)."""
+        return (self.network.laplacian() + sp.diags(self.storage / dt)).tocsr()
+
+    def _factorize(self, dt, fixed):
+        key = (float(dt), fixed.tobytes())
+        if key == self._factor_key:
+            return
+        zeros = np.zeros(self.network.n_pores)
+        self._a_uu, _, self._a_uk = reduce_system(self.matrix(dt), fixed, zeros, zeros)
+        centre = self.network.geometry["centre"][self.network.cells]
+        self._factor = factorize(self._a_uu, centre[~fixed])
+        self.n_factorizations += 1
+        self._factor_key = key
+
+    def step(self, dt, volume_rate=None):
+        r"""Advance the pressures by one backward-Euler step of ``dt`` [s].
+
+        Parameters
+        ----------
+        dt : float
+            Time step [s], > 0.
+        volume_rate : array_like, shape (n_pores,), optional
+            :math:`\dot V_i` [m³/s] during the step (:func:`pore_volume_rate`);
+            default 0 (a rigid packing).
+
+        Returns
+        -------
+        ndarray, shape (n_pores,)
+            The new pore pressures [Pa] (also ``self.pressure``).
+        """
+        dt = float(dt)
+        if not (np.isfinite(dt) and dt > 0.0):
+            raise ValueError(f"dt must be finite and > 0 s, got {dt!r}")
+        n = self.network.n_pores
+        rate = np.zeros(n) if volume_rate is None else np.asarray(volume_rate, dtype=np.float64)
+        if rate.shape != (n,):
+            raise ValueError(f"volume_rate must have shape ({n},), got {rate.shape}")
+        for f in range(6):
+            if self.face_pressure[f] is not None and self.face_flux[f] is not None:
+                raise ValueError(f"face {FACES[f]} has both a pressure and a flux")
+        fixed, values = self._dirichlet()
+        self._factorize(dt, fixed)
+        free = ~fixed
+        rhs = self.storage / dt * self.pressure + self._source(fixed) - rate
+        b = rhs[free] - self._a_uk @ values[fixed]
+        p = values.copy()
+        if free.any():
+            x = self._factor(b)
+            x += self._factor(b - self._a_uu @ x)      # one step of iterative refinement
+            p[free] = x
+        self._previous = self.pressure
+        self._rate = rate
+        self._fixed = fixed
+        self.pressure = p
+        self.time += dt
+        return p
+
+    def boundary_inflow(self):
+        r"""Fluid entering the network at Dirichlet pores during the last step [m³/s].
+
+        :math:`(\mathsf L p)_i` at imposed-pressure pores (0 elsewhere).
+        """
+        inflow = self.network.laplacian() @ self.pressure
+        return np.where(self._fixed, inflow, 0.0)
+
+    def mean_pressure(self):
+        """Void-volume-weighted mean pore pressure [Pa]."""
+        v = self.network.void_volume
+        return float(v @ self.pressure / v.sum())
