@@ -1,4 +1,4 @@
-"""Pore-scale Stokes flow through a granular packing (issue 4; static core done).
+"""Pore-scale Stokes flow through a granular packing (issue 4, in progress).
 
 Contract
 --------
@@ -17,15 +17,25 @@ Modules
 ``network``        graph Laplacian; :class:`PoreNetwork` of a frozen packing
 ``solver``         steady pressure solve with a reused factorisation
 ``permeability``   one-call Darcy permeability of a packing in a box
+``transient``      compressible pore pressure (backward Euler), pore volume rates
+``injection``      invasion of a dry packing with exact volume bookkeeping
+``forces``         fluid forces on the spheres (pressure + throat shear)
+``engine``         :class:`FlowParticipant` for the coupling manager
+``vtk``            the pore network as VTK for ParaView
 
-Not yet: transient/compressible flow, fluid forces on particles, coupling
-exchange, re-triangulation, injection, VTK output (issue 4).
+Not yet: the coupled consolidation (Terzaghi) and its example, the injection
+example, CHOLMOD factorisation (issue 4).
 """
 
+from .engine import FlowParticipant
+from .forces import fluid_forces
+from .injection import Injection
 from .network import PoreNetwork, laplacian
 from .permeability import permeability
 from .solver import StokesSolver
+from .transient import TransientSolver, pore_volume_rate
 from .triangulation import FACES, Triangulation, regular_triangulation
 
-__all__ = ["FACES", "PoreNetwork", "StokesSolver", "Triangulation", "laplacian", "permeability",
+__all__ = ["FACES", "FlowParticipant", "Injection", "PoreNetwork", "StokesSolver", "TransientSolver",
+           "Triangulation", "fluid_forces", "laplacian", "permeability", "pore_volume_rate",
            "regular_triangulation"]
