@@ -15,10 +15,19 @@ Contract
 ``multigrain info``
     Print the versions of multigrain and its main dependencies, the Numba
     thread settings, threading layer and cache folder.
+``multigrain permeability PACKING.txt --box X0 Y0 Z0 X1 Y1 Z1 [--axis y] [--viscosity MU]``
+    Darcy permeability [m²] of a frozen sphere packing in the box
+    (:func:`flow.permeability`: 1 Pa on the ``lo`` face of the axis, 0 on its
+    ``hi`` face, the other faces no-flow). ``PACKING.txt`` holds one sphere per
+    row, ``x y z r`` [m], whitespace separated; ``#`` starts a comment, blank
+    lines are skipped. Prints the permeability, the porosity and the numbers
+    of spheres and pores.
 
-Errors in the command line (unknown command, missing script, bad thread
-count) exit with status 2 and a message on stderr, like every ``argparse``
-error. ``python -m dem_core.cli`` is the same as ``multigrain``.
+Errors in the command line (unknown command, missing script or packing file,
+malformed packing row, bad box, bad thread count) exit with status 2 and a
+message on stderr, like every ``argparse`` error. ``python -m dem_core.cli``
+is the same as ``multigrain``. Negative ``--box`` values are given in decimal
+notation (``-0.01``): ``argparse`` reads ``-1e-2`` as an option.
 """
 from __future__ import annotations
 
@@ -51,8 +60,8 @@ def _module_version(name: str) -> str:
     return str(getattr(module, "__version__", "unknown"))
 
 
-def _build_parser() -> tuple[argparse.ArgumentParser, argparse.ArgumentParser]:
-    """The ``multigrain`` parser and its ``run`` sub-parser (used for errors)."""
+def _build_parser() -> tuple[argparse.ArgumentParser, dict[str, argparse.ArgumentParser]]:
+    """The ``multigrain`` parser and its sub-parsers by command (used for errors)."""
     parser = argparse.ArgumentParser(
         prog="multigrain",
         description="multigrain: discrete element toolkit on Numba.",
@@ -82,7 +91,102 @@ def _build_parser() -> tuple[argparse.ArgumentParser, argparse.ArgumentParser]:
         help="print versions, Numba threads and cache settings",
         description="Print versions, Numba thread settings and the Numba cache folder.",
     )
-    return parser, run
+    perm = commands.add_parser(
+        "permeability",
+        help="Darcy permeability of a sphere packing in a box",
+        description=(
+            "Darcy permeability [m^2] of the spheres in PACKING (rows 'x y z r' in m, "
+            "'#' comments) in the box [X0, X1] x [Y0, Y1] x [Z0, Z1], from the pore-scale "
+            "flow model of flow.permeability (1 Pa on the lo face of AXIS, 0 on its hi "
+            "face, the other faces no-flow)."
+        ),
+    )
+    perm.add_argument("packing", metavar="PACKING", help="text file of 'x y z r' rows [m]")
+    perm.add_argument("--box", type=float, nargs=6, required=True,
+                      metavar=("X0", "Y0", "Z0", "X1", "Y1", "Z1"),
+                      help="box corners lo and hi [m]")
+    perm.add_argument("--axis", choices=("x", "y", "z"), default="y",
+                      help="flow direction (default y)")
+    perm.add_argument("--viscosity", type=float, default=1e-3, metavar="MU",
+                      help="dynamic viscosity [Pa s] (default 1e-3; k does not depend on it)")
+    return parser, {"run": run, "permeability": perm}
+
+
+def read_packing(path: str) -> tuple:
+    """Read sphere centres and radii from a text file of ``x y z r`` rows [m].
+
+    Parameters
+    ----------
+    path : str
+        Text file; ``#`` starts a comment, blank lines are skipped.
+
+    Returns
+    -------
+    centers : ndarray, shape (n, 3)
+        [m].
+    radii : ndarray, shape (n,)
+        [m].
+
+    Raises
+    ------
+    FileNotFoundError
+        If `path` does not exist.
+    ValueError
+        Naming the line, if a row does not hold four finite numbers or a
+        radius is not > 0.
+    """
+    import numpy as np
+
+    if not os.path.isfile(path):
+        raise FileNotFoundError(f"packing file not found: {path!r}")
+    rows = []
+    with open(path, encoding="utf-8") as handle:
+        for number, line in enumerate(handle, start=1):
+            text = line.split("#", 1)[0].strip()
+            if not text:
+                continue
+            fields = text.split()
+            try:
+                values = [float(v) for v in fields]
+            except ValueError:
+                values = None
+            if values is None or len(values) != 4:
+                raise ValueError(f"{path}:{number}: expected four numbers 'x y z r', "
+                                 f"got {line.strip()!r}")
+            if not all(np.isfinite(values)):
+                raise ValueError(f"{path}:{number}: values must be finite, got {line.strip()!r}")
+            if values[3] <= 0.0:
+                raise ValueError(f"{path}:{number}: radius must be > 0 m, got {values[3]!r}")
+            rows.append(values)
+    if not rows:
+        raise ValueError(f"{path}: no spheres (rows 'x y z r') found")
+    data = np.array(rows, dtype=np.float64)
+    return data[:, :3].copy(), data[:, 3].copy()
+
+
+def _permeability(parser: argparse.ArgumentParser, namespace: argparse.Namespace) -> int:
+    import numpy as np
+
+    lo, hi = np.array(namespace.box[:3]), np.array(namespace.box[3:])
+    if not (np.all(np.isfinite(namespace.box)) and np.all(lo < hi)):
+        parser.error(f"argument --box: need finite X0 < X1, Y0 < Y1, Z0 < Z1, "
+                     f"got lo={lo.tolist()}, hi={hi.tolist()}")
+    try:
+        centers, radii = read_packing(namespace.packing)
+    except (FileNotFoundError, ValueError) as error:
+        parser.error(str(error))
+    from flow import permeability             # lazy: keeps `multigrain info` light
+
+    try:
+        k, out = permeability(centers, radii, lo, hi, axis=namespace.axis,
+                              viscosity=namespace.viscosity, full_output=True)
+    except ValueError as error:               # spheres outside the box, degenerate packing ...
+        parser.error(str(error))
+    network = out["network"]
+    print(f"permeability k_{namespace.axis} = {float(k)!r} m^2")
+    print(f"porosity {network.porosity():.6f}, {centers.shape[0]} spheres, "
+          f"{network.n_pores} pores, {network.n_throats} throats")
+    return 0
 
 
 def _split_threads(parser: argparse.ArgumentParser, namespace: argparse.Namespace) -> None:
@@ -209,14 +313,17 @@ def main(argv: Sequence[str] | None = None) -> int:
     Raises
     ------
     SystemExit
-        With status 2 on a command-line error (unknown command, missing script,
+        With status 2 on a command-line error (unknown command, missing script
+        or packing file, malformed packing row, bad box,
         thread count out of range); a ``SystemExit`` raised by the script run
         with ``multigrain run`` propagates unchanged.
     """
-    parser, run_parser = _build_parser()
+    parser, commands = _build_parser()
     namespace = parser.parse_args(None if argv is None else list(argv))
     if namespace.command == "run":
-        return _run(run_parser, namespace)
+        return _run(commands["run"], namespace)
+    if namespace.command == "permeability":
+        return _permeability(commands["permeability"], namespace)
     return _info()
 
 
