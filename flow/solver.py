@@ -180,49 +180,19 @@ def solve_reduced(solve, a_uu, rhs, *, method="direct", x0=None, rtol=1e-12, max
     return x
 
 
-class StokesSolver:
-    """Steady pressure field of a :class:`~flow.network.PoreNetwork`.
+class BoundaryConditions:
+    """Face and pore boundary conditions shared by the steady and transient solvers.
 
-    Parameters
-    ----------
-    network : PoreNetwork
-    method : {"auto", "direct", "cg"}
-        ``"direct"``: SuperLU factor reused across solves; ``"cg"``: conjugate
-        gradients with a Jacobi preconditioner, warm-started from the last
-        solution; ``"auto"``: direct up to :data:`DIRECT_LIMIT` unknowns.
-    rtol : float
-        Relative residual tolerance of CG.
-
-    Notes
-    -----
-    Set boundary conditions with :meth:`set_face_pressure`,
-    :meth:`set_face_flux`, :meth:`set_pore_pressure`; then :meth:`solve`.
-    Preconditions of :meth:`solve`: a pressure is imposed somewhere, otherwise
-    the system is singular and ``ValueError`` is raised. Groups of pores
-    connected (through throats of non-zero conductance) to no imposed pressure
-    -- pores sealed by overlapping spheres -- carry no flow; they are listed in
-    the mask ``isolated``, get pressure 0 and receive no imposed flux.
+    Expects ``self.network`` (a :class:`PoreNetwork`) and initialises
+    ``face_pressure``, ``face_flux`` (one entry per box face, ``None`` = no flow)
+    and ``pore_pressure`` (pore index -> Pa) through :meth:`_init_boundary_conditions`.
     """
 
-    def __init__(self, network: PoreNetwork, method="auto", rtol=1e-12):
-        if method not in ("auto", "direct", "cg"):
-            raise ValueError(f"method must be 'auto', 'direct' or 'cg', got {method!r}")
-        self.network = network
-        self.method = method
-        self.rtol = float(rtol)
+    def _init_boundary_conditions(self):
         self.face_pressure = [None] * 6
         self.face_flux = [None] * 6
         self.pore_pressure = {}
-        self.pressure = None
-        self.n_factorizations = 0
-        self._factor_key = None
-        self._factor = None
-        self._a_uu = None
-        self._a_uk = None
-        self._components = None
-        self.isolated = None
 
-    # -- boundary conditions -------------------------------------------------------------
     def set_face_pressure(self, face, pressure):
         """Impose ``pressure`` [Pa] on every pore touching ``face`` (name or 0..5)."""
         f = face_index(face)
@@ -261,10 +231,12 @@ class StokesSolver:
             self.pore_pressure[p] = v
 
     def clear_pore_pressure(self):
+        """Remove all pore pressures set with :meth:`set_pore_pressure`."""
         self.pore_pressure = {}
 
-    # -- assembly ------------------------------------------------------------------------
-    def _dirichlet(self):
+    def _imposed_pressures(self):
+        """``(fixed, values)``: pores with an imposed pressure and the pressures [Pa]
+        (a pore on several pressure faces takes their mean; pore pressures win)."""
         net = self.network
         n = net.n_pores
         total = np.zeros(n)
@@ -280,6 +252,52 @@ class StokesSolver:
             idx = np.fromiter(self.pore_pressure.keys(), dtype=np.int64)
             fixed[idx] = True
             values[idx] = np.fromiter(self.pore_pressure.values(), dtype=np.float64)
+        return fixed, values
+
+
+class StokesSolver(BoundaryConditions):
+    """Steady pressure field of a :class:`~flow.network.PoreNetwork`.
+
+    Parameters
+    ----------
+    network : PoreNetwork
+    method : {"auto", "direct", "cg"}
+        ``"direct"``: SuperLU factor reused across solves; ``"cg"``: conjugate
+        gradients with a Jacobi preconditioner, warm-started from the last
+        solution; ``"auto"``: direct up to :data:`DIRECT_LIMIT` unknowns.
+    rtol : float
+        Relative residual tolerance of CG.
+
+    Notes
+    -----
+    Set boundary conditions with :meth:`set_face_pressure`,
+    :meth:`set_face_flux`, :meth:`set_pore_pressure`; then :meth:`solve`.
+    Preconditions of :meth:`solve`: a pressure is imposed somewhere, otherwise
+    the system is singular and ``ValueError`` is raised. Groups of pores
+    connected (through throats of non-zero conductance) to no imposed pressure
+    -- pores sealed by overlapping spheres -- carry no flow; they are listed in
+    the mask ``isolated``, get pressure 0 and receive no imposed flux.
+    """
+
+    def __init__(self, network: PoreNetwork, method="auto", rtol=1e-12):
+        if method not in ("auto", "direct", "cg"):
+            raise ValueError(f"method must be 'auto', 'direct' or 'cg', got {method!r}")
+        self.network = network
+        self.method = method
+        self.rtol = float(rtol)
+        self._init_boundary_conditions()
+        self.pressure = None
+        self.n_factorizations = 0
+        self._factor_key = None
+        self._factor = None
+        self._a_uu = None
+        self._a_uk = None
+        self._components = None
+        self.isolated = None
+
+    # -- assembly ------------------------------------------------------------------------
+    def _dirichlet(self):
+        fixed, values = self._imposed_pressures()
         isolated = self._isolated(fixed)
         self.isolated = isolated
         return fixed | isolated, values

@@ -41,8 +41,8 @@ import scipy.sparse as sp
 
 from .geometry import cell_volumes
 from .network import PoreNetwork
-from .solver import factorize, reduce_system
-from .triangulation import FACES, face_index
+from .solver import BoundaryConditions, factorize, reduce_system
+from .triangulation import FACES
 
 #: relative finite-difference step of :func:`pore_volume_rate` (of the box size)
 REL_STEP = 1e-6
@@ -127,7 +127,7 @@ def pore_volume_rate(triangulation, velocity, lo_velocity=None, hi_velocity=None
     return (plus - minus) / (2.0 * h)
 
 
-class TransientSolver:
+class TransientSolver(BoundaryConditions):
     r"""Backward-Euler compressible pressure solver on a frozen pore network.
 
     Parameters
@@ -165,9 +165,7 @@ class TransientSolver:
         else:
             self.pressure = np.array(np.broadcast_to(np.asarray(pressure, dtype=np.float64), (n,)))
         self.time = 0.0
-        self.face_pressure = [None] * 6
-        self.face_flux = [None] * 6
-        self.pore_pressure = {}
+        self._init_boundary_conditions()
         self.n_factorizations = 0
         self._factor_key = None
         self._factor = None
@@ -175,59 +173,8 @@ class TransientSolver:
         self._a_uk = None
         self._fixed = np.zeros(n, dtype=bool)
 
-    # -- boundary conditions (StokesSolver conventions) ------------------------------------
-    def set_face_pressure(self, face, pressure):
-        """Impose ``pressure`` [Pa] on every pore touching ``face``."""
-        f = face_index(face)
-        pressure = float(pressure)
-        if not np.isfinite(pressure):
-            raise ValueError(f"pressure on {FACES[f]} must be finite, got {pressure!r}")
-        self.face_pressure[f] = pressure
-        self.face_flux[f] = None
-
-    def set_face_flux(self, face, flux):
-        """Impose the total flux [m³/s] *into* the box through ``face`` (by wall area)."""
-        f = face_index(face)
-        flux = float(flux)
-        if not np.isfinite(flux):
-            raise ValueError(f"flux on {FACES[f]} must be finite, got {flux!r}")
-        self.face_flux[f] = flux
-        self.face_pressure[f] = None
-
-    def set_no_flow(self, face):
-        f = face_index(face)
-        self.face_pressure[f] = None
-        self.face_flux[f] = None
-
-    def set_pore_pressure(self, pores, pressure):
-        """Impose pressures [Pa] on chosen pores (overrides faces)."""
-        pores = np.atleast_1d(np.asarray(pores, dtype=np.int64))
-        values = np.broadcast_to(np.asarray(pressure, dtype=np.float64), pores.shape)
-        n = self.network.n_pores
-        if pores.size and (pores.min() < 0 or pores.max() >= n):
-            raise ValueError(f"pore indices must be in 0..{n - 1}, "
-                             f"got {pores.min()}..{pores.max()}")
-        if not np.all(np.isfinite(values)):
-            raise ValueError("pore pressures must be finite")
-        for p, v in zip(pores.tolist(), values.tolist()):
-            self.pore_pressure[p] = v
-
     def _dirichlet(self):
-        net = self.network
-        n = net.n_pores
-        total = np.zeros(n)
-        count = np.zeros(n)
-        for f, value in enumerate(self.face_pressure):
-            if value is not None:
-                total[net.boundary[:, f]] += value
-                count[net.boundary[:, f]] += 1.0
-        fixed = count > 0
-        values = np.where(fixed, total / np.maximum(count, 1.0), 0.0)
-        if self.pore_pressure:
-            idx = np.fromiter(self.pore_pressure.keys(), dtype=np.int64)
-            fixed[idx] = True
-            values[idx] = np.fromiter(self.pore_pressure.values(), dtype=np.float64)
-        return fixed, values
+        return self._imposed_pressures()
 
     def _source(self, fixed):
         net = self.network
