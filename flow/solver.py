@@ -254,6 +254,20 @@ class BoundaryConditions:
             values[idx] = np.fromiter(self.pore_pressure.values(), dtype=np.float64)
         return fixed, values
 
+    def _source(self, fixed):
+        """Imposed face fluxes [m³/s] spread over the free pores of each face by wall area."""
+        net = self.network
+        source = np.zeros(net.n_pores)
+        for f, flux in enumerate(self.face_flux):
+            if flux is None or flux == 0.0:
+                continue
+            area = np.where(fixed, 0.0, net.wall_area[:, f])
+            if area.sum() <= 0.0:
+                raise ValueError(f"flux imposed on {FACES[f]} but none of its pores is free "
+                                 "(all carry an imposed pressure)")
+            source += flux * area / area.sum()
+        return source
+
 
 class StokesSolver(BoundaryConditions):
     """Steady pressure field of a :class:`~flow.network.PoreNetwork`.
@@ -301,19 +315,6 @@ class StokesSolver(BoundaryConditions):
         isolated = self._isolated(fixed)
         self.isolated = isolated
         return fixed | isolated, values
-
-    def _source(self, fixed):
-        net = self.network
-        source = np.zeros(net.n_pores)
-        for f, flux in enumerate(self.face_flux):
-            if flux is None or flux == 0.0:
-                continue
-            area = np.where(fixed, 0.0, net.wall_area[:, f])
-            if area.sum() <= 0.0:
-                raise ValueError(f"flux imposed on {FACES[f]} but none of its pores is free "
-                                 "(all carry an imposed pressure)")
-            source += flux * area / area.sum()
-        return source
 
     def _isolated(self, fixed):
         """Pores in groups connected to no imposed pressure; ``ValueError`` if all are."""

@@ -176,18 +176,6 @@ class TransientSolver(BoundaryConditions):
     def _dirichlet(self):
         return self._imposed_pressures()
 
-    def _source(self, fixed):
-        net = self.network
-        source = np.zeros(net.n_pores)
-        for f, flux in enumerate(self.face_flux):
-            if flux is None or flux == 0.0:
-                continue
-            area = np.where(fixed, 0.0, net.wall_area[:, f])
-            if area.sum() <= 0.0:
-                raise ValueError(f"flux imposed on {FACES[f]} but none of its pores is free")
-            source += flux * area / area.sum()
-        return source
-
     # -- time stepping ---------------------------------------------------------------------
     def matrix(self, dt):
         r""":math:`\mathsf{C}/\Delta t + \mathsf{L}` [m³/(Pa s)], CSR, shape (n_pores, n_pores)."""
