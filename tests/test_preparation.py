@@ -172,7 +172,7 @@ def test_gravity_deposition_max_steps_raises():
     (dict(rate=-1.0), ValueError, "rate"),
     (dict(gain=2.0), ValueError, "gain must lie in"),
     (dict(dt=1.0), ValueError, "above the critical time step"),
-])
+], ids=lambda v: v.replace(" ", "-")[:32] if isinstance(v, str) else ("" if isinstance(v, type) else None))
 def test_isotropic_compression_bad_input(kwargs, exc, match):
     scene = loose_box_scene(n=50)
     args = dict(target_stress=TARGET, max_steps=100, progress=False)
