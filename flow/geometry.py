@@ -132,28 +132,320 @@ def triangle_angles(a, b, c):
     return np.stack([angle(a, b, c), angle(b, c, a), angle(c, a, b)], axis=-1)
 
 
-def _sorted_vertices(position, radius, wall):
-    """Reorder vertices so that real ones come first; returns arrays and ``k``."""
-    fict = wall >= 0
-    pos = np.array(position, dtype=np.float64)
-    rad = np.array(radius, dtype=np.float64)
-    wal = np.array(wall, dtype=np.int64)
-    rows = np.flatnonzero(fict.any(axis=-1))    # only boundary rows need reordering
-    if rows.size:
-        order = np.argsort(fict[rows], axis=-1, kind="stable")
-        pos[rows] = np.take_along_axis(pos[rows], order[..., None], axis=-2)
-        rad[rows] = np.take_along_axis(rad[rows], order, axis=-1)
-        wal[rows] = np.take_along_axis(wal[rows], order, axis=-1)
-    return pos, rad, wal, fict.sum(axis=-1)
+# -- compiled kernels (one cell or facet per iteration; vertices sorted real-first) --------
+
+@numba.njit(cache=True)
+def _sort_real_first(pos, rad, wal, m, p, r, w):
+    """Copy the ``m`` vertices into ``p, r, w`` with the real ones first (stable)."""
+    k = 0
+    for j in range(m):
+        if wal[j] < 0:
+            for d in range(3):
+                p[k, d] = pos[j, d]
+            r[k] = rad[j]
+            w[k] = -1
+            k += 1
+    n_real = k
+    for j in range(m):
+        if wal[j] >= 0:
+            for d in range(3):
+                p[k, d] = 0.0
+            r[k] = 0.0
+            w[k] = wal[j]
+            k += 1
+    return m - n_real
 
 
-def _edge(pos, wal, i, j):
-    """Edge vector from real vertex i to vertex j (a wall normal for a fictitious j)."""
-    out = pos[:, j] - pos[:, i]
-    rows = np.flatnonzero(wal[:, j] >= 0)
-    if rows.size:
-        out[rows] = FACE_NORMALS[wal[rows, j]]
-    return out
+@numba.njit(cache=True)
+def _edge_to(p, w, normals, i, j, e):
+    """Edge vector from real vertex i to vertex j (the wall normal for a fictitious j)."""
+    for d in range(3):
+        e[d] = normals[w[j], d] if w[j] >= 0 else p[j, d] - p[i, d]
+
+
+@numba.njit(cache=True)
+def _delta(p, w, offsets, normals, i, j):
+    """Distance of real vertex i from the wall of fictitious vertex j (> 0 inside)."""
+    f = w[j]
+    return offsets[f] - (normals[f, 0] * p[i, 0] + normals[f, 1] * p[i, 1]
+                         + normals[f, 2] * p[i, 2])
+
+
+@numba.njit(cache=True)
+def _cross3(a, b, out):
+    out[0] = a[1] * b[2] - a[2] * b[1]
+    out[1] = a[2] * b[0] - a[0] * b[2]
+    out[2] = a[0] * b[1] - a[1] * b[0]
+
+
+@numba.njit(cache=True)
+def _dot3(a, b):
+    return a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
+
+
+@numba.njit(cache=True)
+def _omega(u, v, w):
+    """Van Oosterom–Strackee solid angle of the cone spanned by u, v, w [sr]."""
+    lu = np.sqrt(_dot3(u, u))
+    lv = np.sqrt(_dot3(v, v))
+    lw = np.sqrt(_dot3(w, w))
+    num = abs(u[0] * (v[1] * w[2] - v[2] * w[1]) + u[1] * (v[2] * w[0] - v[0] * w[2])
+              + u[2] * (v[0] * w[1] - v[1] * w[0]))
+    den = lu * lv * lw + _dot3(u, v) * lw + _dot3(u, w) * lv + _dot3(v, w) * lu
+    return 2.0 * np.arctan2(num, den)
+
+
+@numba.njit(cache=True)
+def _cell_kernel(position, radius, wall, offsets, normals, volume, solid, centre, wall_area):
+    """Volume, sphere-sector volume, power centre and wall areas of each cell
+    (formulas of :func:`cell_volumes`, :func:`power_centres`, :func:`wall_areas`)."""
+    p = np.empty((4, 3))
+    r = np.empty(4)
+    w = np.empty(4, dtype=np.int64)
+    e = np.empty((3, 3))
+    t = np.empty(3)
+    u = np.empty(3)
+    mat = np.empty((3, 3))
+    rhs = np.empty(3)
+    for c in range(position.shape[0]):
+        k = _sort_real_first(position[c], radius[c], wall[c], 4, p, r, w)
+        for f in range(6):
+            wall_area[c, f] = 0.0
+        if k == 4:                  # all-fictitious (inactive) cell: no geometry
+            volume[c] = 0.0
+            solid[c] = 0.0
+            for d in range(3):
+                centre[c, d] = 0.0
+            continue
+        for d in range(3):
+            e[0, d] = p[1, d] - p[0, d]
+            e[1, d] = p[2, d] - p[0, d]
+            e[2, d] = p[3, d] - p[0, d]
+        vol = 0.0
+        if k == 0:
+            _cross3(e[1], e[2], t)
+            vol = abs(_dot3(e[0], t)) / 6.0
+        elif k == 1:
+            _cross3(e[0], e[1], t)
+            area = 0.5 * abs(_dot3(t, normals[w[3]]))
+            vol = area * (_delta(p, w, offsets, normals, 0, 3) + _delta(p, w, offsets, normals, 1, 3)
+                          + _delta(p, w, offsets, normals, 2, 3)) / 3.0
+            wall_area[c, w[3]] = area
+        elif k == 2:
+            _cross3(normals[w[2]], normals[w[3]], t)
+            length = abs(_dot3(e[0], t))
+            a1 = _delta(p, w, offsets, normals, 0, 2)
+            a2 = _delta(p, w, offsets, normals, 0, 3)
+            b1 = _delta(p, w, offsets, normals, 1, 2)
+            b2 = _delta(p, w, offsets, normals, 1, 3)
+            vol = length * ((a1 * a2 + b1 * b2) / 3.0 + (a1 * b2 + b1 * a2) / 6.0)
+            wall_area[c, w[2]] = length * (a2 + b2) / 2.0
+            wall_area[c, w[3]] = length * (a1 + b1) / 2.0
+        elif k == 3:
+            d1 = _delta(p, w, offsets, normals, 0, 1)
+            d2 = _delta(p, w, offsets, normals, 0, 2)
+            d3 = _delta(p, w, offsets, normals, 0, 3)
+            vol = d1 * d2 * d3
+            wall_area[c, w[1]] = d2 * d3
+            wall_area[c, w[2]] = d1 * d3
+            wall_area[c, w[3]] = d1 * d2
+        volume[c] = vol
+        # sphere sectors at the real vertices
+        s = 0.0
+        for i in range(4 - k):
+            m = 0
+            for j in range(4):
+                if j != i:
+                    _edge_to(p, w, normals, i, j, e[m])
+                    m += 1
+            s += _omega(e[0], e[1], e[2]) * r[i] ** 3 / 3.0
+        solid[c] = s
+        # power centre: 3x3 system in y = x - a0, Gaussian elimination with partial pivoting
+        scale = 0.0
+        for row in range(3):
+            j = row + 1
+            if w[j] < 0:
+                ee = 0.0
+                for d in range(3):
+                    u[d] = p[j, d] - p[0, d]
+                    mat[row, d] = 2.0 * u[d]
+                    ee += u[d] * u[d]
+                rhs[row] = ee - r[j] ** 2 + r[0] ** 2
+            else:
+                for d in range(3):
+                    mat[row, d] = normals[w[j], d]
+                rhs[row] = _delta(p, w, offsets, normals, 0, j)
+            for d in range(3):
+                scale = max(scale, abs(mat[row, d]))
+        scale = max(scale, 1e-300)
+        det = (mat[0, 0] * (mat[1, 1] * mat[2, 2] - mat[1, 2] * mat[2, 1])
+               - mat[0, 1] * (mat[1, 0] * mat[2, 2] - mat[1, 2] * mat[2, 0])
+               + mat[0, 2] * (mat[1, 0] * mat[2, 1] - mat[1, 1] * mat[2, 0])) / scale ** 3
+        if abs(det) < 1e-12:        # flat cell: centroid of the real vertices
+            for d in range(3):
+                acc = 0.0
+                for i in range(4 - k):
+                    acc += p[i, d]
+                centre[c, d] = acc / max(4 - k, 1)
+            continue
+        for col in range(3):
+            piv = col
+            for row in range(col + 1, 3):
+                if abs(mat[row, col]) > abs(mat[piv, col]):
+                    piv = row
+            if piv != col:
+                for d in range(3):
+                    mat[col, d], mat[piv, d] = mat[piv, d], mat[col, d]
+                rhs[col], rhs[piv] = rhs[piv], rhs[col]
+            for row in range(col + 1, 3):
+                f = mat[row, col] / mat[col, col]
+                for d in range(col, 3):
+                    mat[row, d] -= f * mat[col, d]
+                rhs[row] -= f * rhs[col]
+        for row in range(2, -1, -1):
+            acc = rhs[row]
+            for d in range(row + 1, 3):
+                acc -= mat[row, d] * u[d]
+            u[row] = acc / mat[row, row]
+        for d in range(3):
+            centre[c, d] = p[0, d] + u[d]
+
+
+@numba.njit(cache=True)
+def _facet_kernel(position, radius, wall, offsets, normals, apex_a, apex_b, with_apex,
+                  area_in, use_area_in, area, fluid, perimeter, hydraulic, volumetric, length):
+    """Throat cross-section, wetted perimeter and hydraulic radii of each facet
+    (formulas of :func:`facet_geometry` and, if ``with_apex``, of
+    :func:`throat_hydraulic_radius`, with the facet area ``area_in`` if
+    ``use_area_in`` else the one computed here)."""
+    p = np.empty((3, 3))
+    r = np.empty(3)
+    w = np.empty(3, dtype=np.int64)
+    e = np.empty(3)
+    g = np.empty(3)
+    t = np.empty(3)
+    nu = np.empty(3)
+    v = np.empty(3)
+    for c in range(position.shape[0]):
+        k = _sort_real_first(position[c], radius[c], wall[c], 3, p, r, w)
+        a = 0.0
+        sector = 0.0
+        arcs = 0.0
+        walls = 0.0
+        if k == 0:
+            for d in range(3):
+                e[d] = p[1, d] - p[0, d]
+                g[d] = p[2, d] - p[0, d]
+            _cross3(e, g, t)
+            a = 0.5 * np.sqrt(_dot3(t, t))
+            for i in range(3):
+                for d in range(3):
+                    e[d] = p[(i + 1) % 3, d] - p[i, d]
+                    g[d] = p[(i + 2) % 3, d] - p[i, d]
+                _cross3(e, g, t)
+                theta = np.arctan2(np.sqrt(_dot3(t, t)), _dot3(e, g))
+                sector += 0.5 * theta * r[i] * r[i]
+                arcs += theta * r[i]
+        elif k == 1:
+            nrm = normals[w[2]]
+            for d in range(3):
+                e[d] = p[1, d] - p[0, d]
+            en = _dot3(e, nrm)
+            for d in range(3):
+                g[d] = e[d] - en * nrm[d]
+            width = np.sqrt(_dot3(g, g))
+            a = width * (_delta(p, w, offsets, normals, 0, 2)
+                         + _delta(p, w, offsets, normals, 1, 2)) / 2.0
+            _cross3(e, nrm, t)
+            en_norm = np.sqrt(_dot3(t, t))
+            ta = np.arctan2(en_norm, en)
+            tb = np.arctan2(en_norm, -en)
+            sector = 0.5 * (ta * r[0] ** 2 + tb * r[1] ** 2)
+            arcs = ta * r[0] + tb * r[1]
+            walls = width
+        elif k == 2:
+            d1 = _delta(p, w, offsets, normals, 0, 1)
+            d2 = _delta(p, w, offsets, normals, 0, 2)
+            _cross3(normals[w[1]], normals[w[2]], t)
+            theta = np.arctan2(np.sqrt(_dot3(t, t)), _dot3(normals[w[1]], normals[w[2]]))
+            a = d1 * d2
+            sector = 0.5 * theta * r[0] * r[0]
+            arcs = theta * r[0]
+            walls = d1 + d2
+        area[c] = a
+        fl = max(a - sector, 0.0)
+        per = arcs + walls
+        fluid[c] = fl
+        perimeter[c] = per
+        hydraulic[c] = fl / per if per > 0.0 else 0.0
+        if not with_apex:
+            continue
+        if use_area_in:
+            a = area_in[c]
+        ll = 0.0
+        for d in range(3):
+            ll += (apex_a[c, d] - apex_b[c, d]) ** 2
+        length[c] = np.sqrt(ll)
+        # volumetric hydraulic radius: the two pyramids facet -> power centres
+        _edge_to(p, w, normals, 0, 1, e)
+        _edge_to(p, w, normals, 0, 2, g)
+        _cross3(e, g, nu)
+        s = max(np.sqrt(_dot3(nu, nu)), 1e-300)
+        for d in range(3):
+            nu[d] /= s
+        phi = 0.0
+        chi = 0.0
+        for side in range(2):
+            apex = apex_a[c] if side == 0 else apex_b[c]
+            for d in range(3):
+                v[d] = apex[d] - p[0, d]
+            phi += a * abs(_dot3(v, nu)) / 3.0
+            for i in range(3 - k):
+                _edge_to(p, w, normals, i, (i + 1) % 3, e)
+                _edge_to(p, w, normals, i, (i + 2) % 3, g)
+                for d in range(3):
+                    v[d] = apex[d] - p[i, d]
+                om = _omega(e, g, v)
+                phi -= om * r[i] ** 3 / 3.0
+                chi += om * r[i] ** 2
+        phi = max(phi, 0.0)
+        volumetric[c] = phi / chi if chi > 0.0 else 0.0
+
+
+@numba.njit(cache=True)
+def _gather_vertices(vertices, centers, radii, n_spheres, position, radius, wall):
+    """Positions, radii and wall indices of vertex indices (rows of ``vertices``)."""
+    for c in range(vertices.shape[0]):
+        for j in range(vertices.shape[1]):
+            v = vertices[c, j]
+            if v < n_spheres:
+                for d in range(3):
+                    position[c, j, d] = centers[v, d]
+                radius[c, j] = radii[v]
+                wall[c, j] = -1
+            else:
+                for d in range(3):
+                    position[c, j, d] = 0.0
+                radius[c, j] = 0.0
+                wall[c, j] = v - n_spheres
+
+
+def _as_vertices(position, radius, wall, m):
+    pos = np.ascontiguousarray(position, dtype=np.float64).reshape(-1, m, 3)
+    rad = np.ascontiguousarray(np.broadcast_to(radius, np.shape(wall)),
+                               dtype=np.float64).reshape(-1, m)
+    wal = np.ascontiguousarray(wall, dtype=np.int64).reshape(-1, m)
+    return pos, rad, wal
+
+
+def _cells(position, radius, wall, lo, hi):
+    pos, rad, wal = _as_vertices(position, radius, wall, 4)
+    n = pos.shape[0]
+    volume, solid = np.empty(n), np.empty(n)
+    centre, areas = np.empty((n, 3)), np.empty((n, 6))
+    _cell_kernel(pos, rad, wal, face_plane_offsets(lo, hi), FACE_NORMALS, volume, solid, centre,
+                 areas)
+    return volume, solid, centre, areas
 
 
 def cell_volumes(position, radius, wall, lo, hi):
@@ -191,44 +483,11 @@ def cell_volumes(position, radius, wall, lo, hi):
 
     (:math:`V_2` integrates the rectangle :math:`\delta^1\delta^2` along the
     edge). Solid: :math:`V_s = \sum_{i\ \mathrm{real}} \Omega_i r_i^3 / 3`
-    with :math:`\Omega_i` from :func:`solid_angle`.
+    with :math:`\Omega_i` from :func:`solid_angle`. Compiled (``_cell_kernel``).
     """
-    pos, rad, wal, k = _sorted_vertices(position, radius, wall)
-    offsets = face_plane_offsets(lo, hi)
-    n_cells = pos.shape[0]
-    volume = np.zeros(n_cells)
-    solid = np.zeros(n_cells)
-
-    def delta(sel, i, j):           # distance of real vertex i from wall vertex j
-        f = wal[sel, j]
-        return offsets[f] - _dot(FACE_NORMALS[f], pos[sel, i])
-
-    sel = k == 0
-    volume[sel] = tetrahedron_volume(pos[sel, 0], pos[sel, 1], pos[sel, 2], pos[sel, 3])
-    sel = k == 1
-    if np.any(sel):
-        p = pos[sel]
-        nrm = FACE_NORMALS[wal[sel, 3]]
-        area = 0.5 * np.abs(_dot(_cross(p[:, 1] - p[:, 0], p[:, 2] - p[:, 0]), nrm))
-        volume[sel] = area * (delta(sel, 0, 3) + delta(sel, 1, 3) + delta(sel, 2, 3)) / 3.0
-    sel = k == 2
-    if np.any(sel):
-        p = pos[sel]
-        t = _cross(FACE_NORMALS[wal[sel, 2]], FACE_NORMALS[wal[sel, 3]])
-        length = np.abs(_dot(p[:, 1] - p[:, 0], t))
-        a1, a2, b1, b2 = delta(sel, 0, 2), delta(sel, 0, 3), delta(sel, 1, 2), delta(sel, 1, 3)
-        volume[sel] = length * ((a1 * a2 + b1 * b2) / 3.0 + (a1 * b2 + b1 * a2) / 6.0)
-    sel = k == 3
-    if np.any(sel):
-        volume[sel] = delta(sel, 0, 1) * delta(sel, 0, 2) * delta(sel, 0, 3)
-
-    # sphere sectors at the real vertices (fictitious ones get radius 0)
-    rad = np.where(wal < 0, rad, 0.0)
-    for i in range(4):
-        others = [j for j in range(4) if j != i]
-        omega = solid_angle(*[_edge(pos, wal, i, j) for j in others])
-        solid += omega * rad[:, i] ** 3 / 3.0
-    return volume, solid, volume - solid
+    volume, solid, _, _ = _cells(position, radius, wall, lo, hi)
+    shape = np.shape(wall)[:-1]
+    return volume.reshape(shape), solid.reshape(shape), (volume - solid).reshape(shape)
 
 
 def power_centres(position, radius, wall, lo, hi):
@@ -244,32 +503,28 @@ def power_centres(position, radius, wall, lo, hi):
         2 (a_i - a_0)\cdot y &= |a_i - a_0|^2 - r_i^2 + r_0^2, \\
         n_f \cdot y &= \delta^f_0,
 
-    one 3x3 system per cell (``numpy.linalg.solve``). Degenerate (flat) cells,
-    whose system is singular, get the centroid of their real vertices.
+    one 3x3 system per cell (Gaussian elimination with partial pivoting).
+    Degenerate (flat) cells, whose scaled determinant is below 1e-12, get the
+    centroid of their real vertices.
     """
-    pos, rad, wal, k = _sorted_vertices(position, radius, wall)
-    offsets = face_plane_offsets(lo, hi)
-    n_cells = pos.shape[0]
-    a0 = pos[:, 0]
-    mat = np.empty((n_cells, 3, 3))
-    rhs = np.empty((n_cells, 3))
-    for row in range(3):
-        j = row + 1
-        real = wal[:, j] < 0
-        e = pos[:, j] - a0
-        f = np.maximum(wal[:, j], 0)
-        mat[:, row] = np.where(real[:, None], 2.0 * e, FACE_NORMALS[f])
-        rhs[:, row] = np.where(real, _dot(e, e) - rad[:, j] ** 2 + rad[:, 0] ** 2,
-                               offsets[f] - _dot(FACE_NORMALS[f], a0))
-    scale = np.max(np.abs(mat), axis=(1, 2))
-    det = np.linalg.det(mat / np.maximum(scale, 1e-300)[:, None, None])
-    bad = np.abs(det) < 1e-12
-    if np.any(bad):
-        mat[bad] = np.eye(3)
-        real = (wal[bad] < 0)[..., None]
-        centroid = (np.where(real, pos[bad], 0.0).sum(axis=1) / np.maximum(4 - k[bad], 1)[:, None])
-        rhs[bad] = centroid - a0[bad]
-    return a0 + np.linalg.solve(mat, rhs[..., None])[..., 0]
+    return _cells(position, radius, wall, lo, hi)[2].reshape(np.shape(wall)[:-1] + (3,))
+
+
+def _facets(pos, rad, wal, offsets, apex_a=None, apex_b=None, facet_area=None):
+    n = pos.shape[0]
+    out = [np.zeros(n) for _ in range(6)]
+    with_apex = apex_a is not None
+    if with_apex:
+        apex_a = np.ascontiguousarray(apex_a, dtype=np.float64).reshape(n, 3)
+        apex_b = np.ascontiguousarray(apex_b, dtype=np.float64).reshape(n, 3)
+    else:
+        apex_a = apex_b = np.zeros((0, 3))
+    use_area_in = facet_area is not None
+    area_in = (np.ascontiguousarray(facet_area, dtype=np.float64).reshape(n) if use_area_in
+               else np.zeros(0))
+    _facet_kernel(pos, rad, wal, offsets, FACE_NORMALS, apex_a, apex_b, with_apex, area_in,
+                  use_area_in, *out)
+    return out
 
 
 def facet_geometry(position, radius, wall, lo, hi):
@@ -311,53 +566,11 @@ def facet_geometry(position, radius, wall, lo, hi):
     .. math:: A_f = A - \sum_i \theta_i r_i^2/2, \qquad
        \chi = \sum_i \theta_i r_i + \text{wall segments}\ (w;\ \delta^1_a + \delta^2_a).
 
-    Facets with three fictitious vertices have zero area.
+    Facets with three fictitious vertices have zero area. Compiled
+    (``_facet_kernel``).
     """
-    pos, rad, wal, k = _sorted_vertices(position, radius, wall)
-    offsets = face_plane_offsets(lo, hi)
-    n = pos.shape[0]
-    area = np.zeros(n)
-    sector = np.zeros(n)
-    arcs = np.zeros(n)
-    walls = np.zeros(n)
-
-    def delta(sel, i, j):
-        f = wal[sel, j]
-        return offsets[f] - _dot(FACE_NORMALS[f], pos[sel, i])
-
-    sel = k == 0
-    if np.any(sel):
-        p, r = pos[sel], rad[sel]
-        area[sel] = 0.5 * _norm(_cross(p[:, 1] - p[:, 0], p[:, 2] - p[:, 0]))
-        theta = triangle_angles(p[:, 0], p[:, 1], p[:, 2])
-        sector[sel] = 0.5 * (theta * r * r).sum(axis=1)
-        arcs[sel] = (theta * r).sum(axis=1)
-    sel = k == 1
-    if np.any(sel):
-        p, r = pos[sel], rad[sel]
-        nrm = FACE_NORMALS[wal[sel, 2]]
-        e = p[:, 1] - p[:, 0]
-        w = _norm(e - _dot(e, nrm)[:, None] * nrm)
-        da, db = delta(sel, 0, 2), delta(sel, 1, 2)
-        area[sel] = w * (da + db) / 2.0
-        ta = np.arctan2(_norm(_cross(e, nrm)), _dot(e, nrm))
-        tb = np.arctan2(_norm(_cross(-e, nrm)), _dot(-e, nrm))
-        sector[sel] = 0.5 * (ta * r[:, 0] ** 2 + tb * r[:, 1] ** 2)
-        arcs[sel] = ta * r[:, 0] + tb * r[:, 1]
-        walls[sel] = w
-    sel = k == 2
-    if np.any(sel):
-        r = rad[sel, 0]
-        d1, d2 = delta(sel, 0, 1), delta(sel, 0, 2)
-        n1, n2 = FACE_NORMALS[wal[sel, 1]], FACE_NORMALS[wal[sel, 2]]
-        theta = np.arctan2(_norm(_cross(n1, n2)), _dot(n1, n2))
-        area[sel] = d1 * d2
-        sector[sel] = 0.5 * theta * r * r
-        arcs[sel] = theta * r
-        walls[sel] = d1 + d2
-    fluid = np.maximum(area - sector, 0.0)
-    perimeter = arcs + walls
-    hydraulic = np.where(perimeter > 0.0, fluid / np.where(perimeter > 0.0, perimeter, 1.0), 0.0)
+    pos, rad, wal = _as_vertices(position, radius, wall, 3)
+    area, fluid, perimeter, hydraulic, _, _ = _facets(pos, rad, wal, face_plane_offsets(lo, hi))
     return area, fluid, perimeter, hydraulic
 
 
@@ -393,26 +606,9 @@ def throat_hydraulic_radius(position, radius, wall, apex_a, apex_b, facet_area):
     :math:`v - c_i`. Wall surfaces are not counted in :math:`\chi`, and the
     fluid volume is clipped at 0.
     """
-    pos, rad, wal, _ = _sorted_vertices(position, radius, wall)
-    n = pos.shape[0]
-    e1 = _edge(pos, wal, 0, 1)
-    e2 = _edge(pos, wal, 0, 2)
-    nu = _cross(e1, e2)
-    nu /= np.maximum(_norm(nu), 1e-300)[:, None]
-    fluid = np.zeros(n)
-    surface = np.zeros(n)
-    rad = np.where(wal < 0, rad, 0.0)           # fictitious vertices hold no solid
-    edges = [(_edge(pos, wal, i, (i + 1) % 3), _edge(pos, wal, i, (i + 2) % 3)) for i in range(3)]
-    for apex in (apex_a, apex_b):
-        height = np.abs(_dot(apex - pos[:, 0], nu))
-        fluid += facet_area * height / 3.0
-        for i in range(3):
-            omega = solid_angle(edges[i][0], edges[i][1], apex - pos[:, i])
-            r = rad[:, i]
-            fluid -= omega * r ** 3 / 3.0
-            surface += omega * r ** 2
-    fluid = np.maximum(fluid, 0.0)
-    return np.where(surface > 0.0, fluid / np.where(surface > 0.0, surface, 1.0), 0.0)
+    pos, rad, wal = _as_vertices(position, radius, wall, 3)
+    # the box offsets only enter the facet area, replaced here by ``facet_area``
+    return _facets(pos, rad, wal, np.zeros(6), apex_a, apex_b, facet_area)[4]
 
 
 def wall_areas(position, wall, lo, hi):
@@ -428,47 +624,19 @@ def wall_areas(position, wall, lo, hi):
 
     with :math:`t = n_1 \times n_2` and :math:`g, h` the cell's other walls.
     """
-    radius = np.zeros(wall.shape)
-    pos, _, wal, k = _sorted_vertices(position, radius, wall)
-    offsets = face_plane_offsets(lo, hi)
-    out = np.zeros((pos.shape[0], 6))
-
-    def delta(sel, i, j):
-        f = wal[sel, j]
-        return offsets[f] - _dot(FACE_NORMALS[f], pos[sel, i])
-
-    sel = np.flatnonzero(k == 1)
-    if sel.size:
-        p = pos[sel]
-        nrm = FACE_NORMALS[wal[sel, 3]]
-        out[sel, wal[sel, 3]] = 0.5 * np.abs(_dot(_cross(p[:, 1] - p[:, 0], p[:, 2] - p[:, 0]),
-                                                  nrm))
-    sel = np.flatnonzero(k == 2)
-    if sel.size:
-        p = pos[sel]
-        t = _cross(FACE_NORMALS[wal[sel, 2]], FACE_NORMALS[wal[sel, 3]])
-        length = np.abs(_dot(p[:, 1] - p[:, 0], t))
-        out[sel, wal[sel, 2]] = length * (delta(sel, 0, 3) + delta(sel, 1, 3)) / 2.0
-        out[sel, wal[sel, 3]] = length * (delta(sel, 0, 2) + delta(sel, 1, 2)) / 2.0
-    sel = np.flatnonzero(k == 3)
-    if sel.size:
-        d1, d2, d3 = delta(sel, 0, 1), delta(sel, 0, 2), delta(sel, 0, 3)
-        out[sel, wal[sel, 1]] = d2 * d3
-        out[sel, wal[sel, 2]] = d1 * d3
-        out[sel, wal[sel, 3]] = d1 * d2
-    return out
+    return _cells(position, np.zeros(np.shape(wall)), wall, lo, hi)[3]
 
 
 def vertex_arrays(tri: Triangulation, vertices):
     """Positions, radii and wall indices of triangulation vertices (any shape)."""
-    vertices = np.asarray(vertices)
-    n = tri.n_spheres
-    real = vertices < n
-    idx = np.where(real, vertices, 0)
-    position = np.where(real[..., None], tri.centers[idx], 0.0)
-    radius = np.where(real, tri.radii[idx], 0.0)
-    wall = np.where(real, -1, vertices - n)
-    return position, radius, wall
+    vertices = np.asarray(vertices, dtype=np.int64)
+    flat = np.ascontiguousarray(vertices.reshape(-1, vertices.shape[-1] if vertices.ndim else 1))
+    position = np.empty(flat.shape + (3,))
+    radius = np.empty(flat.shape)
+    wall = np.empty(flat.shape, dtype=np.int64)
+    _gather_vertices(flat, tri.centers, tri.radii, tri.n_spheres, position, radius, wall)
+    return (position.reshape(vertices.shape + (3,)), radius.reshape(vertices.shape),
+            wall.reshape(vertices.shape))
 
 
 def pore_geometry(tri: Triangulation) -> dict:
@@ -485,22 +653,13 @@ def pore_geometry(tri: Triangulation) -> dict:
         (:func:`throat_hydraulic_radius`), ``length`` [m] (distance between the power
         centres of the two cells).
     """
-    n_cells = tri.n_cells
-    act = np.flatnonzero(tri.active)
-    position, radius, wall = vertex_arrays(tri, tri.tetra[act])
-    volume = np.zeros(n_cells)
-    solid = np.zeros(n_cells)
-    void = np.zeros(n_cells)
-    centre = np.zeros((n_cells, 3))
-    areas = np.zeros((n_cells, 6))
-    volume[act], solid[act], void[act] = cell_volumes(position, radius, wall, tri.lo, tri.hi)
-    centre[act] = power_centres(position, radius, wall, tri.lo, tri.hi)
-    areas[act] = wall_areas(position, wall, tri.lo, tri.hi)
+    offsets = face_plane_offsets(tri.lo, tri.hi)
+    # inactive cells (four wall vertices) come out as zeros from the kernel
+    volume, solid, centre, areas = _cells(*vertex_arrays(tri, tri.tetra), tri.lo, tri.hi)
     fpos, frad, fwall = vertex_arrays(tri, tri.facets)
-    farea, fluid, perimeter, hydraulic = facet_geometry(fpos, frad, fwall, tri.lo, tri.hi)
     ca, cb = centre[tri.facet_cells[:, 0]], centre[tri.facet_cells[:, 1]]
-    length = _norm(ca - cb)
-    volumetric = throat_hydraulic_radius(fpos, frad, fwall, ca, cb, farea)
-    return dict(volume=volume, solid_volume=solid, void_volume=void, centre=centre,
+    farea, fluid, perimeter, hydraulic, volumetric, length = _facets(fpos, frad, fwall, offsets,
+                                                                     ca, cb)
+    return dict(volume=volume, solid_volume=solid, void_volume=volume - solid, centre=centre,
                 wall_area=areas, facet_area=farea, fluid_area=fluid, perimeter=perimeter,
                 hydraulic_radius=hydraulic, hydraulic_radius_volume=volumetric, length=length)

@@ -13,6 +13,7 @@ Re-triangulating a moving packing means building a new ``PoreNetwork``.
 
 from __future__ import annotations
 
+import numba
 import numpy as np
 import scipy.sparse as sp
 
@@ -42,14 +43,75 @@ def laplacian(n_nodes, edges, weights):
 
         the net outflow of node i [m³/s] for a potential ``p`` [Pa].
     """
-    edges = np.asarray(edges, dtype=np.int64)
-    weights = np.asarray(weights, dtype=np.float64)
-    i, j = edges[:, 0], edges[:, 1]
-    diag = np.bincount(i, weights, minlength=n_nodes) + np.bincount(j, weights, minlength=n_nodes)
-    rows = np.concatenate([i, j, np.arange(n_nodes)])
-    cols = np.concatenate([j, i, np.arange(n_nodes)])
-    vals = np.concatenate([-weights, -weights, diag])
-    return sp.csr_matrix((vals, (rows, cols)), shape=(n_nodes, n_nodes))
+    edges = np.ascontiguousarray(edges, dtype=np.int64).reshape(-1, 2)
+    weights = np.ascontiguousarray(weights, dtype=np.float64).reshape(-1)
+    if weights.shape[0] != edges.shape[0]:
+        raise ValueError(f"need one weight per edge: {edges.shape[0]} edges, "
+                         f"{weights.shape[0]} weights")
+    if edges.size and (edges.min() < 0 or edges.max() >= n_nodes):
+        raise ValueError(f"edge node indices must be in [0, {n_nodes}), got "
+                         f"[{edges.min()}, {edges.max()}]")
+    indptr = np.zeros(n_nodes + 1, dtype=np.int64)
+    indices = np.empty(2 * edges.shape[0] + n_nodes, dtype=np.int64)
+    data = np.empty(indices.shape[0])
+    nnz = _laplacian_csr(n_nodes, edges, weights, indptr, indices, data)
+    out = sp.csr_matrix((data[:nnz], indices[:nnz], indptr), shape=(n_nodes, n_nodes))
+    out.has_sorted_indices = True
+    return out
+
+
+@numba.njit(cache=True)
+def _laplacian_csr(n_nodes, edges, weights, indptr, indices, data):
+    """Fill the CSR arrays of the Laplacian (columns sorted, duplicates summed);
+    returns the number of stored entries."""
+    count = np.ones(n_nodes, dtype=np.int64)                # the diagonal
+    for e in range(edges.shape[0]):
+        count[edges[e, 0]] += 1
+        count[edges[e, 1]] += 1
+    start = np.empty(n_nodes + 1, dtype=np.int64)
+    start[0] = 0
+    for i in range(n_nodes):
+        start[i + 1] = start[i] + count[i]
+    fill = start[:-1].copy()
+    diag = np.zeros(n_nodes)
+    for i in range(n_nodes):
+        indices[fill[i]] = i
+        data[fill[i]] = 0.0
+        fill[i] += 1
+    for e in range(edges.shape[0]):
+        i, j, g = edges[e, 0], edges[e, 1], weights[e]
+        indices[fill[i]] = j
+        data[fill[i]] = -g
+        fill[i] += 1
+        indices[fill[j]] = i
+        data[fill[j]] = -g
+        fill[j] += 1
+        diag[i] += g
+        diag[j] += g
+    nnz = 0
+    for i in range(n_nodes):
+        a, b = start[i], start[i + 1]
+        for s in range(a + 1, b):                           # insertion sort of a short row
+            col, val = indices[s], data[s]
+            t = s - 1
+            while t >= a and indices[t] > col:
+                indices[t + 1] = indices[t]
+                data[t + 1] = data[t]
+                t -= 1
+            indices[t + 1] = col
+            data[t + 1] = val
+        indptr[i] = nnz
+        for s in range(a, b):                               # compact, summing duplicates
+            v = diag[i] if indices[s] == i else data[s]
+            if nnz > indptr[i] and indices[nnz - 1] == indices[s]:
+                if indices[s] != i:
+                    data[nnz - 1] += v
+            else:
+                indices[nnz] = indices[s]
+                data[nnz] = v
+                nnz += 1
+    indptr[n_nodes] = nnz
+    return nnz
 
 
 class PoreNetwork:

@@ -132,3 +132,18 @@ def test_volumetric_hydraulic_radius_of_symmetric_throat():
 def test_tetrahedron_volume_unit_corner():
     e = np.eye(3)
     assert tetrahedron_volume(np.zeros(3), e[0], e[1], e[2]) == pytest.approx(1 / 6)
+
+
+def test_inactive_and_wall_cells_through_the_compiled_kernels():
+    """A cell with four wall vertices gives zeros; the three-wall corner cell is the
+    cuboid delta_1 delta_2 delta_3 with the sphere's octant as solid (exact)."""
+    lo, hi = np.zeros(3), np.ones(3)
+    pos = np.zeros((2, 4, 3))
+    pos[1, 0] = (0.2, 0.3, 0.4)
+    rad = np.array([[0.0] * 4, [0.1, 0, 0, 0]])
+    wall = np.array([[0, 2, 4, 1], [-1, 0, 2, 4]])     # x_lo, y_lo, z_lo
+    volume, solid, void = cell_volumes(pos, rad, wall, lo, hi)
+    assert volume[0] == 0.0 and solid[0] == 0.0
+    assert volume[1] == pytest.approx(0.2 * 0.3 * 0.4, rel=1e-14)
+    assert solid[1] == pytest.approx(math.pi / 2 * 0.1 ** 3 / 3, rel=1e-12)
+    assert void[1] == pytest.approx(volume[1] - solid[1], rel=1e-14)
