@@ -126,11 +126,33 @@ def single_blas_thread():
     threads only add spin-waiting, which becomes a 10-50x slowdown when the cores
     are busy (e.g. Numba DEM threads of a coupled run). ``threadpoolctl``."""
     global _CONTROLLER
+    if _BLAS_DEPTH[0] > 0:               # already inside: entering again costs ~0.3 ms
+        return _Nested()
     from threadpoolctl import ThreadpoolController
 
     if _CONTROLLER is None:
         _CONTROLLER = ThreadpoolController()
-    return _CONTROLLER.limit(limits=1, user_api="blas")
+    return _Outer(_CONTROLLER.limit(limits=1, user_api="blas"))
+
+
+_BLAS_DEPTH = [0]
+
+
+class _Nested:
+    def __enter__(self):
+        _BLAS_DEPTH[0] += 1
+
+    def __exit__(self, *exc):
+        _BLAS_DEPTH[0] -= 1
+
+
+class _Outer(_Nested):
+    def __init__(self, limiter):
+        self._limiter = limiter              # threadpoolctl applies the limit on creation
+
+    def __exit__(self, *exc):
+        super().__exit__(*exc)
+        self._limiter.restore_original_limits()
 
 
 #: direct solver of :func:`factorize`: "auto" (CHOLMOD if installed, else SuperLU),
@@ -288,7 +310,19 @@ class BoundaryConditions:
 
     def _imposed_pressures(self):
         """``(fixed, values)``: pores with an imposed pressure and the pressures [Pa]
-        (a pore on several pressure faces takes their mean; pore pressures win)."""
+        (a pore on several pressure faces takes their mean; pore pressures win).
+        Read-only arrays, cached while the boundary conditions are unchanged."""
+        key = (tuple(self.face_pressure), tuple(self.pore_pressure.items()))
+        cached = getattr(self, "_imposed_cache", None)
+        if cached is not None and cached[0] == key:
+            return cached[1], cached[2]
+        fixed, values = self._assemble_imposed_pressures()
+        fixed.setflags(write=False)
+        values.setflags(write=False)
+        self._imposed_cache = (key, fixed, values)
+        return fixed, values
+
+    def _assemble_imposed_pressures(self):
         net = self.network
         n = net.n_pores
         total = np.zeros(n)
