@@ -60,6 +60,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+import numba
 import numpy as np
 from scipy.spatial import ConvexHull
 
@@ -240,37 +241,73 @@ def regular_triangulation(centers, radii, lo, hi, *, wall_radius_factor=1e3) -> 
     index[lower] = np.arange(int(lower.sum()))
     tetra = hull.simplices[lower].astype(np.int64)
     neighbours = index[hull.neighbors[lower]]
-    # orient positively in the finite geometry (swap local vertices 0 and 1 if needed)
-    p = lifted[:, :3][tetra]
-    det = np.einsum("ij,ij->i", p[:, 1] - p[:, 0], np.cross(p[:, 2] - p[:, 0], p[:, 3] - p[:, 0]))
-    flip = det < 0.0
-    tetra[flip, :2] = tetra[flip, 1::-1]
-    neighbours[flip, :2] = neighbours[flip, 1::-1]
-
-    fict = tetra >= n
-    n_fict = fict.sum(axis=1)
-    boundary = np.zeros((tetra.shape[0], 6), dtype=bool)
-    rows, cols = np.nonzero(fict)
-    boundary[rows, tetra[rows, cols] - n] = True
-    active = n_fict <= 3
-    opposite = (boundary[:, 0::2] & boundary[:, 1::2]).any(axis=1) & active
-    if np.any(opposite):
-        raise ValueError(f"packing is too thin: {int(opposite.sum())} cells touch two opposite "
-                         "walls; add spheres or shrink the box")
-
-    # facets between two active cells, each once
-    cell = np.repeat(np.arange(tetra.shape[0]), 4)
-    local = np.tile(np.arange(4), tetra.shape[0])
-    other = neighbours.reshape(-1)
-    keep = (other > cell) & active[cell] & active[np.maximum(other, 0)]
-    cell, local, other = cell[keep], local[keep], other[keep]
-    facets = tetra[cell[:, None], FACET_VERTICES[local]]
-    facet_cells = np.stack([cell, other], axis=1)
-
+    m = tetra.shape[0]
+    n_fict = np.empty(m, dtype=np.int64)
+    boundary = np.empty((m, 6), dtype=bool)
+    facets = np.empty((2 * m, 3), dtype=np.int64)
+    facet_cells = np.empty((2 * m, 2), dtype=np.int64)
     used = np.zeros(n, dtype=bool)
-    real = tetra[active & (n_fict < 4)]
-    used[real[real < n]] = True
+    n_facets, n_opposite = _cells_and_facets(lifted, n, tetra, neighbours, n_fict, boundary,
+                                             facets, facet_cells, used)
+    if n_opposite:
+        raise ValueError(f"packing is too thin: {n_opposite} cells touch two opposite "
+                         "walls; add spheres or shrink the box")
+    active = n_fict <= 3
+    facets = facets[:n_facets].copy()
+    facet_cells = facet_cells[:n_facets].copy()
     return Triangulation(centers=centers.copy(), radii=radii.copy(), lo=lo.copy(), hi=hi.copy(),
                          tetra=tetra, neighbours=neighbours, n_fictitious=n_fict, active=active,
                          boundary=boundary, facets=facets, facet_cells=facet_cells,
                          hidden=np.flatnonzero(~used))
+
+
+@numba.njit(cache=True)
+def _cells_and_facets(lifted, n, tetra, neighbours, n_fict, boundary, facets, facet_cells, used):
+    """Orient cells positively (swap local vertices 0 and 1, and their neighbours),
+    count wall vertices, flag walls, list the facets between two active cells once
+    and mark the spheres of cells with a real vertex. Returns (facets, cells touching
+    two opposite walls)."""
+    m = tetra.shape[0]
+    opposite = 0
+    for c in range(m):
+        a, b, cc, d = tetra[c, 0], tetra[c, 1], tetra[c, 2], tetra[c, 3]
+        ux, uy, uz = lifted[b, 0] - lifted[a, 0], lifted[b, 1] - lifted[a, 1], lifted[b, 2] - lifted[a, 2]
+        vx, vy, vz = lifted[cc, 0] - lifted[a, 0], lifted[cc, 1] - lifted[a, 1], lifted[cc, 2] - lifted[a, 2]
+        wx, wy, wz = lifted[d, 0] - lifted[a, 0], lifted[d, 1] - lifted[a, 1], lifted[d, 2] - lifted[a, 2]
+        det = ux * (vy * wz - vz * wy) + uy * (vz * wx - vx * wz) + uz * (vx * wy - vy * wx)
+        if det < 0.0:
+            tetra[c, 0], tetra[c, 1] = b, a
+            neighbours[c, 0], neighbours[c, 1] = neighbours[c, 1], neighbours[c, 0]
+        k = 0
+        for f in range(6):
+            boundary[c, f] = False
+        for j in range(4):
+            if tetra[c, j] >= n:
+                k += 1
+                boundary[c, tetra[c, j] - n] = True
+        n_fict[c] = k
+        if k <= 3:
+            for f in range(3):
+                if boundary[c, 2 * f] and boundary[c, 2 * f + 1]:
+                    opposite += 1
+                    break
+            if k < 4:
+                for j in range(4):
+                    if tetra[c, j] < n:
+                        used[tetra[c, j]] = True
+    count = 0
+    for c in range(m):
+        if n_fict[c] > 3:
+            continue
+        for j in range(4):
+            o = neighbours[c, j]
+            if o > c and n_fict[o] <= 3:
+                q = 0
+                for i in range(4):
+                    if i != j:
+                        facets[count, q] = tetra[c, i]
+                        q += 1
+                facet_cells[count, 0] = c
+                facet_cells[count, 1] = o
+                count += 1
+    return count, opposite
