@@ -190,7 +190,9 @@ def factorize(matrix, position=None, backend=None):
     if backend == "cholmod" or (backend == "auto" and cholmod_available()):
         from sksparse.cholmod import cholesky
 
-        factor = cholesky(sp.csc_matrix(matrix), ordering_method="metis")
+        # symmetric: the transpose of a CSR matrix is its CSC form, without a copy
+        csc = matrix.T if sp.isspmatrix_csr(matrix) else sp.csc_matrix(matrix)
+        factor = cholesky(csc, ordering_method="metis")
 
         def solve_cholmod(b):
             with single_blas_thread():

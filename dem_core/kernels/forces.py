@@ -61,6 +61,107 @@ def predicted_velocity(k, velocity, angular_velocity, force, torque, mass, inert
     return vx, vy, vz, wx, wy, wz
 
 
+@njit(**JIT)
+def touching_pair(k, i, j, t, dx, dy, dz, d2, lvx, lvy, lvz, velocity, angular_velocity, radius, mass,
+                  material, table, shear, rolling, pair_force, use_rolling, dt, fbuf, tbuf, predict,
+                  force, torque, inertia, blocked, gravity):
+    """One touching candidate ``k = (i, j)`` with branch vector ``d`` (``0 < d2 < (ri+rj)^2``).
+
+    Contact law (:func:`~dem_core.kernels.contact_laws.contact_law`) with the
+    rotated shear spring, rolling resistance and predicted-velocity dashpots;
+    ``j`` moves with the extra velocity ``lv`` (the affine field ``L d`` of a
+    periodic cell, 0 otherwise). Stores the spring and the pair force, adds force
+    and torque to row ``t`` of the buffers and returns
+    ``(fx, fy, fz, fn, ks, nx, ny, nz, delta, en, es, df, dv)``: the force on i, the
+    normal force and shear stiffness, the normal, the overlap, the elastic
+    energies and the friction and viscous dissipation of the step.
+    """
+    ri = radius[i]
+    rj = radius[j]
+    rs = ri + rj
+    d = math.sqrt(d2)
+    inv = 1.0 / d
+    nx = dx * inv
+    ny = dy * inv
+    nz = dz * inv
+    delta = rs - d
+    ai = ri - 0.5 * delta
+    aj = rj - 0.5 * delta
+    wix = angular_velocity[i, 0]
+    wiy = angular_velocity[i, 1]
+    wiz = angular_velocity[i, 2]
+    wjx = angular_velocity[j, 0]
+    wjy = angular_velocity[j, 1]
+    wjz = angular_velocity[j, 2]
+    vx, vy, vz = relative_velocity(velocity[i, 0], velocity[i, 1], velocity[i, 2], wix, wiy, wiz,
+                                   velocity[j, 0] + lvx, velocity[j, 1] + lvy, velocity[j, 2] + lvz,
+                                   wjx, wjy, wjz, nx, ny, nz, ai, aj)
+    vn, vtx, vty, vtz = split_normal(vx, vy, vz, nx, ny, nz)
+    if predict:
+        a0, a1, a2, a3, a4, a5 = predicted_velocity(i, velocity, angular_velocity, force, torque,
+                                                    mass, inertia, blocked, gravity, dt)
+        b0, b1, b2, b3, b4, b5 = predicted_velocity(j, velocity, angular_velocity, force, torque,
+                                                    mass, inertia, blocked, gravity, dt)
+        ux, uy, uz = relative_velocity(a0, a1, a2, a3, a4, a5, b0 + lvx, b1 + lvy, b2 + lvz, b3, b4, b5,
+                                       nx, ny, nz, ai, aj)
+        un, utx, uty, utz = split_normal(ux, uy, uz, nx, ny, nz)
+    else:
+        un = vn
+        utx = vtx
+        uty = vty
+        utz = vtz
+    twist = 0.5 * dt * ((wix + wjx) * nx + (wiy + wjy) * ny + (wiz + wjz) * nz)
+    sx, sy, sz = rotate_spring(shear[k, 0], shear[k, 1], shear[k, 2], nx, ny, nz, twist)
+    mi = mass[i]
+    mj = mass[j]
+    p = table[material[i], material[j]]
+    fn, ftx, fty, ftz, sx, sy, sz, ks, en, es, df, dv = contact_law(
+        p, delta, nx, ny, nz, vtx, vty, vtz, un, utx, uty, utz, ri, rj, ri * rj / rs,
+        mi * mj / (mi + mj), sx, sy, sz, dt)
+    shear[k, 0] = sx
+    shear[k, 1] = sy
+    shear[k, 2] = sz
+    fx = -fn * nx + ftx
+    fy = -fn * ny + fty
+    fz = -fn * nz + ftz
+    pair_force[k, 0] = fx
+    pair_force[k, 1] = fy
+    pair_force[k, 2] = fz
+    # n x F, torque on i is ai (n x F), on j aj (n x F)
+    cx = ny * fz - nz * fy
+    cy = nz * fx - nx * fz
+    cz = nx * fy - ny * fx
+    fbuf[t, i, 0] += fx
+    fbuf[t, i, 1] += fy
+    fbuf[t, i, 2] += fz
+    fbuf[t, j, 0] -= fx
+    fbuf[t, j, 1] -= fy
+    fbuf[t, j, 2] -= fz
+    mx = 0.0
+    my = 0.0
+    mz = 0.0
+    if use_rolling:
+        r_eff = ri * rj / rs
+        ox = wjx - wix
+        oy = wjy - wiy
+        oz = wjz - wiz
+        on = ox * nx + oy * ny + oz * nz
+        mx, my, mz = rotate_spring(rolling[k, 0], rolling[k, 1], rolling[k, 2], nx, ny, nz, twist)
+        mx, my, mz, er, dr = rolling_moment(p, ks, fn, r_eff, ox - on * nx, oy - on * ny,
+                                            oz - on * nz, mx, my, mz, dt)
+        rolling[k, 0] = mx
+        rolling[k, 1] = my
+        rolling[k, 2] = mz
+        es += er
+        df += dr
+    tbuf[t, i, 0] += ai * cx + mx
+    tbuf[t, i, 1] += ai * cy + my
+    tbuf[t, i, 2] += ai * cz + mz
+    tbuf[t, j, 0] += aj * cx - mx
+    tbuf[t, j, 1] += aj * cy - my
+    tbuf[t, j, 2] += aj * cz - mz
+    return fx, fy, fz, fn, ks, nx, ny, nz, delta, en, es, df, dv
+
 @njit(**JIT_PARALLEL)
 def sphere_sphere_forces(position, velocity, angular_velocity, radius, mass, material, table,
                          pair_i, pair_j, shear, rolling, pair_force, use_rolling, dt,
@@ -124,86 +225,10 @@ def sphere_sphere_forces(position, velocity, angular_velocity, radius, mass, mat
                     rolling[k, 1] = 0.0
                     rolling[k, 2] = 0.0
                 continue
-            d = math.sqrt(d2)
-            inv = 1.0 / d
-            nx = dx * inv
-            ny = dy * inv
-            nz = dz * inv
-            delta = rs - d
-            ai = ri - 0.5 * delta
-            aj = rj - 0.5 * delta
-            wix = angular_velocity[i, 0]
-            wiy = angular_velocity[i, 1]
-            wiz = angular_velocity[i, 2]
-            wjx = angular_velocity[j, 0]
-            wjy = angular_velocity[j, 1]
-            wjz = angular_velocity[j, 2]
-            vx, vy, vz = relative_velocity(velocity[i, 0], velocity[i, 1], velocity[i, 2], wix, wiy, wiz,
-                                           velocity[j, 0], velocity[j, 1], velocity[j, 2], wjx, wjy, wjz,
-                                           nx, ny, nz, ai, aj)
-            vn, vtx, vty, vtz = split_normal(vx, vy, vz, nx, ny, nz)
-            if predict:
-                a0, a1, a2, a3, a4, a5 = predicted_velocity(i, velocity, angular_velocity, force, torque,
-                                                            mass, inertia, blocked, gravity, dt)
-                b0, b1, b2, b3, b4, b5 = predicted_velocity(j, velocity, angular_velocity, force, torque,
-                                                            mass, inertia, blocked, gravity, dt)
-                ux, uy, uz = relative_velocity(a0, a1, a2, a3, a4, a5, b0, b1, b2, b3, b4, b5, nx, ny, nz, ai, aj)
-                un, utx, uty, utz = split_normal(ux, uy, uz, nx, ny, nz)
-            else:
-                un = vn
-                utx = vtx
-                uty = vty
-                utz = vtz
-            twist = 0.5 * dt * ((wix + wjx) * nx + (wiy + wjy) * ny + (wiz + wjz) * nz)
-            sx, sy, sz = rotate_spring(shear[k, 0], shear[k, 1], shear[k, 2], nx, ny, nz, twist)
-            mi = mass[i]
-            mj = mass[j]
-            p = table[material[i], material[j]]
-            fn, ftx, fty, ftz, sx, sy, sz, ks, en, es, df, dv = contact_law(
-                p, delta, nx, ny, nz, vtx, vty, vtz, un, utx, uty, utz, ri, rj, ri * rj / rs,
-                mi * mj / (mi + mj), sx, sy, sz, dt)
-            shear[k, 0] = sx
-            shear[k, 1] = sy
-            shear[k, 2] = sz
-            fx = -fn * nx + ftx
-            fy = -fn * ny + fty
-            fz = -fn * nz + ftz
-            pair_force[k, 0] = fx
-            pair_force[k, 1] = fy
-            pair_force[k, 2] = fz
-            # n x F, torque on i is ai (n x F), on j aj (n x F)
-            cx = ny * fz - nz * fy
-            cy = nz * fx - nx * fz
-            cz = nx * fy - ny * fx
-            fbuf[t, i, 0] += fx
-            fbuf[t, i, 1] += fy
-            fbuf[t, i, 2] += fz
-            fbuf[t, j, 0] -= fx
-            fbuf[t, j, 1] -= fy
-            fbuf[t, j, 2] -= fz
-            mx = 0.0
-            my = 0.0
-            mz = 0.0
-            if use_rolling:
-                r_eff = ri * rj / rs
-                ox = wjx - wix
-                oy = wjy - wiy
-                oz = wjz - wiz
-                on = ox * nx + oy * ny + oz * nz
-                mx, my, mz = rotate_spring(rolling[k, 0], rolling[k, 1], rolling[k, 2], nx, ny, nz, twist)
-                mx, my, mz, er, dr = rolling_moment(p, ks, fn, r_eff, ox - on * nx, oy - on * ny,
-                                                    oz - on * nz, mx, my, mz, dt)
-                rolling[k, 0] = mx
-                rolling[k, 1] = my
-                rolling[k, 2] = mz
-                es += er
-                df += dr
-            tbuf[t, i, 0] += ai * cx + mx
-            tbuf[t, i, 1] += ai * cy + my
-            tbuf[t, i, 2] += ai * cz + mz
-            tbuf[t, j, 0] += aj * cx - mx
-            tbuf[t, j, 1] += aj * cy - my
-            tbuf[t, j, 2] += aj * cz - mz
+            (fx, fy, fz, fn, ks, nx, ny, nz, delta, en, es, df, dv) = touching_pair(
+                k, i, j, t, dx, dy, dz, d2, 0.0, 0.0, 0.0, velocity, angular_velocity, radius, mass,
+                material, table, shear, rolling, pair_force, use_rolling, dt, fbuf, tbuf, predict,
+                force, torque, inertia, blocked, gravity)
             e_n += en
             e_s += es
             d_f += df

@@ -69,11 +69,9 @@ import math
 import numpy as np
 
 from .._jit import JIT, JIT_PARALLEL, JIT_VECTOR, njit, prange
-from .contact_laws import contact_law, rolling_moment, rotate_spring
 from .forces import (BLOCK, _D2, _DX, _DY, _DZ, _E1, _E2, _FX, _FY, _FZ, _MU, _RI, _RJ, _S1, _S2,
                      _SX, _SY, _SZ, _VX, _VY, _VZ, _WIX, _WIY, _WIZ, _WJX, _WJY, _WJZ,
-                     _linear_law_block, _scatter_linear, predicted_velocity, relative_velocity,
-                     split_normal)
+                     _linear_law_block, _scatter_linear, touching_pair)
 from .integrate import leapfrog
 
 #: columns of the per-thread accumulator ``acc``: 9 of sum f (x) l (row major), 9 of the stiffness
@@ -490,86 +488,13 @@ def periodic_forces(position, velocity, angular_velocity, radius, mass, material
                     if use_rolling:
                         rolling[k, d] = 0.0
                 continue
-            dd = math.sqrt(d2)
-            inv = 1.0 / dd
-            nx = dx * inv
-            ny = dy * inv
-            nz = dz * inv
-            delta = rs - dd
-            ai = ri - 0.5 * delta
-            aj = rj - 0.5 * delta
             lvx = vel_grad[0, 0] * dx + vel_grad[0, 1] * dy + vel_grad[0, 2] * dz
             lvy = vel_grad[1, 0] * dx + vel_grad[1, 1] * dy + vel_grad[1, 2] * dz
             lvz = vel_grad[2, 0] * dx + vel_grad[2, 1] * dy + vel_grad[2, 2] * dz
-            wix = angular_velocity[i, 0]
-            wiy = angular_velocity[i, 1]
-            wiz = angular_velocity[i, 2]
-            wjx = angular_velocity[j, 0]
-            wjy = angular_velocity[j, 1]
-            wjz = angular_velocity[j, 2]
-            vx, vy, vz = relative_velocity(velocity[i, 0], velocity[i, 1], velocity[i, 2], wix, wiy, wiz,
-                                           velocity[j, 0] + lvx, velocity[j, 1] + lvy, velocity[j, 2] + lvz,
-                                           wjx, wjy, wjz, nx, ny, nz, ai, aj)
-            vn, vtx, vty, vtz = split_normal(vx, vy, vz, nx, ny, nz)
-            if predict:
-                a0, a1, a2, a3, a4, a5 = predicted_velocity(i, velocity, angular_velocity, force, torque,
-                                                            mass, inertia, blocked, gravity, dt)
-                b0, b1, b2, b3, b4, b5 = predicted_velocity(j, velocity, angular_velocity, force, torque,
-                                                            mass, inertia, blocked, gravity, dt)
-                ux, uy, uz = relative_velocity(a0, a1, a2, a3, a4, a5, b0 + lvx, b1 + lvy, b2 + lvz,
-                                               b3, b4, b5, nx, ny, nz, ai, aj)
-                un, utx, uty, utz = split_normal(ux, uy, uz, nx, ny, nz)
-            else:
-                un = vn
-                utx = vtx
-                uty = vty
-                utz = vtz
-            twist = 0.5 * dt * ((wix + wjx) * nx + (wiy + wjy) * ny + (wiz + wjz) * nz)
-            sx, sy, sz = rotate_spring(shear[k, 0], shear[k, 1], shear[k, 2], nx, ny, nz, twist)
-            mi = mass[i]
-            mj = mass[j]
-            p = table[material[i], material[j]]
-            fn, ftx, fty, ftz, sx, sy, sz, ks, en, es, df, dv = contact_law(
-                p, delta, nx, ny, nz, vtx, vty, vtz, un, utx, uty, utz, ri, rj, ri * rj / rs,
-                mi * mj / (mi + mj), sx, sy, sz, dt)
-            shear[k, 0] = sx
-            shear[k, 1] = sy
-            shear[k, 2] = sz
-            fx = -fn * nx + ftx
-            fy = -fn * ny + fty
-            fz = -fn * nz + ftz
-            pair_force[k, 0] = fx
-            pair_force[k, 1] = fy
-            pair_force[k, 2] = fz
-            cx = ny * fz - nz * fy
-            cy = nz * fx - nx * fz
-            cz = nx * fy - ny * fx
-            fbuf[t, i, 0] += fx
-            fbuf[t, i, 1] += fy
-            fbuf[t, i, 2] += fz
-            fbuf[t, j, 0] -= fx
-            fbuf[t, j, 1] -= fy
-            fbuf[t, j, 2] -= fz
-            mx = 0.0
-            my = 0.0
-            mz = 0.0
-            if use_rolling:
-                ox = wjx - wix
-                oy = wjy - wiy
-                oz = wjz - wiz
-                on = ox * nx + oy * ny + oz * nz
-                mx, my, mz = rotate_spring(rolling[k, 0], rolling[k, 1], rolling[k, 2], nx, ny, nz, twist)
-                mx, my, mz, er, dr = rolling_moment(p, ks, fn, ri * rj / rs, ox - on * nx, oy - on * ny,
-                                                    oz - on * nz, mx, my, mz, dt)
-                rolling[k, 0] = mx
-                rolling[k, 1] = my
-                rolling[k, 2] = mz
-            tbuf[t, i, 0] += ai * cx + mx
-            tbuf[t, i, 1] += ai * cy + my
-            tbuf[t, i, 2] += ai * cz + mz
-            tbuf[t, j, 0] += aj * cx - mx
-            tbuf[t, j, 1] += aj * cy - my
-            tbuf[t, j, 2] += aj * cz - mz
+            (fx, fy, fz, fn, ks, nx, ny, nz, delta, _, _, _, _) = touching_pair(
+                k, i, j, t, dx, dy, dz, d2, lvx, lvy, lvz, velocity, angular_velocity, radius, mass,
+                material, table, shear, rolling, pair_force, use_rolling, dt, fbuf, tbuf, predict,
+                force, torque, inertia, blocked, gravity)
             acc[t, 0] += fx * dx
             acc[t, 1] += fx * dy
             acc[t, 2] += fx * dz
@@ -581,7 +506,10 @@ def periodic_forces(position, velocity, angular_velocity, radius, mass, material
             acc[t, 8] += fz * dz
             if stiffness:
                 kn = fn / delta if delta > 0.0 else 0.0
-                cn, ct = _dashpot_coefficients(p, ks, ri * rj / rs, mi * mj / (mi + mj), delta)
+                mi = mass[i]
+                mj = mass[j]
+                cn, ct = _dashpot_coefficients(table[material[i], material[j]], ks, ri * rj / rs,
+                                               mi * mj / (mi + mj), delta)
                 n2 = (nx * nx, ny * ny, nz * nz)
                 for u in range(3):
                     for w in range(3):
