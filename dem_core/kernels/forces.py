@@ -21,6 +21,8 @@ from __future__ import annotations
 
 import math
 
+import numpy as np
+
 from .._jit import JIT_PARALLEL, njit, prange
 from .._jit import JIT, JIT_VECTOR
 from .contact_laws import contact_law, released_energy, rolling_moment, rotate_spring
@@ -369,7 +371,8 @@ N_SCRATCH = 35
 
 @njit(**JIT)
 def _gather_linear(k0, k1, position, velocity, angular_velocity, radius, material, table,
-                   pair_i, pair_j, shear, pair_force, uniform, sparse, s, sel):
+                   pair_i, pair_j, periodic, pair_shift, h, vel_grad, shear, pair_force, uniform,
+                   sparse, s, sel):
     """Gather the inputs of the touching candidates ``k0 <= k < k1`` into the scratch ``s``;
     returns ``(m, q)``, the number of touching pairs and of listed others.
 
@@ -383,61 +386,59 @@ def _gather_linear(k0, k1, position, velocity, angular_velocity, radius, materia
     here and ``q = 0``. Pass 2 adds velocities, spins, springs and, unless
     ``uniform`` (one material for all spheres: rows filled once by the caller),
     the pair parameters of the touching pairs.
+
+    ``periodic``: candidate k joins i to the image ``x_j + H S_k`` of j
+    (``pair_shift`` S, cell matrix ``h``), whose velocity is ``v_j + L d``
+    (``vel_grad`` L); otherwise those three arrays are not read.
     """
     m = 0
     q = 0
-    if sparse:
-        for k in range(k0, k1):
-            i = pair_i[k]
-            j = pair_j[k]
-            dx = position[j, 0] - position[i, 0]
-            dy = position[j, 1] - position[i, 1]
-            dz = position[j, 2] - position[i, 2]
-            d2 = dx * dx + dy * dy + dz * dz
-            rs = radius[i] + radius[j]
+    for k in range(k0, k1):
+        i = pair_i[k]
+        j = pair_j[k]
+        dx = position[j, 0] - position[i, 0]
+        dy = position[j, 1] - position[i, 1]
+        dz = position[j, 2] - position[i, 2]
+        if periodic:
+            a = float(pair_shift[k, 0])
+            b = float(pair_shift[k, 1])
+            c = float(pair_shift[k, 2])
+            dx = dx + h[0, 0] * a + h[0, 1] * b + h[0, 2] * c
+            dy = dy + h[1, 0] * a + h[1, 1] * b + h[1, 2] * c
+            dz = dz + h[2, 0] * a + h[2, 1] * b + h[2, 2] * c
+        d2 = dx * dx + dy * dy + dz * dz
+        rs = radius[i] + radius[j]
+        if sparse:
             if d2 >= rs * rs or d2 == 0.0:
-                shear[k, 0] = 0.0
-                shear[k, 1] = 0.0
-                shear[k, 2] = 0.0
-                pair_force[k, 0] = 0.0
-                pair_force[k, 1] = 0.0
-                pair_force[k, 2] = 0.0
-            else:
-                sel[m] = k
-                s[_D2 * BLOCK + m] = d2
-                s[_DX * BLOCK + m] = dx
-                s[_DY * BLOCK + m] = dy
-                s[_DZ * BLOCK + m] = dz
-                s[_RI * BLOCK + m] = radius[i]
-                s[_RJ * BLOCK + m] = radius[j]
-                m += 1
-    else:
-        for k in range(k0, k1):
-            i = pair_i[k]
-            j = pair_j[k]
-            dx = position[j, 0] - position[i, 0]
-            dy = position[j, 1] - position[i, 1]
-            dz = position[j, 2] - position[i, 2]
-            d2 = dx * dx + dy * dy + dz * dz
-            rs = radius[i] + radius[j]
+                _reset_pair(k, shear, pair_force)
+                continue
+            sel[m] = k
+            _put_geometry(s, m, d2, dx, dy, dz, radius[i], radius[j])
+            m += 1
+        else:
             far = (d2 >= rs * rs) | (d2 == 0.0)
             sel[m] = k
             sel[BLOCK - 1 - q] = k
-            s[_D2 * BLOCK + m] = d2
-            s[_DX * BLOCK + m] = dx
-            s[_DY * BLOCK + m] = dy
-            s[_DZ * BLOCK + m] = dz
-            s[_RI * BLOCK + m] = radius[i]
-            s[_RJ * BLOCK + m] = radius[j]
+            _put_geometry(s, m, d2, dx, dy, dz, radius[i], radius[j])
             m += 1 - far
             q += far
     for r in range(m):
         k = sel[r]
         i = pair_i[k]
         j = pair_j[k]
-        s[_VX * BLOCK + r] = velocity[j, 0] - velocity[i, 0]
-        s[_VY * BLOCK + r] = velocity[j, 1] - velocity[i, 1]
-        s[_VZ * BLOCK + r] = velocity[j, 2] - velocity[i, 2]
+        vx = velocity[j, 0] - velocity[i, 0]
+        vy = velocity[j, 1] - velocity[i, 1]
+        vz = velocity[j, 2] - velocity[i, 2]
+        if periodic:
+            dx = s[_DX * BLOCK + r]
+            dy = s[_DY * BLOCK + r]
+            dz = s[_DZ * BLOCK + r]
+            vx = vx + vel_grad[0, 0] * dx + vel_grad[0, 1] * dy + vel_grad[0, 2] * dz
+            vy = vy + vel_grad[1, 0] * dx + vel_grad[1, 1] * dy + vel_grad[1, 2] * dz
+            vz = vz + vel_grad[2, 0] * dx + vel_grad[2, 1] * dy + vel_grad[2, 2] * dz
+        s[_VX * BLOCK + r] = vx
+        s[_VY * BLOCK + r] = vy
+        s[_VZ * BLOCK + r] = vz
         s[_WIX * BLOCK + r] = angular_velocity[i, 0]
         s[_WIY * BLOCK + r] = angular_velocity[i, 1]
         s[_WIZ * BLOCK + r] = angular_velocity[i, 2]
@@ -448,14 +449,54 @@ def _gather_linear(k0, k1, position, velocity, angular_velocity, radius, materia
         s[_SY * BLOCK + r] = shear[k, 1]
         s[_SZ * BLOCK + r] = shear[k, 2]
         if not uniform:
-            a = material[i]
-            b = material[j]
-            s[_E1 * BLOCK + r] = table[a, b, 2]
-            s[_E2 * BLOCK + r] = table[a, b, 3]
-            s[_S1 * BLOCK + r] = table[a, b, 4]
-            s[_S2 * BLOCK + r] = table[a, b, 5]
-            s[_MU * BLOCK + r] = table[a, b, 1]
+            _put_parameters(s, r, table, material[i], material[j])
     return m, q
+
+
+@njit(**JIT)
+def _reset_pair(k, shear, pair_force):
+    """Zero the spring and the force of candidate k (not touching)."""
+    for d in range(3):
+        shear[k, d] = 0.0
+        pair_force[k, d] = 0.0
+
+
+@njit(**JIT)
+def _put_geometry(s, m, d2, dx, dy, dz, ri, rj):
+    s[_D2 * BLOCK + m] = d2
+    s[_DX * BLOCK + m] = dx
+    s[_DY * BLOCK + m] = dy
+    s[_DZ * BLOCK + m] = dz
+    s[_RI * BLOCK + m] = ri
+    s[_RJ * BLOCK + m] = rj
+
+
+@njit(**JIT)
+def _put_parameters(s, r, table, a, b):
+    """Linear-law parameters of the material pair ``(a, b)`` into row r of the scratch."""
+    s[_E1 * BLOCK + r] = table[a, b, 2]
+    s[_E2 * BLOCK + r] = table[a, b, 3]
+    s[_S1 * BLOCK + r] = table[a, b, 4]
+    s[_S2 * BLOCK + r] = table[a, b, 5]
+    s[_MU * BLOCK + r] = table[a, b, 1]
+
+
+@njit(**JIT)
+def uniform_material(material):
+    """``(uniform, m0)``: whether all spheres share the material ``m0`` of sphere 0."""
+    n = material.shape[0]
+    m0 = material[0] if n > 0 else 0
+    n_same = 0
+    for i in range(n):
+        n_same += material[i] == m0
+    return n_same == n and n > 0, m0
+
+
+@njit(**JIT)
+def fill_uniform_parameters(s, table, m0):
+    """Write the parameters of material pair ``(m0, m0)`` to every row of a scratch."""
+    for r in range(BLOCK):
+        _put_parameters(s, r, table, m0, m0)
 
 
 @njit(**JIT_VECTOR)
@@ -626,29 +667,22 @@ def linear_sphere_sphere_forces(position, velocity, angular_velocity, radius, ma
     n_threads = fbuf.shape[0]
     n_pairs = pair_i.shape[0]
     chunk = (n_pairs + n_threads - 1) // n_threads
-    n = material.shape[0]
-    m0 = material[0] if n > 0 else 0
-    n_same = 0
-    for i in range(n):
-        n_same += material[i] == m0
-    uniform = n_same == n
+    uniform, m0 = uniform_material(material)
+    no_shift = np.zeros((0, 3), np.int32)
+    no_matrix = np.zeros((3, 3))
     for t in prange(n_threads):
         k0 = t * chunk
         k1 = min(n_pairs, k0 + chunk)
         s = scratch[t]
         sel = selected[t]
-        if uniform and n > 0:
-            for r in range(BLOCK):
-                s[_E1 * BLOCK + r] = table[m0, m0, 2]
-                s[_E2 * BLOCK + r] = table[m0, m0, 3]
-                s[_S1 * BLOCK + r] = table[m0, m0, 4]
-                s[_S2 * BLOCK + r] = table[m0, m0, 5]
-                s[_MU * BLOCK + r] = table[m0, m0, 1]
+        if uniform:
+            fill_uniform_parameters(s, table, m0)
         sparse = False
         for b0 in range(k0, k1, BLOCK):
             b1 = min(k1, b0 + BLOCK)
             m, q = _gather_linear(b0, b1, position, velocity, angular_velocity, radius, material, table,
-                                  pair_i, pair_j, shear, pair_force, uniform, sparse, s, sel)
+                                  pair_i, pair_j, False, no_shift, no_matrix, no_matrix, shear,
+                                  pair_force, uniform, sparse, s, sel)
             _linear_law_block(m, dt, s)
             _scatter_linear(m, q, t, pair_i, pair_j, shear, pair_force, fbuf, tbuf, s, sel)
             sparse = 8 * m < b1 - b0

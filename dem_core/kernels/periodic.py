@@ -69,9 +69,10 @@ import math
 import numpy as np
 
 from .._jit import JIT, JIT_PARALLEL, JIT_VECTOR, njit, prange
-from .forces import (BLOCK, _D2, _DX, _DY, _DZ, _E1, _E2, _FX, _FY, _FZ, _MU, _RI, _RJ, _S1, _S2,
-                     _SX, _SY, _SZ, _VX, _VY, _VZ, _WIX, _WIY, _WIZ, _WJX, _WJY, _WJZ,
-                     _linear_law_block, _scatter_linear, touching_pair)
+from .forces import (BLOCK, _D2, _DX, _DY, _DZ, _E1, _E2, _FX, _FY, _FZ, _RI,
+                     _RJ, _S1, _S2, _gather_linear, _linear_law_block,
+                     _scatter_linear, fill_uniform_parameters, touching_pair,
+                     uniform_material)
 from .integrate import leapfrog
 
 #: columns of the per-thread accumulator ``acc``: 9 of sum f (x) l (row major), 9 of the stiffness
@@ -235,87 +236,6 @@ def transfer_history_periodic(old_start, old_j, old_shift, old_a, old_b, old_c,
 
 
 # ------------------------------------------------------------------------ forces
-@njit(**JIT)
-def _gather_periodic(k0, k1, position, velocity, angular_velocity, radius, material, table,
-                     pair_i, pair_j, pair_shift, h, vel_grad, shear, pair_force, uniform, sparse, s, sel):
-    """:func:`~dem_core.kernels.forces._gather_linear` with image shifts: ``d = x_j + H S - x_i``
-    and relative velocity ``v_j - v_i + L d``; returns ``(m, q)`` as there (branch-free
-    compaction unless ``sparse``)."""
-    m = 0
-    q = 0
-    for k in range(k0, k1):
-        i = pair_i[k]
-        j = pair_j[k]
-        a = float(pair_shift[k, 0])
-        b = float(pair_shift[k, 1])
-        c = float(pair_shift[k, 2])
-        dx = position[j, 0] - position[i, 0] + h[0, 0] * a + h[0, 1] * b + h[0, 2] * c
-        dy = position[j, 1] - position[i, 1] + h[1, 0] * a + h[1, 1] * b + h[1, 2] * c
-        dz = position[j, 2] - position[i, 2] + h[2, 0] * a + h[2, 1] * b + h[2, 2] * c
-        d2 = dx * dx + dy * dy + dz * dz
-        rs = radius[i] + radius[j]
-        if sparse:
-            if d2 >= rs * rs or d2 == 0.0:
-                shear[k, 0] = 0.0
-                shear[k, 1] = 0.0
-                shear[k, 2] = 0.0
-                pair_force[k, 0] = 0.0
-                pair_force[k, 1] = 0.0
-                pair_force[k, 2] = 0.0
-                continue
-            sel[m] = k
-            s[_D2 * BLOCK + m] = d2
-            s[_DX * BLOCK + m] = dx
-            s[_DY * BLOCK + m] = dy
-            s[_DZ * BLOCK + m] = dz
-            s[_RI * BLOCK + m] = radius[i]
-            s[_RJ * BLOCK + m] = radius[j]
-            m += 1
-        else:
-            far = (d2 >= rs * rs) | (d2 == 0.0)
-            sel[m] = k
-            sel[BLOCK - 1 - q] = k
-            s[_D2 * BLOCK + m] = d2
-            s[_DX * BLOCK + m] = dx
-            s[_DY * BLOCK + m] = dy
-            s[_DZ * BLOCK + m] = dz
-            s[_RI * BLOCK + m] = radius[i]
-            s[_RJ * BLOCK + m] = radius[j]
-            m += 1 - far
-            q += far
-    for r in range(m):
-        k = sel[r]
-        i = pair_i[k]
-        j = pair_j[k]
-        dx = s[_DX * BLOCK + r]
-        dy = s[_DY * BLOCK + r]
-        dz = s[_DZ * BLOCK + r]
-        s[_VX * BLOCK + r] = (velocity[j, 0] - velocity[i, 0] + vel_grad[0, 0] * dx + vel_grad[0, 1] * dy
-                              + vel_grad[0, 2] * dz)
-        s[_VY * BLOCK + r] = (velocity[j, 1] - velocity[i, 1] + vel_grad[1, 0] * dx + vel_grad[1, 1] * dy
-                              + vel_grad[1, 2] * dz)
-        s[_VZ * BLOCK + r] = (velocity[j, 2] - velocity[i, 2] + vel_grad[2, 0] * dx + vel_grad[2, 1] * dy
-                              + vel_grad[2, 2] * dz)
-        s[_WIX * BLOCK + r] = angular_velocity[i, 0]
-        s[_WIY * BLOCK + r] = angular_velocity[i, 1]
-        s[_WIZ * BLOCK + r] = angular_velocity[i, 2]
-        s[_WJX * BLOCK + r] = angular_velocity[j, 0]
-        s[_WJY * BLOCK + r] = angular_velocity[j, 1]
-        s[_WJZ * BLOCK + r] = angular_velocity[j, 2]
-        s[_SX * BLOCK + r] = shear[k, 0]
-        s[_SY * BLOCK + r] = shear[k, 1]
-        s[_SZ * BLOCK + r] = shear[k, 2]
-        if not uniform:
-            ma = material[i]
-            mb = material[j]
-            s[_E1 * BLOCK + r] = table[ma, mb, 2]
-            s[_E2 * BLOCK + r] = table[ma, mb, 3]
-            s[_S1 * BLOCK + r] = table[ma, mb, 4]
-            s[_S2 * BLOCK + r] = table[ma, mb, 5]
-            s[_MU * BLOCK + r] = table[ma, mb, 1]
-    return m, q
-
-
 @njit(**JIT_VECTOR)
 def _stress_block(m, s, acc):
     """Add ``f (x) l`` of scratch rows ``0..m-1`` to ``acc[0:9]``."""
@@ -400,12 +320,7 @@ def periodic_linear_forces(position, velocity, angular_velocity, radius, materia
     n_threads = fbuf.shape[0]
     n_pairs = pair_i.shape[0]
     chunk = (n_pairs + n_threads - 1) // n_threads
-    n = material.shape[0]
-    m0 = material[0] if n > 0 else 0
-    n_same = 0
-    for i in range(n):
-        n_same += material[i] == m0
-    uniform = n_same == n
+    uniform, m0 = uniform_material(material)
     for t in prange(n_threads):
         k0 = t * chunk
         k1 = min(n_pairs, k0 + chunk)
@@ -413,19 +328,14 @@ def periodic_linear_forces(position, velocity, angular_velocity, radius, materia
         sel = selected[t]
         for c in range(N_ACC if stiffness else 9):
             acc[t, c] = 0.0
-        if uniform and n > 0:
-            for r in range(BLOCK):
-                s[_E1 * BLOCK + r] = table[m0, m0, 2]
-                s[_E2 * BLOCK + r] = table[m0, m0, 3]
-                s[_S1 * BLOCK + r] = table[m0, m0, 4]
-                s[_S2 * BLOCK + r] = table[m0, m0, 5]
-                s[_MU * BLOCK + r] = table[m0, m0, 1]
+        if uniform:
+            fill_uniform_parameters(s, table, m0)
         sparse = False
         for b0 in range(k0, k1, BLOCK):
             b1 = min(k1, b0 + BLOCK)
-            m, q = _gather_periodic(b0, b1, position, velocity, angular_velocity, radius, material, table,
-                                    pair_i, pair_j, pair_shift, h, vel_grad, shear, pair_force, uniform,
-                                    sparse, s, sel)
+            m, q = _gather_linear(b0, b1, position, velocity, angular_velocity, radius, material, table,
+                                  pair_i, pair_j, True, pair_shift, h, vel_grad, shear, pair_force,
+                                  uniform, sparse, s, sel)
             _linear_law_block(m, dt, s)
             _stress_block(m, s, acc[t])
             if stiffness:
