@@ -26,8 +26,8 @@ from __future__ import annotations
 import math
 
 from .._jit import JIT, njit
-from .contact_laws import contact_law, released_energy, rolling_moment, rotate_spring
-from .forces import predicted_velocity, relative_velocity, split_normal
+from .contact_laws import released_energy
+from .forces import sphere_body_contact
 
 REGION_FACE, REGION_EDGE, REGION_VERTEX = 0, 1, 2
 
@@ -250,34 +250,11 @@ def sphere_facet_forces(position, velocity, angular_velocity, radius, mass, mate
         ufx = mesh_velocity[m, 0] + omy * rz - omz * ry
         ufy = mesh_velocity[m, 1] + omz * rx - omx * rz
         ufz = mesh_velocity[m, 2] + omx * ry - omy * rx
-        wix = angular_velocity[i, 0]
-        wiy = angular_velocity[i, 1]
-        wiz = angular_velocity[i, 2]
-        vx, vy, vz = relative_velocity(velocity[i, 0], velocity[i, 1], velocity[i, 2], wix, wiy, wiz,
-                                       ufx, ufy, ufz, 0.0, 0.0, 0.0, nx, ny, nz, dist, 0.0)
-        vn, vtx, vty, vtz = split_normal(vx, vy, vz, nx, ny, nz)
-        if predict:
-            a0, a1, a2, a3, a4, a5 = predicted_velocity(i, velocity, angular_velocity, force, torque,
-                                                        mass, inertia, blocked, gravity, dt)
-            ux, uy, uz = relative_velocity(a0, a1, a2, a3, a4, a5, ufx, ufy, ufz, 0.0, 0.0, 0.0,
-                                           nx, ny, nz, dist, 0.0)
-            un, utx, uty, utz = split_normal(ux, uy, uz, nx, ny, nz)
-        else:
-            un = vn
-            utx = vtx
-            uty = vty
-            utz = vtz
-        twist = 0.5 * dt * ((wix + omx) * nx + (wiy + omy) * ny + (wiz + omz) * nz)
-        sx, sy, sz = rotate_spring(shear[k, 0], shear[k, 1], shear[k, 2], nx, ny, nz, twist)
         p = table[material[i], facet_material[f]]
-        fn, ftx, fty, ftz, sx, sy, sz, ks, en, es, df, dv = contact_law(
-            p, delta, nx, ny, nz, vtx, vty, vtz, un, utx, uty, utz, ri, ri, ri, mass[i], sx, sy, sz, dt)
-        shear[k, 0] = sx
-        shear[k, 1] = sy
-        shear[k, 2] = sz
-        fx = -fn * nx + ftx
-        fy = -fn * ny + fty
-        fz = -fn * nz + ftz
+        fx, fy, fz, mx, my, mz, en, es, df, dv = sphere_body_contact(
+            k, i, nx, ny, nz, delta, dist, ufx, ufy, ufz, omx, omy, omz, p, ri, velocity,
+            angular_velocity, force, torque, mass, inertia, blocked, gravity, predict, shear, rolling,
+            use_rolling, dt)
         contact_force[k, 0] = fx
         contact_force[k, 1] = fy
         contact_force[k, 2] = fz
@@ -293,25 +270,10 @@ def sphere_facet_forces(position, velocity, angular_velocity, radius, mass, mate
         mesh_torque[m, 0] -= ry * fz - rz * fy
         mesh_torque[m, 1] -= rz * fx - rx * fz
         mesh_torque[m, 2] -= rx * fy - ry * fx
-        mx = 0.0
-        my = 0.0
-        mz = 0.0
         if use_rolling:
-            mx, my, mz = rotate_spring(rolling[k, 0], rolling[k, 1], rolling[k, 2], nx, ny, nz, twist)
-            wrx = omx - wix
-            wry = omy - wiy
-            wrz = omz - wiz
-            on = wrx * nx + wry * ny + wrz * nz
-            mx, my, mz, er, dr = rolling_moment(p, ks, fn, ri, wrx - on * nx, wry - on * ny, wrz - on * nz,
-                                                mx, my, mz, dt)
-            rolling[k, 0] = mx
-            rolling[k, 1] = my
-            rolling[k, 2] = mz
             mesh_torque[m, 0] -= mx
             mesh_torque[m, 1] -= my
             mesh_torque[m, 2] -= mz
-            es += er
-            df += dr
         tbuf[0, i, 0] += dist * (ny * fz - nz * fy) + mx
         tbuf[0, i, 1] += dist * (nz * fx - nx * fz) + my
         tbuf[0, i, 2] += dist * (nx * fy - ny * fx) + mz

@@ -241,6 +241,67 @@ def sphere_sphere_forces(position, velocity, angular_velocity, radius, mass, mat
         ebuf[t, 3] += d_v
 
 
+@njit(**JIT)
+def sphere_body_contact(k, i, nx, ny, nz, delta, arm, ubx, uby, ubz, obx, oby, obz, p, ri,
+                        velocity, angular_velocity, force, torque, mass, inertia, blocked, gravity,
+                        predict, shear, rolling, use_rolling, dt):
+    """Contact k of sphere i with the surface of a rigid body (a wall, a facet).
+
+    ``n`` points from the centre to the contact point at distance ``arm``,
+    ``delta`` is the overlap, the body surface moves there with velocity ``ub``
+    and spins with ``ob``; the body is contact body ``j`` with infinite radius
+    and mass (``R* = r``, ``m* = m``, pair parameters ``p``). Contact law with the
+    rotated shear spring and predicted-velocity dashpots, and rolling
+    resistance against the body's spin; stores the springs. Returns
+    ``(fx, fy, fz, mx, my, mz, en, es, df, dv)``: force and rolling moment on
+    the sphere, elastic energies, friction and viscous dissipation.
+    """
+    wix = angular_velocity[i, 0]
+    wiy = angular_velocity[i, 1]
+    wiz = angular_velocity[i, 2]
+    vx, vy, vz = relative_velocity(velocity[i, 0], velocity[i, 1], velocity[i, 2], wix, wiy, wiz,
+                                   ubx, uby, ubz, 0.0, 0.0, 0.0, nx, ny, nz, arm, 0.0)
+    vn, vtx, vty, vtz = split_normal(vx, vy, vz, nx, ny, nz)
+    if predict:
+        a0, a1, a2, a3, a4, a5 = predicted_velocity(i, velocity, angular_velocity, force, torque,
+                                                    mass, inertia, blocked, gravity, dt)
+        ux, uy, uz = relative_velocity(a0, a1, a2, a3, a4, a5, ubx, uby, ubz, 0.0, 0.0, 0.0,
+                                       nx, ny, nz, arm, 0.0)
+        un, utx, uty, utz = split_normal(ux, uy, uz, nx, ny, nz)
+    else:
+        un = vn
+        utx = vtx
+        uty = vty
+        utz = vtz
+    twist = 0.5 * dt * ((wix + obx) * nx + (wiy + oby) * ny + (wiz + obz) * nz)
+    sx, sy, sz = rotate_spring(shear[k, 0], shear[k, 1], shear[k, 2], nx, ny, nz, twist)
+    fn, ftx, fty, ftz, sx, sy, sz, ks, en, es, df, dv = contact_law(
+        p, delta, nx, ny, nz, vtx, vty, vtz, un, utx, uty, utz, ri, ri, ri, mass[i], sx, sy, sz, dt)
+    shear[k, 0] = sx
+    shear[k, 1] = sy
+    shear[k, 2] = sz
+    fx = -fn * nx + ftx
+    fy = -fn * ny + fty
+    fz = -fn * nz + ftz
+    mx = 0.0
+    my = 0.0
+    mz = 0.0
+    if use_rolling:
+        mx, my, mz = rotate_spring(rolling[k, 0], rolling[k, 1], rolling[k, 2], nx, ny, nz, twist)
+        wrx = obx - wix
+        wry = oby - wiy
+        wrz = obz - wiz
+        on = wrx * nx + wry * ny + wrz * nz
+        mx, my, mz, er, dr = rolling_moment(p, ks, fn, ri, wrx - on * nx, wry - on * ny,
+                                            wrz - on * nz, mx, my, mz, dt)
+        rolling[k, 0] = mx
+        rolling[k, 1] = my
+        rolling[k, 2] = mz
+        es += er
+        df += dr
+    return fx, fy, fz, mx, my, mz, en, es, df, dv
+
+
 @njit(**JIT_PARALLEL)
 def sphere_wall_forces(position, velocity, angular_velocity, radius, mass, material,
                        wall_point, wall_normal, wall_velocity, wall_material, table,
@@ -292,35 +353,11 @@ def sphere_wall_forces(position, velocity, angular_velocity, radius, mass, mater
                     rolling[k, 2] = 0.0
                 continue
             ai = ri - 0.5 * delta
-            wix = angular_velocity[i, 0]
-            wiy = angular_velocity[i, 1]
-            wiz = angular_velocity[i, 2]
-            vx, vy, vz = relative_velocity(velocity[i, 0], velocity[i, 1], velocity[i, 2], wix, wiy, wiz,
-                                           wall_velocity[w, 0], wall_velocity[w, 1], wall_velocity[w, 2],
-                                           0.0, 0.0, 0.0, nx, ny, nz, ai, 0.0)
-            vn, vtx, vty, vtz = split_normal(vx, vy, vz, nx, ny, nz)
-            if predict:
-                a0, a1, a2, a3, a4, a5 = predicted_velocity(i, velocity, angular_velocity, force, torque,
-                                                            mass, inertia, blocked, gravity, dt)
-                ux, uy, uz = relative_velocity(a0, a1, a2, a3, a4, a5, wall_velocity[w, 0], wall_velocity[w, 1],
-                                               wall_velocity[w, 2], 0.0, 0.0, 0.0, nx, ny, nz, ai, 0.0)
-                un, utx, uty, utz = split_normal(ux, uy, uz, nx, ny, nz)
-            else:
-                un = vn
-                utx = vtx
-                uty = vty
-                utz = vtz
-            twist = 0.5 * dt * (wix * nx + wiy * ny + wiz * nz)
-            sx, sy, sz = rotate_spring(shear[k, 0], shear[k, 1], shear[k, 2], nx, ny, nz, twist)
             p = table[material[i], wall_material[w]]
-            fn, ftx, fty, ftz, sx, sy, sz, ks, en, es, df, dv = contact_law(
-                p, delta, nx, ny, nz, vtx, vty, vtz, un, utx, uty, utz, ri, ri, ri, mass[i], sx, sy, sz, dt)
-            shear[k, 0] = sx
-            shear[k, 1] = sy
-            shear[k, 2] = sz
-            fx = -fn * nx + ftx
-            fy = -fn * ny + fty
-            fz = -fn * nz + ftz
+            fx, fy, fz, mx, my, mz, en, es, df, dv = sphere_body_contact(
+                k, i, nx, ny, nz, delta, ai, wall_velocity[w, 0], wall_velocity[w, 1],
+                wall_velocity[w, 2], 0.0, 0.0, 0.0, p, ri, velocity, angular_velocity, force, torque,
+                mass, inertia, blocked, gravity, predict, shear, rolling, use_rolling, dt)
             wall_force[k, 0] = fx
             wall_force[k, 1] = fy
             wall_force[k, 2] = fz
@@ -330,19 +367,6 @@ def sphere_wall_forces(position, velocity, angular_velocity, radius, mass, mater
             wbuf[t, w, 0] -= fx
             wbuf[t, w, 1] -= fy
             wbuf[t, w, 2] -= fz
-            mx = 0.0
-            my = 0.0
-            mz = 0.0
-            if use_rolling:
-                on = -(wix * nx + wiy * ny + wiz * nz)
-                mx, my, mz = rotate_spring(rolling[k, 0], rolling[k, 1], rolling[k, 2], nx, ny, nz, twist)
-                mx, my, mz, er, dr = rolling_moment(p, ks, fn, ri, -wix - on * nx, -wiy - on * ny,
-                                                    -wiz - on * nz, mx, my, mz, dt)
-                rolling[k, 0] = mx
-                rolling[k, 1] = my
-                rolling[k, 2] = mz
-                es += er
-                df += dr
             tbuf[t, i, 0] += ai * (ny * fz - nz * fy) + mx
             tbuf[t, i, 1] += ai * (nz * fx - nx * fz) + my
             tbuf[t, i, 2] += ai * (nx * fy - ny * fx) + mz

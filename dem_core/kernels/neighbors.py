@@ -31,10 +31,18 @@ def bin_spheres(position, lo, inv_cell, dims, cell_start, cell_items):
         c = (cz * dims[1] + cy) * dims[0] + cx
         cell_of[i] = c
         cell_start[c + 1] += 1
+    sort_into_cells(cell_of, cell_start, cell_items, n_cells)
+
+
+@njit(**JIT)
+def sort_into_cells(cell_of, cell_start, cell_items, n_cells):
+    """Counting sort: with ``cell_start[c + 1]`` holding the number of particles in cell
+    ``c < n_cells``, turn it into the cell offsets and list the particles of cell c in
+    ``cell_items[cell_start[c]:cell_start[c + 1]]`` (in index order)."""
     for c in range(n_cells):
         cell_start[c + 1] += cell_start[c]
     cursor = cell_start[:n_cells].copy()
-    for i in range(n):
+    for i in range(cell_of.shape[0]):
         c = cell_of[i]
         cell_items[cursor[c]] = i
         cursor[c] += 1

@@ -74,6 +74,7 @@ from .forces import (BLOCK, _D2, _DX, _DY, _DZ, _E1, _E2, _FX, _FY, _FZ, _RI,
                      _scatter_linear, fill_uniform_parameters, touching_pair,
                      uniform_material)
 from .integrate import leapfrog
+from .neighbors import sort_into_cells
 
 #: columns of the per-thread accumulator ``acc``: 9 of sum f (x) l (row major), 9 of the stiffness
 #: sums K, 9 of the dashpot sums C (generic kernel only)
@@ -104,13 +105,7 @@ def bin_periodic(position, h_inv, dims, period, cell_of, cell_start, cell_items,
             c = c * dims[a] + ca if a != 2 else ca
         cell_of[i] = c
         cell_start[c + 1] += 1
-    for c in range(n_cells):
-        cell_start[c + 1] += cell_start[c]
-    cursor = cell_start[:n_cells].copy()
-    for i in range(n):
-        c = cell_of[i]
-        cell_items[cursor[c]] = i
-        cursor[c] += 1
+    sort_into_cells(cell_of, cell_start, cell_items, n_cells)
 
 
 @njit(**JIT)
@@ -122,6 +117,16 @@ def _key_less(ja, a0, a1, a2, jb, b0, b1, b2):
     if a1 != b1:
         return a1 < b1
     return a2 < b2
+
+
+@njit(**JIT)
+def _wrap(c, n):
+    """Cell index ``c`` of a neighbour, wrapped into ``0..n-1``, and the image offset (-1, 0, 1)."""
+    if c < 0:
+        return c + n, -1
+    if c >= n:
+        return c - n, 1
+    return c, 0
 
 
 @njit(**JIT_PARALLEL)
@@ -142,32 +147,11 @@ def scan_periodic_pairs(reduced, period, radius, group_mask, margin, h, dims, ce
         c_count = 0
         base = start[i] if fill else 0
         for oz in range(-1, 2):
-            z = cz + oz
-            gz = 0
-            if z < 0:
-                z += nz
-                gz = -1
-            elif z >= nz:
-                z -= nz
-                gz = 1
+            z, gz = _wrap(cz + oz, nz)
             for oy in range(-1, 2):
-                y = cy + oy
-                gy = 0
-                if y < 0:
-                    y += ny
-                    gy = -1
-                elif y >= ny:
-                    y -= ny
-                    gy = 1
+                y, gy = _wrap(cy + oy, ny)
                 for ox in range(-1, 2):
-                    x = cx + ox
-                    gx = 0
-                    if x < 0:
-                        x += nx
-                        gx = -1
-                    elif x >= nx:
-                        x -= nx
-                        gx = 1
+                    x, gx = _wrap(cx + ox, nx)
                     c = (z * ny + y) * nx + x
                     for q in range(cell_start[c], cell_start[c + 1]):
                         j = cell_items[q]
