@@ -15,6 +15,57 @@ from .integrate import leapfrog
 
 
 @njit(**JIT)
+def contact_forces(position, velocity, angular_velocity, radius, mass, material, table, pair_i, pair_j,
+                   shear, rolling, pair_force, wall_point, wall_normal, wall_velocity, wall_material,
+                   wall_particle, wall_index, wall_shear, wall_rolling, wall_force, use_rolling, dt,
+                   fbuf, tbuf, wbuf, ec, predict, force, torque, inertia, blocked, gravity,
+                   fast_linear, scratch, selected):
+    """Sphere–sphere then sphere–wall contact forces of one step into the buffers."""
+    sphere_sphere_forces(position, velocity, angular_velocity, radius, mass, material, table,
+                         pair_i, pair_j, shear, rolling, pair_force, use_rolling, dt, fbuf, tbuf, ec,
+                         predict, force, torque, inertia, blocked, gravity,
+                         fast_linear, scratch, selected)
+    if wall_particle.shape[0] > 0:
+        sphere_wall_forces(position, velocity, angular_velocity, radius, mass, material,
+                           wall_point, wall_normal, wall_velocity, wall_material, table,
+                           wall_particle, wall_index, wall_shear, wall_rolling, wall_force,
+                           use_rolling, dt, fbuf, tbuf, wbuf, ec, predict, force, torque, inertia,
+                           blocked, gravity)
+
+
+@njit(**JIT)
+def sum_wall_forces(wbuf, wall_force_total):
+    """``wall_force_total[w] = sum_t wbuf[t, w]`` and reset the per-thread rows."""
+    for w in range(wall_force_total.shape[0]):
+        for d in range(3):
+            s = 0.0
+            for t in range(wbuf.shape[0]):
+                s += wbuf[t, w, d]
+                wbuf[t, w, d] = 0.0
+            wall_force_total[w, d] = s
+
+
+@njit(**JIT)
+def move_walls(wall_point, wall_normal, wall_velocity, wall_reference, wall_force_total,
+               track_energy, work_walls, dt):
+    """Move the walls by their prescribed velocity over ``dt`` (accumulating their work on
+    the spheres with ``track_energy``); returns the largest normal displacement of a wall
+    since the last neighbour-list build [m]."""
+    wdisp = 0.0
+    for w in range(wall_point.shape[0]):
+        if track_energy:
+            work_walls[0] -= (wall_force_total[w, 0] * wall_velocity[w, 0]
+                              + wall_force_total[w, 1] * wall_velocity[w, 1]
+                              + wall_force_total[w, 2] * wall_velocity[w, 2]) * dt
+        dn = 0.0
+        for d in range(3):
+            wall_point[w, d] += wall_velocity[w, d] * dt
+            dn += (wall_point[w, d] - wall_reference[w, d]) * wall_normal[w, d]
+        wdisp = max(wdisp, abs(dn))
+    return wdisp
+
+
+@njit(**JIT)
 def advance(n_steps, dt, position, velocity, angular_velocity, orientation, force, torque,
             external_force, external_torque, prescribed_velocity, radius, mass, inertia, material,
             blocked, table, pair_i, pair_j, shear, rolling, pair_force,
@@ -30,39 +81,18 @@ def advance(n_steps, dt, position, velocity, angular_velocity, orientation, forc
     ``fast_linear, scratch, selected``: the linear-law fast path of
     :func:`~dem_core.kernels.forces.sphere_sphere_forces` and its work arrays.
     """
-    n_walls = wall_point.shape[0]
     for k in range(n_steps):
-        sphere_sphere_forces(position, velocity, angular_velocity, radius, mass, material, table,
-                             pair_i, pair_j, shear, rolling, pair_force, use_rolling, dt, fbuf, tbuf, ec,
-                             predict, force, torque, inertia, blocked, gravity,
-                             fast_linear, scratch, selected)
-        if wall_particle.shape[0] > 0:
-            sphere_wall_forces(position, velocity, angular_velocity, radius, mass, material,
-                               wall_point, wall_normal, wall_velocity, wall_material, table,
-                               wall_particle, wall_index, wall_shear, wall_rolling, wall_force,
-                               use_rolling, dt, fbuf, tbuf, wbuf, ec, predict, force, torque, inertia,
-                               blocked, gravity)
-        for w in range(n_walls):
-            for d in range(3):
-                s = 0.0
-                for t in range(wbuf.shape[0]):
-                    s += wbuf[t, w, d]
-                    wbuf[t, w, d] = 0.0
-                wall_force_total[w, d] = s
+        contact_forces(position, velocity, angular_velocity, radius, mass, material, table, pair_i,
+                       pair_j, shear, rolling, pair_force, wall_point, wall_normal, wall_velocity,
+                       wall_material, wall_particle, wall_index, wall_shear, wall_rolling, wall_force,
+                       use_rolling, dt, fbuf, tbuf, wbuf, ec, predict, force, torque, inertia,
+                       blocked, gravity, fast_linear, scratch, selected)
+        sum_wall_forces(wbuf, wall_force_total)
         leapfrog(position, velocity, angular_velocity, orientation, force, torque, external_force,
                  external_torque, prescribed_velocity, mass, inertia, blocked, fbuf, tbuf,
                  gravity, damping, dt, reference, has_external, track_energy, disp2, ei)
-        wdisp = 0.0
-        for w in range(n_walls):
-            if track_energy:
-                work_walls[0] -= (wall_force_total[w, 0] * wall_velocity[w, 0]
-                                  + wall_force_total[w, 1] * wall_velocity[w, 1]
-                                  + wall_force_total[w, 2] * wall_velocity[w, 2]) * dt
-            dn = 0.0
-            for d in range(3):
-                wall_point[w, d] += wall_velocity[w, d] * dt
-                dn += (wall_point[w, d] - wall_reference[w, d]) * wall_normal[w, d]
-            wdisp = max(wdisp, abs(dn))
+        wdisp = move_walls(wall_point, wall_normal, wall_velocity, wall_reference, wall_force_total,
+                           track_energy, work_walls, dt)
         clock[0] += dt
         clock[1] += 1.0
         dmax = 0.0

@@ -23,8 +23,8 @@ from .._jit import JIT, njit
 from .clumps import integrate_clumps
 from .cohesion import bond_forces
 from .facets import move_meshes, sphere_facet_forces
-from .forces import sphere_sphere_forces, sphere_wall_forces
 from .integrate import leapfrog
+from .stepper import contact_forces, move_walls, sum_wall_forces
 
 
 @njit(**JIT)
@@ -54,19 +54,13 @@ def advance_extended(n_steps, dt, position, velocity, angular_velocity, orientat
     (:class:`~dem_core.clumps.ClumpState`) and ``member_before`` (``(m, 9)`` scratch for
     the members' energy with ``track_energy``); empty arrays switch a term off.
     """
-    n_walls = wall_point.shape[0]
     broken = 0
     for k in range(n_steps):
-        sphere_sphere_forces(position, velocity, angular_velocity, radius, mass, material, table,
-                             pair_i, pair_j, shear, rolling, pair_force, use_rolling, dt, fbuf, tbuf, ec,
-                             predict, force, torque, inertia, blocked, gravity,
-                             fast_linear, scratch, selected)
-        if wall_particle.shape[0] > 0:
-            sphere_wall_forces(position, velocity, angular_velocity, radius, mass, material,
-                               wall_point, wall_normal, wall_velocity, wall_material, table,
-                               wall_particle, wall_index, wall_shear, wall_rolling, wall_force,
-                               use_rolling, dt, fbuf, tbuf, wbuf, ec, predict, force, torque, inertia,
-                               blocked, gravity)
+        contact_forces(position, velocity, angular_velocity, radius, mass, material, table, pair_i,
+                       pair_j, shear, rolling, pair_force, wall_point, wall_normal, wall_velocity,
+                       wall_material, wall_particle, wall_index, wall_shear, wall_rolling, wall_force,
+                       use_rolling, dt, fbuf, tbuf, wbuf, ec, predict, force, torque, inertia,
+                       blocked, gravity, fast_linear, scratch, selected)
         if bond_i.shape[0] > 0:
             broken += bond_forces(position, velocity, angular_velocity, radius, bond_i, bond_j, bond_rest,
                                   bond_kn, bond_ks, bond_kr, bond_kt, bond_fn_max, bond_fs_max, bond_mb_max,
@@ -80,13 +74,7 @@ def advance_extended(n_steps, dt, position, velocity, angular_velocity, orientat
                                 facet_contact_force, facet_point, facet_dist, facet_region, use_rolling, dt,
                                 fbuf, tbuf, facet_force, mesh_force, mesh_torque, ec, work_walls, predict,
                                 force, torque, inertia, blocked, gravity)
-        for w in range(n_walls):
-            for d in range(3):
-                s = 0.0
-                for t in range(wbuf.shape[0]):
-                    s += wbuf[t, w, d]
-                    wbuf[t, w, d] = 0.0
-                wall_force_total[w, d] = s
+        sum_wall_forces(wbuf, wall_force_total)
         if track_energy:
             for q in range(members.shape[0]):
                 k = members[q]
@@ -105,17 +93,8 @@ def advance_extended(n_steps, dt, position, velocity, angular_velocity, orientat
                                     position, velocity, angular_velocity, orientation, force, torque,
                                     external_force, external_torque, has_external, reference, gravity,
                                     damping, dt, track_energy, mass, inertia, member_before, ei)
-        wdisp = 0.0
-        for w in range(n_walls):
-            if track_energy:
-                work_walls[0] -= (wall_force_total[w, 0] * wall_velocity[w, 0]
-                                  + wall_force_total[w, 1] * wall_velocity[w, 1]
-                                  + wall_force_total[w, 2] * wall_velocity[w, 2]) * dt
-            dn = 0.0
-            for d in range(3):
-                wall_point[w, d] += wall_velocity[w, d] * dt
-                dn += (wall_point[w, d] - wall_reference[w, d]) * wall_normal[w, d]
-            wdisp = max(wdisp, abs(dn))
+        wdisp = move_walls(wall_point, wall_normal, wall_velocity, wall_reference, wall_force_total,
+                           track_energy, work_walls, dt)
         if mesh_center.shape[0] > 0:
             wdisp = max(wdisp, move_meshes(mesh_center, mesh_orientation, mesh_velocity, mesh_angular_velocity,
                                            vertex_mesh, vertex_local, vertices, vertex_reference, dt))
