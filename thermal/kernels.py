@@ -225,3 +225,146 @@ def copy_finite(values, out):
             ok = False
         out[c] = v
     return ok
+
+
+# -- fused explicit step ------------------------------------------------------------------
+# One explicit step is four calls: :func:`gather_temperatures` (node temperatures with the
+# imposed values, stored heat), :func:`network_rates` (the static part of the operator:
+# sources, inflow, and the particle--pore, pore--pore and advection links held as one
+# CSR matrix, assembled once per network / boundary conditions), :func:`contact_rates`
+# (contact conductances from the overlaps and their conduction, or :func:`link_rates` with
+# given conductances) and :func:`explicit_finish` (stable step, forward Euler, stored heat).
+
+@njit(**JIT)
+def gather_temperatures(particle_t, pore_t, fixed, fixed_value, capacity, out):
+    """``out`` = particle then pore temperatures with the imposed values on fixed nodes;
+    returns the stored heat :math:`\\sum_{free} C_i T_i` [J]."""
+    n = particle_t.shape[0]
+    s = 0.0
+    for i in range(out.shape[0]):
+        if fixed[i]:
+            out[i] = fixed_value[i]
+        else:
+            v = particle_t[i] if i < n else pore_t[i - n]
+            out[i] = v
+            s += capacity[i] * v
+    return s
+
+
+@njit(**JIT)
+def network_rates(temperature, fixed, ptr, col, weight, diag_static, base, diag_fixed,
+                  outflow, rate, diagonal, totals):
+    r"""Static part of the heat rates on the free nodes [W] and of the diagonal [W/K].
+
+    ``rate[i] = base[i] + sum_k weight[k] T[col[k]] - diag_static[i] T[i]`` over the CSR
+    row ``ptr[i]:ptr[i+1]``, ``diagonal[i] = diag_static[i]`` (fixed nodes: 0). Adds to
+    ``totals[0]`` the heat from fixed nodes, :math:`\sum_{k\ fixed} w_{ik} T_k - d^{f}_i T_i`
+    (``diag_fixed``: the part of ``diag_static`` towards fixed nodes), and to ``totals[3]``
+    the advected outflow :math:`\sum_{free} \mathrm{outflow}_i T_i` [W].
+    """
+    from_fixed = 0.0
+    out = 0.0
+    for i in range(temperature.shape[0]):
+        if fixed[i]:
+            rate[i] = 0.0
+            diagonal[i] = 0.0
+            continue
+        ti = temperature[i]
+        acc = base[i] - diag_static[i] * ti
+        for k in range(ptr[i], ptr[i + 1]):
+            c = col[k]
+            h = weight[k] * temperature[c]
+            acc += h
+            if fixed[c]:
+                from_fixed += h
+        rate[i] = acc
+        diagonal[i] = diag_static[i]
+        from_fixed -= diag_fixed[i] * ti
+        out += outflow[i] * ti
+    totals[0] += from_fixed
+    totals[3] += out
+
+
+@njit(**JIT)
+def contact_rates(temperature, pair_i, pair_j, overlap, radius, conductivity, model,
+                  radius_model, fixed, g_out, rate, diagonal):
+    """:func:`contact_conductances` into ``g_out`` and their conduction added to ``rate``
+    and ``diagonal`` as :func:`link_rates` (one pass); returns the heat from fixed into
+    free nodes [W]."""
+    from_fixed = 0.0
+    for c in range(pair_i.shape[0]):
+        i = pair_i[c]
+        j = pair_j[c]
+        ri = radius[i]
+        rj = radius[j]
+        delta = overlap[c]
+        if delta <= 0.0:
+            g_out[c] = 0.0
+            continue
+        d = ri + rj - delta
+        if radius_model == HERTZ:
+            a = np.sqrt(ri * rj / (ri + rj) * delta)
+        elif d <= abs(ri - rj):
+            a = min(ri, rj)
+        else:
+            prod = (-d + ri - rj) * (-d - ri + rj) * (-d + ri + rj) * (d + ri + rj)
+            a = np.sqrt(max(prod, 0.0)) / (2.0 * d)
+        ki = conductivity[i]
+        kj = conductivity[j]
+        ks = 2.0 * ki * kj / (ki + kj) if ki + kj > 0.0 else 0.0
+        if model == PIPE:
+            g = ks * np.pi * a * a / max(d, 1e-300)
+        else:
+            g = 2.0 * ks * a
+        g_out[c] = g
+        h = g * (temperature[j] - temperature[i])
+        rate[i] += h
+        rate[j] -= h
+        diagonal[i] += g
+        diagonal[j] += g
+        if fixed[j] and not fixed[i]:
+            from_fixed += h
+        elif fixed[i] and not fixed[j]:
+            from_fixed -= h
+    return from_fixed
+
+
+@njit(**JIT)
+def explicit_finish(temperature, rate, diagonal, capacity, fixed, dt, new_particle, new_pore):
+    """Forward Euler into ``new_particle`` and ``new_pore`` (fixed nodes keep their imposed
+    value, already in ``temperature``); returns the stable step
+    :math:`\\min_{free,\\ D_i>0} C_i/D_i` [s] and the new stored heat [J]. The caller
+    discards the result if ``dt`` exceeds the stable step."""
+    n = new_particle.shape[0]
+    best = np.inf
+    s = 0.0
+    for i in range(temperature.shape[0]):
+        if fixed[i]:
+            v = temperature[i]
+        else:
+            ci = capacity[i]
+            di = diagonal[i]
+            if di > 0.0 and ci < best * di:
+                best = ci / di
+            v = temperature[i] + dt * rate[i] / ci
+            s += ci * v
+        if i < n:
+            new_particle[i] = v
+        else:
+            new_pore[i - n] = v
+    return best, s
+
+
+@njit(**JIT)
+def volume_source(pore_t, old_pore_t, void_volume, beta, particle_t, old_particle_t,
+                  radius0, expansion, link_particle, link_pore, link_area, dt, out):
+    r"""Thermal volume source of the pore fluid [m³/s]:
+    :math:`\beta_f V_f \dot T_f + \sum_p A_{pf} \dot r_p`, :math:`\dot r_p = r_{0,p}\alpha_p \dot T_p`."""
+    for f in range(out.shape[0]):
+        out[f] = beta * void_volume[f] * (pore_t[f] - old_pore_t[f]) / dt
+    for c in range(link_particle.shape[0]):
+        p = link_particle[c]
+        a = expansion[p]
+        if a != 0.0:
+            rdot = radius0[p] * a * (particle_t[p] - old_particle_t[p]) / dt
+            out[link_pore[c]] += link_area[c] * rdot

@@ -440,7 +440,9 @@ class ThermalParticipant:
             if not kernels.copy_finite(arr, out):
                 raise ValueError(f"field {name!r} has a non-finite value")
             self.contact_overlap = out
-        self._op = None
+        self._contact_version += 1
+        if self.contacts != "exchange":
+            self._op = None
 
     # -- geometry ----------------------------------------------------------------------------
     def radius(self):
@@ -632,28 +634,12 @@ class ThermalParticipant:
 
     # -- assembly ----------------------------------------------------------------------------
     def _assemble(self):
+        """The static part of the operator: capacities, imposed values, sources, inflow and
+        the network links as one CSR matrix (:func:`kernels.network_rates`); the contacts
+        are added at each step (:meth:`_contact_links`, :func:`kernels.contact_rates`)."""
         n = self.n_particles
         r = self.radius()
-        if self.contacts == "exchange":
-            pi, pj, overlap = self._pair_i, self._pair_j, self.contact_overlap
-            if overlap.shape[0] != pi.shape[0]:
-                raise ValueError(f"contact_pairs has {pi.shape[0]} rows but contact_overlap "
-                                 f"{overlap.shape[0]}")
-        else:
-            pairs, overlap = self._detect_contacts(r)
-            pi = np.ascontiguousarray(pairs[:, 0], dtype=np.int64)
-            pj = np.ascontiguousarray(pairs[:, 1], dtype=np.int64)
-        overlap = np.ascontiguousarray(overlap, dtype=np.float64)
-        g = np.empty(pi.shape[0])
-        kernels.contact_conductances(pi, pj, overlap, r, self.conductivity,
-                                     CONTACT_MODELS.index(self.contact_model),
-                                     RADIUS_MODELS.index(self.contact_radius_model), g)
-        if self.gap_conduction is not None and pi.shape[0]:
-            ri, rj = r[pi], r[pj]
-            gap = -overlap
-            near = (gap > 0.0) & (gap < self.gap_conduction * np.minimum(ri, rj))
-            g[near] = gap_conductance(gap[near], ri[near], rj[near], self.fluid.conductivity)
-        links = [(pi, pj, g)]
+        links = []
         n_pores = 0 if self.network is None else self.network.n_pores
         n_nodes = n + n_pores
         fixed = np.zeros(n_nodes, bool)
@@ -711,37 +697,144 @@ class ThermalParticipant:
             value[i] = v
         links = [tuple(np.ascontiguousarray(a, dtype=t) for a, t in
                        zip(lk, (np.int64, np.int64, np.float64))) for lk in links]
-        self._op = dict(links=links,
-                        throat_a=np.ascontiguousarray(ta, dtype=np.int64),
-                        throat_b=np.ascontiguousarray(tb, dtype=np.int64),
-                        throat_q=np.ascontiguousarray(tq, dtype=np.float64),
-                        inflow=inflow, t_in=t_in, source=source, fixed=fixed, value=value,
-                        capacity=capacity, n_nodes=n_nodes)
+        op = dict(links=links,
+                  throat_a=np.ascontiguousarray(ta, dtype=np.int64),
+                  throat_b=np.ascontiguousarray(tb, dtype=np.int64),
+                  throat_q=np.ascontiguousarray(tq, dtype=np.float64),
+                  inflow=inflow, t_in=t_in, source=source, fixed=fixed, value=value,
+                  capacity=capacity, n_nodes=n_nodes)
+        op.update(self._static_operator(op))
+        self._op = op
         self._version += 1
         return self._op
 
-    def _nodes(self):
-        return np.concatenate([self.temperature, self.pore_temperature])
-
-    def _rates(self, op, temp, cache=False):
-        key = (self._version, self.step_count)
-        if cache and self._rates_cache is not None and self._rates_cache[0] == key:
-            return self._rates_cache[1]
-        rate = np.empty(op["n_nodes"])
-        diag = np.empty(op["n_nodes"])
-        totals = np.zeros(4)
-        rho_c = 0.0 if self.fluid is None else self.fluid.density * self.fluid.heat_capacity
-        empty_i, empty_g = np.zeros(0, np.int64), np.zeros(0)
-        kernels.heat_rates(temp, empty_i, empty_i, empty_g, op["throat_a"], op["throat_b"],
-                           op["throat_q"], op["inflow"], op["t_in"], rho_c, op["source"],
-                           op["fixed"], rate, diag, totals)
+    def _static_operator(self, op):
+        """CSR matrix of the network links (conduction both ways, advection into the
+        downstream node), its diagonal, the part of it towards fixed nodes, the constant
+        rates (sources, inflow at ``t_in``) and their totals over the free nodes, and the
+        work arrays of the explicit step (see :func:`kernels.network_rates`)."""
+        n_nodes, fixed = op["n_nodes"], op["fixed"]
+        rho_c = self._rho_c()
+        rows, cols, w = [], [], []
+        diag = np.zeros(n_nodes)
+        diag_fixed = np.zeros(n_nodes)
         for li, lj, lg in op["links"]:
-            totals[0] += kernels.link_rates(temp, li, lj, lg, op["fixed"], rate, diag)
-        if cache:
-            self._rates_cache = (key, (rate, diag, totals))
-        return rate, diag, totals
+            rows += [li, lj]
+            cols += [lj, li]
+            w += [lg, lg]
+            diag += np.bincount(li, lg, n_nodes) + np.bincount(lj, lg, n_nodes)
+            diag_fixed += (np.bincount(li, lg * fixed[lj], n_nodes)
+                           + np.bincount(lj, lg * fixed[li], n_nodes))
+        q = op["throat_q"]
+        if q.size:
+            up = np.where(q >= 0, op["throat_a"], op["throat_b"])
+            down = np.where(q >= 0, op["throat_b"], op["throat_a"])
+            aq = rho_c * np.abs(q)
+            rows.append(down)
+            cols.append(up)
+            w.append(aq)
+            diag += np.bincount(up, aq, n_nodes)
+            diag_fixed += np.bincount(up, aq * fixed[down], n_nodes)
+        e = op["inflow"]
+        outflow = rho_c * np.maximum(-e, 0.0)
+        diag += outflow
+        base = op["source"] + rho_c * np.maximum(e, 0.0) * op["t_in"]
+        if rows:
+            m = sp.csr_matrix((np.concatenate(w), (np.concatenate(rows), np.concatenate(cols))),
+                              shape=(n_nodes, n_nodes))
+            ptr, col, weight = m.indptr.astype(np.int64), m.indices.astype(np.int64), m.data
+        else:
+            ptr, col, weight = np.zeros(n_nodes + 1, np.int64), np.zeros(0, np.int64), np.zeros(0)
+        free = ~fixed
+        inflow_heat = rho_c * np.maximum(e, 0.0) * op["t_in"]
+        return dict(ptr=ptr, col=col, weight=weight, diag_static=diag, diag_fixed=diag_fixed,
+                    base=base, outflow=np.where(free, outflow, 0.0),
+                    source_total=float(op["source"][free].sum()),
+                    advected_in_total=float(inflow_heat[free].sum()),
+                    work_t=np.empty(n_nodes), work_rate=np.empty(n_nodes),
+                    work_diag=np.empty(n_nodes))
+
+    def _rho_c(self):
+        return 0.0 if self.fluid is None else self.fluid.density * self.fluid.heat_capacity
+
+    def _contact_links(self, r=None):
+        """Contact pairs (int64), overlaps [m] and, unless the explicit step computes them
+        itself (``contacts="exchange"`` without gap conduction: None), conductances [W/K]."""
+        r = self.radius() if r is None else r
+        if self.contacts == "exchange":
+            pi, pj, overlap = self._pair_i, self._pair_j, self.contact_overlap
+            if overlap.shape[0] != pi.shape[0]:
+                raise ValueError(f"contact_pairs has {pi.shape[0]} rows but contact_overlap "
+                                 f"{overlap.shape[0]}")
+        else:
+            key = self._version
+            if self._detected is None or self._detected[0] != key:
+                pairs, overlap = self._detect_contacts(r)
+                self._detected = (key, np.ascontiguousarray(pairs[:, 0], dtype=np.int64),
+                                  np.ascontiguousarray(pairs[:, 1], dtype=np.int64),
+                                  np.ascontiguousarray(overlap, dtype=np.float64))
+            pi, pj, overlap = self._detected[1:]
+        return pi, pj, overlap
+
+    _detected = None
+
+    def _contact_conductances(self, pi, pj, overlap, r):
+        g = np.empty(pi.shape[0])
+        kernels.contact_conductances(pi, pj, overlap, r, self.conductivity,
+                                     CONTACT_MODELS.index(self.contact_model),
+                                     RADIUS_MODELS.index(self.contact_radius_model), g)
+        if self.gap_conduction is not None and pi.shape[0]:
+            ri, rj = r[pi], r[pj]
+            gap = -overlap
+            near = (gap > 0.0) & (gap < self.gap_conduction * np.minimum(ri, rj))
+            g[near] = gap_conductance(gap[near], ri[near], rj[near], self.fluid.conductivity)
+        return g
+
+    def _all_links(self, op):
+        """Contact links (with conductances) followed by the network links."""
+        r = self.radius()
+        pi, pj, overlap = self._contact_links(r)
+        return [(pi, pj, self._contact_conductances(pi, pj, overlap, r))] + op["links"]
+
+    def _rates(self, op):
+        """Node temperatures (imposed values on fixed nodes), heat rates [W], diagonal
+        [W/K], totals (see :func:`kernels.heat_rates`) and stored heat [J] of the current
+        state, computed once per state (``stable_dt`` then ``step`` reuse them); the
+        arrays are work arrays of the operator, overwritten by the next call."""
+        key = (self._version, self._contact_version, self.step_count,
+               id(self.temperature), id(self.pore_temperature))
+        if self._rates_cache is not None and self._rates_cache[0] == key:
+            return self._rates_cache[1]
+        out = self._compute_rates(op, self.temperature, self.pore_temperature)
+        self._rates_cache = (key, out)
+        return out
+
+    def _compute_rates(self, op, particle_t, pore_t):
+        temp, rate, diag = op["work_t"], op["work_rate"], op["work_diag"]
+        fixed = op["fixed"]
+        stored = kernels.gather_temperatures(particle_t, pore_t, fixed,
+                                             op["value"], op["capacity"], temp)
+        totals = np.array([0.0, op["source_total"], op["advected_in_total"], 0.0])
+        kernels.network_rates(temp, fixed, op["ptr"], op["col"], op["weight"],
+                              op["diag_static"], op["base"], op["diag_fixed"], op["outflow"],
+                              rate, diag, totals)
+        r = self.radius()
+        pi, pj, overlap = self._contact_links(r)
+        if self.gap_conduction is None:
+            if self._g_work.shape[0] != pi.shape[0]:
+                self._g_work = np.empty(pi.shape[0])
+            totals[0] += kernels.contact_rates(
+                temp, pi, pj, overlap, r, self.conductivity,
+                CONTACT_MODELS.index(self.contact_model),
+                RADIUS_MODELS.index(self.contact_radius_model), fixed, self._g_work, rate, diag)
+        else:
+            g = self._contact_conductances(pi, pj, overlap, r)
+            totals[0] += kernels.link_rates(temp, pi, pj, g, fixed, rate, diag)
+        return temp, rate, diag, totals, stored
 
     _rates_cache = None
+    _contact_version = 0
+    _g_work = np.zeros(0)
 
     def _sync_flow(self):
         if self.flow is not None and getattr(self.flow, "network", None) is not None:
@@ -766,7 +859,7 @@ class ThermalParticipant:
         r"""Largest explicit step :math:`\min_{free} C_i/D_i` [s] of the current operator."""
         self._sync_flow()
         op = self._op if self._op is not None else self._assemble()
-        _, diag, _ = self._rates(op, self._with_fixed(op), cache=True)
+        _, _, diag, _, _ = self._rates(op)
         return float(kernels.stable_step(op["capacity"], diag, op["fixed"]))
 
     def max_dt(self) -> float:
@@ -780,7 +873,8 @@ class ThermalParticipant:
         return np.where(op["fixed"], op["value"], temp)
 
     def _with_fixed(self, op):
-        return self._with_fixed_values(op, self._nodes())
+        return self._with_fixed_values(
+            op, np.concatenate([self.temperature, self.pore_temperature]))
 
     # -- stepping ----------------------------------------------------------------------------
     def step(self, dt):
@@ -796,36 +890,36 @@ class ThermalParticipant:
         self._sync_flow()
         op = self._op if self._op is not None else self._assemble()
         n = self.n_particles
-        temp = self._with_fixed(op)
-        before = float(kernels.stored_heat(temp, op["capacity"], op["fixed"]))
+        temp, rate, diag, totals, before = self._rates(op)
         if self._stored0 is None:
             self._stored0 = before
         elif self._last_stored is not None:
             self._energy["remap"] += before - self._last_stored
+        new_p = np.empty(n)
+        new_f = np.empty(op["n_nodes"] - n)
         if self.scheme == "explicit":
-            rate, diag, totals = self._rates(op, temp, cache=True)
-            limit = float(kernels.stable_step(op["capacity"], diag, op["fixed"]))
+            limit, after = kernels.explicit_finish(temp, rate, diag, op["capacity"], op["fixed"],
+                                                   dt, new_p, new_f)
             if dt > limit * (1.0 + 1e-12):
                 raise ValueError(f"dt = {dt:.6g} s exceeds the explicit stability limit "
                                  f"{limit:.6g} s; use a smaller dt or scheme='implicit'")
-            new = np.empty_like(temp)
-            kernels.explicit_update(temp, rate, op["capacity"], op["fixed"], op["value"], dt, new)
         else:
             new = self._implicit(op, temp, dt)
-            _, _, totals = self._rates(op, new)
+            new_p[:], new_f[:] = new[:n], new[n:]
+            _, _, _, totals, after = self._compute_rates(op, new_p, new_f)
+            self._rates_cache = None
         for key, v in zip(("boundary_in", "source_in", "advected_in", "advected_out"), totals):
             self._energy[key] += dt * float(v)
-        self._last_stored = float(kernels.stored_heat(new, op["capacity"], op["fixed"]))
+        self._last_stored = float(after)
         old_p, old_f = self.temperature, self.pore_temperature
-        self.temperature = new[:n].copy()
-        self.pore_temperature = new[n:].copy()
+        self.temperature = new_p
+        self.pore_temperature = new_f
         if self.network is not None and self.fluid is not None:
             nd = self._net
-            rdot = self.radius0 * self.expansion * (self.temperature - old_p) / dt
-            vs = (self.fluid.expansion * self.network.void_volume
-                  * (self.pore_temperature - old_f) / dt)
-            vs += np.bincount(nd["link_pore"], nd["link_area"] * rdot[nd["link_particle"]],
-                              minlength=self.network.n_pores)
+            vs = np.empty(self.network.n_pores)
+            kernels.volume_source(new_f, old_f, self.network.void_volume, self.fluid.expansion,
+                                  new_p, old_p, self.radius0, self.expansion,
+                                  nd["link_particle"], nd["link_pore"], nd["link_area"], dt, vs)
             self.fluid_volume_source = vs
             self._hand_over_volume_source(vs, dt)
         if self._expanding or (self.contacts == "detect" and
@@ -851,12 +945,13 @@ class ThermalParticipant:
 
     def _implicit(self, op, temp, dt):
         n_nodes = op["n_nodes"]
-        key = (dt, self._version)
+        key = (dt, self._version, self._contact_version)
         fixed = op["fixed"]
         free = ~fixed
         if key != self._factor_key:
-            edges = np.concatenate([np.column_stack([li, lj]) for li, lj, _ in op["links"]])
-            a = laplacian(n_nodes, edges, np.concatenate([lg for _, _, lg in op["links"]]))
+            links = self._all_links(op)
+            edges = np.concatenate([np.column_stack([li, lj]) for li, lj, _ in links])
+            a = laplacian(n_nodes, edges, np.concatenate([lg for _, _, lg in links]))
             rho_c = 0.0 if self.fluid is None else self.fluid.density * self.fluid.heat_capacity
             q = op["throat_q"]
             up = np.where(q >= 0, op["throat_a"], op["throat_b"])
