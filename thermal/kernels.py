@@ -11,9 +11,12 @@ upwind); a node with an external inflow :math:`e > 0` [m³/s] receives
 (:mod:`thermal.solver`) does.
 """
 import numpy as np
-from numba import njit
+from numba import njit, prange
 
 JIT = dict(cache=True, nogil=True)   # dem_core/_jit.py holds the DEM's; thermal may not import it
+JIT_PARALLEL = dict(cache=True, nogil=True, parallel=True)
+# branch-free loops LLVM may vectorize: a division by zero gives inf/nan (see dem_core/_jit.py)
+JIT_VECTOR = dict(cache=True, nogil=True, error_model="numpy")
 
 PIPE = 0
 BATCHELOR_OBRIEN = 1
@@ -54,99 +57,6 @@ def contact_conductances(pair_i, pair_j, overlap, radius, conductivity, model, r
 
 
 @njit(**JIT)
-def heat_rates(temperature, link_i, link_j, link_g, throat_a, throat_b, throat_q, node_inflow,
-               inlet_temperature, rho_c, source, fixed, rate, diagonal, totals):
-    r"""Heat rate into every node [W] and the diagonal of the operator [W/K].
-
-    Parameters
-    ----------
-    temperature : (n,) [K]
-    link_i, link_j, link_g : (m,) int64, int64, float64 [W/K]
-    throat_a, throat_b, throat_q : (t,) int64, int64, float64 [m³/s]
-    node_inflow, inlet_temperature : (n,) [m³/s], [K]
-    rho_c : float
-        Volumetric heat capacity of the fluid [J/(m³ K)].
-    source : (n,) [W]
-    fixed : (n,) bool
-        Nodes with an imposed temperature (their own rate is still filled).
-    rate, diagonal : (n,) outputs
-        :math:`\sum_j G_{ij}(T_j - T_i) + \mathrm{advection} + s_i` and
-        :math:`\sum_j G_{ij} + \rho c \sum_{out}|q| + \rho c \max(-e, 0)`.
-    totals : (4,) output
-        Over free nodes only: heat from fixed nodes through links and throats
-        [W], imposed sources [W], advected in and out through inflow/outflow
-        nodes [W] (all positive into the system except the last, an outflow).
-    """
-    n = temperature.shape[0]
-    for i in range(n):
-        rate[i] = source[i]
-        diagonal[i] = 0.0
-    from_fixed = 0.0
-    for c in range(link_i.shape[0]):
-        i = link_i[c]
-        j = link_j[c]
-        g = link_g[c]
-        h = g * (temperature[j] - temperature[i])
-        rate[i] += h
-        rate[j] -= h
-        diagonal[i] += g
-        diagonal[j] += g
-        if fixed[j] and not fixed[i]:
-            from_fixed += h
-        elif fixed[i] and not fixed[j]:
-            from_fixed -= h
-    for t in range(throat_a.shape[0]):
-        q = throat_q[t]
-        if q >= 0.0:
-            up = throat_a[t]
-            down = throat_b[t]
-        else:
-            up = throat_b[t]
-            down = throat_a[t]
-            q = -q
-        h = rho_c * q * temperature[up]
-        rate[down] += h
-        rate[up] -= h
-        diagonal[up] += rho_c * q
-        if fixed[up] and not fixed[down]:
-            from_fixed += h
-        elif fixed[down] and not fixed[up]:
-            from_fixed -= h
-    src = 0.0
-    adv_in = 0.0
-    adv_out = 0.0
-    for i in range(n):
-        e = node_inflow[i]
-        if e > 0.0:
-            h = rho_c * e * inlet_temperature[i]
-            rate[i] += h
-            if not fixed[i]:
-                adv_in += h
-        elif e < 0.0:
-            h = -rho_c * e * temperature[i]
-            rate[i] -= h
-            diagonal[i] -= rho_c * e
-            if not fixed[i]:
-                adv_out += h
-        if not fixed[i]:
-            src += source[i]
-    totals[0] = from_fixed
-    totals[1] = src
-    totals[2] = adv_in
-    totals[3] = adv_out
-
-
-@njit(**JIT)
-def explicit_update(temperature, rate, capacity, fixed, fixed_value, dt, out):
-    """Forward Euler: ``out = T + dt * rate / C`` on free nodes, imposed values on fixed ones."""
-    for i in range(temperature.shape[0]):
-        if fixed[i]:
-            out[i] = fixed_value[i]
-        else:
-            out[i] = temperature[i] + dt * rate[i] / capacity[i]
-
-
-@njit(**JIT)
 def stored_heat(temperature, capacity, fixed):
     """:math:`\\sum_{free} C_i T_i` [J]."""
     s = 0.0
@@ -178,40 +88,29 @@ def stable_step(capacity, diagonal, fixed):
     return best
 
 
-@njit(**JIT)
-def link_rates(temperature, link_i, link_j, link_g, fixed, rate, diagonal):
-    """Add the conduction of one set of links to ``rate`` and ``diagonal`` (see
-    :func:`heat_rates`); returns the heat from fixed into free nodes [W]."""
-    from_fixed = 0.0
-    for c in range(link_i.shape[0]):
-        i = link_i[c]
-        j = link_j[c]
-        g = link_g[c]
-        h = g * (temperature[j] - temperature[i])
-        rate[i] += h
-        rate[j] -= h
-        diagonal[i] += g
-        diagonal[j] += g
-        if fixed[j] and not fixed[i]:
-            from_fixed += h
-        elif fixed[i] and not fixed[j]:
-            from_fixed -= h
-    return from_fixed
-
-
-@njit(**JIT)
+@njit(**JIT_VECTOR)
 def split_pairs(pairs, n_particles, out_i, out_j):
     """Copy the float ``pairs`` (k, 2) into int64 columns; returns 0, or 1 for a
-    non-integer (or non-finite) entry, 2 for an index outside 0..n_particles-1."""
+    non-integer (or non-finite) entry, 2 for an index outside 0..n_particles-1
+    (branch-free, so that LLVM vectorizes it: every row is checked)."""
+    non_integer = 0
+    outside = 0
+    top = np.float64(n_particles)
+    flat = pairs.reshape(-1)
     for c in range(pairs.shape[0]):
-        for k in range(2):
-            v = pairs[c, k]
-            if not (v == np.floor(v)):          # also false for nan and inf
-                return 1
-            if v < 0 or v >= n_particles:
-                return 2
-        out_i[c] = np.int64(pairs[c, 0])
-        out_j[c] = np.int64(pairs[c, 1])
+        a = flat[2 * c]
+        b = flat[2 * c + 1]
+        inside = (a >= 0.0) & (a < top) & (b >= 0.0) & (b < top)     # false for nan
+        whole = (a == np.floor(a)) & (b == np.floor(b))
+        outside += not inside
+        non_integer += not whole
+        ok = inside & whole
+        out_i[c] = np.int64(a if ok else 0.0)
+        out_j[c] = np.int64(b if ok else 0.0)
+    if non_integer:
+        return 1
+    if outside:
+        return 2
     return 0
 
 
@@ -227,13 +126,17 @@ def copy_finite(values, out):
     return ok
 
 
+
+
 # -- fused explicit step ------------------------------------------------------------------
 # One explicit step is four calls: :func:`gather_temperatures` (node temperatures with the
 # imposed values, stored heat), :func:`network_rates` (the static part of the operator:
 # sources, inflow, and the particle--pore, pore--pore and advection links held as one
-# CSR matrix, assembled once per network / boundary conditions), :func:`contact_rates`
-# (contact conductances from the overlaps and their conduction, or :func:`link_rates` with
-# given conductances) and :func:`explicit_finish` (stable step, forward Euler, stored heat).
+# CSR matrix, assembled once per network and boundary conditions), :func:`contact_rates`
+# (contact conductances from the overlaps and their conduction) and
+# :func:`explicit_finish` (stable step, forward Euler, stored heat, and the heat the
+# contacts carry from fixed nodes: minus the contact rates summed over the fixed nodes,
+# whose own rate :func:`network_rates` leaves at zero).
 
 @njit(**JIT)
 def gather_temperatures(particle_t, pore_t, fixed, fixed_value, capacity, out):
@@ -251,108 +154,235 @@ def gather_temperatures(particle_t, pore_t, fixed, fixed_value, capacity, out):
     return s
 
 
-@njit(**JIT)
+@njit(**JIT_PARALLEL)
 def network_rates(temperature, fixed, ptr, col, weight, diag_static, base, diag_fixed,
                   outflow, rate, diagonal, totals):
     r"""Static part of the heat rates on the free nodes [W] and of the diagonal [W/K].
 
     ``rate[i] = base[i] + sum_k weight[k] T[col[k]] - diag_static[i] T[i]`` over the CSR
-    row ``ptr[i]:ptr[i+1]``, ``diagonal[i] = diag_static[i]`` (fixed nodes: 0). Adds to
-    ``totals[0]`` the heat from fixed nodes, :math:`\sum_{k\ fixed} w_{ik} T_k - d^{f}_i T_i`
-    (``diag_fixed``: the part of ``diag_static`` towards fixed nodes), and to ``totals[3]``
-    the advected outflow :math:`\sum_{free} \mathrm{outflow}_i T_i` [W].
+    row ``ptr[i]:ptr[i+1]``, ``diagonal[i] = diag_static[i]``; fixed nodes get 0 (see
+    :func:`explicit_finish`). Adds to ``totals[0]`` the heat from fixed nodes,
+    :math:`\sum_{k\ fixed} w_{ik} T_k - d^{f}_i T_i` (``diag_fixed``: the part of
+    ``diag_static`` towards fixed nodes), and to ``totals[3]`` the advected outflow
+    :math:`\sum_{free} \mathrm{outflow}_i T_i` [W]. Rows run in parallel.
     """
     from_fixed = 0.0
     out = 0.0
-    for i in range(temperature.shape[0]):
+    for i in prange(temperature.shape[0]):
         if fixed[i]:
             rate[i] = 0.0
             diagonal[i] = 0.0
-            continue
-        ti = temperature[i]
-        acc = base[i] - diag_static[i] * ti
-        for k in range(ptr[i], ptr[i + 1]):
-            c = col[k]
-            h = weight[k] * temperature[c]
-            acc += h
-            if fixed[c]:
-                from_fixed += h
-        rate[i] = acc
-        diagonal[i] = diag_static[i]
-        from_fixed -= diag_fixed[i] * ti
-        out += outflow[i] * ti
+        else:
+            ti = temperature[i]
+            acc = base[i] - diag_static[i] * ti
+            ff = -diag_fixed[i] * ti
+            for k in range(ptr[i], ptr[i + 1]):
+                c = col[k]
+                h = weight[k] * temperature[c]
+                acc += h
+                if fixed[c]:
+                    ff += h
+            rate[i] = acc
+            diagonal[i] = diag_static[i]
+            from_fixed += ff
+            out += outflow[i] * ti
     totals[0] += from_fixed
     totals[3] += out
 
 
-@njit(**JIT)
-def contact_rates(temperature, pair_i, pair_j, overlap, radius, conductivity, model,
-                  radius_model, fixed, g_out, rate, diagonal):
-    """:func:`contact_conductances` into ``g_out`` and their conduction added to ``rate``
-    and ``diagonal`` as :func:`link_rates` (one pass); returns the heat from fixed into
-    free nodes [W]."""
-    from_fixed = 0.0
-    for c in range(pair_i.shape[0]):
+@njit(**JIT_VECTOR)
+def _contact_chunk(c0, c1, temperature, pair_i, pair_j, overlap, given, radius,
+                   conductivity, k_uniform, model, radius_model, rate, diagonal):
+    """Conduction of contacts ``c0:c1`` added to ``rate`` and ``diagonal``; the
+    conductance is ``given[c]`` if ``given`` is not empty, else that of
+    :func:`contact_conductances` (``k_uniform >= 0``: the conductivity of every
+    particle), computed branch-free (the pipe model with the intersection radius as
+    :math:`k_s \\pi\\, a^2 / d = k_s \\pi\\, P / (4 d^3)`, :math:`P` the product under the root
+    of :func:`thermal.conductance.contact_radius`; equal to round-off). The sums into
+    ``pair_i`` (sorted contacts repeat it) stay in registers."""
+    cur = -1
+    acc_r = 0.0
+    acc_d = 0.0
+    use_given = given.shape[0] > 0
+    for c in range(c0, c1):
         i = pair_i[c]
+        if i != cur:
+            if cur >= 0:
+                rate[cur] += acc_r
+                diagonal[cur] += acc_d
+            cur = i
+            acc_r = 0.0
+            acc_d = 0.0
         j = pair_j[c]
+        if use_given:
+            g = given[c]
+        else:
+            delta = overlap[c]
+            ri = radius[i]
+            rj = radius[j]
+            if k_uniform >= 0.0:
+                ks = k_uniform
+            else:
+                ki = conductivity[i]
+                kj = conductivity[j]
+                ks = 2.0 * ki * kj / (ki + kj) if ki + kj > 0.0 else 0.0
+            d = ri + rj - delta
+            rmin = min(ri, rj)
+            inner = d <= abs(ri - rj)
+            if radius_model == HERTZ:
+                a2 = ri * rj / (ri + rj) * delta
+                g = ks * np.pi * a2 / max(d, 1e-300) if model == PIPE else 2.0 * ks * np.sqrt(a2)
+            else:
+                prod = max((-d + ri - rj) * (-d - ri + rj) * (-d + ri + rj) * (d + ri + rj), 0.0)
+                if model == PIPE:
+                    g_in = ks * np.pi * rmin * rmin / max(d, 1e-300)
+                    g_out = ks * np.pi * prod / (4.0 * d * d * d)
+                else:
+                    g_in = 2.0 * ks * rmin
+                    g_out = ks * np.sqrt(prod) / d
+                g = g_in if inner else g_out
+            g = g if delta > 0.0 else 0.0
+        h = g * (temperature[j] - temperature[i])
+        acc_r += h
+        acc_d += g
+        rate[j] -= h
+        diagonal[j] += g
+    if cur >= 0:
+        rate[cur] += acc_r
+        diagonal[cur] += acc_d
+
+
+@njit(**JIT_VECTOR)
+def _pipe_chunk(c0, c1, temperature, pair_i, pair_j, overlap, radius, conductivity,
+                k_uniform, rate, diagonal):
+    """:func:`_contact_chunk` for the default model (pipe, intersection radius, conductances
+    computed): the same values, a shorter loop."""
+    cur = -1
+    acc_r = 0.0
+    acc_d = 0.0
+    for c in range(c0, c1):
+        i = pair_i[c]
+        if i != cur:
+            if cur >= 0:
+                rate[cur] += acc_r
+                diagonal[cur] += acc_d
+            cur = i
+            acc_r = 0.0
+            acc_d = 0.0
+        j = pair_j[c]
+        delta = overlap[c]
         ri = radius[i]
         rj = radius[j]
-        delta = overlap[c]
-        if delta <= 0.0:
-            g_out[c] = 0.0
-            continue
+        if k_uniform >= 0.0:
+            ks = k_uniform
+        else:
+            ki = conductivity[i]
+            kj = conductivity[j]
+            ks = 2.0 * ki * kj / (ki + kj) if ki + kj > 0.0 else 0.0
         d = ri + rj - delta
-        if radius_model == HERTZ:
-            a = np.sqrt(ri * rj / (ri + rj) * delta)
-        elif d <= abs(ri - rj):
-            a = min(ri, rj)
+        if d > abs(ri - rj):
+            prod = max((-d + ri - rj) * (-d - ri + rj) * (-d + ri + rj) * (d + ri + rj), 0.0)
+            g = ks * np.pi * prod / (4.0 * d * d * d)
         else:
-            prod = (-d + ri - rj) * (-d - ri + rj) * (-d + ri + rj) * (d + ri + rj)
-            a = np.sqrt(max(prod, 0.0)) / (2.0 * d)
-        ki = conductivity[i]
-        kj = conductivity[j]
-        ks = 2.0 * ki * kj / (ki + kj) if ki + kj > 0.0 else 0.0
-        if model == PIPE:
-            g = ks * np.pi * a * a / max(d, 1e-300)
-        else:
-            g = 2.0 * ks * a
-        g_out[c] = g
+            rmin = min(ri, rj)
+            g = ks * np.pi * rmin * rmin / max(d, 1e-300)
+        g = g if delta > 0.0 else 0.0
         h = g * (temperature[j] - temperature[i])
-        rate[i] += h
+        acc_r += h
+        acc_d += g
         rate[j] -= h
-        diagonal[i] += g
         diagonal[j] += g
-        if fixed[j] and not fixed[i]:
-            from_fixed += h
-        elif fixed[i] and not fixed[j]:
-            from_fixed -= h
-    return from_fixed
+    if cur >= 0:
+        rate[cur] += acc_r
+        diagonal[cur] += acc_d
 
 
 @njit(**JIT)
-def explicit_finish(temperature, rate, diagonal, capacity, fixed, dt, new_particle, new_pore):
-    """Forward Euler into ``new_particle`` and ``new_pore`` (fixed nodes keep their imposed
-    value, already in ``temperature``); returns the stable step
-    :math:`\\min_{free,\\ D_i>0} C_i/D_i` [s] and the new stored heat [J]. The caller
+def _chunk(c0, c1, temperature, pair_i, pair_j, overlap, given, radius, conductivity,
+           k_uniform, model, radius_model, rate, diagonal):
+    if given.shape[0] == 0 and model == PIPE and radius_model == INTERSECTION:
+        _pipe_chunk(c0, c1, temperature, pair_i, pair_j, overlap, radius, conductivity,
+                    k_uniform, rate, diagonal)
+    else:
+        _contact_chunk(c0, c1, temperature, pair_i, pair_j, overlap, given, radius,
+                       conductivity, k_uniform, model, radius_model, rate, diagonal)
+
+
+@njit(**JIT)
+def contact_rates(temperature, pair_i, pair_j, overlap, given, radius, conductivity, k_uniform,
+                  model, radius_model, rate, diagonal):
+    """Contact conduction added to ``rate`` and ``diagonal`` in one pass (see
+    :func:`_contact_chunk`)."""
+    _chunk(0, pair_i.shape[0], temperature, pair_i, pair_j, overlap, given, radius,
+           conductivity, k_uniform, model, radius_model, rate, diagonal)
+
+
+@njit(**JIT_PARALLEL)
+def contact_rates_parallel(temperature, pair_i, pair_j, overlap, given, radius, conductivity,
+                           k_uniform, model, radius_model, rate, diagonal, buffer_rate,
+                           buffer_diag):
+    """:func:`contact_rates` with the contacts cut into ``m = buffer_rate.shape[0]`` chunks
+    run in parallel, each into its own row of the buffers ``(m, n_particles)``, then
+    summed per particle (the result depends on ``m`` to round-off)."""
+    m = buffer_rate.shape[0]
+    k = pair_i.shape[0]
+    n = buffer_rate.shape[1]
+    for t in prange(m):
+        br = buffer_rate[t]
+        bd = buffer_diag[t]
+        for i in range(n):
+            br[i] = 0.0
+            bd[i] = 0.0
+        _chunk(t * k // m, (t + 1) * k // m, temperature, pair_i, pair_j, overlap,
+               given, radius, conductivity, k_uniform, model, radius_model, br, bd)
+    for i in prange(n):
+        sr = 0.0
+        sd = 0.0
+        for t in range(m):
+            sr += buffer_rate[t, i]
+            sd += buffer_diag[t, i]
+        rate[i] += sr
+        diagonal[i] += sd
+
+
+@njit(**JIT)
+def explicit_finish(temperature, rate, diagonal, capacity, inv_capacity, fixed, dt,
+                    new_particle, new_pore):
+    """Forward Euler (``inv_capacity`` = 1/C) into ``new_particle`` and ``new_pore``
+    (fixed nodes keep their imposed value, already in ``temperature``); returns the stable step
+    :math:`\\min_{free,\\ D_i>0} C_i/D_i` [s], the new stored heat [J] and minus the sum of
+    ``rate`` over the fixed nodes (the heat the contacts carry from them [W]). The caller
     discards the result if ``dt`` exceeds the stable step."""
     n = new_particle.shape[0]
     best = np.inf
     s = 0.0
+    from_fixed = 0.0
     for i in range(temperature.shape[0]):
         if fixed[i]:
             v = temperature[i]
+            from_fixed -= rate[i]
         else:
             ci = capacity[i]
             di = diagonal[i]
             if di > 0.0 and ci < best * di:
                 best = ci / di
-            v = temperature[i] + dt * rate[i] / ci
+            v = temperature[i] + dt * rate[i] * inv_capacity[i]
             s += ci * v
         if i < n:
             new_particle[i] = v
         else:
             new_pore[i - n] = v
-    return best, s
+    return best, s, from_fixed
+
+
+@njit(**JIT)
+def fixed_rate_sum(rate, fixed):
+    """:math:`\\sum_{fixed} \\mathrm{rate}_i` [W]."""
+    s = 0.0
+    for i in range(rate.shape[0]):
+        if fixed[i]:
+            s += rate[i]
+    return s
 
 
 @njit(**JIT)

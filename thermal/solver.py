@@ -84,6 +84,7 @@ from dataclasses import dataclass
 import numpy as np
 import scipy.sparse as sp
 from scipy.sparse.linalg import splu
+from numba import get_num_threads
 from scipy.spatial import cKDTree
 
 from flow.engine import ExchangeField
@@ -704,6 +705,8 @@ class ThermalParticipant:
                   inflow=inflow, t_in=t_in, source=source, fixed=fixed, value=value,
                   capacity=capacity, n_nodes=n_nodes)
         op.update(self._static_operator(op))
+        k = self.conductivity
+        op["k_uniform"] = float(k[0]) if k.size and np.all(k == k[0]) else -1.0
         self._op = op
         self._version += 1
         return self._op
@@ -747,8 +750,12 @@ class ThermalParticipant:
             ptr, col, weight = np.zeros(n_nodes + 1, np.int64), np.zeros(0, np.int64), np.zeros(0)
         free = ~fixed
         inflow_heat = rho_c * np.maximum(e, 0.0) * op["t_in"]
+        outflow = np.where(free, outflow, 0.0)
+        base[fixed] = 0.0                # fixed rows stay 0 (see kernels.explicit_finish)
+        diag[fixed] = 0.0
         return dict(ptr=ptr, col=col, weight=weight, diag_static=diag, diag_fixed=diag_fixed,
-                    base=base, outflow=np.where(free, outflow, 0.0),
+                    base=base, outflow=outflow, inv_capacity=1.0 / op["capacity"],
+                    links_static=bool(col.size or outflow.any()),
                     source_total=float(op["source"][free].sum()),
                     advected_in_total=float(inflow_heat[free].sum()),
                     work_t=np.empty(n_nodes), work_rate=np.empty(n_nodes),
@@ -798,7 +805,10 @@ class ThermalParticipant:
 
     def _rates(self, op):
         """Node temperatures (imposed values on fixed nodes), heat rates [W], diagonal
-        [W/K], totals (see :func:`kernels.heat_rates`) and stored heat [J] of the current
+        [W/K], totals (heat from fixed nodes through the network links only, imposed
+        sources, advected in, advected out [W]; the contacts' share from fixed nodes is
+        minus the rates of the fixed nodes, see :func:`kernels.explicit_finish`) and
+        stored heat [J] of the current
         state, computed once per state (``stable_dt`` then ``step`` reuse them); the
         arrays are work arrays of the operator, overwritten by the next call."""
         key = (self._version, self._contact_version, self.step_count,
@@ -815,26 +825,33 @@ class ThermalParticipant:
         stored = kernels.gather_temperatures(particle_t, pore_t, fixed,
                                              op["value"], op["capacity"], temp)
         totals = np.array([0.0, op["source_total"], op["advected_in_total"], 0.0])
-        kernels.network_rates(temp, fixed, op["ptr"], op["col"], op["weight"],
-                              op["diag_static"], op["base"], op["diag_fixed"], op["outflow"],
-                              rate, diag, totals)
+        if op["links_static"]:
+            kernels.network_rates(temp, fixed, op["ptr"], op["col"], op["weight"],
+                                  op["diag_static"], op["base"], op["diag_fixed"],
+                                  op["outflow"], rate, diag, totals)
+        else:                            # no network: the constant part only
+            rate[:] = op["base"]
+            diag[:] = op["diag_static"]
         r = self.radius()
         pi, pj, overlap = self._contact_links(r)
-        if self.gap_conduction is None:
-            if self._g_work.shape[0] != pi.shape[0]:
-                self._g_work = np.empty(pi.shape[0])
-            totals[0] += kernels.contact_rates(
-                temp, pi, pj, overlap, r, self.conductivity,
+        given = self._no_g if self.gap_conduction is None else \
+            self._contact_conductances(pi, pj, overlap, r)
+        args = (temp, pi, pj, overlap, given, r, self.conductivity, op["k_uniform"],
                 CONTACT_MODELS.index(self.contact_model),
-                RADIUS_MODELS.index(self.contact_radius_model), fixed, self._g_work, rate, diag)
+                RADIUS_MODELS.index(self.contact_radius_model), rate, diag)
+        chunks = get_num_threads() if pi.shape[0] >= 20_000 else 1
+        if chunks > 1:
+            if op.get("buffers") is None or op["buffers"][0].shape[0] != chunks:
+                op["buffers"] = (np.empty((chunks, self.n_particles)),
+                                 np.empty((chunks, self.n_particles)))
+            kernels.contact_rates_parallel(*args, *op["buffers"])
         else:
-            g = self._contact_conductances(pi, pj, overlap, r)
-            totals[0] += kernels.link_rates(temp, pi, pj, g, fixed, rate, diag)
+            kernels.contact_rates(*args)
         return temp, rate, diag, totals, stored
 
     _rates_cache = None
     _contact_version = 0
-    _g_work = np.zeros(0)
+    _no_g = np.zeros(0)
 
     def _sync_flow(self):
         if self.flow is not None and getattr(self.flow, "network", None) is not None:
@@ -898,16 +915,19 @@ class ThermalParticipant:
         new_p = np.empty(n)
         new_f = np.empty(op["n_nodes"] - n)
         if self.scheme == "explicit":
-            limit, after = kernels.explicit_finish(temp, rate, diag, op["capacity"], op["fixed"],
-                                                   dt, new_p, new_f)
+            limit, after, from_fixed = kernels.explicit_finish(
+                temp, rate, diag, op["capacity"], op["inv_capacity"], op["fixed"], dt, new_p, new_f)
             if dt > limit * (1.0 + 1e-12):
                 raise ValueError(f"dt = {dt:.6g} s exceeds the explicit stability limit "
                                  f"{limit:.6g} s; use a smaller dt or scheme='implicit'")
         else:
             new = self._implicit(op, temp, dt)
             new_p[:], new_f[:] = new[:n], new[n:]
-            _, _, _, totals, after = self._compute_rates(op, new_p, new_f)
+            _, rate, _, totals, after = self._compute_rates(op, new_p, new_f)
+            from_fixed = -kernels.fixed_rate_sum(rate, op["fixed"])
             self._rates_cache = None
+        totals = totals.copy()
+        totals[0] += from_fixed
         for key, v in zip(("boundary_in", "source_in", "advected_in", "advected_out"), totals):
             self._energy[key] += dt * float(v)
         self._last_stored = float(after)

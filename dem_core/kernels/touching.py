@@ -3,15 +3,19 @@ from __future__ import annotations
 
 import numpy as np
 
-from .._jit import JIT, njit
+from .._jit import JIT_VECTOR, njit
 
 
-@njit(**JIT)
+@njit(**JIT_VECTOR)
 def touching_pairs(position, radius, pair_i, pair_j, pairs_out, overlap_out):
     """Fill the first ``k`` rows of ``pairs_out`` (float, (p, 2)) and ``overlap_out`` [m]
     with the candidates whose spheres overlap, :math:`\\delta = r_i + r_j - |x_j - x_i| > 0`,
-    in candidate order; returns ``k``."""
+    in candidate order; returns ``k``.
+
+    Branch-free compaction: every candidate is written at row ``k`` and ``k`` advances
+    only for a touching one (rows past the returned ``k`` are scratch)."""
     k = 0
+    flat = pairs_out.reshape(-1)
     for c in range(pair_i.shape[0]):
         i = pair_i[c]
         j = pair_j[c]
@@ -20,9 +24,8 @@ def touching_pairs(position, radius, pair_i, pair_j, pairs_out, overlap_out):
         dz = position[j, 2] - position[i, 2]
         s = radius[i] + radius[j]
         d2 = dx * dx + dy * dy + dz * dz
-        if d2 < s * s:
-            pairs_out[k, 0] = i
-            pairs_out[k, 1] = j
-            overlap_out[k] = s - np.sqrt(d2)
-            k += 1
+        flat[2 * k] = i
+        flat[2 * k + 1] = j
+        overlap_out[k] = s - np.sqrt(d2)
+        k += d2 < s * s
     return k
