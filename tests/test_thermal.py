@@ -435,3 +435,60 @@ def test_implicit_iterative_solve_matches_the_direct_one():
         assert abs(e["balance_error"]) < 1e-8 * abs(e["stored_change"])
         out.append(np.concatenate([th.temperature, th.pore_temperature]))
     assert np.abs(out[0] - out[1]).max() < 1e-8 * 50.0
+
+
+def jittered_lattice(k=6, radius=0.5e-3, seed=0):
+    """Simple cubic lattice (overlap 1 % of r, jitter 0.2 % of r): nearly co-spherical
+    vertices, so its triangulation cuts every cubic void into sliver tetrahedra."""
+    from dem_core.packing import regular_lattice
+    c, r = regular_lattice(np.zeros(3), np.full(3, 2 * k * radius), radius)
+    c = c * 0.995 + np.random.default_rng(seed).uniform(-1, 1, c.shape) * 2e-3 * radius
+    return c, r, np.zeros(3), np.full(3, 2 * k * radius * 0.995)
+
+
+def test_stiff_sliver_pores_integrated_implicitly_conserve_energy_and_match_implicit():
+    c, r, lo, hi = jittered_lattice()
+    net = PoreNetwork.from_packing(c, r, lo, hi)
+    s = StokesSolver(net)
+    s.set_face_pressure("x_lo", 10.0)
+    s.set_face_pressure("x_hi", 0.0)
+    p = s.solve()
+    void = net.void_volume
+    sliver = void < 0.01 * np.median(void)
+    assert sliver.mean() > 0.1                        # the lattice is full of slivers
+
+    def participant(**kw):
+        th = ThermalParticipant(c, r, lo, hi, temperature=300.0, fluid=Fluid(), **SOLID, **kw)
+        th.set_flow(net, p)
+        th.set_inlet_temperature("x_lo", 350.0)
+        return th
+    raw = participant(stiff_pores=0.0)
+    th = participant()
+    # reference: the explicit step of the particles and the non-sliver pores
+    op = th._assemble()
+    _, _, diag, _, _ = th._rates(op)
+    n = th.n_particles
+    other = ~op["fixed"] & (diag > 0)
+    other[n:] &= ~sliver
+    ref = float((op["capacity"][other] / diag[other]).min())
+    # all explicit, the slivers set a step > 100 times below it; with the stiff pores
+    # implicit, the step is within a factor 10 of it
+    assert raw.stable_dt() < 1e-2 * ref
+    assert th.stable_dt() > 0.1 * ref
+    # at the reported step: bounded by the inlet and initial temperatures (both parts are
+    # monotone), the energy balance closes to round-off, and the result matches the
+    # backward-Euler solution at a 10 times smaller step within 1 % of Tin - T0 (both are
+    # first-order in time; the difference is their time discretisation error)
+    dt = th.max_dt()
+    imp = participant(scheme="implicit")
+    for _ in range(200):
+        th.step(dt)
+        for _ in range(10):
+            imp.step(dt / 10)
+    t_all = np.concatenate([th.temperature, th.pore_temperature])
+    assert t_all.min() >= 300.0 - 1e-9 and t_all.max() <= 350.0 + 1e-9
+    assert th.pore_temperature.mean() > 300.5                  # the warm front did enter
+    e = th.energy()
+    assert abs(e["balance_error"]) < 1e-10 * abs(e["stored_change"])
+    assert np.abs(th.pore_temperature - imp.pore_temperature).max() < 0.01 * 50.0
+    assert np.abs(th.temperature - imp.temperature).max() < 0.01 * 50.0

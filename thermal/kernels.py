@@ -78,7 +78,8 @@ def touching_faces(position, radius, lo, hi, out):
 
 @njit(**JIT)
 def stable_step(capacity, diagonal, fixed):
-    """:math:`\\min_{free,\\ D_i > 0} C_i / D_i` [s] (``inf`` if no such node)."""
+    """:math:`\\min_{free,\\ D_i > 0} C_i / D_i` [s] (``inf`` if no such node; ``fixed``:
+    the nodes to leave out)."""
     best = np.inf
     for i in range(capacity.shape[0]):
         if not fixed[i] and diagonal[i] > 0.0:
@@ -346,11 +347,12 @@ def contact_rates_parallel(temperature, pair_i, pair_j, overlap, given, radius, 
 
 
 @njit(**JIT)
-def explicit_finish(temperature, rate, diagonal, capacity, inv_capacity, fixed, dt,
+def explicit_finish(temperature, rate, diagonal, capacity, inv_capacity, fixed, stiff, dt,
                     new_particle, new_pore):
     """Forward Euler (``inv_capacity`` = 1/C) into ``new_particle`` and ``new_pore``
     (fixed nodes keep their imposed value, already in ``temperature``); returns the stable step
-    :math:`\\min_{free,\\ D_i>0} C_i/D_i` [s], the new stored heat [J] and minus the sum of
+    :math:`\\min C_i/D_i` [s] over the free, non-``stiff`` nodes with :math:`D_i > 0`, the
+    new stored heat [J] and minus the sum of
     ``rate`` over the fixed nodes (the heat the contacts carry from them [W]). The caller
     discards the result if ``dt`` exceeds the stable step."""
     n = new_particle.shape[0]
@@ -364,7 +366,7 @@ def explicit_finish(temperature, rate, diagonal, capacity, inv_capacity, fixed, 
         else:
             ci = capacity[i]
             di = diagonal[i]
-            if di > 0.0 and ci < best * di:
+            if di > 0.0 and ci < best * di and not stiff[i]:
                 best = ci / di
             v = temperature[i] + dt * rate[i] * inv_capacity[i]
             s += ci * v

@@ -35,7 +35,21 @@ Time integration
 
 (the diagonal of the operator; Gershgorin gives stability up to twice this,
 the bound kept also gives a maximum principle). :meth:`max_dt` reports it;
-a larger ``dt`` is refused. ``scheme="implicit"``: backward Euler with a
+a larger ``dt`` is refused.
+
+*Stiff pores.* A triangulation of nearly co-spherical spheres (a lattice, a
+crystallised region) cuts each void into sliver tetrahedra of tiny void volume
+and nearly coincident centres: their fluid heat capacity is tiny and their
+throats short and highly conductive, so :math:`C_f/D_f` falls to
+:math:`10^{-7}` s where the rest of the network allows :math:`10^{-4}` s (a
+jittered cubic lattice of 10 648 spheres: 3e-7 s). The free pores :math:`S`
+whose own step is below ``stiff_pores`` times the median are integrated by
+backward Euler with the other nodes at the start of the step (a sparse LU per
+``dt``), the others by forward Euler with the links to :math:`S` evaluated at
+its end-of-step temperatures, so that every link carries the same heat for its
+two ends (the energy balance stays exact) and both parts stay monotone; the
+stable step is that of the nodes outside :math:`S`. Physics is unchanged: only
+the time discretisation of :math:`S` (first order, like the rest). ``scheme="implicit"``: backward Euler with a
 sparse LU of :math:`C/\Delta t + \mathsf A` (the symmetric part is
 :func:`flow.network.laplacian` of all links), kept while ``dt`` and the
 operator are unchanged; :meth:`max_dt` is ``math.inf``.
@@ -297,6 +311,11 @@ class ThermalParticipant:
     uniform_reynolds : float, optional
         Particle Reynolds number used for every pore instead of the estimate
         from the fluxes (see :meth:`reynolds`).
+    stiff_pores : float
+        Explicit scheme: the free pores whose own step :math:`C_f/D_f` is below
+        ``stiff_pores`` times the median over the free pores are integrated
+        implicitly (see *Stiff pores* in the module docstring; 0: none; default
+        0.1).
     scheme : {"explicit", "implicit"}
     safety : float
         Fraction of the stable step reported by :meth:`max_dt` (0 < s <= 1).
@@ -313,7 +332,7 @@ class ThermalParticipant:
                  temperature=293.15, expansion=0.0, reference_temperature=None, fluid=None,
                  flow=None, pore_temperature=None, contacts="detect", contact_model="pipe",
                  contact_radius="intersection", gap_conduction=None, pore_conduction=True,
-                 uniform_reynolds=None,
+                 uniform_reynolds=None, stiff_pores=0.1,
                  scheme="explicit", safety=1.0, name="thermal"):
         x = np.array(centers, dtype=np.float64)
         if x.ndim != 2 or x.shape[1] != 3 or not np.all(np.isfinite(x)):
@@ -359,6 +378,9 @@ class ThermalParticipant:
         if uniform_reynolds is not None:
             uniform_reynolds = float(check_positive("uniform_reynolds", uniform_reynolds, "",
                                                     allow_zero=True))
+        if not (isinstance(stiff_pores, (int, float)) and 0.0 <= stiff_pores < 1.0):
+            raise ValueError(f"stiff_pores must be a fraction in [0, 1), got {stiff_pores!r}")
+        self.stiff_pores = float(stiff_pores)
         self.fluid = fluid
         self.flow = flow
         self.contacts = contacts
@@ -753,13 +775,65 @@ class ThermalParticipant:
         outflow = np.where(free, outflow, 0.0)
         base[fixed] = 0.0                # fixed rows stay 0 (see kernels.explicit_finish)
         diag[fixed] = 0.0
-        return dict(ptr=ptr, col=col, weight=weight, diag_static=diag, diag_fixed=diag_fixed,
+        stiff = self._stiff_set(op, diag)
+        extra = {}
+        if stiff.any():
+            w_csr = sp.csr_matrix((weight, col, ptr), shape=(n_nodes, n_nodes))
+            s_idx = np.flatnonzero(stiff)
+            rows_s = w_csr[s_idx]
+            corr = (w_csr[:, s_idx] - sp.csr_matrix((diag[s_idx], (s_idx, np.arange(s_idx.size))),
+                                                     shape=(n_nodes, s_idx.size)))
+            corr = (sp.diags(free.astype(np.float64)) @ corr).tocsr()
+            extra = dict(stiff_index=s_idx, stiff_ss=rows_s[:, s_idx].tocsc(),
+                         stiff_so=rows_s[:, ~stiff].tocsr(), other_index=np.flatnonzero(~stiff),
+                         stiff_corr=corr, stiff_lu={})
+        return dict(extra, ptr=ptr, col=col, weight=weight, diag_static=diag,
+                    diag_fixed=diag_fixed, stiff=stiff, skip=fixed | stiff,
                     base=base, outflow=outflow, inv_capacity=1.0 / op["capacity"],
                     links_static=bool(col.size or outflow.any()),
                     source_total=float(op["source"][free].sum()),
                     advected_in_total=float(inflow_heat[free].sum()),
                     work_t=np.empty(n_nodes), work_rate=np.empty(n_nodes),
                     work_diag=np.empty(n_nodes))
+
+    def _stiff_set(self, op, diag):
+        """Free pores integrated implicitly in the explicit scheme: own step
+        :math:`C_f/D_f` below ``stiff_pores`` times the median over the free pores."""
+        n_nodes, n = op["n_nodes"], self.n_particles
+        stiff = np.zeros(n_nodes, bool)
+        if self.scheme != "explicit" or self.stiff_pores == 0.0 or n_nodes == n:
+            return stiff
+        cap, d = op["capacity"][n:], diag[n:]
+        free = ~op["fixed"][n:] & (d > 0.0)
+        if not free.any():
+            return stiff
+        own = np.full(d.shape, np.inf)
+        own[free] = cap[free] / d[free]
+        stiff[n:] = free & (own < self.stiff_pores * float(np.median(own[free])))
+        return stiff
+
+    def _stiff_solve(self, op, temp, rate, totals, dt):
+        r"""End-of-step temperatures of the stiff pores :math:`S` (backward Euler with the
+        other nodes at the start of the step) and the rates and totals at these
+        temperatures: ``rate + M (T_S^* - T_S)`` with ``M`` the columns ``S`` of the
+        operator (free rows), computed once per operator (its LU once per ``dt``)."""
+        s_idx = op["stiff_index"]
+        lu = op["stiff_lu"].get(dt)
+        if lu is None:
+            if len(op["stiff_lu"]) >= 4:
+                op["stiff_lu"].clear()
+            k = (sp.diags(op["capacity"][s_idx] / dt + op["diag_static"][s_idx])
+                 - op["stiff_ss"]).tocsc()
+            lu = op["stiff_lu"][dt] = splu(k)
+        t_old = temp[s_idx]
+        rhs = op["capacity"][s_idx] / dt * t_old + op["base"][s_idx] \
+            + op["stiff_so"] @ temp[op["other_index"]]
+        delta = lu.solve(rhs) - t_old
+        rate = rate + op["stiff_corr"] @ delta
+        totals = totals.copy()
+        totals[0] -= float(op["diag_fixed"][s_idx] @ delta)
+        totals[3] += float(op["outflow"][s_idx] @ delta)
+        return rate, totals
 
     def _rho_c(self):
         return 0.0 if self.fluid is None else self.fluid.density * self.fluid.heat_capacity
@@ -877,7 +951,7 @@ class ThermalParticipant:
         self._sync_flow()
         op = self._op if self._op is not None else self._assemble()
         _, _, diag, _, _ = self._rates(op)
-        return float(kernels.stable_step(op["capacity"], diag, op["fixed"]))
+        return float(kernels.stable_step(op["capacity"], diag, op["skip"]))
 
     def max_dt(self) -> float:
         """``safety * stable_dt()`` (explicit) or ``math.inf`` (implicit)."""
@@ -915,8 +989,11 @@ class ThermalParticipant:
         new_p = np.empty(n)
         new_f = np.empty(op["n_nodes"] - n)
         if self.scheme == "explicit":
+            if op["stiff"].any():
+                rate, totals = self._stiff_solve(op, temp, rate, totals, dt)
             limit, after, from_fixed = kernels.explicit_finish(
-                temp, rate, diag, op["capacity"], op["inv_capacity"], op["fixed"], dt, new_p, new_f)
+                temp, rate, diag, op["capacity"], op["inv_capacity"], op["fixed"], op["stiff"],
+                dt, new_p, new_f)
             if dt > limit * (1.0 + 1e-12):
                 raise ValueError(f"dt = {dt:.6g} s exceeds the explicit stability limit "
                                  f"{limit:.6g} s; use a smaller dt or scheme='implicit'")
