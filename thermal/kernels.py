@@ -161,11 +161,12 @@ def network_rates(temperature, fixed, ptr, col, weight, diag_static, base, diag_
     r"""Static part of the heat rates on the free nodes [W] and of the diagonal [W/K].
 
     ``rate[i] = base[i] + sum_k weight[k] T[col[k]] - diag_static[i] T[i]`` over the CSR
-    row ``ptr[i]:ptr[i+1]``, ``diagonal[i] = diag_static[i]``; fixed nodes get 0 (see
-    :func:`explicit_finish`). Adds to ``totals[0]`` the heat from fixed nodes,
-    :math:`\sum_{k\ fixed} w_{ik} T_k - d^{f}_i T_i` (``diag_fixed``: the part of
-    ``diag_static`` towards fixed nodes), and to ``totals[3]`` the advected outflow
-    :math:`\sum_{free} \mathrm{outflow}_i T_i` [W]. Rows run in parallel.
+    row ``ptr[i]:ptr[i+1]`` (free columns only: the heat from fixed nodes at their
+    imposed temperatures is in ``base``), ``diagonal[i] = diag_static[i]``; fixed nodes
+    get 0 (see :func:`explicit_finish`). Adds :math:`-\sum_{free} d^{f}_i T_i` to
+    ``totals[0]`` (``diag_fixed``: the part of ``diag_static`` towards fixed nodes) and
+    the advected outflow :math:`\sum_{free} \mathrm{outflow}_i T_i` [W] to ``totals[3]``.
+    Rows run in parallel.
     """
     from_fixed = 0.0
     out = 0.0
@@ -176,16 +177,11 @@ def network_rates(temperature, fixed, ptr, col, weight, diag_static, base, diag_
         else:
             ti = temperature[i]
             acc = base[i] - diag_static[i] * ti
-            ff = -diag_fixed[i] * ti
             for k in range(ptr[i], ptr[i + 1]):
-                c = col[k]
-                h = weight[k] * temperature[c]
-                acc += h
-                if fixed[c]:
-                    ff += h
+                acc += weight[k] * temperature[col[k]]
             rate[i] = acc
             diagonal[i] = diag_static[i]
-            from_fixed += ff
+            from_fixed -= diag_fixed[i] * ti
             out += outflow[i] * ti
     totals[0] += from_fixed
     totals[3] += out

@@ -315,7 +315,7 @@ class ThermalParticipant:
         Explicit scheme: the free pores whose own step :math:`C_f/D_f` is below
         ``stiff_pores`` times the median over the free pores are integrated
         implicitly (see *Stiff pores* in the module docstring; 0: none; default
-        0.1).
+        0.3).
     scheme : {"explicit", "implicit"}
     safety : float
         Fraction of the stable step reported by :meth:`max_dt` (0 < s <= 1).
@@ -332,7 +332,7 @@ class ThermalParticipant:
                  temperature=293.15, expansion=0.0, reference_temperature=None, fluid=None,
                  flow=None, pore_temperature=None, contacts="detect", contact_model="pipe",
                  contact_radius="intersection", gap_conduction=None, pore_conduction=True,
-                 uniform_reynolds=None, stiff_pores=0.1,
+                 uniform_reynolds=None, stiff_pores=0.3,
                  scheme="explicit", safety=1.0, name="thermal"):
         x = np.array(centers, dtype=np.float64)
         if x.ndim != 2 or x.shape[1] != 3 or not np.all(np.isfinite(x)):
@@ -735,9 +735,11 @@ class ThermalParticipant:
 
     def _static_operator(self, op):
         """CSR matrix of the network links (conduction both ways, advection into the
-        downstream node), its diagonal, the part of it towards fixed nodes, the constant
-        rates (sources, inflow at ``t_in``) and their totals over the free nodes, and the
-        work arrays of the explicit step (see :func:`kernels.network_rates`)."""
+        downstream node) on the free rows and columns, its diagonal and the part of it
+        towards fixed nodes, the constant rates (sources, inflow at ``t_in``, heat from
+        the fixed nodes at their imposed values) and their totals over the free nodes, the
+        stiff pores and the work arrays of the explicit step (see
+        :func:`kernels.network_rates`)."""
         n_nodes, fixed = op["n_nodes"], op["fixed"]
         rho_c = self._rho_c()
         rows, cols, w = [], [], []
@@ -764,13 +766,23 @@ class ThermalParticipant:
         outflow = rho_c * np.maximum(-e, 0.0)
         diag += outflow
         base = op["source"] + rho_c * np.maximum(e, 0.0) * op["t_in"]
+        free = ~fixed
+        from_fixed = 0.0
         if rows:
             m = sp.csr_matrix((np.concatenate(w), (np.concatenate(rows), np.concatenate(cols))),
                               shape=(n_nodes, n_nodes))
-            ptr, col, weight = m.indptr.astype(np.int64), m.indices.astype(np.int64), m.data
+            m = (sp.diags(free.astype(np.float64)) @ m).tocsr()     # free rows only
+            # the fixed columns hold constant temperatures: their heat goes into ``base``
+            to_fixed = m @ np.where(fixed, op["value"], 0.0)
+            m.data[fixed[m.indices]] = 0.0
+            m.eliminate_zeros()
+            m.sort_indices()
+            base = base + to_fixed
+            from_fixed = float(to_fixed[free].sum())
+            # unsigned column indices: Numba then skips the negative-index wraparound
+            ptr, col, weight = m.indptr.astype(np.int64), m.indices.astype(np.uint32), m.data
         else:
-            ptr, col, weight = np.zeros(n_nodes + 1, np.int64), np.zeros(0, np.int64), np.zeros(0)
-        free = ~fixed
+            ptr, col, weight = np.zeros(n_nodes + 1, np.int64), np.zeros(0, np.uint32), np.zeros(0)
         inflow_heat = rho_c * np.maximum(e, 0.0) * op["t_in"]
         outflow = np.where(free, outflow, 0.0)
         base[fixed] = 0.0                # fixed rows stay 0 (see kernels.explicit_finish)
@@ -778,18 +790,23 @@ class ThermalParticipant:
         stiff = self._stiff_set(op, diag)
         extra = {}
         if stiff.any():
-            w_csr = sp.csr_matrix((weight, col, ptr), shape=(n_nodes, n_nodes))
+            w_csr = sp.csr_matrix((weight, col.astype(np.int64), ptr), shape=(n_nodes, n_nodes))
             s_idx = np.flatnonzero(stiff)
             rows_s = w_csr[s_idx]
+            so = rows_s.tocoo()
+            keep = ~stiff[so.col]
+            so = sp.csr_matrix((so.data[keep], (so.row[keep], so.col[keep])),
+                               shape=(s_idx.size, n_nodes))
             corr = (w_csr[:, s_idx] - sp.csr_matrix((diag[s_idx], (s_idx, np.arange(s_idx.size))),
-                                                     shape=(n_nodes, s_idx.size)))
-            corr = (sp.diags(free.astype(np.float64)) @ corr).tocsr()
-            extra = dict(stiff_index=s_idx, stiff_ss=rows_s[:, s_idx].tocsc(),
-                         stiff_so=rows_s[:, ~stiff].tocsr(), other_index=np.flatnonzero(~stiff),
-                         stiff_corr=corr, stiff_lu={})
+                                                     shape=(n_nodes, s_idx.size))).tocsr()
+            corr.eliminate_zeros()
+            touched = np.flatnonzero(np.diff(corr.indptr))      # free rows only (see above)
+            extra = dict(stiff_index=s_idx, stiff_ss=rows_s[:, s_idx].tocsc(), stiff_so=so,
+                         stiff_rows=touched, stiff_corr=corr[touched], stiff_lu={})
         return dict(extra, ptr=ptr, col=col, weight=weight, diag_static=diag,
                     diag_fixed=diag_fixed, stiff=stiff, skip=fixed | stiff,
                     base=base, outflow=outflow, inv_capacity=1.0 / op["capacity"],
+                    from_fixed_total=from_fixed,
                     links_static=bool(col.size or outflow.any()),
                     source_total=float(op["source"][free].sum()),
                     advected_in_total=float(inflow_heat[free].sum()),
@@ -826,10 +843,10 @@ class ThermalParticipant:
                  - op["stiff_ss"]).tocsc()
             lu = op["stiff_lu"][dt] = splu(k)
         t_old = temp[s_idx]
-        rhs = op["capacity"][s_idx] / dt * t_old + op["base"][s_idx] \
-            + op["stiff_so"] @ temp[op["other_index"]]
+        rhs = op["capacity"][s_idx] / dt * t_old + op["base"][s_idx] + op["stiff_so"] @ temp
         delta = lu.solve(rhs) - t_old
-        rate = rate + op["stiff_corr"] @ delta
+        rate = rate.copy()
+        rate[op["stiff_rows"]] += op["stiff_corr"] @ delta
         totals = totals.copy()
         totals[0] -= float(op["diag_fixed"][s_idx] @ delta)
         totals[3] += float(op["outflow"][s_idx] @ delta)
@@ -898,7 +915,8 @@ class ThermalParticipant:
         fixed = op["fixed"]
         stored = kernels.gather_temperatures(particle_t, pore_t, fixed,
                                              op["value"], op["capacity"], temp)
-        totals = np.array([0.0, op["source_total"], op["advected_in_total"], 0.0])
+        totals = np.array([op["from_fixed_total"], op["source_total"], op["advected_in_total"],
+                           0.0])
         if op["links_static"]:
             kernels.network_rates(temp, fixed, op["ptr"], op["col"], op["weight"],
                                   op["diag_static"], op["base"], op["diag_fixed"],
@@ -926,6 +944,7 @@ class ThermalParticipant:
     _rates_cache = None
     _contact_version = 0
     _no_g = np.zeros(0)
+    _no_links = np.zeros(0, np.int64)
 
     def _sync_flow(self):
         if self.flow is not None and getattr(self.flow, "network", None) is not None:
@@ -1014,9 +1033,10 @@ class ThermalParticipant:
         if self.network is not None and self.fluid is not None:
             nd = self._net
             vs = np.empty(self.network.n_pores)
+            links = (nd["link_particle"], nd["link_pore"], nd["link_area"]) if self._expanding \
+                else (self._no_links, self._no_links, self._no_g)     # no radius change
             kernels.volume_source(new_f, old_f, self.network.void_volume, self.fluid.expansion,
-                                  new_p, old_p, self.radius0, self.expansion,
-                                  nd["link_particle"], nd["link_pore"], nd["link_area"], dt, vs)
+                                  new_p, old_p, self.radius0, self.expansion, *links, dt, vs)
             self.fluid_volume_source = vs
             self._hand_over_volume_source(vs, dt)
         if self._expanding or (self.contacts == "detect" and
