@@ -1,24 +1,47 @@
 """Thermal update cost per step against the DEM step of the same packing.
 
-For each size ``n`` a jittered simple cubic lattice of overlapping spheres (6
-contacts per sphere, at rest: the DEM step is that of a static dense packing,
-see :func:`build`). Timed, per step,
-median of ``--repeat`` runs of ``--steps`` steps after one warm-up step:
+For each size ``n`` a packing (``--packing``): ``lattice`` (default), a jittered
+simple cubic lattice of overlapping spheres (6 contacts per sphere, at rest: the
+DEM step is that of a static dense packing, see :func:`build`), or ``random``, a
+random sequential addition cloud (porosity 0.65, radii 0.4--0.6 mm) with the
+radii grown by 5 % so that neighbours touch (:func:`build_random`; about 1
+contact per sphere, no co-spherical slivers). Timed, per step, median of
+``--repeat`` runs of ``--steps`` steps after one warm-up step:
 
 ``dem``             ``Scene.step`` (linear law, 1 or 2 threads, as set by ``--threads``)
 ``contacts_read``   reading ``contact_pairs`` and ``contact_overlap`` from the DEM exchange
-``thermal_dry``     ``ThermalParticipant.step`` (explicit) after writing the contacts
-                    (the conductances are reassembled every step, as in a coupled run)
+                    (the scene's cache is dropped first, as after a DEM step)
+``thermal_dry``     writing them into ``ThermalParticipant`` and one explicit step at its
+                    stable step (the contact conductances are recomputed every step, as
+                    in a coupled run)
 ``thermal_flow``    the same with the PFV network (particle-fluid links, pore conduction,
-                    advection with the steady throat fluxes)
+                    advection with the steady throat fluxes of a Stokes solve)
 
-``ratio_*`` = (contacts_read + thermal) / dem, median over repeats of the three
-timed in turn; target < 0.20. In a coupled
-run the thermal participant steps once per window of many DEM steps (its stable
-step ``thermal_dt_*`` is recorded next to the DEM step ``dem_dt``), so its share
-of the run time is ``ratio / (DEM steps per thermal step)``. Output:
-a table on stdout and JSON (``--out``, default ``bench/results/thermal.json``).
-Timings on a shared machine are noisy.
+``ratio_*`` = (contacts_read + thermal) / dem, the *raw per-call* cost, median over
+repeats of the three timed in turn; target < 0.20.
+
+In a coupled run the thermal participant sub-cycles at its own stable step
+``thermal_dt_*`` through the coupling manager, i.e. it steps once every
+``thermal_dt / dem_dt`` DEM steps (``dem_steps_per_thermal_*``, at least 1), so its
+share of the run time is ``ratio_*_amortised = ratio_* / dem_steps_per_thermal_*``
+(the contacts are read once per thermal step). Both figures are written; the
+amortised one is not a substitute for the raw one.
+
+Which figure meets the target (10 000 and 100 000 spheres, lattice, measured on the
+2-core shared machine, see bench/README.md): the raw per-call ratio of the dry step
+does not, at about 0.3--0.5 (the contact work, about 4 ns per contact in the
+thermal step plus the DEM read and the thermal write of the contacts, against the
+DEM's own contact loop); the raw per-call ratio of the flow step does not either,
+at about 2--3 (845 000 non-zeros of the particle--pore, pore--pore and advection
+operator at 82 000 nodes for 10 648 spheres); the amortised figures meet it by far
+(dry: the thermal step is 1e7 DEM steps; flow: about 200 DEM steps).
+
+``thermal_dt_flow_all_explicit`` is the stable step with ``stiff_pores=0`` (every
+pore explicit): on the lattice the sliver tetrahedra set it below the DEM step
+(3e-7 s for 10 648 spheres); ``n_stiff`` pores are integrated implicitly by default
+(see :mod:`thermal.solver`, *Stiff pores*). Output: a table on stdout and JSON
+(``--out``, default ``bench/results/thermal.json``). Timings on a shared machine
+are noisy.
 """
 import argparse
 import json
@@ -45,6 +68,16 @@ def build(n, seed=0, radius=0.5e-3):
     return c, r, np.zeros(3), np.full(3, 2 * k * radius * 0.995)
 
 
+def build_random(n, seed=0):
+    """About ``n`` spheres of a random sequential addition cloud (porosity 0.65, radii
+    0.4--0.6 mm) in a cube, radii grown by 5 % so that neighbours overlap."""
+    from dem_core.packing import random_cloud
+    side = 0.0215 * (n / 6405) ** (1 / 3)      # 6 405 spheres in a 21.5 mm cube
+    lo, hi = np.zeros(3), np.full(3, side)
+    c, r = random_cloud(lo, hi, porosity=0.65, radius_range=(0.4e-3, 0.6e-3), seed=seed)
+    return c, 1.05 * r, lo, hi
+
+
 def interleaved(funcs, steps, repeat):
     """Median per-step time of each function, timed in turn within every repeat (so that
     a changing machine load hits all of them alike), and the per-repeat times."""
@@ -60,15 +93,15 @@ def interleaved(funcs, steps, repeat):
     return times
 
 
-def run(n, steps, repeat, flow):
+def run(n, steps, repeat, flow, packing="lattice"):
     from dem_core import Material, Scene
     from thermal import Fluid, ThermalParticipant
-    c, r, lo, hi = build(n)
+    c, r, lo, hi = build(n) if packing == "lattice" else build_random(n)
     s = Scene(gravity=(0, 0, 0))
     s.add_spheres(c, r, Material(young=1e7, poisson=0.25, density=2500, friction=0.3))
     dt = 0.1 * s.critical_dt()
     s.step(dt)
-    row = dict(n=n)
+    row = dict(n=n, n_particles=len(r), packing=packing)
     pairs = s.exchange.read("contact_pairs")
     row["contacts_per_particle"] = 2 * pairs.shape[0] / n
 
@@ -96,6 +129,8 @@ def run(n, steps, repeat, flow):
     row["ratio_dry"] = statistics.median([(a + b) / c for a, b, c in zip(t_read, t_dry, t_dem)])
     row["dem_dt"] = dt
     row["thermal_dt_dry"] = th.stable_dt()
+    row["dem_steps_per_thermal_dry"] = max(1.0, row["thermal_dt_dry"] / dt)
+    row["ratio_dry_amortised"] = row["ratio_dry"] / row["dem_steps_per_thermal_dry"]
     if flow:
         from flow import PoreNetwork, StokesSolver
         t0 = time.perf_counter()
@@ -117,6 +152,16 @@ def run(n, steps, repeat, flow):
         row["ratio_flow"] = statistics.median([(a + b) / c for a, b, c in
                                                zip(t_read, t_flow, t_dem)])
         row["thermal_dt_flow"] = tf.stable_dt()
+        row["n_stiff"] = int(tf._op["stiff"].sum())
+        row["dem_steps_per_thermal_flow"] = max(1.0, row["thermal_dt_flow"] / dt)
+        row["ratio_flow_amortised"] = row["ratio_flow"] / row["dem_steps_per_thermal_flow"]
+        explicit = ThermalParticipant(c, r, lo, hi, contacts="exchange", temperature=300.0,
+                                      fluid=Fluid(), stiff_pores=0.0, **solid)
+        explicit.set_flow(net, p)
+        explicit.set_inlet_temperature("x_lo", 350.0)
+        explicit.exchange.write("contact_pairs", pairs)
+        explicit.exchange.write("contact_overlap", overlap)
+        row["thermal_dt_flow_all_explicit"] = explicit.stable_dt()
     return row
 
 
@@ -127,19 +172,24 @@ def main(argv=None):
     ap.add_argument("--repeat", type=int, default=3)
     ap.add_argument("--threads", type=int, default=1)
     ap.add_argument("--no-flow", action="store_true")
+    ap.add_argument("--packing", choices=("lattice", "random"), default="lattice")
     ap.add_argument("--out", default=os.path.join(os.path.dirname(__file__), "results",
                                                   "thermal.json"))
     a = ap.parse_args(argv)
     from dem_core._jit import set_num_threads
     set_num_threads(a.threads)
-    rows = [run(n, a.steps, a.repeat, not a.no_flow) for n in a.n]
-    print(f"{'n':>8} {'c/p':>5} {'dem ms':>8} {'read ms':>8} {'dry ms':>8} {'flow ms':>8} "
-          f"{'dry/dem':>8} {'flow/dem':>9}")
+    rows = [run(n, a.steps, a.repeat, not a.no_flow, a.packing) for n in a.n]
+    nan = float("nan")
+    print(f"{a.packing}, {a.threads} thread(s); raw = per call, amortised = per DEM step "
+          "when sub-cycling at the thermal stable step")
+    print(f"{'spheres':>8} {'c/p':>5} {'dem ms':>7} {'read ms':>7} {'dry ms':>7} {'flow ms':>8} "
+          f"{'dry/dem':>8} {'flow/dem':>8} {'dt_flow s':>9} {'dry amort':>9} {'flow amort':>10}")
     for r in rows:
-        print(f"{r['n']:>8} {r['contacts_per_particle']:>5.2f} {1e3 * r['dem']:>8.2f} "
-              f"{1e3 * r['contacts_read']:>8.2f} {1e3 * r['thermal_dry']:>8.2f} "
-              f"{1e3 * r.get('thermal_flow', float('nan')):>8.2f} {r['ratio_dry']:>8.3f} "
-              f"{r.get('ratio_flow', float('nan')):>9.3f}")
+        print(f"{r['n_particles']:>8} {r['contacts_per_particle']:>5.2f} {1e3 * r['dem']:>7.3f} "
+              f"{1e3 * r['contacts_read']:>7.3f} {1e3 * r['thermal_dry']:>7.3f} "
+              f"{1e3 * r.get('thermal_flow', nan):>8.3f} {r['ratio_dry']:>8.3f} "
+              f"{r.get('ratio_flow', nan):>8.3f} {r.get('thermal_dt_flow', nan):>9.2e} "
+              f"{r['ratio_dry_amortised']:>9.1e} {r.get('ratio_flow_amortised', nan):>10.1e}")
     os.makedirs(os.path.dirname(os.path.abspath(a.out)), exist_ok=True)
     tmp = a.out + ".tmp"
     with open(tmp, "w") as f:

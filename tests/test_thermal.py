@@ -492,3 +492,55 @@ def test_stiff_sliver_pores_integrated_implicitly_conserve_energy_and_match_impl
     assert abs(e["balance_error"]) < 1e-10 * abs(e["stored_change"])
     assert np.abs(th.pore_temperature - imp.pore_temperature).max() < 0.01 * 50.0
     assert np.abs(th.temperature - imp.temperature).max() < 0.01 * 50.0
+
+
+@pytest.mark.parametrize("threads", [1, 2])
+def test_step_kernels_match_reference_sums_with_one_and_two_threads(threads):
+    """The fused step kernels against plain numpy sums (reference: the heat-rate
+    definition ``sum_j G_ij (T_j - T_i)`` and the CSR product), with the contacts cut
+    into 1, 2 and 3 parallel chunks and the given thread count; equal to round-off."""
+    import numba
+    if threads > numba.config.NUMBA_NUM_THREADS:
+        pytest.skip("needs 2 Numba threads")
+    before = numba.get_num_threads()
+    numba.set_num_threads(threads)
+    try:
+        rng = np.random.default_rng(5)
+        n, m = 300, 2000
+        pi = rng.integers(0, n - 1, m)
+        pj = np.minimum(pi + rng.integers(1, 40, m), n - 1)
+        order = np.lexsort((pj, pi))
+        pi, pj = pi[order].astype(np.int32), pj[order].astype(np.int32)
+        rad = rng.uniform(0.5e-3, 1e-3, n)
+        ov = rng.uniform(-1e-5, 1e-4, m)
+        k = rng.uniform(0.5, 3.0, n)
+        temp = rng.uniform(290.0, 310.0, n)
+        g = np.empty(m)
+        kernels.contact_conductances(pi, pj, ov, rad, k, 0, 0, g)
+        h = g * (temp[pj] - temp[pi])
+        ref_rate = np.bincount(pi, h, n) - np.bincount(pj, h, n)
+        ref_diag = np.bincount(pi, g, n) + np.bincount(pj, g, n)
+        scale = np.abs(h).max()
+        for chunks in (1, 2, 3):
+            rate, diag = np.zeros(n), np.zeros(n)
+            args = (temp, pi, pj, ov, np.zeros(0), rad, k, -1.0, 0, 0, rate, diag)
+            if chunks == 1:
+                kernels.contact_rates(*args)
+            else:
+                kernels.contact_rates_parallel(*args, np.empty((chunks, n)), np.empty((chunks, n)))
+            assert np.abs(rate - ref_rate).max() < 1e-12 * scale * 40
+            assert np.allclose(diag, ref_diag, rtol=1e-12)
+        # network part: CSR rows against scipy's product
+        import scipy.sparse as sparse
+        a = sparse.random(n, n, density=0.03, random_state=1, format="csr")
+        fixed = rng.random(n) < 0.1
+        base, dstat, dfix, outflow = (rng.random(n) for _ in range(4))
+        rate, diag, totals = np.empty(n), np.empty(n), np.zeros(4)
+        kernels.network_rates(temp, fixed, a.indptr.astype(np.int64), a.indices.astype(np.uint32),
+                              a.data, dstat, base, dfix, outflow, rate, diag, totals)
+        ref = np.where(fixed, 0.0, base + a @ temp - dstat * temp)
+        assert np.allclose(rate, ref, rtol=1e-12, atol=1e-12 * np.abs(ref).max())
+        assert totals[0] == pytest.approx(-(dfix * temp)[~fixed].sum(), rel=1e-12)
+        assert totals[3] == pytest.approx((outflow * temp)[~fixed].sum(), rel=1e-12)
+    finally:
+        numba.set_num_threads(before)

@@ -91,7 +91,7 @@ def stable_step(capacity, diagonal, fixed):
 
 @njit(**JIT_VECTOR)
 def split_pairs(pairs, n_particles, out_i, out_j):
-    """Copy the float ``pairs`` (k, 2) into int64 columns; returns 0, or 1 for a
+    """Copy the float ``pairs`` (k, 2) into integer columns; returns 0, or 1 for a
     non-integer (or non-finite) entry, 2 for an index outside 0..n_particles-1
     (branch-free, so that LLVM vectorizes it: every row is checked)."""
     non_integer = 0
@@ -106,8 +106,8 @@ def split_pairs(pairs, n_particles, out_i, out_j):
         outside += not inside
         non_integer += not whole
         ok = inside & whole
-        out_i[c] = np.int64(a if ok else 0.0)
-        out_j[c] = np.int64(b if ok else 0.0)
+        out_i[c] = np.int32(a if ok else 0.0)
+        out_j[c] = np.int32(b if ok else 0.0)
     if non_integer:
         return 1
     if outside:

@@ -398,7 +398,7 @@ class ThermalParticipant:
             float(check_positive("pore_temperature", pore_temperature, "K"))
         self.position = x
         self.heat_source = np.zeros(n)
-        self._pair_i = self._pair_j = np.zeros(0, np.int64)
+        self._pair_i = self._pair_j = np.zeros(0, np.int32)
         self.contact_overlap = np.zeros(0)
         # network state
         self.network = None
@@ -443,7 +443,7 @@ class ThermalParticipant:
     @property
     def contact_pairs(self):
         """Contact pairs written through the exchange, int64 (k, 2)."""
-        return np.column_stack([self._pair_i, self._pair_j])
+        return np.column_stack([self._pair_i, self._pair_j]).astype(np.int64)
 
     def _set(self, name, arr):
         setattr(self, name, arr)
@@ -452,7 +452,7 @@ class ThermalParticipant:
     def _set_contacts(self, name, arr):
         k = arr.shape[0]
         if name == "contact_pairs":
-            pi, pj = np.empty(k, np.int64), np.empty(k, np.int64)
+            pi, pj = np.empty(k, np.int32), np.empty(k, np.int32)     # half the traffic
             status = kernels.split_pairs(arr, self.n_particles, pi, pj)
             if status:
                 raise ValueError("contact_pairs must be integer particle indices in "
@@ -1173,8 +1173,8 @@ class ThermalParticipant:
         self.heat_source = s["heat_source"].copy()
         self.pore_heat_source = s["pore_heat_source"].copy()
         self.position = s["position"].copy()
-        self._pair_i = np.ascontiguousarray(s["pairs"][:, 0])
-        self._pair_j = np.ascontiguousarray(s["pairs"][:, 1])
+        self._pair_i = np.ascontiguousarray(s["pairs"][:, 0], dtype=np.int32)
+        self._pair_j = np.ascontiguousarray(s["pairs"][:, 1], dtype=np.int32)
         self.contact_overlap = s["overlap"].copy()
         self.fluid_volume_source = s["fvs"].copy()
         self._energy = dict(s["energy"])
