@@ -29,12 +29,13 @@ amortised one is not a substitute for the raw one.
 
 Which figure meets the target (10 000 and 100 000 spheres, lattice, measured on the
 2-core shared machine, see bench/README.md): the raw per-call ratio of the dry step
-does not, at about 0.3--0.5 (the contact work, about 4 ns per contact in the
-thermal step plus the DEM read and the thermal write of the contacts, against the
-DEM's own contact loop); the raw per-call ratio of the flow step does not either,
-at about 2--3 (845 000 non-zeros of the particle--pore, pore--pore and advection
-operator at 82 000 nodes for 10 648 spheres); the amortised figures meet it by far
-(dry: the thermal step is 1e7 DEM steps; flow: about 200 DEM steps).
+does **not**, at about 0.4--0.5 (the contact work, about 4 ns per contact in the
+thermal step, plus the DEM read and the validated thermal copy of the contacts,
+against about 25 ns per contact in the DEM's own contact loop); the raw per-call
+ratio of the flow step does **not** either, at about 2--6 (845 000 non-zeros of the
+particle--pore, pore--pore and advection operator at 82 000 nodes for 10 648
+spheres); the amortised figures **do**, by far (dry: one thermal step per 2e7 DEM
+steps; flow: one per about 190 DEM steps, amortised 0.01--0.03).
 
 ``thermal_dt_flow_all_explicit`` is the stable step with ``stiff_pores=0`` (every
 pore explicit): on the lattice the sliver tetrahedra set it below the DEM step
