@@ -742,24 +742,20 @@ class ThermalParticipant:
         :func:`kernels.network_rates`)."""
         n_nodes, fixed = op["n_nodes"], op["fixed"]
         rho_c = self._rho_c()
-        rows, cols, w = [], [], []
+        w = []
         diag = np.zeros(n_nodes)
         diag_fixed = np.zeros(n_nodes)
         for li, lj, lg in op["links"]:
-            rows += [li, lj]
-            cols += [lj, li]
             w += [lg, lg]
             diag += np.bincount(li, lg, n_nodes) + np.bincount(lj, lg, n_nodes)
             diag_fixed += (np.bincount(li, lg * fixed[lj], n_nodes)
                            + np.bincount(lj, lg * fixed[li], n_nodes))
         q = op["throat_q"]
+        aq = None
         if q.size:
             up = np.where(q >= 0, op["throat_a"], op["throat_b"])
             down = np.where(q >= 0, op["throat_b"], op["throat_a"])
             aq = rho_c * np.abs(q)
-            rows.append(down)
-            cols.append(up)
-            w.append(aq)
             diag += np.bincount(up, aq, n_nodes)
             diag_fixed += np.bincount(up, aq * fixed[down], n_nodes)
         e = op["inflow"]
@@ -768,19 +764,19 @@ class ThermalParticipant:
         base = op["source"] + rho_c * np.maximum(e, 0.0) * op["t_in"]
         free = ~fixed
         from_fixed = 0.0
-        if rows:
-            m = sp.csr_matrix((np.concatenate(w), (np.concatenate(rows), np.concatenate(cols))),
-                              shape=(n_nodes, n_nodes))
-            m = (sp.diags(free.astype(np.float64)) @ m).tocsr()     # free rows only
+        if w:
+            # values summed into the CSR pattern of the network (kept per network)
+            ptr, col, prow, slots, slot_ab, slot_ba = self._pattern(op)
+            weight = np.bincount(slots, np.concatenate(w), col.size)
+            if aq is not None:       # advection: row downstream, column upstream
+                weight += np.bincount(np.where(q >= 0, slot_ba, slot_ab), aq, col.size)
+            weight[fixed[prow]] = 0.0                                 # free rows only
             # the fixed columns hold constant temperatures: their heat goes into ``base``
-            to_fixed = m @ np.where(fixed, op["value"], 0.0)
-            m.data[fixed[m.indices]] = 0.0
-            m.eliminate_zeros()
-            m.sort_indices()
+            fcol = fixed[col]
+            to_fixed = np.bincount(prow[fcol], weight[fcol] * op["value"][col[fcol]], n_nodes)
+            weight[fcol] = 0.0
             base = base + to_fixed
             from_fixed = float(to_fixed[free].sum())
-            # unsigned column indices: Numba then skips the negative-index wraparound
-            ptr, col, weight = m.indptr.astype(np.int64), m.indices.astype(np.uint32), m.data
         else:
             ptr, col, weight = np.zeros(n_nodes + 1, np.int64), np.zeros(0, np.uint32), np.zeros(0)
         inflow_heat = rho_c * np.maximum(e, 0.0) * op["t_in"]
@@ -812,6 +808,28 @@ class ThermalParticipant:
                     advected_in_total=float(inflow_heat[free].sum()),
                     work_t=np.empty(n_nodes), work_rate=np.empty(n_nodes),
                     work_diag=np.empty(n_nodes))
+
+    def _pattern(self, op):
+        """CSR pattern of the network links in both directions (sorted columns), kept
+        in the network data: ``indptr``, ``indices`` (uint32), the row of each entry,
+        the entry of each link end (order of ``op["links"]``, both directions) and of each
+        throat ``(a, b)`` and ``(b, a)``."""
+        nd, n_nodes = self._net, op["n_nodes"]
+        pat = nd.get("pattern")
+        if pat is not None and pat[0] == n_nodes:
+            return pat[1]
+        rows = np.concatenate([x for li, lj, _ in op["links"] for x in (li, lj)])
+        cols = np.concatenate([x for li, lj, _ in op["links"] for x in (lj, li)])
+        keys = rows * n_nodes + cols
+        uniq = np.unique(keys)
+        prow, pcol = uniq // n_nodes, uniq % n_nodes
+        indptr = np.concatenate([[0], np.cumsum(np.bincount(prow, minlength=n_nodes))])
+        ta, tb = nd["node_throat_a"], nd["node_throat_b"]
+        out = (indptr.astype(np.int64), pcol.astype(np.uint32), prow,
+               np.searchsorted(uniq, keys), np.searchsorted(uniq, ta * n_nodes + tb),
+               np.searchsorted(uniq, tb * n_nodes + ta))
+        nd["pattern"] = (n_nodes, out)
+        return out
 
     def _stiff_set(self, op, diag):
         """Free pores integrated implicitly in the explicit scheme: own step
