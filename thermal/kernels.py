@@ -387,7 +387,8 @@ def fixed_rate_sum(rate, fixed):
 def volume_source(pore_t, old_pore_t, void_volume, beta, particle_t, old_particle_t,
                   radius0, expansion, link_particle, link_pore, link_area, dt, out):
     r"""Thermal volume source of the pore fluid [m³/s]:
-    :math:`\beta_f V_f \dot T_f + \sum_p A_{pf} \dot r_p`, :math:`\dot r_p = r_{0,p}\alpha_p \dot T_p`."""
+    :math:`\beta_f V_f \dot T_f + \sum_p A_{pf} \dot r_p`,
+    :math:`\dot r_p = r_{0,p}\alpha_p \dot T_p` (no links given: no radius change)."""
     for f in range(out.shape[0]):
         out[f] = beta * void_volume[f] * (pore_t[f] - old_pore_t[f]) / dt
     for c in range(link_particle.shape[0]):

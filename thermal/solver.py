@@ -40,16 +40,22 @@ a larger ``dt`` is refused.
 *Stiff pores.* A triangulation of nearly co-spherical spheres (a lattice, a
 crystallised region) cuts each void into sliver tetrahedra of tiny void volume
 and nearly coincident centres: their fluid heat capacity is tiny and their
-throats short and highly conductive, so :math:`C_f/D_f` falls to
-:math:`10^{-7}` s where the rest of the network allows :math:`10^{-4}` s (a
-jittered cubic lattice of 10 648 spheres: 3e-7 s). The free pores :math:`S`
+throats short and highly conductive (and they carry a large share of the
+flux), so :math:`C_f/D_f` falls to :math:`10^{-7}` s where the rest of the
+network allows :math:`10^{-4}` s (a jittered cubic lattice of 10 648 spheres:
+3e-7 s all explicit, 1.6e-4 s with the default ``stiff_pores``). The free pores :math:`S`
 whose own step is below ``stiff_pores`` times the median are integrated by
 backward Euler with the other nodes at the start of the step (a sparse LU per
 ``dt``), the others by forward Euler with the links to :math:`S` evaluated at
 its end-of-step temperatures, so that every link carries the same heat for its
 two ends (the energy balance stays exact) and both parts stay monotone; the
-stable step is that of the nodes outside :math:`S`. Physics is unchanged: only
-the time discretisation of :math:`S` (first order, like the rest). ``scheme="implicit"``: backward Euler with a
+stable step is that of the nodes outside :math:`S`, at least ``stiff_pores``
+times the median pore step. Physics is unchanged: only the time discretisation
+of :math:`S` (first order, like the rest; an implicit--explicit splitting, Ascher,
+Ruuth & Wetton 1995, SIAM J. Numer. Anal. 32:797). A new network, pressure or
+boundary condition refactors the LU of :math:`S` (0.1 s for 10^4 spheres).
+
+``scheme="implicit"``: backward Euler with a
 sparse LU of :math:`C/\Delta t + \mathsf A` (the symmetric part is
 :func:`flow.network.laplacian` of all links), kept while ``dt`` and the
 operator are unchanged; :meth:`max_dt` is ``math.inf``.
@@ -874,8 +880,8 @@ class ThermalParticipant:
         return 0.0 if self.fluid is None else self.fluid.density * self.fluid.heat_capacity
 
     def _contact_links(self, r=None):
-        """Contact pairs (int64), overlaps [m] and, unless the explicit step computes them
-        itself (``contacts="exchange"`` without gap conduction: None), conductances [W/K]."""
+        """Contact pairs (two integer arrays) and overlaps [m]: those written through the
+        exchange, or detected from the positions (once per assembly)."""
         r = self.radius() if r is None else r
         if self.contacts == "exchange":
             pi, pj, overlap = self._pair_i, self._pair_j, self.contact_overlap
@@ -917,9 +923,9 @@ class ThermalParticipant:
         [W/K], totals (heat from fixed nodes through the network links only, imposed
         sources, advected in, advected out [W]; the contacts' share from fixed nodes is
         minus the rates of the fixed nodes, see :func:`kernels.explicit_finish`) and
-        stored heat [J] of the current
-        state, computed once per state (``stable_dt`` then ``step`` reuse them); the
-        arrays are work arrays of the operator, overwritten by the next call."""
+        stored heat [J] of the current state, computed once per state (``stable_dt`` then
+        ``step`` reuse them); the arrays are work arrays of the operator, overwritten by
+        the next call."""
         key = (self._version, self._contact_version, self.step_count,
                id(self.temperature), id(self.pore_temperature))
         if self._rates_cache is not None and self._rates_cache[0] == key:
