@@ -29,7 +29,7 @@ amortised one is not a substitute for the raw one.
 
 Which figure meets the target (10 000 and 100 000 spheres, lattice, measured on the
 2-core shared machine, see bench/README.md): the raw per-call ratio of the dry step
-does **not**, at about 0.4--0.5 (the contact work, about 4 ns per contact in the
+does **not**, at about 0.25--0.5 (the contact work, about 4 ns per contact in the
 thermal step, plus the DEM read and the validated thermal copy of the contacts,
 against about 25 ns per contact in the DEM's own contact loop); the raw per-call
 ratio of the flow step does **not** either, at about 2--6 (845 000 non-zeros of the
