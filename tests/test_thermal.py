@@ -435,3 +435,112 @@ def test_implicit_iterative_solve_matches_the_direct_one():
         assert abs(e["balance_error"]) < 1e-8 * abs(e["stored_change"])
         out.append(np.concatenate([th.temperature, th.pore_temperature]))
     assert np.abs(out[0] - out[1]).max() < 1e-8 * 50.0
+
+
+def jittered_lattice(k=6, radius=0.5e-3, seed=0):
+    """Simple cubic lattice (overlap 1 % of r, jitter 0.2 % of r): nearly co-spherical
+    vertices, so its triangulation cuts every cubic void into sliver tetrahedra."""
+    from dem_core.packing import regular_lattice
+    c, r = regular_lattice(np.zeros(3), np.full(3, 2 * k * radius), radius)
+    c = c * 0.995 + np.random.default_rng(seed).uniform(-1, 1, c.shape) * 2e-3 * radius
+    return c, r, np.zeros(3), np.full(3, 2 * k * radius * 0.995)
+
+
+def test_stiff_sliver_pores_integrated_implicitly_conserve_energy_and_match_implicit():
+    c, r, lo, hi = jittered_lattice()
+    net = PoreNetwork.from_packing(c, r, lo, hi)
+    s = StokesSolver(net)
+    s.set_face_pressure("x_lo", 10.0)
+    s.set_face_pressure("x_hi", 0.0)
+    p = s.solve()
+    void = net.void_volume
+    sliver = void < 0.01 * np.median(void)
+    assert sliver.mean() > 0.1                        # the lattice is full of slivers
+
+    def participant(**kw):
+        th = ThermalParticipant(c, r, lo, hi, temperature=300.0, fluid=Fluid(), **SOLID, **kw)
+        th.set_flow(net, p)
+        th.set_inlet_temperature("x_lo", 350.0)
+        return th
+    raw = participant(stiff_pores=0.0)
+    th = participant()
+    # reference: the explicit step of the particles and the non-sliver pores
+    op = th._assemble()
+    _, _, diag, _, _ = th._rates(op)
+    n = th.n_particles
+    other = ~op["fixed"] & (diag > 0)
+    other[n:] &= ~sliver
+    ref = float((op["capacity"][other] / diag[other]).min())
+    # all explicit, the slivers set a step > 100 times below it; with the stiff pores
+    # implicit, the step is within a factor 10 of it
+    assert raw.stable_dt() < 1e-2 * ref
+    assert th.stable_dt() > 0.1 * ref
+    # at the reported step: bounded by the inlet and initial temperatures (both parts are
+    # monotone), the energy balance closes to round-off, and the result matches the
+    # backward-Euler solution at a 10 times smaller step within 1 % of Tin - T0 (both are
+    # first-order in time; the difference is their time discretisation error)
+    dt = th.max_dt()
+    imp = participant(scheme="implicit")
+    for _ in range(200):
+        th.step(dt)
+        for _ in range(10):
+            imp.step(dt / 10)
+    t_all = np.concatenate([th.temperature, th.pore_temperature])
+    assert t_all.min() >= 300.0 - 1e-9 and t_all.max() <= 350.0 + 1e-9
+    assert th.pore_temperature.mean() > 300.5                  # the warm front did enter
+    e = th.energy()
+    assert abs(e["balance_error"]) < 1e-10 * abs(e["stored_change"])
+    assert np.abs(th.pore_temperature - imp.pore_temperature).max() < 0.01 * 50.0
+    assert np.abs(th.temperature - imp.temperature).max() < 0.01 * 50.0
+
+
+@pytest.mark.parametrize("threads", [1, 2])
+def test_step_kernels_match_reference_sums_with_one_and_two_threads(threads):
+    """The fused step kernels against plain numpy sums (reference: the heat-rate
+    definition ``sum_j G_ij (T_j - T_i)`` and the CSR product), with the contacts cut
+    into 1, 2 and 3 parallel chunks and the given thread count; equal to round-off."""
+    import numba
+    if threads > numba.config.NUMBA_NUM_THREADS:
+        pytest.skip("needs 2 Numba threads")
+    before = numba.get_num_threads()
+    numba.set_num_threads(threads)
+    try:
+        rng = np.random.default_rng(5)
+        n, m = 300, 2000
+        pi = rng.integers(0, n - 1, m)
+        pj = np.minimum(pi + rng.integers(1, 40, m), n - 1)
+        order = np.lexsort((pj, pi))
+        pi, pj = pi[order].astype(np.int32), pj[order].astype(np.int32)
+        rad = rng.uniform(0.5e-3, 1e-3, n)
+        ov = rng.uniform(-1e-5, 1e-4, m)
+        k = rng.uniform(0.5, 3.0, n)
+        temp = rng.uniform(290.0, 310.0, n)
+        g = np.empty(m)
+        kernels.contact_conductances(pi, pj, ov, rad, k, 0, 0, g)
+        h = g * (temp[pj] - temp[pi])
+        ref_rate = np.bincount(pi, h, n) - np.bincount(pj, h, n)
+        ref_diag = np.bincount(pi, g, n) + np.bincount(pj, g, n)
+        scale = np.abs(h).max()
+        for chunks in (1, 2, 3):
+            rate, diag = np.zeros(n), np.zeros(n)
+            args = (temp, pi, pj, ov, np.zeros(0), rad, k, -1.0, 0, 0, rate, diag)
+            if chunks == 1:
+                kernels.contact_rates(*args)
+            else:
+                kernels.contact_rates_parallel(*args, np.empty((chunks, n)), np.empty((chunks, n)))
+            assert np.abs(rate - ref_rate).max() < 1e-12 * scale * 40
+            assert np.allclose(diag, ref_diag, rtol=1e-12)
+        # network part: CSR rows against scipy's product
+        import scipy.sparse as sparse
+        a = sparse.random(n, n, density=0.03, random_state=1, format="csr")
+        fixed = rng.random(n) < 0.1
+        base, dstat, dfix, outflow = (rng.random(n) for _ in range(4))
+        rate, diag, totals = np.empty(n), np.empty(n), np.zeros(4)
+        kernels.network_rates(temp, fixed, a.indptr.astype(np.int64), a.indices.astype(np.uint32),
+                              a.data, dstat, base, dfix, outflow, rate, diag, totals)
+        ref = np.where(fixed, 0.0, base + a @ temp - dstat * temp)
+        assert np.allclose(rate, ref, rtol=1e-12, atol=1e-12 * np.abs(ref).max())
+        assert totals[0] == pytest.approx(-(dfix * temp)[~fixed].sum(), rel=1e-12)
+        assert totals[3] == pytest.approx((outflow * temp)[~fixed].sum(), rel=1e-12)
+    finally:
+        numba.set_num_threads(before)

@@ -35,7 +35,27 @@ Time integration
 
 (the diagonal of the operator; Gershgorin gives stability up to twice this,
 the bound kept also gives a maximum principle). :meth:`max_dt` reports it;
-a larger ``dt`` is refused. ``scheme="implicit"``: backward Euler with a
+a larger ``dt`` is refused.
+
+*Stiff pores.* A triangulation of nearly co-spherical spheres (a lattice, a
+crystallised region) cuts each void into sliver tetrahedra of tiny void volume
+and nearly coincident centres: their fluid heat capacity is tiny and their
+throats short and highly conductive (and they carry a large share of the
+flux), so :math:`C_f/D_f` falls to :math:`10^{-7}` s where the rest of the
+network allows :math:`10^{-4}` s (a jittered cubic lattice of 10 648 spheres:
+3e-7 s all explicit, 1.6e-4 s with the default ``stiff_pores``). The free pores :math:`S`
+whose own step is below ``stiff_pores`` times the median are integrated by
+backward Euler with the other nodes at the start of the step (a sparse LU per
+``dt``), the others by forward Euler with the links to :math:`S` evaluated at
+its end-of-step temperatures, so that every link carries the same heat for its
+two ends (the energy balance stays exact) and both parts stay monotone; the
+stable step is that of the nodes outside :math:`S`, at least ``stiff_pores``
+times the median pore step. Physics is unchanged: only the time discretisation
+of :math:`S` (first order, like the rest; an implicit--explicit splitting, Ascher,
+Ruuth & Wetton 1995, SIAM J. Numer. Anal. 32:797). A new network, pressure or
+boundary condition refactors the LU of :math:`S` (0.1 s for 10^4 spheres).
+
+``scheme="implicit"``: backward Euler with a
 sparse LU of :math:`C/\Delta t + \mathsf A` (the symmetric part is
 :func:`flow.network.laplacian` of all links), kept while ``dt`` and the
 operator are unchanged; :meth:`max_dt` is ``math.inf``.
@@ -84,6 +104,7 @@ from dataclasses import dataclass
 import numpy as np
 import scipy.sparse as sp
 from scipy.sparse.linalg import splu
+from numba import get_num_threads
 from scipy.spatial import cKDTree
 
 from flow.engine import ExchangeField
@@ -296,6 +317,11 @@ class ThermalParticipant:
     uniform_reynolds : float, optional
         Particle Reynolds number used for every pore instead of the estimate
         from the fluxes (see :meth:`reynolds`).
+    stiff_pores : float
+        Explicit scheme: the free pores whose own step :math:`C_f/D_f` is below
+        ``stiff_pores`` times the median over the free pores are integrated
+        implicitly (see *Stiff pores* in the module docstring; 0: none; default
+        0.3).
     scheme : {"explicit", "implicit"}
     safety : float
         Fraction of the stable step reported by :meth:`max_dt` (0 < s <= 1).
@@ -312,7 +338,7 @@ class ThermalParticipant:
                  temperature=293.15, expansion=0.0, reference_temperature=None, fluid=None,
                  flow=None, pore_temperature=None, contacts="detect", contact_model="pipe",
                  contact_radius="intersection", gap_conduction=None, pore_conduction=True,
-                 uniform_reynolds=None,
+                 uniform_reynolds=None, stiff_pores=0.3,
                  scheme="explicit", safety=1.0, name="thermal"):
         x = np.array(centers, dtype=np.float64)
         if x.ndim != 2 or x.shape[1] != 3 or not np.all(np.isfinite(x)):
@@ -358,6 +384,9 @@ class ThermalParticipant:
         if uniform_reynolds is not None:
             uniform_reynolds = float(check_positive("uniform_reynolds", uniform_reynolds, "",
                                                     allow_zero=True))
+        if not (isinstance(stiff_pores, (int, float)) and 0.0 <= stiff_pores < 1.0):
+            raise ValueError(f"stiff_pores must be a fraction in [0, 1), got {stiff_pores!r}")
+        self.stiff_pores = float(stiff_pores)
         self.fluid = fluid
         self.flow = flow
         self.contacts = contacts
@@ -375,7 +404,7 @@ class ThermalParticipant:
             float(check_positive("pore_temperature", pore_temperature, "K"))
         self.position = x
         self.heat_source = np.zeros(n)
-        self._pair_i = self._pair_j = np.zeros(0, np.int64)
+        self._pair_i = self._pair_j = np.zeros(0, np.int32)
         self.contact_overlap = np.zeros(0)
         # network state
         self.network = None
@@ -420,7 +449,7 @@ class ThermalParticipant:
     @property
     def contact_pairs(self):
         """Contact pairs written through the exchange, int64 (k, 2)."""
-        return np.column_stack([self._pair_i, self._pair_j])
+        return np.column_stack([self._pair_i, self._pair_j]).astype(np.int64)
 
     def _set(self, name, arr):
         setattr(self, name, arr)
@@ -429,7 +458,7 @@ class ThermalParticipant:
     def _set_contacts(self, name, arr):
         k = arr.shape[0]
         if name == "contact_pairs":
-            pi, pj = np.empty(k, np.int64), np.empty(k, np.int64)
+            pi, pj = np.empty(k, np.int32), np.empty(k, np.int32)     # half the traffic
             status = kernels.split_pairs(arr, self.n_particles, pi, pj)
             if status:
                 raise ValueError("contact_pairs must be integer particle indices in "
@@ -440,7 +469,9 @@ class ThermalParticipant:
             if not kernels.copy_finite(arr, out):
                 raise ValueError(f"field {name!r} has a non-finite value")
             self.contact_overlap = out
-        self._op = None
+        self._contact_version += 1
+        if self.contacts != "exchange":
+            self._op = None
 
     # -- geometry ----------------------------------------------------------------------------
     def radius(self):
@@ -632,28 +663,12 @@ class ThermalParticipant:
 
     # -- assembly ----------------------------------------------------------------------------
     def _assemble(self):
+        """The static part of the operator: capacities, imposed values, sources, inflow and
+        the network links as one CSR matrix (:func:`kernels.network_rates`); the contacts
+        are added at each step (:meth:`_contact_links`, :func:`kernels.contact_rates`)."""
         n = self.n_particles
         r = self.radius()
-        if self.contacts == "exchange":
-            pi, pj, overlap = self._pair_i, self._pair_j, self.contact_overlap
-            if overlap.shape[0] != pi.shape[0]:
-                raise ValueError(f"contact_pairs has {pi.shape[0]} rows but contact_overlap "
-                                 f"{overlap.shape[0]}")
-        else:
-            pairs, overlap = self._detect_contacts(r)
-            pi = np.ascontiguousarray(pairs[:, 0], dtype=np.int64)
-            pj = np.ascontiguousarray(pairs[:, 1], dtype=np.int64)
-        overlap = np.ascontiguousarray(overlap, dtype=np.float64)
-        g = np.empty(pi.shape[0])
-        kernels.contact_conductances(pi, pj, overlap, r, self.conductivity,
-                                     CONTACT_MODELS.index(self.contact_model),
-                                     RADIUS_MODELS.index(self.contact_radius_model), g)
-        if self.gap_conduction is not None and pi.shape[0]:
-            ri, rj = r[pi], r[pj]
-            gap = -overlap
-            near = (gap > 0.0) & (gap < self.gap_conduction * np.minimum(ri, rj))
-            g[near] = gap_conductance(gap[near], ri[near], rj[near], self.fluid.conductivity)
-        links = [(pi, pj, g)]
+        links = []
         n_pores = 0 if self.network is None else self.network.n_pores
         n_nodes = n + n_pores
         fixed = np.zeros(n_nodes, bool)
@@ -711,37 +726,249 @@ class ThermalParticipant:
             value[i] = v
         links = [tuple(np.ascontiguousarray(a, dtype=t) for a, t in
                        zip(lk, (np.int64, np.int64, np.float64))) for lk in links]
-        self._op = dict(links=links,
-                        throat_a=np.ascontiguousarray(ta, dtype=np.int64),
-                        throat_b=np.ascontiguousarray(tb, dtype=np.int64),
-                        throat_q=np.ascontiguousarray(tq, dtype=np.float64),
-                        inflow=inflow, t_in=t_in, source=source, fixed=fixed, value=value,
-                        capacity=capacity, n_nodes=n_nodes)
+        op = dict(links=links,
+                  throat_a=np.ascontiguousarray(ta, dtype=np.int64),
+                  throat_b=np.ascontiguousarray(tb, dtype=np.int64),
+                  throat_q=np.ascontiguousarray(tq, dtype=np.float64),
+                  inflow=inflow, t_in=t_in, source=source, fixed=fixed, value=value,
+                  capacity=capacity, n_nodes=n_nodes)
+        op.update(self._static_operator(op))
+        k = self.conductivity
+        op["k_uniform"] = float(k[0]) if k.size and np.all(k == k[0]) else -1.0
+        self._op = op
         self._version += 1
         return self._op
 
-    def _nodes(self):
-        return np.concatenate([self.temperature, self.pore_temperature])
-
-    def _rates(self, op, temp, cache=False):
-        key = (self._version, self.step_count)
-        if cache and self._rates_cache is not None and self._rates_cache[0] == key:
-            return self._rates_cache[1]
-        rate = np.empty(op["n_nodes"])
-        diag = np.empty(op["n_nodes"])
-        totals = np.zeros(4)
-        rho_c = 0.0 if self.fluid is None else self.fluid.density * self.fluid.heat_capacity
-        empty_i, empty_g = np.zeros(0, np.int64), np.zeros(0)
-        kernels.heat_rates(temp, empty_i, empty_i, empty_g, op["throat_a"], op["throat_b"],
-                           op["throat_q"], op["inflow"], op["t_in"], rho_c, op["source"],
-                           op["fixed"], rate, diag, totals)
+    def _static_operator(self, op):
+        """CSR matrix of the network links (conduction both ways, advection into the
+        downstream node) on the free rows and columns, its diagonal and the part of it
+        towards fixed nodes, the constant rates (sources, inflow at ``t_in``, heat from
+        the fixed nodes at their imposed values) and their totals over the free nodes, the
+        stiff pores and the work arrays of the explicit step (see
+        :func:`kernels.network_rates`)."""
+        n_nodes, fixed = op["n_nodes"], op["fixed"]
+        rho_c = self._rho_c()
+        w = []
+        diag = np.zeros(n_nodes)
+        diag_fixed = np.zeros(n_nodes)
         for li, lj, lg in op["links"]:
-            totals[0] += kernels.link_rates(temp, li, lj, lg, op["fixed"], rate, diag)
-        if cache:
-            self._rates_cache = (key, (rate, diag, totals))
-        return rate, diag, totals
+            w += [lg, lg]
+            diag += np.bincount(li, lg, n_nodes) + np.bincount(lj, lg, n_nodes)
+            diag_fixed += (np.bincount(li, lg * fixed[lj], n_nodes)
+                           + np.bincount(lj, lg * fixed[li], n_nodes))
+        q = op["throat_q"]
+        aq = None
+        if q.size:
+            up = np.where(q >= 0, op["throat_a"], op["throat_b"])
+            down = np.where(q >= 0, op["throat_b"], op["throat_a"])
+            aq = rho_c * np.abs(q)
+            diag += np.bincount(up, aq, n_nodes)
+            diag_fixed += np.bincount(up, aq * fixed[down], n_nodes)
+        e = op["inflow"]
+        outflow = rho_c * np.maximum(-e, 0.0)
+        diag += outflow
+        base = op["source"] + rho_c * np.maximum(e, 0.0) * op["t_in"]
+        free = ~fixed
+        from_fixed = 0.0
+        if w:
+            # values summed into the CSR pattern of the network (kept per network)
+            ptr, col, prow, slots, slot_ab, slot_ba = self._pattern(op)
+            weight = np.bincount(slots, np.concatenate(w), col.size)
+            if aq is not None:       # advection: row downstream, column upstream
+                weight += np.bincount(np.where(q >= 0, slot_ba, slot_ab), aq, col.size)
+            weight[fixed[prow]] = 0.0                                 # free rows only
+            # the fixed columns hold constant temperatures: their heat goes into ``base``
+            fcol = fixed[col]
+            to_fixed = np.bincount(prow[fcol], weight[fcol] * op["value"][col[fcol]], n_nodes)
+            weight[fcol] = 0.0
+            base = base + to_fixed
+            from_fixed = float(to_fixed[free].sum())
+        else:
+            ptr, col, weight = np.zeros(n_nodes + 1, np.int64), np.zeros(0, np.uint32), np.zeros(0)
+        inflow_heat = rho_c * np.maximum(e, 0.0) * op["t_in"]
+        outflow = np.where(free, outflow, 0.0)
+        base[fixed] = 0.0                # fixed rows stay 0 (see kernels.explicit_finish)
+        diag[fixed] = 0.0
+        stiff = self._stiff_set(op, diag)
+        extra = {}
+        if stiff.any():
+            w_csr = sp.csr_matrix((weight, col.astype(np.int64), ptr), shape=(n_nodes, n_nodes))
+            s_idx = np.flatnonzero(stiff)
+            rows_s = w_csr[s_idx]
+            so = rows_s.tocoo()
+            keep = ~stiff[so.col]
+            so = sp.csr_matrix((so.data[keep], (so.row[keep], so.col[keep])),
+                               shape=(s_idx.size, n_nodes))
+            corr = (w_csr[:, s_idx] - sp.csr_matrix((diag[s_idx], (s_idx, np.arange(s_idx.size))),
+                                                     shape=(n_nodes, s_idx.size))).tocsr()
+            corr.eliminate_zeros()
+            touched = np.flatnonzero(np.diff(corr.indptr))      # free rows only (see above)
+            extra = dict(stiff_index=s_idx, stiff_ss=rows_s[:, s_idx].tocsc(), stiff_so=so,
+                         stiff_rows=touched, stiff_corr=corr[touched], stiff_lu={})
+        return dict(extra, ptr=ptr, col=col, weight=weight, diag_static=diag,
+                    diag_fixed=diag_fixed, stiff=stiff, skip=fixed | stiff,
+                    base=base, outflow=outflow, inv_capacity=1.0 / op["capacity"],
+                    from_fixed_total=from_fixed,
+                    links_static=bool(col.size or outflow.any()),
+                    source_total=float(op["source"][free].sum()),
+                    advected_in_total=float(inflow_heat[free].sum()),
+                    work_t=np.empty(n_nodes), work_rate=np.empty(n_nodes),
+                    work_diag=np.empty(n_nodes))
+
+    def _pattern(self, op):
+        """CSR pattern of the network links in both directions (sorted columns), kept
+        in the network data: ``indptr``, ``indices`` (uint32), the row of each entry,
+        the entry of each link end (order of ``op["links"]``, both directions) and of each
+        throat ``(a, b)`` and ``(b, a)``."""
+        nd, n_nodes = self._net, op["n_nodes"]
+        pat = nd.get("pattern")
+        if pat is not None and pat[0] == n_nodes:
+            return pat[1]
+        rows = np.concatenate([x for li, lj, _ in op["links"] for x in (li, lj)])
+        cols = np.concatenate([x for li, lj, _ in op["links"] for x in (lj, li)])
+        keys = rows * n_nodes + cols
+        uniq = np.unique(keys)
+        prow, pcol = uniq // n_nodes, uniq % n_nodes
+        indptr = np.concatenate([[0], np.cumsum(np.bincount(prow, minlength=n_nodes))])
+        ta, tb = nd["node_throat_a"], nd["node_throat_b"]
+        out = (indptr.astype(np.int64), pcol.astype(np.uint32), prow,
+               np.searchsorted(uniq, keys), np.searchsorted(uniq, ta * n_nodes + tb),
+               np.searchsorted(uniq, tb * n_nodes + ta))
+        nd["pattern"] = (n_nodes, out)
+        return out
+
+    def _stiff_set(self, op, diag):
+        """Free pores integrated implicitly in the explicit scheme: own step
+        :math:`C_f/D_f` below ``stiff_pores`` times the median over the free pores."""
+        n_nodes, n = op["n_nodes"], self.n_particles
+        stiff = np.zeros(n_nodes, bool)
+        if self.scheme != "explicit" or self.stiff_pores == 0.0 or n_nodes == n:
+            return stiff
+        cap, d = op["capacity"][n:], diag[n:]
+        free = ~op["fixed"][n:] & (d > 0.0)
+        if not free.any():
+            return stiff
+        own = np.full(d.shape, np.inf)
+        own[free] = cap[free] / d[free]
+        stiff[n:] = free & (own < self.stiff_pores * float(np.median(own[free])))
+        return stiff
+
+    def _stiff_solve(self, op, temp, rate, totals, dt):
+        r"""End-of-step temperatures of the stiff pores :math:`S` (backward Euler with the
+        other nodes at the start of the step) and the rates and totals at these
+        temperatures: ``rate + M (T_S^* - T_S)`` with ``M`` the columns ``S`` of the
+        operator (free rows), computed once per operator (its LU once per ``dt``)."""
+        s_idx = op["stiff_index"]
+        lu = op["stiff_lu"].get(dt)
+        if lu is None:
+            if len(op["stiff_lu"]) >= 4:
+                op["stiff_lu"].clear()
+            k = (sp.diags(op["capacity"][s_idx] / dt + op["diag_static"][s_idx])
+                 - op["stiff_ss"]).tocsc()
+            lu = op["stiff_lu"][dt] = splu(k)
+        t_old = temp[s_idx]
+        rhs = op["capacity"][s_idx] / dt * t_old + op["base"][s_idx] + op["stiff_so"] @ temp
+        delta = lu.solve(rhs) - t_old
+        rate = rate.copy()
+        rate[op["stiff_rows"]] += op["stiff_corr"] @ delta
+        totals = totals.copy()
+        totals[0] -= float(op["diag_fixed"][s_idx] @ delta)
+        totals[3] += float(op["outflow"][s_idx] @ delta)
+        return rate, totals
+
+    def _rho_c(self):
+        return 0.0 if self.fluid is None else self.fluid.density * self.fluid.heat_capacity
+
+    def _contact_links(self, r=None):
+        """Contact pairs (two integer arrays) and overlaps [m]: those written through the
+        exchange, or detected from the positions (once per assembly)."""
+        r = self.radius() if r is None else r
+        if self.contacts == "exchange":
+            pi, pj, overlap = self._pair_i, self._pair_j, self.contact_overlap
+            if overlap.shape[0] != pi.shape[0]:
+                raise ValueError(f"contact_pairs has {pi.shape[0]} rows but contact_overlap "
+                                 f"{overlap.shape[0]}")
+        else:
+            key = self._version
+            if self._detected is None or self._detected[0] != key:
+                pairs, overlap = self._detect_contacts(r)
+                self._detected = (key, np.ascontiguousarray(pairs[:, 0], dtype=np.int64),
+                                  np.ascontiguousarray(pairs[:, 1], dtype=np.int64),
+                                  np.ascontiguousarray(overlap, dtype=np.float64))
+            pi, pj, overlap = self._detected[1:]
+        return pi, pj, overlap
+
+    _detected = None
+
+    def _contact_conductances(self, pi, pj, overlap, r):
+        g = np.empty(pi.shape[0])
+        kernels.contact_conductances(pi, pj, overlap, r, self.conductivity,
+                                     CONTACT_MODELS.index(self.contact_model),
+                                     RADIUS_MODELS.index(self.contact_radius_model), g)
+        if self.gap_conduction is not None and pi.shape[0]:
+            ri, rj = r[pi], r[pj]
+            gap = -overlap
+            near = (gap > 0.0) & (gap < self.gap_conduction * np.minimum(ri, rj))
+            g[near] = gap_conductance(gap[near], ri[near], rj[near], self.fluid.conductivity)
+        return g
+
+    def _all_links(self, op):
+        """Contact links (with conductances) followed by the network links."""
+        r = self.radius()
+        pi, pj, overlap = self._contact_links(r)
+        return [(pi, pj, self._contact_conductances(pi, pj, overlap, r))] + op["links"]
+
+    def _rates(self, op):
+        """Node temperatures (imposed values on fixed nodes), heat rates [W], diagonal
+        [W/K], totals (heat from fixed nodes through the network links only, imposed
+        sources, advected in, advected out [W]; the contacts' share from fixed nodes is
+        minus the rates of the fixed nodes, see :func:`kernels.explicit_finish`) and
+        stored heat [J] of the current state, computed once per state (``stable_dt`` then
+        ``step`` reuse them); the arrays are work arrays of the operator, overwritten by
+        the next call."""
+        key = (self._version, self._contact_version, self.step_count,
+               id(self.temperature), id(self.pore_temperature))
+        if self._rates_cache is not None and self._rates_cache[0] == key:
+            return self._rates_cache[1]
+        out = self._compute_rates(op, self.temperature, self.pore_temperature)
+        self._rates_cache = (key, out)
+        return out
+
+    def _compute_rates(self, op, particle_t, pore_t):
+        temp, rate, diag = op["work_t"], op["work_rate"], op["work_diag"]
+        fixed = op["fixed"]
+        stored = kernels.gather_temperatures(particle_t, pore_t, fixed,
+                                             op["value"], op["capacity"], temp)
+        totals = np.array([op["from_fixed_total"], op["source_total"], op["advected_in_total"],
+                           0.0])
+        if op["links_static"]:
+            kernels.network_rates(temp, fixed, op["ptr"], op["col"], op["weight"],
+                                  op["diag_static"], op["base"], op["diag_fixed"],
+                                  op["outflow"], rate, diag, totals)
+        else:                            # no network: the constant part only
+            rate[:] = op["base"]
+            diag[:] = op["diag_static"]
+        r = self.radius()
+        pi, pj, overlap = self._contact_links(r)
+        given = self._no_g if self.gap_conduction is None else \
+            self._contact_conductances(pi, pj, overlap, r)
+        args = (temp, pi, pj, overlap, given, r, self.conductivity, op["k_uniform"],
+                CONTACT_MODELS.index(self.contact_model),
+                RADIUS_MODELS.index(self.contact_radius_model), rate, diag)
+        chunks = get_num_threads() if pi.shape[0] >= 20_000 else 1
+        if chunks > 1:
+            if op.get("buffers") is None or op["buffers"][0].shape[0] != chunks:
+                op["buffers"] = (np.empty((chunks, self.n_particles)),
+                                 np.empty((chunks, self.n_particles)))
+            kernels.contact_rates_parallel(*args, *op["buffers"])
+        else:
+            kernels.contact_rates(*args)
+        return temp, rate, diag, totals, stored
 
     _rates_cache = None
+    _contact_version = 0
+    _no_g = np.zeros(0)
+    _no_links = np.zeros(0, np.int64)
 
     def _sync_flow(self):
         if self.flow is not None and getattr(self.flow, "network", None) is not None:
@@ -766,8 +993,8 @@ class ThermalParticipant:
         r"""Largest explicit step :math:`\min_{free} C_i/D_i` [s] of the current operator."""
         self._sync_flow()
         op = self._op if self._op is not None else self._assemble()
-        _, diag, _ = self._rates(op, self._with_fixed(op), cache=True)
-        return float(kernels.stable_step(op["capacity"], diag, op["fixed"]))
+        _, _, diag, _, _ = self._rates(op)
+        return float(kernels.stable_step(op["capacity"], diag, op["skip"]))
 
     def max_dt(self) -> float:
         """``safety * stable_dt()`` (explicit) or ``math.inf`` (implicit)."""
@@ -780,7 +1007,8 @@ class ThermalParticipant:
         return np.where(op["fixed"], op["value"], temp)
 
     def _with_fixed(self, op):
-        return self._with_fixed_values(op, self._nodes())
+        return self._with_fixed_values(
+            op, np.concatenate([self.temperature, self.pore_temperature]))
 
     # -- stepping ----------------------------------------------------------------------------
     def step(self, dt):
@@ -796,36 +1024,43 @@ class ThermalParticipant:
         self._sync_flow()
         op = self._op if self._op is not None else self._assemble()
         n = self.n_particles
-        temp = self._with_fixed(op)
-        before = float(kernels.stored_heat(temp, op["capacity"], op["fixed"]))
+        temp, rate, diag, totals, before = self._rates(op)
         if self._stored0 is None:
             self._stored0 = before
         elif self._last_stored is not None:
             self._energy["remap"] += before - self._last_stored
+        new_p = np.empty(n)
+        new_f = np.empty(op["n_nodes"] - n)
         if self.scheme == "explicit":
-            rate, diag, totals = self._rates(op, temp, cache=True)
-            limit = float(kernels.stable_step(op["capacity"], diag, op["fixed"]))
+            if op["stiff"].any():
+                rate, totals = self._stiff_solve(op, temp, rate, totals, dt)
+            limit, after, from_fixed = kernels.explicit_finish(
+                temp, rate, diag, op["capacity"], op["inv_capacity"], op["fixed"], op["stiff"],
+                dt, new_p, new_f)
             if dt > limit * (1.0 + 1e-12):
                 raise ValueError(f"dt = {dt:.6g} s exceeds the explicit stability limit "
                                  f"{limit:.6g} s; use a smaller dt or scheme='implicit'")
-            new = np.empty_like(temp)
-            kernels.explicit_update(temp, rate, op["capacity"], op["fixed"], op["value"], dt, new)
         else:
             new = self._implicit(op, temp, dt)
-            _, _, totals = self._rates(op, new)
+            new_p[:], new_f[:] = new[:n], new[n:]
+            _, rate, _, totals, after = self._compute_rates(op, new_p, new_f)
+            from_fixed = -kernels.fixed_rate_sum(rate, op["fixed"])
+            self._rates_cache = None
+        totals = totals.copy()
+        totals[0] += from_fixed
         for key, v in zip(("boundary_in", "source_in", "advected_in", "advected_out"), totals):
             self._energy[key] += dt * float(v)
-        self._last_stored = float(kernels.stored_heat(new, op["capacity"], op["fixed"]))
+        self._last_stored = float(after)
         old_p, old_f = self.temperature, self.pore_temperature
-        self.temperature = new[:n].copy()
-        self.pore_temperature = new[n:].copy()
+        self.temperature = new_p
+        self.pore_temperature = new_f
         if self.network is not None and self.fluid is not None:
             nd = self._net
-            rdot = self.radius0 * self.expansion * (self.temperature - old_p) / dt
-            vs = (self.fluid.expansion * self.network.void_volume
-                  * (self.pore_temperature - old_f) / dt)
-            vs += np.bincount(nd["link_pore"], nd["link_area"] * rdot[nd["link_particle"]],
-                              minlength=self.network.n_pores)
+            vs = np.empty(self.network.n_pores)
+            links = (nd["link_particle"], nd["link_pore"], nd["link_area"]) if self._expanding \
+                else (self._no_links, self._no_links, self._no_g)     # no radius change
+            kernels.volume_source(new_f, old_f, self.network.void_volume, self.fluid.expansion,
+                                  new_p, old_p, self.radius0, self.expansion, *links, dt, vs)
             self.fluid_volume_source = vs
             self._hand_over_volume_source(vs, dt)
         if self._expanding or (self.contacts == "detect" and
@@ -851,12 +1086,13 @@ class ThermalParticipant:
 
     def _implicit(self, op, temp, dt):
         n_nodes = op["n_nodes"]
-        key = (dt, self._version)
+        key = (dt, self._version, self._contact_version)
         fixed = op["fixed"]
         free = ~fixed
         if key != self._factor_key:
-            edges = np.concatenate([np.column_stack([li, lj]) for li, lj, _ in op["links"]])
-            a = laplacian(n_nodes, edges, np.concatenate([lg for _, _, lg in op["links"]]))
+            links = self._all_links(op)
+            edges = np.concatenate([np.column_stack([li, lj]) for li, lj, _ in links])
+            a = laplacian(n_nodes, edges, np.concatenate([lg for _, _, lg in links]))
             rho_c = 0.0 if self.fluid is None else self.fluid.density * self.fluid.heat_capacity
             q = op["throat_q"]
             up = np.where(q >= 0, op["throat_a"], op["throat_b"])
@@ -961,8 +1197,8 @@ class ThermalParticipant:
         self.heat_source = s["heat_source"].copy()
         self.pore_heat_source = s["pore_heat_source"].copy()
         self.position = s["position"].copy()
-        self._pair_i = np.ascontiguousarray(s["pairs"][:, 0])
-        self._pair_j = np.ascontiguousarray(s["pairs"][:, 1])
+        self._pair_i = np.ascontiguousarray(s["pairs"][:, 0], dtype=np.int32)
+        self._pair_j = np.ascontiguousarray(s["pairs"][:, 1], dtype=np.int32)
         self.contact_overlap = s["overlap"].copy()
         self.fluid_volume_source = s["fvs"].copy()
         self._energy = dict(s["energy"])
