@@ -33,8 +33,9 @@ Timed stages (best of ``--repeat`` runs, wall seconds):
   else ``superlu``; :func:`flow.solver.factorize`).
 
 Direct factorisation is skipped above ``--direct-limit`` unknown pores
-(default 2e5: the SuperLU factor of a 3-D network grows as ~n^{4/3} in memory
-and ~n^2 in time). Peak RSS is recorded. Targets (issue 4): total < 1 s and
+(default 1e6 with CHOLMOD, 2e5 with SuperLU: the factor of a 3-D network
+grows as ~n^{4/3} in memory and ~n^2 in time; CHOLMOD's METIS ordering keeps
+100 000 spheres, 634 000 pores, at 2.4 GB). Peak RSS is recorded. Targets (issue 4): total < 1 s and
 resolve < 20 ms at 10 000 spheres; 100 000 spheres within 12 GB.
 """
 
@@ -162,10 +163,13 @@ def main(argv=None):
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     p.add_argument("--n", type=int, nargs="*", default=list(SIZES))
     p.add_argument("--repeat", type=int, default=3)
-    p.add_argument("--direct-limit", type=int, default=200_000)
+    p.add_argument("--direct-limit", type=int, default=None,
+                   help="default 1e6 unknowns with CHOLMOD, 2e5 with SuperLU")
     p.add_argument("--coupled-windows", type=int, default=20)
     p.add_argument("--out", default=DEFAULT_OUT)
     args = p.parse_args(argv)
+    if args.direct_limit is None:
+        args.direct_limit = 1_000_000 if cholmod_available() else 200_000
     rows = []
     for n in args.n:
         rows.append(run(n, args.repeat if n <= 10000 else 1, args.direct_limit,
