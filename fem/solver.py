@@ -144,6 +144,7 @@ class QuasiStaticSolver:
         self.stress = s0
         self.load_factor = 0.0
         self.reports: list[StepReport] = []
+        self._last_increment = None       # (displacement increment, load increment) of the last step
         self._vtk_folders: set[str] = set()
 
     # ------------------------------------------------------------------ boundary conditions
@@ -280,15 +281,17 @@ class QuasiStaticSolver:
         w = forms.to_quadrature(tangent[:, self.voigt][:, :, self.voigt], self.basis)
         return asm(forms.tangent_stiffness, self.basis, tangent=w)
 
-    def _attempt(self, lam, tol, max_iter):
-        """Newton at load factor `lam`; returns (u, de, stress, residuals) or raises _StepFailed."""
+    def _attempt(self, lam, tol, max_iter, guess=None, acceleration=0):
+        """Newton at load factor `lam` from `guess` (default the committed displacement); returns
+        (u, de, stress, residuals) or raises _StepFailed."""
         D = np.fromiter(self._dirichlet.keys(), dtype=np.int64, count=len(self._dirichlet))
         free = np.setdiff1d(np.arange(self.basis.N), D)
-        u = self.displacement_dofs.copy()
+        u = (self.displacement_dofs if guess is None else guess).copy()
         if D.size:
             u[D] = lam * np.fromiter(self._dirichlet.values(), dtype=float, count=D.size)
         f_ext = self.external_force(lam)
         residuals = []
+        history: list = []        # Anderson: (u_k, f_k) of the last `acceleration` + 1 iterates
         for it in range(max_iter + 1):
             de = forms.gauss_strain(self.basis, u - self.displacement_dofs)
             try:
@@ -311,12 +314,16 @@ class QuasiStaticSolver:
             du = sk_solve(*condense(K, r, D=D)) if D.size else sk_solve(K, r)
             if not np.all(np.isfinite(du)):
                 raise _StepFailed(residuals, "singular tangent (no Dirichlet conditions or a mechanism?)")
-            u = u + du
+            if acceleration:
+                u = _anderson(history, u, du, free, acceleration)
+            else:
+                u = u + du
         raise _StepFailed(residuals, f"no convergence in {max_iter} iterations")
 
     def solve(self, load_factor: float = 1.0, n_steps: int = 1, tol: float = 1e-10, max_iter: int = 25,
-              min_increment: float | None = None, callback: Callable | None = None) -> list[StepReport]:
-        """Advance the load factor to `load_factor` in `n_steps` equal steps.
+              min_increment: float | None = None, callback: Callable | None = None,
+              predictor: bool = False, acceleration: int = 0) -> list[StepReport]:
+        r"""Advance the load factor to `load_factor` in `n_steps` equal steps.
 
         Parameters
         ----------
@@ -332,6 +339,21 @@ class QuasiStaticSolver:
             Smallest load-factor increment before giving up (default nominal / 2**10).
         callback : callable, optional
             ``callback(solver, report)`` after each converged step (e.g. output).
+        predictor : bool, optional
+            Start each step's iteration from the previous converged step's
+            displacement increment scaled to this one,
+            :math:`u^{(0)}_{n+1} = u_n + (\Delta\lambda_{n+1}/\Delta\lambda_n)(u_n - u_{n-1})`
+            (a secant predictor), instead of from :math:`u_n` (default False).
+        acceleration : int, optional
+            Anderson acceleration depth m (default 0: plain Newton). With an
+            approximate tangent (e.g. the unrelaxed contact tangent of a DEM
+            RVE) Newton converges only linearly; Anderson mixing of the last m
+            iterates (type II, Walker & Ni 2011 [1]_) treats
+            :math:`g(u) = u + K^{-1} R(u)` as a fixed-point map and takes
+            :math:`u_{k+1} = u_k + f_k - (\Delta U + \Delta F)\gamma`,
+            :math:`\gamma = \arg\min \|f_k - \Delta F \gamma\|` over the free
+            DOFs, with :math:`f_k = K^{-1} R(u_k)` the Newton correction and
+            :math:`\Delta U, \Delta F` the differences of the last iterates.
 
         Returns
         -------
@@ -345,6 +367,11 @@ class QuasiStaticSolver:
             committed state and the points are rolled back.
         ValueError
             For a target not above the current load factor or bad counts.
+
+        References
+        ----------
+        .. [1] Walker, H. F. & Ni, P. (2011). Anderson acceleration for fixed-point
+               iterations. SIAM J. Numer. Anal. 49(4), 1715-1735.
         """
         if not np.isfinite(load_factor) or load_factor <= self.load_factor:
             raise ValueError(f"load_factor must be > the current {self.load_factor:g}, got {load_factor!r}")
@@ -352,6 +379,8 @@ class QuasiStaticSolver:
             raise ValueError(f"n_steps must be an integer >= 1, got {n_steps!r}")
         if not (tol > 0) or int(max_iter) != max_iter or max_iter < 1:
             raise ValueError(f"need tol > 0 and integer max_iter >= 1, got tol={tol!r}, max_iter={max_iter!r}")
+        if isinstance(acceleration, bool) or int(acceleration) != acceleration or acceleration < 0:
+            raise ValueError(f"acceleration must be an integer >= 0 (Anderson depth), got {acceleration!r}")
         nominal = (load_factor - self.load_factor) / n_steps
         min_increment = nominal / 2 ** 10 if min_increment is None else float(min_increment)
         dlam = nominal
@@ -360,8 +389,12 @@ class QuasiStaticSolver:
         while self.load_factor < load_factor * (1 - 1e-14) - 1e-300:
             dlam = min(dlam, load_factor - self.load_factor)
             lam = self.load_factor + dlam
+            guess = None
+            if predictor and self._last_increment is not None:
+                du_prev, dlam_prev = self._last_increment
+                guess = self.displacement_dofs + (dlam / dlam_prev) * du_prev
             try:
-                u, de, stress, residuals = self._attempt(lam, tol, max_iter)
+                u, de, stress, residuals = self._attempt(lam, tol, max_iter, guess, int(acceleration))
             except _StepFailed as exc:
                 self.evaluator.rollback()
                 failed.append(exc.residuals)
@@ -373,6 +406,7 @@ class QuasiStaticSolver:
                 dlam /= 2
                 continue
             self.evaluator.commit()
+            self._last_increment = (u - self.displacement_dofs, dlam)
             self.displacement_dofs = u
             self.strain = self.strain + de
             self.stress = stress
@@ -409,6 +443,23 @@ class QuasiStaticSolver:
         """Load a checkpoint written by :meth:`checkpoint` for the same mesh and material."""
         from .output import load_checkpoint
         load_checkpoint(self, path)
+        self._last_increment = None
+
+
+def _anderson(history: list, u: np.ndarray, f: np.ndarray, free: np.ndarray, depth: int) -> np.ndarray:
+    """Next iterate of Anderson mixing (type II) of ``g(u) = u + f``; `history` keeps the last
+    ``depth + 1`` (u, f) pairs (updated in place). See :meth:`QuasiStaticSolver.solve`."""
+    history.append((u.copy(), f.copy()))
+    del history[:-(depth + 1)]
+    if len(history) < 2:
+        return u + f
+    dU = np.stack([b[0] - a[0] for a, b in zip(history[:-1], history[1:])], axis=1)
+    dF = np.stack([b[1] - a[1] for a, b in zip(history[:-1], history[1:])], axis=1)
+    gamma, *_ = np.linalg.lstsq(dF[free], f[free], rcond=1e-10)
+    if not np.all(np.isfinite(gamma)):
+        history[:] = history[-1:]
+        return u + f
+    return u + f - (dU + dF) @ gamma
 
 
 class _StepFailed(Exception):

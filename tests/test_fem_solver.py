@@ -279,3 +279,76 @@ def test_3d_uniaxial_traction_exact(cell):
     assert np.abs(s.stress - [t, 0, 0, 0, 0, 0]).max() < 1e-9 * t
     np.testing.assert_allclose(s.strain[:, :3], np.tile([t / E, -NU * t / E, -NU * t / E], (s.n_gauss, 1)),
                                rtol=1e-9)
+
+
+class _ScaledTangentElastic(LinearElasticPoint):
+    """Linear elasticity returning its stiffness times `scale` as the tangent (a wrong tangent)."""
+    scale = 3.0
+
+    def update(self, de):
+        s, d = super().update(de)
+        return s, self.scale * d
+
+
+def test_anderson_with_uniformly_scaled_tangent_converges_in_two_iterations():
+    """Tangent = 3 x the stiffness: plain iteration contracts the residual by 2/3 per solve
+    (about 55 solves to 1e-10). The preconditioned operator is I/3, so Anderson mixing of
+    depth >= 1 (Walker & Ni 2011: GMRES-equivalent on linear maps) finds the solution at
+    its second solve, to round-off (< 1e-10)."""
+    def make():
+        return _biaxial(_ScaledTangentElastic(E, NU, initial_stress=CONFINED))
+    plain = make().solve(1.0, n_steps=1, max_iter=100)[0]
+    assert plain.iterations > 40
+    r = np.asarray(plain.residuals)
+    assert abs(r[-1] / r[-2] - 2 / 3) < 1e-3       # the reference norm settles: ratio -> 2/3
+    fast = make()
+    (r,) = fast.solve(1.0, n_steps=1, acceleration=3)
+    assert r.iterations == 2 and r.residuals[-1] < 1e-10
+    ref = _biaxial(LinearElasticPoint(E, NU, initial_stress=CONFINED))
+    ref.solve(1.0, n_steps=1)
+    assert np.allclose(fast.displacement_dofs, ref.displacement_dofs, rtol=0, atol=1e-12 * np.abs(ref.displacement_dofs).max())
+
+
+def test_anderson_converges_with_the_elastic_tangent_of_plastic_points():
+    """Drucker–Prager points (all yielding) with the elastic tangent, stiffer than the response
+    like the unrelaxed contact tangent of a DEM RVE: plain iteration does not reach 1e-8 in 40
+    solves even after cutting the step to a fifth; Anderson mixing of depth 5 does in one
+    attempt, and reaches the state of the consistent-tangent solution (stresses to 1e-6 of
+    their largest magnitude)."""
+    def make(elastic):
+        _SwitchableTangentDP.elastic_tangent = False
+        s = _biaxial(_SwitchableTangentDP(young=E, poisson=NU, cohesion=2e3, friction_angle=np.radians(30),
+                                          dilatancy_angle=np.radians(5), initial_stress=CONFINED))
+        s.solve(0.8, n_steps=4)
+        _SwitchableTangentDP.elastic_tangent = elastic
+        return s
+    try:
+        ref = make(False)
+        ref.solve(1.0, n_steps=1)
+        plain = make(True)
+        with pytest.raises(ConvergenceError, match="no convergence in 40 iterations"):
+            plain.solve(1.0, n_steps=1, max_iter=40, tol=1e-8, min_increment=0.04)
+        s = make(True)
+        (r,) = s.solve(1.0, n_steps=1, max_iter=40, tol=1e-8, acceleration=5)
+    finally:
+        _SwitchableTangentDP.elastic_tangent = False
+    assert r.cuts == 0 and r.iterations <= 40
+    assert np.allclose(s.stress, ref.stress, rtol=0, atol=1e-6 * np.abs(ref.stress).max())
+
+
+def test_secant_predictor_is_exact_for_proportional_linear_loading():
+    """Linear elasticity under proportional loading: u(lambda) is linear, so the secant predictor
+    u_n + (u_n - u_{n-1}) already satisfies equilibrium; every step after the first
+    converges with zero solves (the first needs one)."""
+    s = _biaxial(LinearElasticPoint(E, NU, initial_stress=CONFINED))
+    # dead-load confinement in equilibrium with the initial stress: the response to the top
+    # displacement is proportional to lambda
+    reports = s.solve(1.0, n_steps=4, predictor=True)
+    assert [r.iterations for r in reports] == [1, 0, 0, 0]
+
+
+@pytest.mark.parametrize("bad", [-1, 1.5, True])
+def test_bad_acceleration_depth(bad):
+    s = _biaxial(LinearElasticPoint(E, NU, initial_stress=CONFINED))
+    with pytest.raises(ValueError, match="acceleration"):
+        s.solve(1.0, acceleration=bad)
