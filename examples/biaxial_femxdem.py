@@ -61,6 +61,7 @@ from dem_core import Material
 from dem_core.cell import PeriodicScene
 from dem_core.packing import random_cloud
 from dem_core.periodic_control import periodic_isotropic_compression
+from dem_core.triaxial import set_friction
 from fem import DaskEvaluator, QuasiStaticSolver, RVEPoint
 from fem.rve import DEMRVE
 
@@ -73,30 +74,42 @@ N_SPHERES = 40 if SMOKE else 100               # spheres per RVE
 RADIUS_RANGE = (0.8e-3, 1.2e-3)                # sphere radii [m]
 GRAIN_YOUNG, GRAIN_POISSON = 1e8, 0.3          # contact stiffness parameters [Pa], [-]
 GRAIN_DENSITY = 2600.0                         # [kg/m^3]
-FRICTION, WEAK_FRICTION = 0.3, 0.1             # interparticle friction: RVEs, imperfection [-]
+PREPARATION_FRICTION = 0.0                     # friction during the isotropic compaction: dense packing [-]
+FRICTION, WEAK_FRICTION = 0.5, 0.2             # working friction: RVEs, imperfection [-]
 DAMPING = 0.3                                  # local (Cundall) damping of the RVEs [-]
 DEM_STEPS = 50 if SMOKE else 100               # DEM steps per strain increment
-AXIAL_STRAIN = 0.003 if SMOKE else 0.02        # final axial strain [-]
-N_STEPS = 3 if SMOKE else 10                   # load steps
-TOL, MAX_ITER = 1e-4, 40                       # Newton relative residual, iterations per attempt
+AXIAL_STRAIN = 0.006 if SMOKE else 0.07        # final axial strain [-]
+N_STEPS = 3 if SMOKE else 28                   # load steps
+TOL, MAX_ITER = 1e-3, 40                       # Newton relative residual, iterations per attempt
+ANDERSON = 5                                   # Anderson acceleration depth of the Newton iteration (0: off)
+PREDICTOR = True                               # start each step from the previous displacement increment
 WEAK_ELEMENT_AT = (0.5 * WIDTH / NX, HEIGHT / 3)   # centre region of the weak element [m]
 N_WORKERS = 2
 SEED = 1
 OUTPUT = os.path.join("results", "biaxial_femxdem")
 
 
-def prepare_rve(friction: float) -> PeriodicScene:
-    """Loose cloud (porosity ~0.7) compressed periodically and isotropically to CONFINEMENT."""
+def prepare_rve() -> PeriodicScene:
+    """Dense packing: a loose cloud (porosity ~0.7) compressed periodically and isotropically to
+    CONFINEMENT with frictionless contacts (PREPARATION_FRICTION), which reach random close packing."""
     n = N_SPHERES
     side = (n * 4.0 / 3.0 * np.pi * 1e-9 * 1.06 / 0.3) ** (1.0 / 3.0)
     c, r = random_cloud((0, 0, 0), (side,) * 3, n=n, radius_range=RADIUS_RANGE, seed=SEED)
     scene = PeriodicScene(np.diag([side] * 3), damping=DAMPING)
     scene.add_spheres(c, r, Material(young=GRAIN_YOUNG, poisson=GRAIN_POISSON, density=GRAIN_DENSITY,
-                                     friction=friction))
+                                     friction=PREPARATION_FRICTION))
     info = periodic_isotropic_compression(scene, CONFINEMENT, max_steps=200_000)
     if not info["converged"]:
         raise RuntimeError(f"RVE preparation did not reach {CONFINEMENT} Pa in {info['steps']} steps")
     return scene
+
+
+def with_friction(scene: PeriodicScene, friction: float) -> PeriodicScene:
+    """Copy of the prepared packing with the working friction switched on (every contact stays
+    inside its Coulomb cone, so the state is unchanged)."""
+    out = copy.deepcopy(scene)
+    set_friction(out, friction)
+    return out
 
 
 class ImperfectFactory:
@@ -117,13 +130,89 @@ def point(scene):
     return RVEPoint(rve, dt=DEM_STEPS * rve.max_time_step)
 
 
+def deviatoric_strain(eps: np.ndarray) -> np.ndarray:
+    """Radius of the Mohr circle of the in-plane strain, sqrt(((exx - eyy) / 2)^2 + (gxy / 2)^2) [-]."""
+    return np.sqrt(0.25 * (eps[..., 0] - eps[..., 1]) ** 2 + 0.25 * eps[..., 5] ** 2)
+
+
+def band_geometry(centres: np.ndarray, values: np.ndarray):
+    """Cells of the band and its inclination.
+
+    The band is the set of cells whose value exceeds mean + 1 standard deviation; its
+    inclination [deg] to the horizontal (the minor principal stress direction) is that of
+    the principal axis of the value-weighted scatter of their centres (0..180, measured
+    counter-clockwise). Returns (mask, angle, contrast = mean in the band / mean outside).
+    """
+    band = values > values.mean() + values.std()
+    if band.sum() < 3 or band.all() or not values.max() > 0:
+        return band, float("nan"), float("nan")
+    w = values[band]
+    c = centres[band]
+    m = np.average(c, axis=0, weights=w)
+    cov = np.cov((c - m).T, aweights=w)
+    evals, evecs = np.linalg.eigh(cov)
+    d = evecs[:, np.argmax(evals)]
+    angle = float(np.degrees(np.arctan2(d[1], d[0])) % 180.0)
+    return band, angle, float(values[band].mean() / values[~band].mean())
+
+
+def _save(fig, path):
+    fig.savefig(path + ".tmp.png", dpi=120)
+    os.replace(path + ".tmp.png", path)     # readers never see half a file
+
+
+def plot_fields(mesh, displacement, fields, path):
+    """Cell values on the deformed mesh (displacements x 1), one panel per (title, values), as a PNG."""
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    from matplotlib.collections import PolyCollection
+
+    x = mesh.p.T + displacement[:, :2]
+    polys = x[mesh.t.T]                       # (n_cells, 4, 2)
+    fig, axes = plt.subplots(1, len(fields), figsize=(4.2 * len(fields), 6.5))
+    for ax, (title, values) in zip(np.atleast_1d(axes), fields):
+        pc = PolyCollection(polys, array=values * 100, cmap="viridis", edgecolors="none")
+        ax.add_collection(pc)
+        ax.autoscale_view()
+        ax.set_aspect("equal")
+        ax.set(xlabel="x [m]", ylabel="y [m]", title=title)
+        fig.colorbar(pc, ax=ax, label="deviatoric strain [%]")
+    fig.tight_layout()
+    _save(fig, path)
+    plt.close(fig)
+
+
+def plot_curve(curve, path):
+    """Axial stress and volumetric strain against axial strain as a PNG."""
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    c = np.asarray(curve)
+    fig, ax = plt.subplots(1, 3, figsize=(12, 3.8))
+    ax[0].plot(100 * c[:, 0], c[:, 1] / 1e3, "o-", ms=3)
+    ax[0].set(xlabel="axial strain [%]", ylabel="axial stress [kPa]")
+    ax[1].plot(100 * c[:, 0], 100 * c[:, 2], "o-", ms=3)
+    ax[1].set(xlabel="axial strain [%]", ylabel="volumetric strain [%] (dilation +)")
+    ax[2].plot(100 * c[:, 0], c[:, 3], "o-", ms=3)
+    ax[2].set(xlabel="axial strain [%]", ylabel="max / mean deviatoric strain")
+    for a in ax:
+        a.grid(alpha=0.3)
+    fig.suptitle(f"FEM x DEM plane-strain biaxial test, {NX} x {NY} elements, {CONFINEMENT / 1e3:.0f} kPa")
+    fig.tight_layout()
+    _save(fig, path)
+    plt.close(fig)
+
+
 def main():
     t0 = time.perf_counter()
-    regular, weak = prepare_rve(FRICTION), prepare_rve(WEAK_FRICTION)
-    for name, s in (("regular", regular), ("weak", weak)):
-        p = -np.trace(s.stress()) / 3
-        print(f"{name} RVE: {s.particles.radius.size} spheres, p = {p / 1e3:.1f} kPa, "
-              f"porosity {s.porosity():.3f}, coordination {s.coordination_number():.2f}")
+    dense = prepare_rve()
+    regular, weak = with_friction(dense, FRICTION), with_friction(dense, WEAK_FRICTION)
+    p = -np.trace(dense.stress()) / 3
+    print(f"RVE: {N_SPHERES} spheres compacted with friction {PREPARATION_FRICTION} to p = {p / 1e3:.1f} kPa, "
+          f"porosity {dense.porosity():.3f}, coordination {dense.coordination_number():.2f}; "
+          f"working friction {FRICTION}, weak element {WEAK_FRICTION}")
     print(f"RVEs prepared in {time.perf_counter() - t0:.1f} s")
     # the element containing WEAK_ELEMENT_AT
     ex, ey = WIDTH / NX, HEIGHT / NY
@@ -134,6 +223,8 @@ def main():
     mesh = skfem.MeshQuad.init_tensor(np.linspace(0, WIDTH, NX + 1), np.linspace(0, HEIGHT, NY + 1))
     mesh = mesh.with_boundaries({"bottom": lambda x: np.isclose(x[1], 0), "top": lambda x: np.isclose(x[1], HEIGHT),
                                  "left": lambda x: np.isclose(x[0], 0), "right": lambda x: np.isclose(x[0], WIDTH)})
+    curve = [(0.0, CONFINEMENT, 0.0, 1.0)]
+    at_peak = {"axial": -np.inf, "strain": None, "axial_strain": 0.0}     # Gauss strains at the global peak
     with DaskEvaluator(n_workers=N_WORKERS) as evaluator:
         s = QuasiStaticSolver(mesh, factory, evaluator=evaluator)
         s.fix("bottom", components=1)
@@ -154,23 +245,55 @@ def main():
             axial = -np.dot(w, sig[:, 1]) / w.sum()
             lateral = -np.dot(w, sig[:, 0]) / w.sum()
             vol = np.dot(w, eps[:, 0] + eps[:, 1]) / w.sum()
-            dev = np.sqrt(0.25 * (eps[:, 0] - eps[:, 1]) ** 2 + 0.25 * eps[:, 5] ** 2)   # Mohr-circle radius of the in-plane strain
+            dev = deviatoric_strain(eps)
+            indicator = dev.max() / max(dev.mean(), 1e-300)
             now = time.perf_counter()
             print(f"{solver.load_factor * AXIAL_STRAIN:12.4f} {axial / 1e3:18.2f} {lateral / 1e3:13.2f} "
-                  f"{vol:11.5f} {step.iterations:10d} {step.cuts:4d} {dev.max() / max(dev.mean(), 1e-300):20.2f} "
+                  f"{vol:11.5f} {step.iterations:10d} {step.cuts:4d} {indicator:20.2f} "
                   f"{now - clock['t']:8.1f}", flush=True)
             clock["t"] = now
+            curve.append((solver.load_factor * AXIAL_STRAIN, axial, vol, indicator))
+            if axial > at_peak["axial"]:
+                at_peak.update(axial=axial, strain=eps.copy(), axial_strain=solver.load_factor * AXIAL_STRAIN)
             solver.write_vtk(OUTPUT)
 
-        s.solve(1.0, n_steps=N_STEPS, tol=TOL, max_iter=MAX_ITER, callback=report)
+        s.solve(1.0, n_steps=N_STEPS, tol=TOL, max_iter=MAX_ITER, callback=report,
+                predictor=PREDICTOR, acceleration=ANDERSON)
         m = s.measures()
+    c = np.asarray(curve)
+    k = int(np.argmax(c[:, 1]))
+    print(f"peak axial stress {c[k, 1] / 1e3:.1f} kPa at {100 * c[k, 0]:.2f} % axial strain; "
+          f"at the end ({100 * c[-1, 0]:.2f} %) {c[-1, 1] / 1e3:.1f} kPa "
+          f"({100 * (1 - c[-1, 1] / c[k, 1]):.1f} % below the peak), volumetric strain {100 * c[-1, 2]:+.2f} %")
+    # cell-averaged deviatoric strain and the band it forms
+    n_el, n_qp = s.basis.dx.shape
+    wq = np.asarray(s.basis.dx)
+
+    def cell_average(v):
+        return np.einsum("eq,eq->e", wq, v.reshape(n_el, n_qp)) / wq.sum(axis=1)
+
+    centres = mesh.p[:, mesh.t].mean(axis=1).T
+    cell_dev = cell_average(deviatoric_strain(s.strain))
+    # the strain since the peak shows where the sample still deforms (the active band)
+    cell_post = cell_average(deviatoric_strain(s.strain - at_peak["strain"]))
+    for label, v in (("total", cell_dev), (f"since the peak ({100 * at_peak['axial_strain']:.2f} %)", cell_post)):
+        band, angle, contrast = band_geometry(centres, v)
+        print(f"cell deviatoric strain {label}: mean {100 * v.mean():.2f} %, max {100 * v.max():.2f} %, "
+              f"max/mean {v.max() / max(v.mean(), 1e-300):.2f}; {band.sum()} of {n_el} cells above mean + 1 std "
+              f"(the band): inclination {angle:.0f} deg to the horizontal, band / rest = {contrast:.2f}")
     eps = s.strain
-    dev = np.sqrt(0.25 * (eps[:, 0] - eps[:, 1]) ** 2 + 0.25 * eps[:, 5] ** 2)
+    dev = deviatoric_strain(eps)
     top = np.argsort(dev)[-max(4, s.n_gauss // 10):]
     print(f"RVE measures at the end (mean over all points | over the {top.size} most sheared):")
     for name, v in m.items():
         print(f"  {name:20s} {v.mean():10.4f} | {v[top].mean():10.4f}")
-    print(f"total {time.perf_counter() - t0:.1f} s; wrote {OUTPUT}/mesh.pvd and {OUTPUT}/gauss.pvd")
+    plot_fields(mesh, s.displacement,
+                [(f"total, axial strain {100 * c[-1, 0]:.1f} %", cell_dev),
+                 (f"since the peak at {100 * at_peak['axial_strain']:.2f} %", cell_post)],
+                os.path.join(OUTPUT, "deviatoric_strain.png"))
+    plot_curve(curve, os.path.join(OUTPUT, "stress_strain.png"))
+    print(f"total {time.perf_counter() - t0:.1f} s; wrote {OUTPUT}/mesh.pvd, {OUTPUT}/gauss.pvd, "
+          f"{OUTPUT}/deviatoric_strain.png and {OUTPUT}/stress_strain.png")
 
 
 if __name__ == "__main__":
