@@ -4,51 +4,89 @@ The multiscale biaxial test of issue 6 (Guo & Zhao 2014, Int. J. Numer.
 Meth. Eng. 99:789): a 1 m x 2 m sample of bilinear quadrilaterals
 (2 x 2 Gauss points each) under a 100 kPa confining traction on the sides
 (dead load) is compressed by a prescribed displacement of the top (bottom
-fixed vertically, one corner horizontally). Every Gauss point owns a
-periodic DEM packing (:class:`fem.rve.DEMRVE` on
-:class:`dem_core.cell.PeriodicScene`, driven through its cell velocity
-gradient, Love–Weber stress, contact tangent); the packing is prepared once
-by periodic isotropic compression to 100 kPa and copied to every point. The
-imperfection: the four Gauss points of one element on the left edge at a
-third of the height get a *weaker* RVE, the same cloud of spheres prepared
-to the same pressure with an interparticle friction of 0.1 instead of 0.3.
+fixed vertically, one corner horizontally; top and bottom otherwise free to
+slide). Every Gauss point owns a periodic DEM packing (:class:`fem.rve.DEMRVE`
+on :class:`dem_core.cell.PeriodicScene`, driven through its cell velocity
+gradient, Love–Weber stress, contact tangent). The packing is made *dense*
+once: a loose cloud compressed periodically and isotropically to 100 kPa with
+frictionless contacts (random close packing, porosity 0.372), then the
+working friction 0.5 is switched on (:func:`dem_core.triaxial.set_friction`;
+every contact stays inside its cone) and the packing is copied to every
+point. The imperfection: the four Gauss points of one element on the left
+edge at a third of the height get the same packing with friction 0.2.
 All RVEs are evaluated in a Dask ``LocalCluster`` of 2 worker processes;
-the RVE states stay on the workers between steps.
+the RVE states stay on the workers between steps. Newton uses the contact
+(affine, unrelaxed) tangent, much stiffer than the relaxed RVE response, so
+the iteration is accelerated by Anderson mixing (depth ``ANDERSON``) and
+each load step starts from the previous step's displacement increment
+(secant predictor), see :meth:`fem.solver.QuasiStaticSolver.solve`.
 
 It prints the global curve per load step: axial strain (top displacement /
 height), axial stress (the volume average of the Gauss-point stress, which
 in equilibrium without body force equals the top reaction per unit width),
-volumetric strain, Newton iterations, and a localisation indicator: the
-largest Gauss-point deviatoric strain over the mean one (1 for a uniform
-sample, well above 1 when strain concentrates in a band). It writes
-``results/biaxial_femxdem/{mesh,gauss}.pvd``: displacement, strain, stress
-(cells and Gauss points) and per Gauss point the RVE void ratio,
-coordination number, mean particle rotation and fabric anisotropy -- open
-``gauss.pvd`` in ParaView and colour by ``strain`` or ``mean_rotation`` to
-look for a band.
+volumetric strain (dilation positive), Newton iterations, and a localisation
+indicator: the largest Gauss-point deviatoric strain over the mean one (1
+for a uniform sample). At the end it prints the peak and the softening, and
+for the cell-averaged deviatoric strain (total; of the load step whose
+increment is the most localised; since the peak) the band: the cells above
+mean + 1 standard deviation, the inclination of their principal axis to the
+horizontal and the contrast (mean in the band / mean elsewhere). It writes
+``results/biaxial_femxdem/{mesh,gauss}.pvd`` (displacement, strain, stress
+per cell and per Gauss point, and per Gauss point the RVE void ratio,
+coordination number, mean particle rotation and fabric anisotropy: open
+them in ParaView), ``deviatoric_strain.png`` (those fields on the deformed
+mesh) and ``stress_strain.png`` (axial stress, volumetric strain and the
+indicator against axial strain). Loading stops after the load step that
+passes ``WALL_TIME``.
+
+The RVE alone (checked before, not part of this script): the dense packing
+of 100 spheres (contact modulus 3e8 Pa) in plane-strain biaxial
+compression at a lateral stress servo-controlled to 100 kPa (cell strain
+rate 5e-6 per DEM step) reaches a peak stress ratio sigma_1/sigma_3 = 4.7 at
+2.5 % axial strain, softens to 3.5 at 3.5 % and 2.6 at 6 %, and dilates
+(+2.7 % volume at 3 %, +4.6 % at 6 %). With a contact modulus of 1e8 Pa the
+same packing has a flat peak of 3.5-3.7 from 3 to 6 % and softens only
+beyond 7 %; a full run with it (100 DEM steps per 0.25 % load step to 7 %,
+12 min) stayed diffuse: peak 352 kPa at 2.75 %, 340 kPa at 7 %, indicator falling from
+1.55 to 1.2, no band. Hence the stiffer contacts here.
 
 What the full run shows (measured once, 13 Dec 2026, on the shared 2-core
-machine with other jobs running: timings noisy). 8 x 16 elements, 512 RVEs
-of 100 spheres, 100 DEM steps per increment, load steps of 0.2 % axial strain
-(one cut to 0.1 % at 0.9 %, the solver kept 0.1 % afterwards): 2 % axial
-strain in about 13 min, 20-40 s per step, 23-39 Newton iterations per step.
-The axial stress rises from 100 kPa to a peak of about 181 kPa at 0.9 %,
-drops to 161 kPa at 1.2 % and hovers at 166-176 kPa up to 2 %; the sample
-contracts throughout (volumetric strain -1.25 % at 2 %). The strain
-concentrates next to the weak element (largest/mean deviatoric strain 1.33
-at 1.1-1.7 %), and the cell-averaged deviatoric strain shows a faint band of
-+2 % running up and to the right from the weak element, but **no developed
-shear band** by 2 %: the contrast is only a few per cent outside the
-imperfection. A band would need larger axial strain (the issue asks for 10 %;
-at this pace about an hour), denser or larger RVEs (these contract: no
-softening by dilatancy) or a stronger imperfection. Small RVEs of 100
-spheres are far from representative, so the curve is noisy (RVE stresses
-drop when contacts slide). Newton uses the unrelaxed contact tangent
-(stiffer than the RVE response), hence linear convergence and the relaxed
-tolerance ``TOL``.
+machine with two other developers' jobs running, load average 5-6: timings
+noisy). 8 x 16 elements, 512 RVEs of 100 spheres, 150 DEM steps per
+increment, nominal load steps of 0.25 %, Newton tolerance 1e-3, budget
+20 min: 2.25 % axial strain in 1209 s (14 converged steps; 8-38 Newton
+iterations per step, 15-90 s per step without and 110-240 s with step cuts,
+which clustered around the first peak). The axial stress rises from 100 kPa
+to a first peak of 422 kPa at 0.94 %, softens to 409 kPa at 1.0 % and
+stays at 410-412 kPa up to 1.25 % (the indicator rises to 1.60), then
+hardens again to 456 kPa at 2.25 % (volumetric strain +1.54 %, dilating
+since 0.75 %). At the first peak a **shear band** forms: the deviatoric
+strain increment of the load steps from 0.94 to 1.0 % runs in a straight
+band from the weak
+element (left edge, y = 0.7 m) to the top right corner, inclined at 52 deg
+to the horizontal, 26-30 of 128 cells, 5.1-5.5 times the strain increment
+elsewhere (max/mean 3.4-4.4), while the two blocks on either side of it
+stop deforming (cells at 1-2 % of the mean increment). The inclination is
+close to the Roscoe angle 45 + psi/2 = 55 deg of the RVE at its peak
+(dilatancy angle psi = 21 deg from the single-RVE test), below the Coulomb
+angle 45 + phi/2 = 65 deg (phi = 40 deg); with 8 x 16 elements and the band
+ending in the corner it is only rough. (These step
+numbers are from the cell strains in ``mesh.pvd`` of that run, deviatoric
+part of the increment of the cell average; the script's "most localised
+step" panel and line were added after the run and were checked only in
+smoke mode.) The band does not develop further: from 1.25 % on the strain
+spreads again (step max/mean 1.5-1.6), because the RVEs there are still
+before their own peak (4.7 at 2.5 %), so the band material hardens and the
+whole sample takes the load. At the end the total cell deviatoric strain
+keeps only a trace of the band (13 cells inclined at 53 deg, contrast 1.09;
+largest value 3.8 % in the weak element against a mean of 3.1 %). A
+developed band through the sample would need the loading past the RVE peak
+(2.5-6 % axial strain), i.e. about an hour at this pace with step cuts.
+Small RVEs of 100 spheres are far from representative, so the curves are
+noisy (RVE stresses drop when force chains buckle).
 
 ``MULTIGRAIN_SMOKE=1``: 2 x 4 elements, 40-sphere RVEs, 3 load steps
-(well under a minute once Numba's cache is warm).
+(seconds once Numba's cache is warm).
 """
 import copy
 import os
@@ -72,14 +110,15 @@ NX, NY = (2, 4) if SMOKE else (8, 16)          # elements
 CONFINEMENT = 1e5                              # confining pressure [Pa]
 N_SPHERES = 40 if SMOKE else 100               # spheres per RVE
 RADIUS_RANGE = (0.8e-3, 1.2e-3)                # sphere radii [m]
-GRAIN_YOUNG, GRAIN_POISSON = 1e8, 0.3          # contact stiffness parameters [Pa], [-]
+GRAIN_YOUNG, GRAIN_POISSON = 3e8, 0.3          # contact stiffness parameters [Pa], [-]
 GRAIN_DENSITY = 2600.0                         # [kg/m^3]
 PREPARATION_FRICTION = 0.0                     # friction during the isotropic compaction: dense packing [-]
 FRICTION, WEAK_FRICTION = 0.5, 0.2             # working friction: RVEs, imperfection [-]
 DAMPING = 0.3                                  # local (Cundall) damping of the RVEs [-]
-DEM_STEPS = 50 if SMOKE else 100               # DEM steps per strain increment
-AXIAL_STRAIN = 0.006 if SMOKE else 0.07        # final axial strain [-]
-N_STEPS = 3 if SMOKE else 28                   # load steps
+DEM_STEPS = 50 if SMOKE else 150               # DEM steps per strain increment
+AXIAL_STRAIN = 0.006 if SMOKE else 0.05        # final axial strain [-]
+N_STEPS = 3 if SMOKE else 20                   # load steps
+WALL_TIME = 1200.0                             # stop loading after the step that passes this [s]
 TOL, MAX_ITER = 1e-3, 40                       # Newton relative residual, iterations per attempt
 ANDERSON = 5                                   # Anderson acceleration depth of the Newton iteration (0: off)
 PREDICTOR = True                               # start each step from the previous displacement increment
@@ -233,6 +272,15 @@ def main():
         s.traction("left", [CONFINEMENT, 0.0], proportional=False)
         s.traction("right", [-CONFINEMENT, 0.0], proportional=False)
         w = np.asarray(s.basis.dx).reshape(-1)
+        n_el, n_qp = s.basis.dx.shape
+        wq = np.asarray(s.basis.dx)
+
+        def cell_average(v):
+            return np.einsum("eq,eq->e", wq, v.reshape(n_el, n_qp)) / wq.sum(axis=1)
+
+        # the load step whose deviatoric strain increment is the most localised (largest max/mean
+        # over the cells): the band at its sharpest
+        sharpest = {"ratio": 0.0, "field": None, "from": 0.0, "to": 0.0, "strain": s.strain.copy(), "at": 0.0}
         print(f"{NX} x {NY} elements, {s.n_gauss} Gauss-point RVEs on {N_WORKERS} Dask workers; "
               f"weak element x in [{box[0][0]:.3f}, {box[0][1]:.3f}] m, y in [{box[1][0]:.3f}, {box[1][1]:.3f}] m")
         print(f"{'axial strain':>12} {'axial stress [kPa]':>18} {'lateral [kPa]':>13} {'vol. strain':>11} "
@@ -253,12 +301,23 @@ def main():
                   f"{now - clock['t']:8.1f}", flush=True)
             clock["t"] = now
             curve.append((solver.load_factor * AXIAL_STRAIN, axial, vol, indicator))
+            step_dev = cell_average(deviatoric_strain(eps - sharpest["strain"]))
+            ratio = step_dev.max() / max(step_dev.mean(), 1e-300)
+            if ratio > sharpest["ratio"]:
+                sharpest.update(ratio=ratio, field=step_dev, **{"from": sharpest["at"]},
+                                to=solver.load_factor * AXIAL_STRAIN)
+            sharpest.update(strain=eps.copy(), at=solver.load_factor * AXIAL_STRAIN)
             if axial > at_peak["axial"]:
                 at_peak.update(axial=axial, strain=eps.copy(), axial_strain=solver.load_factor * AXIAL_STRAIN)
             solver.write_vtk(OUTPUT)
 
-        s.solve(1.0, n_steps=N_STEPS, tol=TOL, max_iter=MAX_ITER, callback=report,
-                predictor=PREDICTOR, acceleration=ANDERSON)
+        for k in range(1, N_STEPS + 1):        # one call per load step: stop when the time is up
+            s.solve(k / N_STEPS, n_steps=1, tol=TOL, max_iter=MAX_ITER, callback=report,
+                    predictor=PREDICTOR, acceleration=ANDERSON)
+            if time.perf_counter() - t0 > WALL_TIME and k < N_STEPS:
+                print(f"wall-time budget of {WALL_TIME:.0f} s used up: stopping at "
+                      f"{100 * s.load_factor * AXIAL_STRAIN:.2f} % axial strain")
+                break
         m = s.measures()
     c = np.asarray(curve)
     k = int(np.argmax(c[:, 1]))
@@ -266,31 +325,28 @@ def main():
           f"at the end ({100 * c[-1, 0]:.2f} %) {c[-1, 1] / 1e3:.1f} kPa "
           f"({100 * (1 - c[-1, 1] / c[k, 1]):.1f} % below the peak), volumetric strain {100 * c[-1, 2]:+.2f} %")
     # cell-averaged deviatoric strain and the band it forms
-    n_el, n_qp = s.basis.dx.shape
-    wq = np.asarray(s.basis.dx)
-
-    def cell_average(v):
-        return np.einsum("eq,eq->e", wq, v.reshape(n_el, n_qp)) / wq.sum(axis=1)
-
     centres = mesh.p[:, mesh.t].mean(axis=1).T
     cell_dev = cell_average(deviatoric_strain(s.strain))
-    # the strain since the peak shows where the sample still deforms (the active band)
-    cell_post = cell_average(deviatoric_strain(s.strain - at_peak["strain"]))
-    for label, v in (("total", cell_dev), (f"since the peak ({100 * at_peak['axial_strain']:.2f} %)", cell_post)):
+    fields = [(f"total at {100 * c[-1, 0]:.2f} %", cell_dev),
+              (f"step {100 * sharpest['from']:.2f} -> {100 * sharpest['to']:.2f} %", sharpest["field"])]
+    if at_peak["axial_strain"] < c[-1, 0]:
+        # the strain since the peak shows where the sample still deforms (the active band)
+        fields.append((f"since the peak at {100 * at_peak['axial_strain']:.2f} %",
+                       cell_average(deviatoric_strain(s.strain - at_peak["strain"]))))
+    print("cell-averaged deviatoric strain (band: the cells above mean + 1 std; inclination of its "
+          "principal axis to the horizontal; contrast: mean in the band / mean elsewhere)")
+    for label, v in fields:
         band, angle, contrast = band_geometry(centres, v)
-        print(f"cell deviatoric strain {label}: mean {100 * v.mean():.2f} %, max {100 * v.max():.2f} %, "
-              f"max/mean {v.max() / max(v.mean(), 1e-300):.2f}; {band.sum()} of {n_el} cells above mean + 1 std "
-              f"(the band): inclination {angle:.0f} deg to the horizontal, band / rest = {contrast:.2f}")
+        print(f"  {label:34s} mean {100 * v.mean():6.3f} %, max {100 * v.max():6.3f} %, max/mean "
+              f"{v.max() / max(v.mean(), 1e-300):5.2f}; band {band.sum():3d} of {n_el} cells, "
+              f"inclination {angle:3.0f} deg, contrast {contrast:.2f}")
     eps = s.strain
     dev = deviatoric_strain(eps)
     top = np.argsort(dev)[-max(4, s.n_gauss // 10):]
     print(f"RVE measures at the end (mean over all points | over the {top.size} most sheared):")
     for name, v in m.items():
         print(f"  {name:20s} {v.mean():10.4f} | {v[top].mean():10.4f}")
-    plot_fields(mesh, s.displacement,
-                [(f"total, axial strain {100 * c[-1, 0]:.1f} %", cell_dev),
-                 (f"since the peak at {100 * at_peak['axial_strain']:.2f} %", cell_post)],
-                os.path.join(OUTPUT, "deviatoric_strain.png"))
+    plot_fields(mesh, s.displacement, fields, os.path.join(OUTPUT, "deviatoric_strain.png"))
     plot_curve(curve, os.path.join(OUTPUT, "stress_strain.png"))
     print(f"total {time.perf_counter() - t0:.1f} s; wrote {OUTPUT}/mesh.pvd, {OUTPUT}/gauss.pvd, "
           f"{OUTPUT}/deviatoric_strain.png and {OUTPUT}/stress_strain.png")
