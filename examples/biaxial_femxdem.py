@@ -50,40 +50,46 @@ beyond 7 %; a full run with it (100 DEM steps per 0.25 % load step to 7 %,
 12 min) stayed diffuse: peak 352 kPa at 2.75 %, 340 kPa at 7 %, indicator falling from
 1.55 to 1.2, no band. Hence the stiffer contacts here.
 
-What the full run shows (measured once, 13 Dec 2026, on the shared 2-core
-machine with two other developers' jobs running, load average 5-6: timings
-noisy). 8 x 16 elements, 512 RVEs of 100 spheres, 150 DEM steps per
-increment, nominal load steps of 0.25 %, Newton tolerance 1e-3, budget
-20 min: 2.25 % axial strain in 1209 s (14 converged steps; 8-38 Newton
-iterations per step, 15-90 s per step without and 110-240 s with step cuts,
-which clustered around the first peak). The axial stress rises from 100 kPa
-to a first peak of 422 kPa at 0.94 %, softens to 409 kPa at 1.0 % and
-stays at 410-412 kPa up to 1.25 % (the indicator rises to 1.60), then
-hardens again to 456 kPa at 2.25 % (volumetric strain +1.54 %, dilating
-since 0.75 %). At the first peak a **shear band** forms: the deviatoric
-strain increment of the load steps from 0.94 to 1.0 % runs in a straight
-band from the weak
-element (left edge, y = 0.7 m) to the top right corner, inclined at 52 deg
-to the horizontal, 26-30 of 128 cells, 5.1-5.5 times the strain increment
-elsewhere (max/mean 3.4-4.4), while the two blocks on either side of it
-stop deforming (cells at 1-2 % of the mean increment). The inclination is
-close to the Roscoe angle 45 + psi/2 = 55 deg of the RVE at its peak
-(dilatancy angle psi = 21 deg from the single-RVE test), below the Coulomb
-angle 45 + phi/2 = 65 deg (phi = 40 deg); with 8 x 16 elements and the band
-ending in the corner it is only rough. (These step
-numbers are from the cell strains in ``mesh.pvd`` of that run, deviatoric
-part of the increment of the cell average; the script's "most localised
-step" panel and line were added after the run and were checked only in
-smoke mode.) The band does not develop further: from 1.25 % on the strain
-spreads again (step max/mean 1.5-1.6), because the RVEs there are still
-before their own peak (4.7 at 2.5 %), so the band material hardens and the
-whole sample takes the load. At the end the total cell deviatoric strain
-keeps only a trace of the band (13 cells inclined at 53 deg, contrast 1.09;
-largest value 3.8 % in the weak element against a mean of 3.1 %). A
-developed band through the sample would need the loading past the RVE peak
-(2.5-6 % axial strain), i.e. about an hour at this pace with step cuts.
-Small RVEs of 100 spheres are far from representative, so the curves are
-noisy (RVE stresses drop when force chains buckle).
+What the full run shows (measured 13 Dec 2026 on the shared 2-core machine,
+load average about 2 from other developers' jobs: timings noisy; an
+identical earlier run under load 5-6 took twice as long per step and
+stopped at 2.25 % when the budget ran out, with the same numbers up to
+there). 8 x 16 elements, 512 RVEs of 100 spheres, 150 DEM steps per
+increment, nominal load steps of 0.25 %, Newton tolerance 1e-3: **5 %
+axial strain in 1254 s** (30 converged load steps, 10 of them after step
+cuts; 8-40 Newton iterations per step, mean 20; 10-46 s per step without and
+54-113 s with cuts).
+
+* Curve (``stress_strain.png``): the axial stress rises from 100 kPa to a
+  first peak of 422 kPa at 0.94 %, dips to 409 kPa at 1.0 %, hardens again
+  to the **peak of 456 kPa at 2.25 %** and **softens to 332 kPa at 5 %**
+  (27 % below the peak); the sample contracts to -0.15 % at 0.5 % and then
+  dilates, +4.5 % at 5 %.
+* Localisation indicator (largest / mean Gauss-point deviatoric strain):
+  1.60 at 1.0 %, back to 1.22 at 2 %, then rising steadily to 1.87 at 5 %.
+* Band (``deviatoric_strain.png``, and ``mesh.pvd`` coloured by ``strain``):
+  at the first peak the increment of the step 0.97 -> 1.0 % already runs in
+  a straight band from the weak element (left edge, y = 0.625-0.75 m) to the
+  top right corner, inclined at 52 deg to the horizontal, 26 of 128 cells,
+  5.4 times the increment elsewhere (max/mean 4.4), the blocks on either
+  side nearly rigid. It locks while the RVEs harden up to their own peak,
+  and after the global peak the same band carries the deformation: since
+  2.25 % the deviatoric strain in its 28 cells is 2.4 times that elsewhere
+  (up to 10.2 % against a mean of 4.3 %), and the total field at 5 % shows
+  the band at 54 deg, contrast 1.8, 13.5 % at most against a mean of 7.4 %.
+  The most sheared RVEs are looser (void ratio 0.70 against 0.67 on
+  average), have fewer contacts (coordination 3.9 against 4.1) and have
+  rotated more (mean particle rotation 0.48 against 0.31 rad).
+  The inclination is close to the Roscoe angle 45 + psi/2 = 55 deg of the
+  RVE at its peak (dilatancy angle psi = 21 deg from the single-RVE test),
+  below the Coulomb angle 45 + phi/2 = 65 deg (phi = 40 deg); with 8 x 16
+  elements and the band ending in the corner it is only rough, and with no
+  internal length in the RVEs the band width is set by the mesh (two to
+  three elements here).
+
+Not reached: the issue's 10 % axial strain (roughly 15-20 more minutes at this
+pace). Small RVEs of 100 spheres are far from representative, so the
+curves are noisy (RVE stresses drop when force chains buckle).
 
 ``MULTIGRAIN_SMOKE=1``: 2 x 4 elements, 40-sphere RVEs, 3 load steps
 (seconds once Numba's cache is warm).
