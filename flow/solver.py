@@ -190,9 +190,7 @@ def factorize(matrix, position=None, backend=None):
     if backend == "cholmod" or (backend == "auto" and cholmod_available()):
         from sksparse.cholmod import cholesky
 
-        # symmetric: the transpose of a CSR matrix is its CSC form, without a copy
-        csc = matrix.T if sp.isspmatrix_csr(matrix) else sp.csc_matrix(matrix)
-        factor = cholesky(csc, ordering_method="metis")
+        factor = cholesky(sp.csc_matrix(matrix), ordering_method="metis")
 
         def solve_cholmod(b):
             with single_blas_thread():
