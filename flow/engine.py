@@ -416,7 +416,7 @@ class FlowParticipant:
         else:
             self.pressure = None
         if self.bulk_modulus is None:
-            self.solver = StokesSolver(network)
+            self.solver = StokesSolver(network, ordering="metis")   # re-solved every step
             self.solver.pressure = None if self.pressure is None else self.pressure.copy()
             self._volume_rate = None
         else:

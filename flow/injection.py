@@ -163,7 +163,7 @@ class Injection:
             self._a_uu, _, self._a_uk = reduce_system(self._lap, fixed, zeros, zeros)
             if unknown.any():
                 centre = self.network.geometry["centre"][self.network.cells]
-                self._factor = factorize(self._a_uu, centre[unknown])
+                self._factor = factorize(self._a_uu, centre[unknown], ordering="geometric")
                 self.n_factorizations += 1
             self._factor_key = key
         p = values.copy()

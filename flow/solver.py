@@ -60,8 +60,10 @@ def nested_dissection(adjacency, position, leaf_size=32):
     -----
     Recursive coordinate bisection at the median of the widest axis; the
     nodes of one half adjacent to the other half (the smaller of the two such
-    sets) form the separator, numbered after both halves [1]_. On 3-D pore networks it gives several
-    times less fill than SuperLU's minimum-degree orderings.
+    sets) form the separator, numbered after both halves [1]_; the nodes of a
+    leaf are numbered along its widest axis. On 3-D pore networks it gives
+    several times less fill than SuperLU's minimum-degree orderings, and about
+    1.5 times the fill of METIS at a quarter of its ordering time.
 
     References
     ----------
@@ -76,8 +78,12 @@ def nested_dissection(adjacency, position, leaf_size=32):
     stack = [(np.arange(n), False)]
     while stack:                                # explicit stack: post-order L, R, separator
         nodes, done = stack.pop()
-        if done or nodes.size <= leaf_size:
+        if done:
             out.append(nodes)
+            continue
+        if nodes.size <= leaf_size:             # a leaf: along its widest axis
+            p = position[nodes]
+            out.append(nodes[np.argsort(p[:, int(np.argmax(np.ptp(p, axis=0)))], kind="stable")])
             continue
         p = position[nodes]
         axis = int(np.argmax(p.max(axis=0) - p.min(axis=0)))
@@ -160,21 +166,26 @@ class _Outer(_Nested):
 BACKEND = "auto"
 
 
-def factorize(matrix, position=None, backend=None):
+def factorize(matrix, position=None, backend=None, ordering="metis"):
     r"""Sparse factorisation of a symmetric positive definite matrix.
 
     Parameters
     ----------
     matrix : sparse matrix, shape (n, n)
     position : ndarray, shape (n, 3), optional
-        Node positions for a :func:`nested_dissection` ordering of the SuperLU
-        path; without them SuperLU's COLAMD ordering is used (much more fill
-        in 3-D). CHOLMOD orders with METIS itself.
+        Node positions for a :func:`nested_dissection` ordering; without them
+        SuperLU uses its COLAMD ordering (much more fill in 3-D).
     backend : {"auto", "cholmod", "superlu"}, optional
         Default :data:`BACKEND`. ``"auto"`` takes CHOLMOD's supernodal Cholesky
         (scikit-sparse, the solver of YADE's FlowEngine; about 2x faster to
         factorise here) when it is installed, else SciPy's SuperLU in symmetric
         mode, so a plain ``pip install`` works.
+    ordering : {"metis", "geometric"}
+        Fill-reducing ordering of the CHOLMOD path: METIS (the least fill, the
+        fastest re-solves; 0.35 s to order 60 000 pores) for a factor that is
+        reused many times, or :func:`nested_dissection` of ``position``
+        (0.1 s, about 1.5x the fill) for one or a few solves. SuperLU always
+        orders geometrically when ``position`` is given.
 
     Returns
     -------
@@ -184,18 +195,33 @@ def factorize(matrix, position=None, backend=None):
     backend = BACKEND if backend is None else backend
     if backend not in ("auto", "cholmod", "superlu"):
         raise ValueError(f"backend must be 'auto', 'cholmod' or 'superlu', got {backend!r}")
+    if ordering not in ("metis", "geometric"):
+        raise ValueError(f"ordering must be 'metis' or 'geometric', got {ordering!r}")
+    if ordering == "geometric" and position is None:
+        raise ValueError("ordering 'geometric' needs the node positions")
     if backend == "cholmod" and not cholmod_available():
         raise ValueError("backend 'cholmod' needs scikit-sparse (apt libsuitesparse-dev, "
                          "then pip install scikit-sparse)")
     if backend == "cholmod" or (backend == "auto" and cholmod_available()):
         from sksparse.cholmod import cholesky
 
-        factor = cholesky(sp.csc_matrix(matrix), ordering_method="metis")
+        if ordering == "metis":
+            factor = cholesky(sp.csc_matrix(matrix), ordering_method="metis")
 
-        def solve_cholmod(b):
+            def solve_cholmod(b):
+                with single_blas_thread():
+                    return factor(np.ascontiguousarray(b, dtype=np.float64))
+            return solve_cholmod
+        matrix = sp.csr_matrix(matrix)
+        perm = nested_dissection(matrix, position, leaf_size=128)
+        factor = cholesky(sp.csc_matrix(matrix[perm][:, perm]), ordering_method="natural")
+
+        def solve_permuted(b):
+            x = np.empty_like(b, dtype=np.float64)
             with single_blas_thread():
-                return factor(np.ascontiguousarray(b, dtype=np.float64))
-        return solve_cholmod
+                x[perm] = factor(np.ascontiguousarray(b[perm], dtype=np.float64))
+            return x
+        return solve_permuted
     matrix = sp.csr_matrix(matrix)
     options = dict(diag_pivot_thresh=0.0, options=dict(SymmetricMode=True))
     if position is None:
@@ -367,6 +393,11 @@ class StokesSolver(BoundaryConditions):
         solution; ``"auto"``: direct up to :data:`DIRECT_LIMIT` unknowns.
     rtol : float
         Relative residual tolerance of CG.
+    ordering : {"geometric", "metis"}
+        Ordering of the CHOLMOD factor (:func:`factorize`): ``"geometric"``
+        (the default: cheapest for one or a few solves, e.g.
+        :func:`flow.permeability`) or ``"metis"`` (for a factor re-solved many
+        times, as the coupled :class:`~flow.engine.FlowParticipant` does).
 
     Notes
     -----
@@ -379,11 +410,14 @@ class StokesSolver(BoundaryConditions):
     the mask ``isolated``, get pressure 0 and receive no imposed flux.
     """
 
-    def __init__(self, network: PoreNetwork, method="auto", rtol=1e-12):
+    def __init__(self, network: PoreNetwork, method="auto", rtol=1e-12, ordering="geometric"):
         if method not in ("auto", "direct", "cg"):
             raise ValueError(f"method must be 'auto', 'direct' or 'cg', got {method!r}")
+        if ordering not in ("metis", "geometric"):
+            raise ValueError(f"ordering must be 'metis' or 'geometric', got {ordering!r}")
         self.network = network
         self.method = method
+        self.ordering = ordering
         self.rtol = float(rtol)
         self._init_boundary_conditions()
         self.pressure = None
@@ -438,7 +472,7 @@ class StokesSolver(BoundaryConditions):
         self._a_uu, _, self._a_uk = reduce_system(lap, fixed, zeros, zeros)
         if self._method(int(free.sum())) == "direct":
             centre = self.network.geometry["centre"][self.network.cells]
-            self._factor = factorize(self._a_uu, centre[free])
+            self._factor = factorize(self._a_uu, centre[free], ordering=self.ordering)
             self.n_factorizations += 1
         else:
             self._factor = None

@@ -149,3 +149,34 @@ def test_direct_backends_agree(backend):
     np.testing.assert_allclose(results[backend], results["superlu"], rtol=0, atol=1e-10)
     with pytest.raises(ValueError, match="backend must be"):
         solver_module.factorize(np.eye(2), backend="umfpack")
+
+
+def test_geometric_and_metis_orderings_give_the_same_pressures():
+    """The two CHOLMOD orderings (METIS for reused factors, nested dissection of the
+    pore centres for one-shot solves) factorise the same SPD system: pressures agree
+    to 1e-10 of the pressure drop; a permutation bug would be O(1). Bad ordering
+    names and a geometric ordering without positions are errors."""
+    from flow import solver as solver_module
+
+    net = random_network(n=400, seed=3)
+    p = {}
+    for ordering in ("metis", "geometric"):
+        s = StokesSolver(net, method="direct", ordering=ordering)
+        s.set_face_pressure("y_lo", 1.0)
+        s.set_face_pressure("y_hi", 0.0)
+        p[ordering] = s.solve().copy()
+    np.testing.assert_allclose(p["geometric"], p["metis"], rtol=0, atol=1e-10)
+    assert np.ptp(p["metis"]) > 0.5
+    with pytest.raises(ValueError, match="ordering must be"):
+        StokesSolver(net, ordering="amd")
+    with pytest.raises(ValueError, match="needs the node positions"):
+        solver_module.factorize(np.eye(3), ordering="geometric")
+
+
+def test_nested_dissection_is_a_permutation():
+    from flow.solver import nested_dissection
+    net = random_network(n=300, seed=4)
+    centre = net.geometry["centre"][net.cells]
+    for leaf in (8, 32, 128):
+        perm = nested_dissection(net.laplacian(), centre, leaf_size=leaf)
+        assert np.array_equal(np.sort(perm), np.arange(net.n_pores))
