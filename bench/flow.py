@@ -14,7 +14,8 @@ Timed stages (best of ``--repeat`` runs, wall seconds):
 * ``triangulate``: :func:`flow.regular_triangulation` (Qhull, 4-D lower hull);
 * ``geometry``: :class:`flow.PoreNetwork` (pore/throat geometry, conductances,
   Laplacian);
-* ``factorize``: nested-dissection ordering + SuperLU of the reduced Laplacian;
+* ``factorize``: ordering + Cholesky (CHOLMOD; SuperLU without scikit-sparse) of the
+  reduced Laplacian, geometric nested dissection as for any one-shot ``StokesSolver``;
 * ``solve``: first solve (rhs assembly + triangular solves);
 * ``resolve``: a new pressure value on ``y_lo`` with the reused factor (the
   per-step cost of a coupled step with an unchanged triangulation);
