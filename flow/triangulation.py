@@ -291,10 +291,9 @@ def _cells_and_facets(lifted, n, tetra, neighbours, n_fict, boundary, facets, fa
                 if boundary[c, 2 * f] and boundary[c, 2 * f + 1]:
                     opposite += 1
                     break
-            if k < 4:
-                for j in range(4):
-                    if tetra[c, j] < n:
-                        used[tetra[c, j]] = True
+            for j in range(4):
+                if tetra[c, j] < n:
+                    used[tetra[c, j]] = True
     count = 0
     for c in range(m):
         if n_fict[c] > 3:

@@ -391,6 +391,10 @@ BLOCK = 128
  _FX, _FY, _FZ, _TIX, _TIY, _TIZ, _TJX, _TJY, _TJZ, _OX, _OY, _OZ) = range(35)
 #: length of one thread's scratch row: ``N_SCRATCH * BLOCK`` floats
 N_SCRATCH = 35
+#: placeholders for the periodic arguments of :func:`_gather_linear` in a plain scene
+#: (compile-time constants: no allocation per call)
+_NO_SHIFT = np.zeros((0, 3), np.int32)
+_NO_MATRIX = np.zeros((3, 3))
 
 
 @njit(**JIT)
@@ -692,8 +696,6 @@ def linear_sphere_sphere_forces(position, velocity, angular_velocity, radius, ma
     n_pairs = pair_i.shape[0]
     chunk = (n_pairs + n_threads - 1) // n_threads
     uniform, m0 = uniform_material(material)
-    no_shift = np.zeros((0, 3), np.int32)
-    no_matrix = np.zeros((3, 3))
     for t in prange(n_threads):
         k0 = t * chunk
         k1 = min(n_pairs, k0 + chunk)
@@ -705,7 +707,7 @@ def linear_sphere_sphere_forces(position, velocity, angular_velocity, radius, ma
         for b0 in range(k0, k1, BLOCK):
             b1 = min(k1, b0 + BLOCK)
             m, q = _gather_linear(b0, b1, position, velocity, angular_velocity, radius, material, table,
-                                  pair_i, pair_j, False, no_shift, no_matrix, no_matrix, shear,
+                                  pair_i, pair_j, False, _NO_SHIFT, _NO_MATRIX, _NO_MATRIX, shear,
                                   pair_force, uniform, sparse, s, sel)
             _linear_law_block(m, dt, s)
             _scatter_linear(m, q, t, pair_i, pair_j, shear, pair_force, fbuf, tbuf, s, sel)
