@@ -114,6 +114,19 @@ def nested_dissection(adjacency, position, leaf_size=32):
     return np.concatenate(out)
 
 
+THREADED_SOLVE_MAX_NNZ = 40_000_000
+"""Largest factor (entries of :math:`L`) that :func:`factorize` also copies into a
+:class:`~flow.trisolve.SupernodalSolve` for re-solves on several Numba threads
+(8 bytes per entry; CHOLMOD's own solve is single-threaded here, see
+:func:`single_blas_thread`). With one Numba thread CHOLMOD's solve is used."""
+
+
+def _numba_threads() -> int:
+    import numba
+
+    return numba.get_num_threads()
+
+
 def cholmod_available() -> bool:
     """Whether CHOLMOD (scikit-sparse, ``sksparse.cholmod``) can be imported."""
     try:
@@ -183,7 +196,9 @@ def factorize(matrix, position=None, backend=None, ordering="metis"):
     ordering : {"metis", "geometric"}
         Fill-reducing ordering of the CHOLMOD path: METIS (the least fill, the
         fastest re-solves; 0.35 s to order 60 000 pores) for a factor that is
-        reused many times, or :func:`nested_dissection` of ``position``
+        reused many times (re-solved on all Numba threads by
+        :class:`~flow.trisolve.SupernodalSolve` when there are several), or
+        :func:`nested_dissection` of ``position``
         (0.1 s, about 1.5x the fill) for one or a few solves. SuperLU always
         orders geometrically when ``position`` is given.
 
@@ -207,8 +222,15 @@ def factorize(matrix, position=None, backend=None, ordering="metis"):
 
         if ordering == "metis":
             factor = cholesky(sp.csc_matrix(matrix), ordering_method="metis")
+            threaded = None
+            if factor.L().nnz <= THREADED_SOLVE_MAX_NNZ:
+                from .trisolve import SupernodalSolve
+
+                threaded = SupernodalSolve(factor.L(), factor.P())
 
             def solve_cholmod(b):
+                if threaded is not None and _numba_threads() > 1:
+                    return threaded(b)
                 with single_blas_thread():
                     return factor(np.ascontiguousarray(b, dtype=np.float64))
             return solve_cholmod

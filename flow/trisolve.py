@@ -1,0 +1,357 @@
+r"""Supernodal triangular solves with a Cholesky factor, in parallel over subtrees.
+
+A factor :math:`P A P^T = L L^T` (CHOLMOD's, any fill-reducing permutation
+:math:`P`) is reused for thousands of right-hand sides in a coupled run, where
+the two triangular solves are the whole cost of a step. They are memory bound
+(each entry of :math:`L` is read once per solve) and CHOLMOD does them on one
+core. :class:`SupernodalSolve` stores :math:`L` once more as dense supernodal
+blocks and solves with Numba on all threads:
+
+* **Supernodes**: consecutive columns :math:`j, j+1` with
+  :math:`\mathrm{parent}(j) = j+1` and one entry fewer in column :math:`j+1`
+  have the same sparsity below the diagonal block (Liu, Ng & Peyton 1993,
+  SIAM J. Matrix Anal. Appl. 14:242). A supernode of ``w`` columns and ``m``
+  rows is an ``m x w`` row-major block and one list of ``m`` row indices: 8
+  bytes per entry of :math:`L` instead of 12 for compressed columns, and each
+  off-diagonal row is one short dot product.
+* **Subtrees**: the elimination tree of the supernodes (parent = the supernode
+  of the first row below the block) is split, from its roots down, into a *top*
+  set and disjoint complete subtrees, which are packed into ``n_groups`` groups
+  of near-equal work (largest first; the split with the least
+  ``top + max(group)`` work is kept). A subtree's forward solve writes only its
+  own rows and rows of the top set; the latter go to a private accumulator per
+  group, which is summed before the top set is solved serially. The backward
+  solve runs the top set first, then the groups in parallel, each reading only
+  its own rows and the finished top rows. Threads never write the same entry,
+  so the result does not depend on the number of threads.
+
+In exact arithmetic this is the same substitution as CHOLMOD's; the rounding
+differs only in the order of the sums (the tests compare to 1e-12 relative).
+Cost of building: one conversion of the factor to compressed columns and a
+copy of its entries (about 0.1 s for 6.7 million entries).
+"""
+
+from __future__ import annotations
+
+import heapq
+
+import numba
+import numpy as np
+
+__all__ = ["SupernodalSolve"]
+
+_JIT = dict(cache=True, nogil=True)
+# The dot products of a block row are reductions: LLVM vectorises them only when it
+# may reassociate the sum. The order is fixed by the code, not by the threads.
+_JIT_DOT = dict(cache=True, nogil=True, fastmath={"reassoc", "contract"})
+
+
+@numba.njit(**_JIT)
+def _supernodes(indptr, indices, n):
+    """Column ranges of the supernodes of a CSC factor (diagonal first, sorted rows)."""
+    start = np.empty(n + 1, np.int64)
+    ns = 0
+    j = 0
+    while j < n:
+        start[ns] = j
+        ns += 1
+        k = j
+        while k + 1 < n:
+            cnt = indptr[k + 1] - indptr[k]
+            if cnt < 2 or indices[indptr[k] + 1] != k + 1 \
+                    or indptr[k + 2] - indptr[k + 1] != cnt - 1:
+                break
+            k += 1
+        j = k + 1
+    start[ns] = n
+    return start[:ns + 1]
+
+
+@numba.njit(**_JIT)
+def _blocks(indptr, indices, data, start, n):
+    """Row lists, row-major blocks, pointers and the supernodal elimination tree."""
+    ns = start.size - 1
+    rptr = np.empty(ns + 1, np.int64)
+    bptr = np.empty(ns + 1, np.int64)
+    rptr[0] = 0
+    bptr[0] = 0
+    for s in range(ns):
+        c0 = start[s]
+        w = start[s + 1] - c0
+        m = indptr[c0 + 1] - indptr[c0]
+        rptr[s + 1] = rptr[s] + m
+        bptr[s + 1] = bptr[s] + m * w
+    rows = np.empty(rptr[ns], np.int64)
+    block = np.zeros(bptr[ns])
+    super_of = np.empty(n, np.int64)
+    for s in range(ns):
+        for c in range(start[s], start[s + 1]):
+            super_of[c] = s
+    parent = np.full(ns, -1, np.int64)
+    for s in range(ns):
+        c0 = start[s]
+        w = start[s + 1] - c0
+        m = rptr[s + 1] - rptr[s]
+        p0 = indptr[c0]
+        for r in range(m):
+            rows[rptr[s] + r] = indices[p0 + r]
+        b0 = bptr[s]
+        h = m - w
+        for k in range(w):
+            q = indptr[c0 + k]            # column c0 + k holds rows[k:] of the supernode
+            for r in range(k, w):         # diagonal triangle, row-major
+                block[b0 + r * w + k] = data[q + r - k]
+            base = b0 + w * w + k * h     # panel below it, one contiguous run per column
+            for r in range(h):
+                block[base + r] = data[q + w - k + r]
+        if m > w:
+            parent[s] = super_of[rows[rptr[s] + w]]
+    return rows, rptr, block, bptr, parent
+
+
+@numba.njit(**_JIT)
+def _subtree_work(parent, work):
+    total = work.astype(np.float64).copy()
+    for s in range(parent.size):          # children have lower numbers than parents
+        if parent[s] >= 0:
+            total[parent[s]] += total[s]
+    return total
+
+
+@numba.njit(**_JIT_DOT)
+def _forward_super(s, y, acc, work, top, start, rows, rptr, block, bptr, private):
+    c0 = start[s]
+    w = start[s + 1] - c0
+    h = rptr[s + 1] - rptr[s] - w
+    b0 = bptr[s]
+    for i in range(w):                    # triangle, row-oriented: contiguous rows
+        base = b0 + i * w
+        v = y[c0 + i]
+        for k in range(i):
+            v -= block[base + k] * y[c0 + k]
+        y[c0 + i] = v / block[base + i]
+    if h == 0:
+        return
+    for r in range(h):
+        work[r] = 0.0
+    p0 = b0 + w * w
+    k = 0
+    while k + 4 <= w:                     # panel: four columns per pass over work
+        y0 = y[c0 + k]
+        y1 = y[c0 + k + 1]
+        y2 = y[c0 + k + 2]
+        y3 = y[c0 + k + 3]
+        q = p0 + k * h
+        for r in range(h):
+            work[r] += (block[q + r] * y0 + block[q + h + r] * y1
+                        + block[q + 2 * h + r] * y2 + block[q + 3 * h + r] * y3)
+        k += 4
+    while k < w:
+        yk = y[c0 + k]
+        q = p0 + k * h
+        for r in range(h):
+            work[r] += block[q + r] * yk
+        k += 1
+    r0 = rptr[s] + w
+    for r in range(h):
+        row = rows[r0 + r]
+        if private and top[row]:
+            acc[row] += work[r]
+        else:
+            y[row] -= work[r]
+
+
+@numba.njit(**_JIT_DOT)
+def _backward_super(s, x, tmp, work, start, rows, rptr, block, bptr):
+    c0 = start[s]
+    w = start[s + 1] - c0
+    h = rptr[s + 1] - rptr[s] - w
+    b0 = bptr[s]
+    r0 = rptr[s] + w
+    for r in range(h):
+        work[r] = x[rows[r0 + r]]
+    p0 = b0 + w * w
+    k = 0
+    while k + 4 <= w:                     # panel: four column dot products per pass
+        q = p0 + k * h
+        a0 = 0.0
+        a1 = 0.0
+        a2 = 0.0
+        a3 = 0.0
+        for r in range(h):
+            xr = work[r]
+            a0 += block[q + r] * xr
+            a1 += block[q + h + r] * xr
+            a2 += block[q + 2 * h + r] * xr
+            a3 += block[q + 3 * h + r] * xr
+        tmp[k] = x[c0 + k] - a0
+        tmp[k + 1] = x[c0 + k + 1] - a1
+        tmp[k + 2] = x[c0 + k + 2] - a2
+        tmp[k + 3] = x[c0 + k + 3] - a3
+        k += 4
+    while k < w:
+        q = p0 + k * h
+        a = 0.0
+        for r in range(h):
+            a += block[q + r] * work[r]
+        tmp[k] = x[c0 + k] - a
+        k += 1
+    for k in range(w - 1, -1, -1):        # transposed triangle: row k updates the earlier unknowns
+        base = b0 + k * w
+        xk = tmp[k] / block[base + k]
+        x[c0 + k] = xk
+        for i in range(k):
+            tmp[i] -= block[base + i] * xk
+
+
+@numba.njit(cache=True, nogil=True, parallel=True)
+def _solve(b, perm, start, rows, rptr, block, bptr, top, top_rows, top_supers,
+           group_supers, group_ptr, max_width, max_height, out):
+    """``out = A^{-1} b`` with ``P A P^T = L L^T`` (``perm``: ``(P b) = b[perm]``)."""
+    n = b.size
+    n_groups = group_ptr.size - 1
+    y = np.empty(n)
+    for i in range(n):
+        y[i] = b[perm[i]]
+    acc = np.zeros((n_groups, n))
+    work = np.empty((n_groups, max_height))
+    tmp = np.empty((n_groups, max_width))
+    for g in numba.prange(n_groups):
+        for q in range(group_ptr[g], group_ptr[g + 1]):
+            _forward_super(group_supers[q], y, acc[g], work[g], top, start, rows, rptr, block,
+                           bptr, True)
+    for g in range(n_groups):
+        a = acc[g]
+        for i in top_rows:
+            y[i] -= a[i]
+    for q in range(top_supers.size):
+        _forward_super(top_supers[q], y, acc[0], work[0], top, start, rows, rptr, block, bptr,
+                       False)
+    for q in range(top_supers.size - 1, -1, -1):
+        _backward_super(top_supers[q], y, tmp[0], work[0], start, rows, rptr, block, bptr)
+    for g in numba.prange(n_groups):
+        for q in range(group_ptr[g + 1] - 1, group_ptr[g] - 1, -1):
+            _backward_super(group_supers[q], y, tmp[g], work[g], start, rows, rptr, block, bptr)
+    for i in range(n):
+        out[perm[i]] = y[i]
+
+
+def _split(parent, work, n_groups, max_expansions=256):
+    """Top set and groups of whole subtrees (lists of supernode roots), least critical work."""
+    ns = parent.size
+    subtree = _subtree_work(parent, work)
+    children = [[] for _ in range(ns)]
+    roots = []
+    for s in range(ns):
+        (children[parent[s]] if parent[s] >= 0 else roots).append(s)
+    heap = [(-subtree[s], s) for s in roots]
+    heapq.heapify(heap)
+    top_work = 0.0
+    expanded = []
+    best = None
+    for _ in range(max_expansions + 1):
+        loads = [0.0] * n_groups
+        assign = [[] for _ in range(n_groups)]
+        for neg, s in sorted(heap):                     # largest first onto the lightest group
+            g = min(range(n_groups), key=loads.__getitem__)
+            loads[g] -= neg
+            assign[g].append(s)
+        cost = top_work + max(loads)
+        if best is None or cost < best[0]:
+            best = (cost, list(expanded), assign)
+        if not heap:
+            break
+        neg, s = heapq.heappop(heap)
+        expanded.append(s)
+        top_work += work[s]
+        for c in children[s]:
+            heapq.heappush(heap, (-subtree[c], c))
+    return best[1], best[2], subtree
+
+
+class SupernodalSolve:
+    r"""``solve(b) = A^{-1} b`` from a Cholesky factor :math:`P A P^T = L L^T`.
+
+    Parameters
+    ----------
+    lower : sparse matrix, shape (n, n)
+        The factor :math:`L` (lower triangular, positive diagonal), e.g.
+        ``sksparse.cholmod.Factor.L()``.
+    perm : array_like of int, shape (n,)
+        :math:`P` as an index array: row ``i`` of :math:`P A P^T` is row
+        ``perm[i]`` of :math:`A` (``Factor.P()``).
+    n_groups : int
+        Number of parallel subtree groups (default 2, the cores of the CI
+        machine); any number of Numba threads gives the same result.
+
+    Attributes
+    ----------
+    n_supernodes : int
+    parallel_fraction : float
+        Share of the factor's work inside the parallel groups.
+    """
+
+    def __init__(self, lower, perm, n_groups=2):
+        import scipy.sparse as sp
+
+        lower = sp.csc_matrix(lower)
+        n = lower.shape[0]
+        if lower.shape != (n, n):
+            raise ValueError(f"the factor must be square, got shape {lower.shape}")
+        perm = np.asarray(perm, dtype=np.int64)
+        if perm.shape != (n,) or not np.array_equal(np.sort(perm), np.arange(n)):
+            raise ValueError(f"perm must be a permutation of 0..{n - 1}")
+        n_groups = int(n_groups)
+        if n_groups < 1:
+            raise ValueError(f"n_groups must be >= 1, got {n_groups!r}")
+        lower.sort_indices()
+        indptr = lower.indptr.astype(np.int64)
+        indices = lower.indices.astype(np.int64)
+        data = np.asarray(lower.data, dtype=np.float64)
+        first = indices[indptr[:-1]] if n else indices[:0]
+        if n and (np.any(np.diff(indptr) < 1) or np.any(first != np.arange(n))):
+            raise ValueError("the factor must be lower triangular with a stored diagonal")
+        if n and not np.all(data[indptr[:-1]] > 0.0):
+            raise ValueError("the factor's diagonal must be > 0")
+        start = _supernodes(indptr, indices, n)
+        self.rows, self.rptr, self.block, self.bptr, parent = _blocks(indptr, indices, data,
+                                                                       start, n)
+        self.start = start
+        self.perm = perm
+        self.n = n
+        self.n_supernodes = start.size - 1
+        width = np.diff(start)
+        work = (np.diff(self.rptr) * width).astype(np.float64)
+        expanded, assign, _ = _split(parent, work, n_groups)
+        # owner of each supernode: its subtree root's group, or -1 (top)
+        owner = np.full(self.n_supernodes, -2, np.int64)
+        owner[np.asarray(expanded, dtype=np.int64)] = -1
+        for g, group_roots in enumerate(assign):
+            owner[np.asarray(group_roots, dtype=np.int64)] = g
+        for s in range(self.n_supernodes - 1, -1, -1):   # parents first
+            if owner[s] == -2:
+                owner[s] = owner[parent[s]]
+        self.top_supers = np.flatnonzero(owner == -1).astype(np.int64)
+        order = np.argsort(owner, kind="stable")
+        order = order[owner[order] >= 0]
+        counts = np.bincount(owner[order], minlength=n_groups)
+        self.group_supers = order.astype(np.int64)
+        self.group_ptr = np.concatenate([[0], np.cumsum(counts)]).astype(np.int64)
+        col_owner = np.repeat(owner, width)
+        self.top = col_owner == -1
+        self.top_rows = np.flatnonzero(self.top).astype(np.int64)
+        self.max_width = int(width.max()) if width.size else 1
+        height = np.diff(self.rptr) - width
+        self.max_height = int(height.max()) if height.size else 1
+        total = float(work.sum()) or 1.0
+        self.parallel_fraction = float(work[owner >= 0].sum()) / total
+
+    def __call__(self, b):
+        b = np.ascontiguousarray(b, dtype=np.float64)
+        if b.shape != (self.n,):
+            raise ValueError(f"right-hand side must have shape ({self.n},), got {b.shape}")
+        out = np.empty(self.n)
+        _solve(b, self.perm, self.start, self.rows, self.rptr, self.block, self.bptr, self.top,
+               self.top_rows, self.top_supers, self.group_supers, self.group_ptr,
+               self.max_width, max(self.max_height, 1), out)
+        return out
