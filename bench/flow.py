@@ -29,7 +29,11 @@ Timed stages (best of ``--repeat`` runs, wall seconds):
   a coupled run between triangulations), split into ``coupled_dem``,
   ``coupled_flow`` (volume rates, backward-Euler solve, fluid forces) and
   ``coupled_manager`` (field copies); mean over ``--coupled-windows`` windows
-  after one warm-up window that builds the network and factor;
+  after one warm-up window that builds the network and factor, with all Numba
+  threads (``coupled_threads``; the re-solve runs on them through
+  :class:`flow.trisolve.SupernodalSolve`, the operators through
+  :class:`flow.sparse.ParallelCSR`), and ``coupled_step_1_thread`` with one
+  (CHOLMOD's own solve);
 * ``backend``: the direct solver (``cholmod`` when scikit-sparse is installed,
   else ``superlu``; :func:`flow.solver.factorize`).
 
@@ -49,6 +53,7 @@ import resource
 import sys
 import time
 
+import numba
 import numpy as np
 
 HERE = os.path.dirname(os.path.abspath(__file__))
@@ -94,15 +99,28 @@ def coupled_step(centers, radii, lo, hi, n_windows):
                  Coupling("flow", "fluid_force", "dem", "external_force")]
     m = CouplingManager([scene, flow], couplings, window=scene.dt)
     m.run(n_windows=1, progress=False)            # triangulation, geometry, factor
-    before = {k: v["wall_time"] for k, v in m.timing.items()}
-    t0 = time.perf_counter()
-    m.run(n_windows=n_windows, progress=False)
-    total = (time.perf_counter() - t0) / n_windows
-    after = m.timing
+    out = {}
+    threads = numba.get_num_threads()
+    try:
+        for nt in sorted({1, threads}, reverse=True):
+            numba.set_num_threads(nt)
+            m.run(n_windows=2, progress=False)    # warm-up at this thread count
+            before = {k: v["wall_time"] for k, v in m.timing.items()}
+            t0 = time.perf_counter()
+            m.run(n_windows=n_windows, progress=False)
+            total = (time.perf_counter() - t0) / n_windows
+            after = m.timing
+            if nt == threads:
+                out["coupled_step"] = total
+                out["coupled_threads"] = nt
+                out.update({f"coupled_{k}": (after[k]["wall_time"] - before.get(k, 0.0))
+                            / n_windows for k in after})
+            if nt == 1:
+                out["coupled_step_1_thread"] = total
+    finally:
+        numba.set_num_threads(threads)
     assert flow.n_triangulations == 1
-    split = {f"coupled_{k}": (after[k]["wall_time"] - before.get(k, 0.0)) / n_windows
-             for k in after}
-    return dict(coupled_step=total, **split)
+    return out
 
 
 def run(n, repeat, direct_limit, coupled_windows=20):
@@ -148,7 +166,7 @@ def run(n, repeat, direct_limit, coupled_windows=20):
 
 def table(rows):
     cols = ["n_spheres", "n_pores", "triangulate", "geometry", "factorize", "solve", "resolve",
-            "cg", "total_direct", "total_cg", "coupled_step", "coupled_flow", "peak_rss_gb"]
+            "cg", "total_direct", "total_cg", "coupled_step", "coupled_flow", "coupled_step_1_thread", "peak_rss_gb"]
     lines = ["  ".join(f"{c:>12}" for c in cols)]
     for r in rows:
         cells = []
@@ -166,7 +184,7 @@ def main(argv=None):
     p.add_argument("--repeat", type=int, default=3)
     p.add_argument("--direct-limit", type=int, default=None,
                    help="default 1e6 unknowns with CHOLMOD, 2e5 with SuperLU")
-    p.add_argument("--coupled-windows", type=int, default=20)
+    p.add_argument("--coupled-windows", type=int, default=50)
     p.add_argument("--out", default=DEFAULT_OUT)
     args = p.parse_args(argv)
     if args.direct_limit is None:

@@ -72,6 +72,7 @@ from scipy.spatial import cKDTree
 from .forces import fluid_force_operator
 from .network import PoreNetwork
 from .solver import StokesSolver
+from .sparse import ParallelCSR
 from .transient import TransientSolver, VolumeRate
 from .triangulation import FACES, face_index, regular_triangulation, validate_packing
 
@@ -424,7 +425,7 @@ class FlowParticipant:
             if self.pressure is None:
                 self.pressure = self.solver.pressure.copy()
             self._volume_rate = VolumeRate(network.triangulation)
-        self._force_operator = fluid_force_operator(network)
+        self._force_operator = ParallelCSR(fluid_force_operator(network))
         self._apply_bc()
 
     def step(self, dt):

@@ -42,6 +42,7 @@ import scipy.sparse as sp
 
 from .geometry import cell_volumes
 from .network import PoreNetwork
+from .sparse import ParallelCSR
 from .solver import BoundaryConditions, factorize, reduce_system, single_blas_thread
 from .triangulation import FACES
 
@@ -201,6 +202,7 @@ class VolumeRate:
         cols = (3 * idx[..., None] + np.arange(3)).reshape(-1)
         self.matrix = sp.csr_matrix((grad.reshape(-1), (rows, cols)), shape=(n_pores, 3 * n))
         self.matrix.sum_duplicates()
+        self._op = ParallelCSR(self.matrix)
         self.n_spheres = n
 
     def __call__(self, velocity, lo_velocity=None, hi_velocity=None):
@@ -209,7 +211,7 @@ class VolumeRate:
         v = np.asarray(velocity, dtype=np.float64)
         if v.shape != (self.n_spheres, 3):
             raise ValueError(f"velocity must have shape ({self.n_spheres}, 3), got {v.shape}")
-        rate = self.matrix @ v.reshape(-1)
+        rate = self._op @ v.reshape(-1)
         for c, corner in enumerate((lo_velocity, hi_velocity)):
             if corner is not None:
                 u = np.asarray(corner, dtype=np.float64)
@@ -279,6 +281,12 @@ class TransientSolver(BoundaryConditions):
             return
         zeros = np.zeros(self.network.n_pores)
         self._a_uu, _, self._a_uk = reduce_system(self.matrix(dt), fixed, zeros, zeros)
+        self._a_uu_op = ParallelCSR(self._a_uu)
+        self._a_uk_op = ParallelCSR(self._a_uk)
+        self._free_index = np.flatnonzero(~fixed)
+        self._fixed_index = np.flatnonzero(fixed)
+        self._storage_dt = self.storage / dt
+        self._lifted = None                       # a_uk @ values[fixed], per Dirichlet values
         centre = self.network.geometry["centre"][self.network.cells]
         self._factor = factorize(self._a_uu, centre[~fixed])
         self.n_factorizations += 1
@@ -319,14 +327,22 @@ class TransientSolver(BoundaryConditions):
                 raise ValueError(f"face {FACES[f]} has both a pressure and a flux")
         fixed, values = self._dirichlet()
         self._factorize(dt, fixed)
-        free = ~fixed
-        rhs = self.storage / dt * self.pressure + self._source(fixed) - rate + extra
-        b = rhs[free] - self._a_uk @ values[fixed]
+        free = self._free_index
+        if self._lifted is None or self._lifted[0] is not values:
+            self._lifted = (values, self._a_uk_op @ values[self._fixed_index])
+        rhs = self._storage_dt * self.pressure
+        rhs -= rate
+        if source is not None:
+            rhs += extra
+        if any(f is not None and f != 0.0 for f in self.face_flux):
+            rhs += self._source(fixed)
+        b = rhs[free]
+        b -= self._lifted[1]
         p = values.copy()
-        if free.any():
+        if free.size:
             with single_blas_thread():
                 x = self._factor(b)
-                r = b - self._a_uu @ x
+                r = b - self._a_uu_op @ x
                 if np.sqrt(r @ r) > REFINE_TOL * np.sqrt(b @ b):
                     x += self._factor(r)               # one step of iterative refinement
             p[free] = x
