@@ -386,6 +386,8 @@ class FlowParticipant:
         x = self.exchange.array("position")
         if np.any(self.exchange.array("radius") != self._reference_radius):
             return True
+        if self.displacement_tolerance == math.inf:
+            return False
         moved = np.sqrt(((x - self._reference_position) ** 2).sum(axis=1)).max()
         box = np.abs(self.exchange.array("box_corner") - self._reference_box).max()
         return bool(max(moved, box) > self.displacement_tolerance)

@@ -37,6 +37,7 @@ pressure :math:`\bar p = \sum V_i p_i / \sum V_i`:
 
 from __future__ import annotations
 
+import numba
 import numpy as np
 import scipy.sparse as sp
 
@@ -50,6 +51,23 @@ from .triangulation import FACES
 REFINE_TOL = 1e-10
 #: relative finite-difference step of :func:`pore_volume_rate` (of the box size)
 REL_STEP = 1e-6
+
+
+@numba.njit(cache=True, nogil=True)
+def _free_rhs(storage_dt, pressure, rate, extra, source, free, lifted, out):
+    """``out[k] = C/dt p - V' + s_extra + s_faces - (A_uk p_k)`` at free pore ``free[k]``
+    (the order of the sums of the unfused expression, so bitwise equal to it)."""
+    for k in range(free.size):
+        i = free[k]
+        out[k] = storage_dt[i] * pressure[i] - rate[i] + extra[i] + source[i] - lifted[k]
+
+
+@numba.njit(cache=True, nogil=True)
+def _scatter_free(values, free, x, out):
+    """``out = values`` with ``out[free] = x``."""
+    out[:] = values
+    for k in range(free.size):
+        out[free[k]] = x[k]
 
 
 def void_volumes(triangulation, centers, lo, hi, cells=None):
@@ -217,7 +235,8 @@ class VolumeRate:
                 u = np.asarray(corner, dtype=np.float64)
                 if u.shape != (3,):
                     raise ValueError(f"box corner velocity must have 3 components, got {u.shape}")
-                rate += self.box_gradient[c] @ u
+                if u.any():                             # a fixed wall adds exactly 0
+                    rate += self.box_gradient[c] @ u
         return rate
 
 
@@ -286,6 +305,7 @@ class TransientSolver(BoundaryConditions):
         self._free_index = np.flatnonzero(~fixed)
         self._fixed_index = np.flatnonzero(fixed)
         self._storage_dt = self.storage / dt
+        self._zero = np.zeros(self.network.n_pores)
         self._lifted = None                       # a_uk @ values[fixed], per Dirichlet values
         centre = self.network.geometry["centre"][self.network.cells]
         self._factor = factorize(self._a_uu, centre[~fixed])
@@ -316,12 +336,15 @@ class TransientSolver(BoundaryConditions):
         if not (np.isfinite(dt) and dt > 0.0):
             raise ValueError(f"dt must be finite and > 0 s, got {dt!r}")
         n = self.network.n_pores
-        rate = np.zeros(n) if volume_rate is None else np.asarray(volume_rate, dtype=np.float64)
+        rate = np.zeros(n) if volume_rate is None else \
+            np.ascontiguousarray(volume_rate, dtype=np.float64)
         if rate.shape != (n,):
             raise ValueError(f"volume_rate must have shape ({n},), got {rate.shape}")
-        extra = np.zeros(n) if source is None else np.asarray(source, dtype=np.float64)
-        if extra.shape != (n,) or not np.all(np.isfinite(extra)):
-            raise ValueError(f"source must be finite with shape ({n},), got shape {extra.shape}")
+        if source is not None:
+            extra = np.ascontiguousarray(source, dtype=np.float64)
+            if extra.shape != (n,) or not np.all(np.isfinite(extra)):
+                raise ValueError(f"source must be finite with shape ({n},), "
+                                 f"got shape {extra.shape}")
         for f in range(6):
             if self.face_pressure[f] is not None and self.face_flux[f] is not None:
                 raise ValueError(f"face {FACES[f]} has both a pressure and a flux")
@@ -330,22 +353,22 @@ class TransientSolver(BoundaryConditions):
         free = self._free_index
         if self._lifted is None or self._lifted[0] is not values:
             self._lifted = (values, self._a_uk_op @ values[self._fixed_index])
-        rhs = self._storage_dt * self.pressure
-        rhs -= rate
-        if source is not None:
-            rhs += extra
-        if any(f is not None and f != 0.0 for f in self.face_flux):
-            rhs += self._source(fixed)
-        b = rhs[free]
-        b -= self._lifted[1]
-        p = values.copy()
+        zero = self._zero
+        faces = self._source(fixed) if any(f is not None and f != 0.0 for f in self.face_flux) \
+            else zero
+        b = np.empty(free.size)
+        _free_rhs(self._storage_dt, self.pressure, rate, zero if source is None else extra,
+                  faces, free, self._lifted[1], b)
+        p = np.empty(n)
         if free.size:
             with single_blas_thread():
                 x = self._factor(b)
                 r = b - self._a_uu_op @ x
                 if np.sqrt(r @ r) > REFINE_TOL * np.sqrt(b @ b):
                     x += self._factor(r)               # one step of iterative refinement
-            p[free] = x
+            _scatter_free(values, free, x, p)
+        else:
+            p[:] = values
         self._previous = self.pressure
         self._rate = rate
         self._fixed = fixed
