@@ -37,6 +37,14 @@ particle--pore, pore--pore and advection operator at 82 000 nodes for 10 648
 spheres); the amortised figures **do**, by far (dry: one thermal step per 2e7 DEM
 steps; flow: one per about 190 DEM steps, amortised 0.01--0.03).
 
+``coupled_{dry,flow}_*`` measure the same directly in a coupled run rather than by
+division: the packing held by walls, the DEM and the thermal participant in a
+serial :class:`coupling.CouplingManager` whose window is the thermal ``max_dt()``
+(capped at ``--max-substeps`` DEM steps, default 1000), the DEM sub-cycling at its
+step and the contacts copied into the thermal participant every window; ``share`` =
+(thermal + field copies) / DEM wall time, from the manager's timing over three
+windows after one warm-up window.
+
 ``thermal_dt_flow_all_explicit`` is the stable step with ``stiff_pores=0`` (every
 pore explicit): on the lattice the sliver tetrahedra set it below the DEM step
 (3e-7 s for 10 648 spheres); ``n_stiff`` pores are integrated implicitly by default
@@ -94,7 +102,7 @@ def interleaved(funcs, steps, repeat):
     return times
 
 
-def run(n, steps, repeat, flow, packing="lattice"):
+def run(n, steps, repeat, flow, packing="lattice", max_substeps=1000):
     from dem_core import Material, Scene
     from thermal import Fluid, ThermalParticipant
     c, r, lo, hi = build(n) if packing == "lattice" else build_random(n)
@@ -163,7 +171,41 @@ def run(n, steps, repeat, flow, packing="lattice"):
         explicit.exchange.write("contact_pairs", pairs)
         explicit.exchange.write("contact_overlap", overlap)
         row["thermal_dt_flow_all_explicit"] = explicit.stable_dt()
+    for label, participant in [("dry", th)] + ([("flow", tf)] if flow else []):
+        boxed = Scene(gravity=(0, 0, 0))          # held by walls: the lattice stays dense
+        material = Material(young=1e7, poisson=0.25, density=2500, friction=0.3)
+        boxed.add_spheres(c, r, material)
+        boxed.add_box(lo, hi, material)
+        row.update({f"coupled_{label}_{k}": v for k, v in
+                    coupled(boxed, participant, dt, max_substeps).items()})
     return row
+
+
+def coupled(scene, thermal, dem_dt, max_substeps, n_windows=3):
+    """Thermal share of a real coupled run: ``scene`` and ``thermal`` in a
+    :class:`coupling.CouplingManager` (serial), window = ``min(thermal.max_dt(),
+    max_substeps * dem_dt)``, the DEM sub-cycling at ``dem_dt``, the contacts copied
+    from the DEM to the thermal participant every window. Returns the DEM steps per
+    window, the manager's wall times per DEM step of each participant and of the
+    field copies, and ``share`` = (thermal + copies) / DEM."""
+    from coupling import Coupling, CouplingManager
+
+    window = min(thermal.max_dt(), max_substeps * dem_dt)
+    substeps = max(1, int(round(window / dem_dt)))
+    window = substeps * dem_dt
+    m = CouplingManager([scene, thermal],
+                        [Coupling(scene.name, "contact_pairs", thermal.name, "contact_pairs"),
+                         Coupling(scene.name, "contact_overlap", thermal.name, "contact_overlap")],
+                        window=window, substeps={scene.name: substeps})
+    m.run(n_windows=1, progress=False)                              # warm-up
+    before = {k: v["wall_time"] for k, v in m.timing.items()}
+    m.run(n_windows=n_windows, progress=False)
+    wall = {k: v["wall_time"] - before[k] for k, v in m.timing.items()}
+    steps = substeps * n_windows
+    dem, th, copies = wall[scene.name] / steps, wall[thermal.name] / steps, wall["manager"] / steps
+    contacts = 2 * scene.exchange.read("contact_overlap").shape[0] / thermal.n_particles
+    return dict(dem_steps_per_window=substeps, dem=dem, thermal=th, copies=copies,
+                share=(th + copies) / dem, contacts_per_particle_end=contacts)
 
 
 def main(argv=None):
@@ -173,24 +215,28 @@ def main(argv=None):
     ap.add_argument("--repeat", type=int, default=3)
     ap.add_argument("--threads", type=int, default=1)
     ap.add_argument("--no-flow", action="store_true")
+    ap.add_argument("--max-substeps", type=int, default=1000,
+                    help="cap on the DEM steps per window of the coupled run")
     ap.add_argument("--packing", choices=("lattice", "random"), default="lattice")
     ap.add_argument("--out", default=os.path.join(os.path.dirname(__file__), "results",
                                                   "thermal.json"))
     a = ap.parse_args(argv)
     from dem_core._jit import set_num_threads
     set_num_threads(a.threads)
-    rows = [run(n, a.steps, a.repeat, not a.no_flow, a.packing) for n in a.n]
+    rows = [run(n, a.steps, a.repeat, not a.no_flow, a.packing, a.max_substeps) for n in a.n]
     nan = float("nan")
     print(f"{a.packing}, {a.threads} thread(s); raw = per call, amortised = per DEM step "
           "when sub-cycling at the thermal stable step")
     print(f"{'spheres':>8} {'c/p':>5} {'dem ms':>7} {'read ms':>7} {'dry ms':>7} {'flow ms':>8} "
-          f"{'dry/dem':>8} {'flow/dem':>8} {'dt_flow s':>9} {'dry amort':>9} {'flow amort':>10}")
+          f"{'dry/dem':>8} {'flow/dem':>8} {'dt_flow s':>9} {'dry amort':>9} {'flow amort':>10} "
+          f"{'dry coupl':>9} {'flow coupl':>10}")
     for r in rows:
         print(f"{r['n_particles']:>8} {r['contacts_per_particle']:>5.2f} {1e3 * r['dem']:>7.3f} "
               f"{1e3 * r['contacts_read']:>7.3f} {1e3 * r['thermal_dry']:>7.3f} "
               f"{1e3 * r.get('thermal_flow', nan):>8.3f} {r['ratio_dry']:>8.3f} "
               f"{r.get('ratio_flow', nan):>8.3f} {r.get('thermal_dt_flow', nan):>9.2e} "
-              f"{r['ratio_dry_amortised']:>9.1e} {r.get('ratio_flow_amortised', nan):>10.1e}")
+              f"{r['ratio_dry_amortised']:>9.1e} {r.get('ratio_flow_amortised', nan):>10.1e} "
+              f"{r['coupled_dry_share']:>9.1e} {r.get('coupled_flow_share', nan):>10.1e}")
     os.makedirs(os.path.dirname(os.path.abspath(a.out)), exist_ok=True)
     tmp = a.out + ".tmp"
     with open(tmp, "w") as f:
