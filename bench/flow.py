@@ -29,7 +29,8 @@ Timed stages (best of ``--repeat`` runs, wall seconds):
   a coupled run between triangulations), split into ``coupled_dem``,
   ``coupled_flow`` (volume rates, backward-Euler solve, fluid forces) and
   ``coupled_manager`` (field copies); mean over ``--coupled-windows`` windows
-  after one warm-up window that builds the network and factor, with all Numba
+  after one window that builds the network and factor and 20 warm-up windows
+  (the threaded re-solve is built at the factor's 16th solve), with all Numba
   threads (``coupled_threads``; the re-solve runs on them through
   :class:`flow.trisolve.SupernodalSolve`, the operators through
   :class:`flow.sparse.ParallelCSR`), and ``coupled_step_1_thread`` with one
@@ -104,7 +105,7 @@ def coupled_step(centers, radii, lo, hi, n_windows):
     try:
         for nt in sorted({1, threads}, reverse=True):
             numba.set_num_threads(nt)
-            m.run(n_windows=2, progress=False)    # warm-up at this thread count
+            m.run(n_windows=20, progress=False)   # warm-up (threaded copy at solve 16)
             before = {k: v["wall_time"] for k, v in m.timing.items()}
             t0 = time.perf_counter()
             m.run(n_windows=n_windows, progress=False)

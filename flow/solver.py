@@ -120,6 +120,12 @@ THREADED_SOLVE_MAX_NNZ = 40_000_000
 (8 bytes per entry; CHOLMOD's own solve is single-threaded here, see
 :func:`single_blas_thread`). With one Numba thread CHOLMOD's solve is used."""
 
+THREADED_SOLVE_AFTER = 16
+"""CHOLMOD solves of a METIS factor before :func:`factorize` builds its threaded copy.
+The copy costs about 15 single-threaded solves (0.2 s for 6.7e6 entries) and saves
+20-25 % of each later one; building it only for a factor already used this often
+(ski rental) bounds the loss for a network that is soon re-triangulated."""
+
 
 def _numba_threads() -> int:
     import numba
@@ -196,8 +202,9 @@ def factorize(matrix, position=None, backend=None, ordering="metis"):
     ordering : {"metis", "geometric"}
         Fill-reducing ordering of the CHOLMOD path: METIS (the least fill, the
         fastest re-solves; 0.35 s to order 60 000 pores) for a factor that is
-        reused many times (re-solved on all Numba threads by
-        :class:`~flow.trisolve.SupernodalSolve` when there are several), or
+        reused many times (from its :data:`THREADED_SOLVE_AFTER`-th solve on,
+        re-solved on all Numba threads by :class:`~flow.trisolve.SupernodalSolve`
+        when there are several), or
         :func:`nested_dissection` of ``position``
         (0.1 s, about 1.5x the fill) for one or a few solves. SuperLU always
         orders geometrically when ``position`` is given.
@@ -222,17 +229,24 @@ def factorize(matrix, position=None, backend=None, ordering="metis"):
 
         if ordering == "metis":
             factor = cholesky(sp.csc_matrix(matrix), ordering_method="metis")
-            threaded = None
-            if factor.L().nnz <= THREADED_SOLVE_MAX_NNZ:
-                from .trisolve import SupernodalSolve
-
-                threaded = SupernodalSolve(factor.L(), factor.P())
+            state = dict(solves=0, threaded=None)
 
             def solve_cholmod(b):
-                if threaded is not None and _numba_threads() > 1:
+                threaded = state["threaded"]
+                several = _numba_threads() > 1
+                if threaded is not None and several:
                     return threaded(b)
                 with single_blas_thread():
-                    return factor(np.ascontiguousarray(b, dtype=np.float64))
+                    x = factor(np.ascontiguousarray(b, dtype=np.float64))
+                state["solves"] += 1
+                if threaded is None and several and state["solves"] == THREADED_SOLVE_AFTER:
+                    lower = factor.L()
+                    if lower.nnz <= THREADED_SOLVE_MAX_NNZ:
+                        from .trisolve import SupernodalSolve
+
+                        state["threaded"] = SupernodalSolve(lower, factor.P())
+                return x
+            solve_cholmod.state = state              # solves so far, threaded copy (tests)
             return solve_cholmod
         matrix = sp.csr_matrix(matrix)
         perm = nested_dissection(matrix, position, leaf_size=128)

@@ -10,7 +10,7 @@ import pytest
 import scipy.sparse as sp
 
 from flow import PoreNetwork, StokesSolver
-from flow.solver import cholmod_available, factorize, nested_dissection
+from flow.solver import THREADED_SOLVE_AFTER, cholmod_available, factorize, nested_dissection
 from flow.sparse import ParallelCSR
 from flow.trisolve import SupernodalSolve
 
@@ -97,16 +97,21 @@ def test_supernodal_solve_matches_cholmod_on_a_pore_network():
     x = solve(b)
     assert np.abs(x - ref).max() <= 1e-9 * np.abs(ref).max()   # two roundings of a cond ~1e6 system
     assert np.linalg.norm(a_uu @ x - b) <= 1e-10 * np.linalg.norm(b)
-    # factorize(): the threaded re-solve and CHOLMOD's agree
+    # factorize(): CHOLMOD's solve until the THREADED_SOLVE_AFTER-th, then the threaded
+    # copy (with several threads); the two agree
     threads = numba.get_num_threads()
     fac = factorize(a_uu)
     try:
         numba.set_num_threads(1)
         single = fac(b)
-        numba.set_num_threads(max(threads, 2))
+        numba.set_num_threads(min(2, numba.config.NUMBA_NUM_THREADS))
+        for _ in range(THREADED_SOLVE_AFTER):
+            fac(b)
         threaded = fac(b)
     finally:
         numba.set_num_threads(threads)
+    if numba.config.NUMBA_NUM_THREADS > 1:
+        assert fac.state["threaded"] is not None
     assert np.abs(single - threaded).max() <= 1e-9 * np.abs(single).max()
 
 
