@@ -298,9 +298,17 @@ class SupernodalSolve:
         n = lower.shape[0]
         if lower.shape != (n, n):
             raise ValueError(f"the factor must be square, got shape {lower.shape}")
-        perm = np.asarray(perm, dtype=np.int64)
-        if perm.shape != (n,) or not np.array_equal(np.sort(perm), np.arange(n)):
-            raise ValueError(f"perm must be a permutation of 0..{n - 1}")
+        perm = np.asarray(perm)
+        if perm.shape != (n,):
+            raise ValueError(f"perm must have shape ({n},), got {perm.shape}")
+        if perm.dtype.kind not in "iu":
+            raise TypeError(f"perm must be an integer array, got dtype {perm.dtype}")
+        perm = perm.astype(np.int64)
+        seen = np.bincount(np.clip(perm, 0, max(n - 1, 0)), minlength=n) if n else perm
+        if n and (perm.min() < 0 or perm.max() >= n or np.any(seen != 1)):
+            bad = int(np.flatnonzero(seen != 1)[0]) if np.any(seen != 1) else int(perm.min())
+            raise ValueError(f"perm must be a permutation of 0..{n - 1}; index {bad} is "
+                             "missing, repeated or out of range")
         n_groups = int(n_groups)
         if n_groups < 1:
             raise ValueError(f"n_groups must be >= 1, got {n_groups!r}")
@@ -308,11 +316,17 @@ class SupernodalSolve:
         indptr = lower.indptr.astype(np.int64)
         indices = lower.indices.astype(np.int64)
         data = np.asarray(lower.data, dtype=np.float64)
-        first = indices[indptr[:-1]] if n else indices[:0]
-        if n and (np.any(np.diff(indptr) < 1) or np.any(first != np.arange(n))):
-            raise ValueError("the factor must be lower triangular with a stored diagonal")
+        counts = np.diff(indptr)
+        first = np.full(n, -1, np.int64)            # row of each column's first entry
+        first[counts > 0] = indices[indptr[:-1][counts > 0]]
+        if n and np.any(first != np.arange(n)):
+            bad = int(np.flatnonzero(first != np.arange(n))[0])
+            raise ValueError("the factor must be lower triangular with a stored diagonal; "
+                             f"column {bad} is not")
         if n and not np.all(data[indptr[:-1]] > 0.0):
-            raise ValueError("the factor's diagonal must be > 0")
+            bad = int(np.flatnonzero(~(data[indptr[:-1]] > 0.0))[0])
+            raise ValueError(f"the factor's diagonal must be > 0, got {data[indptr[bad]]!r} "
+                             f"in column {bad}")
         start = _supernodes(indptr, indices, n)
         self.rows, self.rptr, self.block, self.bptr, parent = _blocks(indptr, indices, data,
                                                                        start, n)
