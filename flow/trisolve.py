@@ -20,10 +20,13 @@ blocks and solves with Numba on all threads:
   of near-equal work (largest first; the split with the least
   ``top + max(group)`` work is kept). A subtree's forward solve writes only its
   own rows and rows of the top set; the latter go to a private accumulator per
-  group, which is summed before the top set is solved serially. The backward
-  solve runs the top set first, then the groups in parallel, each reading only
-  its own rows and the finished top rows. Threads never write the same entry,
-  so the result does not depend on the number of threads.
+  group, which is summed before the top set is solved supernode by supernode.
+  The backward solve runs the top set first, then the groups in parallel, each
+  reading only its own rows and the finished top rows. In the top set, the
+  large panels (the separators' rows below their diagonal blocks) are split
+  between the groups: by rows in the forward solve, by columns in the backward
+  one. Threads never write the same entry and the split depends only on
+  ``n_groups``, so the result does not depend on the number of threads.
 
 In exact arithmetic this is the same substitution as CHOLMOD's; the rounding
 differs only in the order of the sums (the tests compare to 1e-12 relative).
@@ -119,41 +122,46 @@ def _subtree_work(parent, work):
 
 
 @numba.njit(**_JIT_DOT)
-def _forward_super(s, y, acc, work, top, start, rows, rptr, block, bptr, private):
+def _forward_triangle(s, y, start, block, bptr):
     c0 = start[s]
     w = start[s + 1] - c0
-    h = rptr[s + 1] - rptr[s] - w
     b0 = bptr[s]
-    for i in range(w):                    # triangle, row-oriented: contiguous rows
+    for i in range(w):                    # row-oriented: contiguous rows of the block
         base = b0 + i * w
         v = y[c0 + i]
         for k in range(i):
             v -= block[base + k] * y[c0 + k]
         y[c0 + i] = v / block[base + i]
-    if h == 0:
-        return
-    for r in range(h):
+
+
+@numba.njit(**_JIT_DOT)
+def _forward_panel(s, lo, hi, y, acc, work, top, start, rows, rptr, block, bptr, private):
+    """Rows ``lo:hi`` of the panel below supernode ``s``: ``y[rows] -= P y_s``."""
+    c0 = start[s]
+    w = start[s + 1] - c0
+    h = rptr[s + 1] - rptr[s] - w
+    p0 = bptr[s] + w * w
+    for r in range(lo, hi):
         work[r] = 0.0
-    p0 = b0 + w * w
     k = 0
-    while k + 4 <= w:                     # panel: four columns per pass over work
+    while k + 4 <= w:                     # four columns per pass over work
         y0 = y[c0 + k]
         y1 = y[c0 + k + 1]
         y2 = y[c0 + k + 2]
         y3 = y[c0 + k + 3]
         q = p0 + k * h
-        for r in range(h):
+        for r in range(lo, hi):
             work[r] += (block[q + r] * y0 + block[q + h + r] * y1
                         + block[q + 2 * h + r] * y2 + block[q + 3 * h + r] * y3)
         k += 4
     while k < w:
         yk = y[c0 + k]
         q = p0 + k * h
-        for r in range(h):
+        for r in range(lo, hi):
             work[r] += block[q + r] * yk
         k += 1
     r0 = rptr[s] + w
-    for r in range(h):
+    for r in range(lo, hi):
         row = rows[r0 + r]
         if private and top[row]:
             acc[row] += work[r]
@@ -162,17 +170,23 @@ def _forward_super(s, y, acc, work, top, start, rows, rptr, block, bptr, private
 
 
 @numba.njit(**_JIT_DOT)
-def _backward_super(s, x, tmp, work, start, rows, rptr, block, bptr):
+def _forward_super(s, y, acc, work, top, start, rows, rptr, block, bptr, private):
+    _forward_triangle(s, y, start, block, bptr)
+    h = rptr[s + 1] - rptr[s] - (start[s + 1] - start[s])
+    if h > 0:
+        _forward_panel(s, 0, h, y, acc, work, top, start, rows, rptr, block, bptr, private)
+
+
+@numba.njit(**_JIT_DOT)
+def _backward_panel(s, lo, hi, x, tmp, work, start, rows, rptr, block, bptr):
+    """Columns ``lo:hi`` of supernode ``s``: ``tmp = x_s - P^T x[rows]`` (``work`` holds
+    the gathered ``x[rows]``)."""
     c0 = start[s]
     w = start[s + 1] - c0
     h = rptr[s + 1] - rptr[s] - w
-    b0 = bptr[s]
-    r0 = rptr[s] + w
-    for r in range(h):
-        work[r] = x[rows[r0 + r]]
-    p0 = b0 + w * w
-    k = 0
-    while k + 4 <= w:                     # panel: four column dot products per pass
+    p0 = bptr[s] + w * w
+    k = lo
+    while k + 4 <= hi:                    # four column dot products per pass
         q = p0 + k * h
         a0 = 0.0
         a1 = 0.0
@@ -189,14 +203,21 @@ def _backward_super(s, x, tmp, work, start, rows, rptr, block, bptr):
         tmp[k + 2] = x[c0 + k + 2] - a2
         tmp[k + 3] = x[c0 + k + 3] - a3
         k += 4
-    while k < w:
+    while k < hi:
         q = p0 + k * h
         a = 0.0
         for r in range(h):
             a += block[q + r] * work[r]
         tmp[k] = x[c0 + k] - a
         k += 1
-    for k in range(w - 1, -1, -1):        # transposed triangle: row k updates the earlier unknowns
+
+
+@numba.njit(**_JIT_DOT)
+def _backward_triangle(s, x, tmp, start, block, bptr):
+    c0 = start[s]
+    w = start[s + 1] - c0
+    b0 = bptr[s]
+    for k in range(w - 1, -1, -1):        # transposed: row k updates the earlier unknowns
         base = b0 + k * w
         xk = tmp[k] / block[base + k]
         x[c0 + k] = xk
@@ -204,9 +225,48 @@ def _backward_super(s, x, tmp, work, start, rows, rptr, block, bptr):
             tmp[i] -= block[base + i] * xk
 
 
+@numba.njit(**_JIT_DOT)
+def _gather(s, lo, hi, x, work, start, rows, rptr):
+    r0 = rptr[s] + start[s + 1] - start[s]
+    for r in range(lo, hi):
+        work[r] = x[rows[r0 + r]]
+
+
+@numba.njit(**_JIT_DOT)
+def _backward_super(s, x, tmp, work, start, rows, rptr, block, bptr):
+    w = start[s + 1] - start[s]
+    h = rptr[s + 1] - rptr[s] - w
+    _gather(s, 0, h, x, work, start, rows, rptr)
+    _backward_panel(s, 0, w, x, tmp, work, start, rows, rptr, block, bptr)
+    _backward_triangle(s, x, tmp, start, block, bptr)
+
+
+SPLIT_PANEL = 32768
+"""Panels of top-set supernodes with at least this many entries are split between
+the groups (rows in the forward solve, columns in the backward one)."""
+
+@numba.njit(cache=True, nogil=True, parallel=True)
+def _forward_split(s, n_parts, y, acc, work, top, start, rows, rptr, block, bptr):
+    h = rptr[s + 1] - rptr[s] - (start[s + 1] - start[s])
+    for t in numba.prange(n_parts):
+        _forward_panel(s, t * h // n_parts, (t + 1) * h // n_parts, y, acc, work, top, start,
+                       rows, rptr, block, bptr, False)
+
+
+@numba.njit(cache=True, nogil=True, parallel=True)
+def _backward_split(s, n_parts, x, tmp, work, start, rows, rptr, block, bptr):
+    w = start[s + 1] - start[s]
+    h = rptr[s + 1] - rptr[s] - w
+    for t in numba.prange(n_parts):
+        _gather(s, t * h // n_parts, (t + 1) * h // n_parts, x, work, start, rows, rptr)
+    for t in numba.prange(n_parts):
+        _backward_panel(s, t * w // n_parts, (t + 1) * w // n_parts, x, tmp, work, start,
+                        rows, rptr, block, bptr)
+
+
 @numba.njit(cache=True, nogil=True, parallel=True)
 def _solve(b, perm, start, rows, rptr, block, bptr, top, top_rows, top_supers,
-           group_supers, group_ptr, max_width, max_height, out):
+           group_supers, group_ptr, max_width, max_height, split_panel, out):
     """``out = A^{-1} b`` with ``P A P^T = L L^T`` (``perm``: ``(P b) = b[perm]``)."""
     n = b.size
     n_groups = group_ptr.size - 1
@@ -225,10 +285,25 @@ def _solve(b, perm, start, rows, rptr, block, bptr, top, top_rows, top_supers,
         for i in top_rows:
             y[i] -= a[i]
     for q in range(top_supers.size):
-        _forward_super(top_supers[q], y, acc[0], work[0], top, start, rows, rptr, block, bptr,
-                       False)
+        s = top_supers[q]
+        w = start[s + 1] - start[s]
+        h = rptr[s + 1] - rptr[s] - w
+        _forward_triangle(s, y, start, block, bptr)
+        if n_groups > 1 and h * w >= split_panel:
+            _forward_split(s, n_groups, y, acc[0], work[0], top, start, rows, rptr, block, bptr)
+        elif h > 0:
+            _forward_panel(s, 0, h, y, acc[0], work[0], top, start, rows, rptr, block, bptr,
+                           False)
     for q in range(top_supers.size - 1, -1, -1):
-        _backward_super(top_supers[q], y, tmp[0], work[0], start, rows, rptr, block, bptr)
+        s = top_supers[q]
+        w = start[s + 1] - start[s]
+        h = rptr[s + 1] - rptr[s] - w
+        if n_groups > 1 and h * w >= split_panel:
+            _backward_split(s, n_groups, y, tmp[0], work[0], start, rows, rptr, block, bptr)
+        else:
+            _gather(s, 0, h, y, work[0], start, rows, rptr)
+            _backward_panel(s, 0, w, y, tmp[0], work[0], start, rows, rptr, block, bptr)
+        _backward_triangle(s, y, tmp[0], start, block, bptr)
     for g in numba.prange(n_groups):
         for q in range(group_ptr[g + 1] - 1, group_ptr[g] - 1, -1):
             _backward_super(group_supers[q], y, tmp[g], work[g], start, rows, rptr, block, bptr)
@@ -283,6 +358,9 @@ class SupernodalSolve:
     n_groups : int
         Number of parallel subtree groups (default 2, the cores of the CI
         machine); any number of Numba threads gives the same result.
+    split_panel : int
+        Top-set panels with at least this many entries are split between the
+        groups (default :data:`SPLIT_PANEL`).
 
     Attributes
     ----------
@@ -291,7 +369,7 @@ class SupernodalSolve:
         Share of the factor's work inside the parallel groups.
     """
 
-    def __init__(self, lower, perm, n_groups=2):
+    def __init__(self, lower, perm, n_groups=2, split_panel=SPLIT_PANEL):
         import scipy.sparse as sp
 
         lower = sp.csc_matrix(lower)
@@ -312,6 +390,7 @@ class SupernodalSolve:
         n_groups = int(n_groups)
         if n_groups < 1:
             raise ValueError(f"n_groups must be >= 1, got {n_groups!r}")
+        self.split_panel = int(split_panel)
         lower.sort_indices()
         indptr = lower.indptr.astype(np.int64)
         indices = lower.indices.astype(np.int64)
@@ -367,5 +446,5 @@ class SupernodalSolve:
         out = np.empty(self.n)
         _solve(b, self.perm, self.start, self.rows, self.rptr, self.block, self.bptr, self.top,
                self.top_rows, self.top_supers, self.group_supers, self.group_ptr,
-               self.max_width, max(self.max_height, 1), out)
+               self.max_width, max(self.max_height, 1), self.split_panel, out)
         return out

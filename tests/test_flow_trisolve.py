@@ -57,11 +57,12 @@ def test_supernodal_solve_matches_a_dense_solve():
         assert np.abs(x - ref).max() <= 1e-10 * np.abs(ref).max()
 
 
-@pytest.mark.parametrize("groups", [1, 2, 3, 5])
-def test_any_number_of_groups_and_threads_gives_the_same_solution(groups):
+@pytest.mark.parametrize("groups, split_panel", [(1, 32768), (2, 32768), (2, 1), (3, 1), (5, 64)])
+def test_any_number_of_groups_and_threads_gives_the_same_solution(groups, split_panel):
+    """Also with the top-set panels split between the groups (``split_panel`` small)."""
     a, pts = grid_laplacian(m=8, seed=groups)
     lower, perm = dense_factor(a, pts)
-    solve = SupernodalSolve(lower, perm, n_groups=groups)
+    solve = SupernodalSolve(lower, perm, n_groups=groups, split_panel=split_panel)
     b = np.random.default_rng(0).standard_normal(a.shape[0])
     threads = numba.get_num_threads()
     try:
