@@ -43,7 +43,11 @@ serial :class:`coupling.CouplingManager` whose window is the thermal ``max_dt()`
 (capped at ``--max-substeps`` DEM steps, default 1000), the DEM sub-cycling at its
 step and the contacts copied into the thermal participant every window; ``share`` =
 (thermal + field copies) / DEM wall time, from the manager's timing over three
-windows after one warm-up window.
+windows after one warm-up window. ``coupled_flow`` uses the frozen Stokes field of
+``thermal_flow``; ``coupled_thm`` adds a live :class:`flow.FlowParticipant` (10 Pa
+across x, re-solved every window, fluid forces to the DEM), so the thermal
+participant re-assembles its operator for the new throat fluxes every window
+(``coupled_thm_flow``: the flow participant's own time per DEM step).
 
 ``thermal_dt_flow_all_explicit`` is the stable step with ``stiff_pores=0`` (every
 pore explicit): on the lattice the sliver tetrahedra set it below the DEM step
@@ -171,17 +175,32 @@ def run(n, steps, repeat, flow, packing="lattice", max_substeps=1000):
         explicit.exchange.write("contact_pairs", pairs)
         explicit.exchange.write("contact_overlap", overlap)
         row["thermal_dt_flow_all_explicit"] = explicit.stable_dt()
-    for label, participant in [("dry", th)] + ([("flow", tf)] if flow else []):
-        boxed = Scene(gravity=(0, 0, 0))          # held by walls: the lattice stays dense
+    def boxed():
+        scene = Scene(gravity=(0, 0, 0))          # held by walls: the lattice stays dense
         material = Material(young=1e7, poisson=0.25, density=2500, friction=0.3)
-        boxed.add_spheres(c, r, material)
-        boxed.add_box(lo, hi, material)
+        scene.add_spheres(c, r, material)
+        scene.add_box(lo, hi, material)
+        return scene
+
+    for label, participant in [("dry", th)] + ([("flow", tf)] if flow else []):
         row.update({f"coupled_{label}_{k}": v for k, v in
-                    coupled(boxed, participant, dt, max_substeps).items()})
+                    coupled(boxed(), participant, dt, max_substeps).items()})
+    if flow:                                      # the flow field re-solved every window
+        from flow import FlowParticipant
+        live = FlowParticipant(c, r, lo, hi, viscosity=1e-3, displacement_tolerance=float("inf"))
+        live.set_face_pressure("x_lo", 10.0)
+        live.set_face_pressure("x_hi", 0.0)
+        heat = ThermalParticipant(c, r, lo, hi, contacts="exchange", temperature=300.0,
+                                  fluid=Fluid(), flow=live, **solid)
+        heat.set_inlet_temperature("x_lo", 350.0)
+        scene = boxed()
+        live.step(dt)                             # a network for the thermal max_dt
+        row.update({f"coupled_thm_{k}": v for k, v in
+                    coupled(scene, heat, dt, max_substeps, flow=live).items()})
     return row
 
 
-def coupled(scene, thermal, dem_dt, max_substeps, n_windows=3):
+def coupled(scene, thermal, dem_dt, max_substeps, n_windows=3, flow=None):
     """Thermal share of a real coupled run: ``scene`` and ``thermal`` in a
     :class:`coupling.CouplingManager` (serial), window = ``min(thermal.max_dt(),
     max_substeps * dem_dt)``, the DEM sub-cycling at ``dem_dt``, the contacts copied
@@ -193,10 +212,14 @@ def coupled(scene, thermal, dem_dt, max_substeps, n_windows=3):
     window = min(thermal.max_dt(), max_substeps * dem_dt)
     substeps = max(1, int(round(window / dem_dt)))
     window = substeps * dem_dt
-    m = CouplingManager([scene, thermal],
-                        [Coupling(scene.name, "contact_pairs", thermal.name, "contact_pairs"),
-                         Coupling(scene.name, "contact_overlap", thermal.name, "contact_overlap")],
-                        window=window, substeps={scene.name: substeps})
+    couplings = [Coupling(scene.name, "contact_pairs", thermal.name, "contact_pairs"),
+                 Coupling(scene.name, "contact_overlap", thermal.name, "contact_overlap")]
+    participants = [scene, thermal]
+    if flow is not None:                  # DEM -> flow -> heat, fluid forces back to the DEM
+        participants = [scene, flow, thermal]
+        couplings += [Coupling(scene.name, "position", flow.name, "position"),
+                      Coupling(flow.name, "fluid_force", scene.name, "external_force")]
+    m = CouplingManager(participants, couplings, window=window, substeps={scene.name: substeps})
     m.run(n_windows=1, progress=False)                              # warm-up
     before = {k: v["wall_time"] for k, v in m.timing.items()}
     m.run(n_windows=n_windows, progress=False)
@@ -204,8 +227,11 @@ def coupled(scene, thermal, dem_dt, max_substeps, n_windows=3):
     steps = substeps * n_windows
     dem, th, copies = wall[scene.name] / steps, wall[thermal.name] / steps, wall["manager"] / steps
     contacts = 2 * scene.exchange.read("contact_overlap").shape[0] / thermal.n_particles
-    return dict(dem_steps_per_window=substeps, dem=dem, thermal=th, copies=copies,
-                share=(th + copies) / dem, contacts_per_particle_end=contacts)
+    out = dict(dem_steps_per_window=substeps, dem=dem, thermal=th, copies=copies,
+               share=(th + copies) / dem, contacts_per_particle_end=contacts)
+    if flow is not None:
+        out["flow"] = wall[flow.name] / steps
+    return out
 
 
 def main(argv=None):
@@ -229,14 +255,15 @@ def main(argv=None):
           "when sub-cycling at the thermal stable step")
     print(f"{'spheres':>8} {'c/p':>5} {'dem ms':>7} {'read ms':>7} {'dry ms':>7} {'flow ms':>8} "
           f"{'dry/dem':>8} {'flow/dem':>8} {'dt_flow s':>9} {'dry amort':>9} {'flow amort':>10} "
-          f"{'dry coupl':>9} {'flow coupl':>10}")
+          f"{'dry coupl':>9} {'flow coupl':>10} {'thm coupl':>9}")
     for r in rows:
         print(f"{r['n_particles']:>8} {r['contacts_per_particle']:>5.2f} {1e3 * r['dem']:>7.3f} "
               f"{1e3 * r['contacts_read']:>7.3f} {1e3 * r['thermal_dry']:>7.3f} "
               f"{1e3 * r.get('thermal_flow', nan):>8.3f} {r['ratio_dry']:>8.3f} "
               f"{r.get('ratio_flow', nan):>8.3f} {r.get('thermal_dt_flow', nan):>9.2e} "
               f"{r['ratio_dry_amortised']:>9.1e} {r.get('ratio_flow_amortised', nan):>10.1e} "
-              f"{r['coupled_dry_share']:>9.1e} {r.get('coupled_flow_share', nan):>10.1e}")
+              f"{r['coupled_dry_share']:>9.1e} {r.get('coupled_flow_share', nan):>10.1e} "
+              f"{r.get('coupled_thm_share', nan):>9.1e}")
     os.makedirs(os.path.dirname(os.path.abspath(a.out)), exist_ok=True)
     tmp = a.out + ".tmp"
     with open(tmp, "w") as f:

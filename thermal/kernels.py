@@ -397,3 +397,124 @@ def volume_source(pore_t, old_pore_t, void_volume, beta, particle_t, old_particl
         if a != 0.0:
             rdot = radius0[p] * a * (particle_t[p] - old_particle_t[p]) / dt
             out[link_pore[c]] += link_area[c] * rdot
+
+
+# -- assembly of the static operator (once per network or flow field) ----------------------
+@njit(**JIT)
+def link_diagonals(li, lj, g, fixed, diag, diag_fixed):
+    """Conduction links ``(li, lj, g)`` added to the diagonal [W/K] of both ends and, for
+    an end whose other end is fixed, to ``diag_fixed``."""
+    for k in range(li.shape[0]):
+        i = li[k]
+        j = lj[k]
+        gk = g[k]
+        diag[i] += gk
+        diag[j] += gk
+        if fixed[j]:
+            diag_fixed[i] += gk
+        if fixed[i]:
+            diag_fixed[j] += gk
+
+
+@njit(**JIT)
+def advection_diagonals(throat_a, throat_b, q, rho_c, fixed, diag, diag_fixed, aq):
+    """Upwind advection ``aq = rho_c |q|`` [W/K] of each throat added to the diagonal of
+    its upstream node (and to ``diag_fixed`` when the downstream node is fixed)."""
+    for t in range(q.shape[0]):
+        a = rho_c * abs(q[t])
+        aq[t] = a
+        up = throat_a[t] if q[t] >= 0 else throat_b[t]
+        down = throat_b[t] if q[t] >= 0 else throat_a[t]
+        diag[up] += a
+        if fixed[down]:
+            diag_fixed[up] += a
+
+
+@njit(**JIT)
+def link_weights(slots, values, slot_ab, slot_ba, q, aq, ptr, col, fixed, value, weight, to_fixed):
+    """CSR weights of the network: the link conductances at ``slots`` (both directions),
+    the advection ``aq`` in the row of the downstream node and the column of the
+    upstream one; fixed rows zeroed, fixed columns moved to ``to_fixed`` (their heat at
+    the imposed ``value``) and zeroed. Returns the sum of ``to_fixed`` over free rows."""
+    for k in range(slots.shape[0]):
+        weight[slots[k]] += values[k]
+    for t in range(q.shape[0]):
+        weight[slot_ba[t] if q[t] >= 0 else slot_ab[t]] += aq[t]
+    total = 0.0
+    for i in range(ptr.shape[0] - 1):
+        if fixed[i]:
+            for e in range(ptr[i], ptr[i + 1]):
+                weight[e] = 0.0
+            continue
+        s = 0.0
+        for e in range(ptr[i], ptr[i + 1]):
+            c = col[e]
+            if fixed[c]:
+                s += weight[e] * value[c]
+                weight[e] = 0.0
+        to_fixed[i] += s
+        total += s
+    return total
+
+
+@njit(**JIT)
+def stiff_blocks(ptr, col, weight, stiff, local, diag):
+    """COO triplets of the stiff-pore blocks of the weight matrix ``W`` (CSR): ``ss``
+    (stiff rows and columns, local indices), ``so`` (stiff rows, local; the other
+    columns, global) and ``corr`` = ``W[:, S] - diag`` on the stiff diagonal (all
+    rows, global; local columns), each without explicit zeros except ``ss``/``so``
+    entries of ``W`` (kept, as the sparse slicing they replace does)."""
+    n_ss = 0
+    n_so = 0
+    n_c = 0
+    n_rows = ptr.shape[0] - 1
+    for i in range(n_rows):
+        for e in range(ptr[i], ptr[i + 1]):
+            c = col[e]
+            if stiff[i]:
+                if stiff[c]:
+                    n_ss += 1
+                else:
+                    n_so += 1
+            if stiff[c] and weight[e] != 0.0:
+                n_c += 1
+        if stiff[i] and diag[i] != 0.0:
+            n_c += 1
+    ss_r = np.empty(n_ss, np.int64)
+    ss_c = np.empty(n_ss, np.int64)
+    ss_v = np.empty(n_ss)
+    so_r = np.empty(n_so, np.int64)
+    so_c = np.empty(n_so, np.int64)
+    so_v = np.empty(n_so)
+    c_r = np.empty(n_c, np.int64)
+    c_c = np.empty(n_c, np.int64)
+    c_v = np.empty(n_c)
+    a = 0
+    b = 0
+    d = 0
+    for i in range(n_rows):
+        for e in range(ptr[i], ptr[i + 1]):
+            c = col[e]
+            w = weight[e]
+            if stiff[i]:
+                if stiff[c]:
+                    ss_r[a] = local[i]
+                    ss_c[a] = local[c]
+                    ss_v[a] = w
+                    a += 1
+                else:
+                    so_r[b] = local[i]
+                    so_c[b] = c
+                    so_v[b] = w
+                    b += 1
+            if stiff[c] and w != 0.0:
+                c_r[d] = i
+                c_c[d] = local[c]
+                c_v[d] = w
+                d += 1
+        if stiff[i] and diag[i] != 0.0:
+            c_r[d] = i
+            c_c[d] = local[i]
+            c_v[d] = -diag[i]
+            d += 1
+    return ss_r, ss_c, ss_v, so_r, so_c, so_v, c_r, c_c, c_v

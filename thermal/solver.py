@@ -748,41 +748,32 @@ class ThermalParticipant:
         :func:`kernels.network_rates`)."""
         n_nodes, fixed = op["n_nodes"], op["fixed"]
         rho_c = self._rho_c()
-        w = []
         diag = np.zeros(n_nodes)
         diag_fixed = np.zeros(n_nodes)
         for li, lj, lg in op["links"]:
-            w += [lg, lg]
-            diag += np.bincount(li, lg, n_nodes) + np.bincount(lj, lg, n_nodes)
-            diag_fixed += (np.bincount(li, lg * fixed[lj], n_nodes)
-                           + np.bincount(lj, lg * fixed[li], n_nodes))
+            kernels.link_diagonals(li, lj, lg, fixed, diag, diag_fixed)
         q = op["throat_q"]
-        aq = None
+        aq = np.empty(q.size)
         if q.size:
-            up = np.where(q >= 0, op["throat_a"], op["throat_b"])
-            down = np.where(q >= 0, op["throat_b"], op["throat_a"])
-            aq = rho_c * np.abs(q)
-            diag += np.bincount(up, aq, n_nodes)
-            diag_fixed += np.bincount(up, aq * fixed[down], n_nodes)
+            kernels.advection_diagonals(op["throat_a"], op["throat_b"], q, rho_c, fixed, diag,
+                                        diag_fixed, aq)
         e = op["inflow"]
         outflow = rho_c * np.maximum(-e, 0.0)
         diag += outflow
         base = op["source"] + rho_c * np.maximum(e, 0.0) * op["t_in"]
         free = ~fixed
         from_fixed = 0.0
-        if w:
-            # values summed into the CSR pattern of the network (kept per network)
+        if op["links"]:
+            # values summed into the CSR pattern of the network (kept per network);
+            # advection: row downstream, column upstream; free rows only; the fixed
+            # columns hold constant temperatures: their heat goes into ``base``
             ptr, col, prow, slots, slot_ab, slot_ba = self._pattern(op)
-            weight = np.bincount(slots, np.concatenate(w), col.size)
-            if aq is not None:       # advection: row downstream, column upstream
-                weight += np.bincount(np.where(q >= 0, slot_ba, slot_ab), aq, col.size)
-            weight[fixed[prow]] = 0.0                                 # free rows only
-            # the fixed columns hold constant temperatures: their heat goes into ``base``
-            fcol = fixed[col]
-            to_fixed = np.bincount(prow[fcol], weight[fcol] * op["value"][col[fcol]], n_nodes)
-            weight[fcol] = 0.0
+            values = np.concatenate([x for _, _, lg in op["links"] for x in (lg, lg)])
+            weight = np.zeros(col.size)
+            to_fixed = np.zeros(n_nodes)
+            from_fixed = kernels.link_weights(slots, values, slot_ab, slot_ba, q, aq, ptr, col,
+                                              fixed, op["value"], weight, to_fixed)
             base = base + to_fixed
-            from_fixed = float(to_fixed[free].sum())
         else:
             ptr, col, weight = np.zeros(n_nodes + 1, np.int64), np.zeros(0, np.uint32), np.zeros(0)
         inflow_heat = rho_c * np.maximum(e, 0.0) * op["t_in"]
@@ -792,18 +783,17 @@ class ThermalParticipant:
         stiff = self._stiff_set(op, diag)
         extra = {}
         if stiff.any():
-            w_csr = sp.csr_matrix((weight, col.astype(np.int64), ptr), shape=(n_nodes, n_nodes))
             s_idx = np.flatnonzero(stiff)
-            rows_s = w_csr[s_idx]
-            so = rows_s.tocoo()
-            keep = ~stiff[so.col]
-            so = sp.csr_matrix((so.data[keep], (so.row[keep], so.col[keep])),
-                               shape=(s_idx.size, n_nodes))
-            corr = (w_csr[:, s_idx] - sp.csr_matrix((diag[s_idx], (s_idx, np.arange(s_idx.size))),
-                                                     shape=(n_nodes, s_idx.size))).tocsr()
-            corr.eliminate_zeros()
+            local = np.full(n_nodes, -1, np.int64)
+            local[s_idx] = np.arange(s_idx.size)
+            ss_r, ss_c, ss_v, so_r, so_c, so_v, c_r, c_c, c_v = kernels.stiff_blocks(
+                ptr, col, weight, stiff, local, diag)
+            m = s_idx.size
+            corr = sp.csr_matrix((c_v, (c_r, c_c)), shape=(n_nodes, m))
             touched = np.flatnonzero(np.diff(corr.indptr))      # free rows only (see above)
-            extra = dict(stiff_index=s_idx, stiff_ss=rows_s[:, s_idx].tocsc(), stiff_so=so,
+            extra = dict(stiff_index=s_idx,
+                         stiff_ss=sp.csc_matrix((ss_v, (ss_r, ss_c)), shape=(m, m)),
+                         stiff_so=sp.csr_matrix((so_v, (so_r, so_c)), shape=(m, n_nodes)),
                          stiff_rows=touched, stiff_corr=corr[touched], stiff_lu={})
         return dict(extra, ptr=ptr, col=col, weight=weight, diag_static=diag,
                     diag_fixed=diag_fixed, stiff=stiff, skip=fixed | stiff,
