@@ -431,13 +431,15 @@ def advection_diagonals(throat_a, throat_b, q, rho_c, fixed, diag, diag_fixed, a
 
 
 @njit(**JIT)
-def link_weights(slots, values, slot_ab, slot_ba, q, aq, ptr, col, fixed, value, weight, to_fixed):
-    """CSR weights of the network: the link conductances at ``slots`` (both directions),
-    the advection ``aq`` in the row of the downstream node and the column of the
+def link_weights(inverse, values, slot_ab, slot_ba, q, aq, ptr, col, fixed, value, weight,
+                 to_fixed):
+    """CSR weights of the network: entry ``e`` takes the link conductance
+    ``values[inverse[e]]`` (each entry is one link in one direction), plus the
+    advection ``aq`` in the row of the downstream node and the column of the
     upstream one; fixed rows zeroed, fixed columns moved to ``to_fixed`` (their heat at
     the imposed ``value``) and zeroed. Returns the sum of ``to_fixed`` over free rows."""
-    for k in range(slots.shape[0]):
-        weight[slots[k]] += values[k]
+    for e in range(weight.shape[0]):
+        weight[e] = values[inverse[e]]
     for t in range(q.shape[0]):
         weight[slot_ba[t] if q[t] >= 0 else slot_ab[t]] += aq[t]
     total = 0.0
@@ -458,27 +460,25 @@ def link_weights(slots, values, slot_ab, slot_ba, q, aq, ptr, col, fixed, value,
 
 
 @njit(**JIT)
-def stiff_blocks(ptr, col, weight, stiff, local, diag):
-    """COO triplets of the stiff-pore blocks of the weight matrix ``W`` (CSR): ``ss``
-    (stiff rows and columns, local indices), ``so`` (stiff rows, local; the other
-    columns, global) and ``corr`` = ``W[:, S] - diag`` on the stiff diagonal (all
-    rows, global; local columns), each without explicit zeros except ``ss``/``so``
-    entries of ``W`` (kept, as the sparse slicing they replace does)."""
+def stiff_blocks(ptr, col, transpose, weight, stiff_index, local, diag):
+    """COO triplets of the stiff-pore blocks of the weight matrix ``W`` (CSR, symmetric
+    pattern; ``transpose[e]`` is the entry of ``(j, i)`` for entry ``e = (i, j)``):
+    ``ss`` (stiff rows and columns, local indices), ``so`` (stiff rows, local; the other
+    columns, global) and ``corr`` = ``W[:, S] - diag`` on the stiff diagonal (global
+    rows, local columns, without zeros). Only the rows of the stiff nodes are read."""
     n_ss = 0
     n_so = 0
     n_c = 0
-    n_rows = ptr.shape[0] - 1
-    for i in range(n_rows):
+    for q in range(stiff_index.shape[0]):
+        i = stiff_index[q]
         for e in range(ptr[i], ptr[i + 1]):
-            c = col[e]
-            if stiff[i]:
-                if stiff[c]:
-                    n_ss += 1
-                else:
-                    n_so += 1
-            if stiff[c] and weight[e] != 0.0:
+            if local[col[e]] >= 0:
+                n_ss += 1
+            else:
+                n_so += 1
+            if weight[transpose[e]] != 0.0:
                 n_c += 1
-        if stiff[i] and diag[i] != 0.0:
+        if diag[i] != 0.0:
             n_c += 1
     ss_r = np.empty(n_ss, np.int64)
     ss_c = np.empty(n_ss, np.int64)
@@ -492,29 +492,29 @@ def stiff_blocks(ptr, col, weight, stiff, local, diag):
     a = 0
     b = 0
     d = 0
-    for i in range(n_rows):
+    for q in range(stiff_index.shape[0]):
+        i = stiff_index[q]
         for e in range(ptr[i], ptr[i + 1]):
             c = col[e]
-            w = weight[e]
-            if stiff[i]:
-                if stiff[c]:
-                    ss_r[a] = local[i]
-                    ss_c[a] = local[c]
-                    ss_v[a] = w
-                    a += 1
-                else:
-                    so_r[b] = local[i]
-                    so_c[b] = c
-                    so_v[b] = w
-                    b += 1
-            if stiff[c] and w != 0.0:
-                c_r[d] = i
-                c_c[d] = local[c]
-                c_v[d] = w
+            if local[c] >= 0:
+                ss_r[a] = q
+                ss_c[a] = local[c]
+                ss_v[a] = weight[e]
+                a += 1
+            else:
+                so_r[b] = q
+                so_c[b] = c
+                so_v[b] = weight[e]
+                b += 1
+            wt = weight[transpose[e]]             # entry (c, i): row c, stiff column i
+            if wt != 0.0:
+                c_r[d] = c
+                c_c[d] = q
+                c_v[d] = wt
                 d += 1
-        if stiff[i] and diag[i] != 0.0:
+        if diag[i] != 0.0:
             c_r[d] = i
-            c_c[d] = local[i]
+            c_c[d] = q
             c_v[d] = -diag[i]
             d += 1
     return ss_r, ss_c, ss_v, so_r, so_c, so_v, c_r, c_c, c_v

@@ -541,7 +541,8 @@ class ThermalParticipant:
                              volume=network.geometry["volume"][network.cells],
                              porosity=network.porosity())
             n = self.n_particles
-            self._net.update(node_particle=self._net["link_particle"],
+            self._net.update(on_face=network.boundary.any(axis=1),
+                             node_particle=self._net["link_particle"],
                              node_pore=n + self._net["link_pore"],
                              node_throat_a=n + network.throats[:, 0],
                              node_throat_b=n + network.throats[:, 1])
@@ -578,7 +579,9 @@ class ThermalParticipant:
         storage term is not an exchange with the outside)."""
         if self.network is None or self.pressure is None:
             return np.zeros(0 if self.network is None else self.network.n_pores)
-        on_face = self.network.boundary.any(axis=1)
+        on_face = self._net.get("on_face") if self._net is not None else None
+        if on_face is None or on_face.shape != (self.network.n_pores,):
+            on_face = self.network.boundary.any(axis=1)
         return np.where(on_face, self.network.laplacian() @ self.pressure, 0.0)
 
     def reynolds(self, flux=None, inflow=None):
@@ -597,15 +600,22 @@ class ThermalParticipant:
         inflow = self.pore_inflow() if inflow is None else inflow
         if flux.size == 0 and inflow.size == 0:
             return np.zeros(net.n_pores)
-        through = np.abs(inflow).copy()
-        np.add.at(through, net.throats[:, 0], np.abs(flux))
-        np.add.at(through, net.throats[:, 1], np.abs(flux))
-        u = 0.5 * through / np.maximum(self._net["volume"], 1e-300) ** (2.0 / 3.0)
-        r = self.radius()
-        dsum = np.bincount(self._net["link_pore"], 2.0 * r[self._net["link_particle"]],
-                           minlength=net.n_pores)
-        cnt = np.bincount(self._net["link_pore"], minlength=net.n_pores)
-        d = np.where(cnt > 0, dsum / np.maximum(cnt, 1), 2.0 * float(r.mean()))
+        nd = self._net
+        q = np.abs(flux)
+        through = np.abs(inflow) + np.bincount(net.throats[:, 0], q, net.n_pores) \
+            + np.bincount(net.throats[:, 1], q, net.n_pores)
+        if "area_scale" not in nd:                         # per network: V_f^(2/3)
+            nd["area_scale"] = np.maximum(nd["volume"], 1e-300) ** (2.0 / 3.0)
+        u = 0.5 * through / nd["area_scale"]
+        d = nd.get("mean_diameter") if not self._expanding else None
+        if d is None:
+            r = self.radius()
+            dsum = np.bincount(nd["link_pore"], 2.0 * r[nd["link_particle"]],
+                               minlength=net.n_pores)
+            cnt = np.bincount(nd["link_pore"], minlength=net.n_pores)
+            d = np.where(cnt > 0, dsum / np.maximum(cnt, 1), 2.0 * float(r.mean()))
+            if not self._expanding:
+                nd["mean_diameter"] = d
         return self.fluid.density * u * d / self.fluid.viscosity
 
     # -- boundary conditions -----------------------------------------------------------------
@@ -767,12 +777,12 @@ class ThermalParticipant:
             # values summed into the CSR pattern of the network (kept per network);
             # advection: row downstream, column upstream; free rows only; the fixed
             # columns hold constant temperatures: their heat goes into ``base``
-            ptr, col, prow, slots, slot_ab, slot_ba = self._pattern(op)
+            ptr, col, prow, inverse, transpose, slot_ab, slot_ba = self._pattern(op)
             values = np.concatenate([x for _, _, lg in op["links"] for x in (lg, lg)])
-            weight = np.zeros(col.size)
+            weight = np.empty(col.size)
             to_fixed = np.zeros(n_nodes)
-            from_fixed = kernels.link_weights(slots, values, slot_ab, slot_ba, q, aq, ptr, col,
-                                              fixed, op["value"], weight, to_fixed)
+            from_fixed = kernels.link_weights(inverse, values, slot_ab, slot_ba, q, aq, ptr,
+                                              col, fixed, op["value"], weight, to_fixed)
             base = base + to_fixed
         else:
             ptr, col, weight = np.zeros(n_nodes + 1, np.int64), np.zeros(0, np.uint32), np.zeros(0)
@@ -787,7 +797,7 @@ class ThermalParticipant:
             local = np.full(n_nodes, -1, np.int64)
             local[s_idx] = np.arange(s_idx.size)
             ss_r, ss_c, ss_v, so_r, so_c, so_v, c_r, c_c, c_v = kernels.stiff_blocks(
-                ptr, col, weight, stiff, local, diag)
+                ptr, col, transpose, weight, s_idx, local, diag)
             m = s_idx.size
             corr = sp.csr_matrix((c_v, (c_r, c_c)), shape=(n_nodes, m))
             touched = np.flatnonzero(np.diff(corr.indptr))      # free rows only (see above)
@@ -808,23 +818,29 @@ class ThermalParticipant:
     def _pattern(self, op):
         """CSR pattern of the network links in both directions (sorted columns), kept
         in the network data: ``indptr``, ``indices`` (uint32), the row of each entry,
-        the entry of each link end (order of ``op["links"]``, both directions) and of each
-        throat ``(a, b)`` and ``(b, a)``."""
+        for each entry the link end it holds (index into the links of ``op["links"]``
+        concatenated in both directions; every pair of nodes has one link), the entry
+        of its transpose, and the entry of each throat ``(a, b)`` and ``(b, a)``."""
         nd, n_nodes = self._net, op["n_nodes"]
         pat = nd.get("pattern")
-        if pat is not None and pat[0] == n_nodes:
+        if pat is not None and pat[0] == (n_nodes, 2):      # 2: layout of this version
             return pat[1]
         rows = np.concatenate([x for li, lj, _ in op["links"] for x in (li, lj)])
         cols = np.concatenate([x for li, lj, _ in op["links"] for x in (lj, li)])
         keys = rows * n_nodes + cols
-        uniq = np.unique(keys)
+        order = np.argsort(keys, kind="stable")
+        uniq = keys[order]
+        if uniq.size > 1 and np.any(uniq[1:] == uniq[:-1]):
+            raise ValueError("two links join the same pair of nodes; the network's links "
+                             "must be unique")
         prow, pcol = uniq // n_nodes, uniq % n_nodes
         indptr = np.concatenate([[0], np.cumsum(np.bincount(prow, minlength=n_nodes))])
         ta, tb = nd["node_throat_a"], nd["node_throat_b"]
-        out = (indptr.astype(np.int64), pcol.astype(np.uint32), prow,
-               np.searchsorted(uniq, keys), np.searchsorted(uniq, ta * n_nodes + tb),
+        out = (indptr.astype(np.int64), pcol.astype(np.uint32), prow, order.astype(np.int64),
+               np.searchsorted(uniq, pcol * n_nodes + prow),
+               np.searchsorted(uniq, ta * n_nodes + tb),
                np.searchsorted(uniq, tb * n_nodes + ta))
-        nd["pattern"] = (n_nodes, out)
+        nd["pattern"] = ((n_nodes, 2), out)
         return out
 
     def _stiff_set(self, op, diag):
