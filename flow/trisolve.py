@@ -114,7 +114,7 @@ def _blocks(indptr, indices, data, start, n):
 
 @numba.njit(**_JIT)
 def _subtree_work(parent, work):
-    total = work.astype(np.float64).copy()
+    total = work.astype(np.float64)
     for s in range(parent.size):          # children have lower numbers than parents
         if parent[s] >= 0:
             total[parent[s]] += total[s]
@@ -266,24 +266,24 @@ def _backward_split(s, n_parts, x, tmp, work, start, rows, rptr, block, bptr):
 
 @numba.njit(cache=True, nogil=True, parallel=True)
 def _solve(b, perm, start, rows, rptr, block, bptr, top, top_rows, top_supers,
-           group_supers, group_ptr, max_width, max_height, split_panel, out):
-    """``out = A^{-1} b`` with ``P A P^T = L L^T`` (``perm``: ``(P b) = b[perm]``)."""
+           group_supers, group_ptr, split_panel, y, acc, work, tmp, out):
+    """``out = A^{-1} b`` with ``P A P^T = L L^T`` (``perm``: ``(P b) = b[perm]``).
+
+    Scratch: ``y`` (n), ``acc`` (groups, n; zero on entry and on return), ``work``
+    (groups, max panel height), ``tmp`` (groups, max width)."""
     n = b.size
     n_groups = group_ptr.size - 1
-    y = np.empty(n)
     for i in range(n):
         y[i] = b[perm[i]]
-    acc = np.zeros((n_groups, n))
-    work = np.empty((n_groups, max_height))
-    tmp = np.empty((n_groups, max_width))
     for g in numba.prange(n_groups):
         for q in range(group_ptr[g], group_ptr[g + 1]):
             _forward_super(group_supers[q], y, acc[g], work[g], top, start, rows, rptr, block,
                            bptr, True)
-    for g in range(n_groups):
+    for g in range(n_groups):                 # only top rows were accumulated
         a = acc[g]
         for i in top_rows:
             y[i] -= a[i]
+            a[i] = 0.0
     for q in range(top_supers.size):
         s = top_supers[q]
         w = start[s + 1] - start[s]
@@ -341,7 +341,7 @@ def _split(parent, work, n_groups, max_expansions=256):
         top_work += work[s]
         for c in children[s]:
             heapq.heappush(heap, (-subtree[c], c))
-    return best[1], best[2], subtree
+    return best[1], best[2]
 
 
 class SupernodalSolve:
@@ -415,7 +415,7 @@ class SupernodalSolve:
         self.n_supernodes = start.size - 1
         width = np.diff(start)
         work = (np.diff(self.rptr) * width).astype(np.float64)
-        expanded, assign, _ = _split(parent, work, n_groups)
+        expanded, assign = _split(parent, work, n_groups)
         # owner of each supernode: its subtree root's group, or -1 (top)
         owner = np.full(self.n_supernodes, -2, np.int64)
         owner[np.asarray(expanded, dtype=np.int64)] = -1
@@ -436,6 +436,11 @@ class SupernodalSolve:
         self.max_width = int(width.max()) if width.size else 1
         height = np.diff(self.rptr) - width
         self.max_height = int(height.max()) if height.size else 1
+        # scratch of _solve, kept across calls (a solve is not re-entrant)
+        self._y = np.empty(n)
+        self._acc = np.zeros((n_groups, n))
+        self._work = np.empty((n_groups, max(self.max_height, 1)))
+        self._tmp = np.empty((n_groups, self.max_width))
         total = float(work.sum()) or 1.0
         self.parallel_fraction = float(work[owner >= 0].sum()) / total
 
@@ -446,5 +451,5 @@ class SupernodalSolve:
         out = np.empty(self.n)
         _solve(b, self.perm, self.start, self.rows, self.rptr, self.block, self.bptr, self.top,
                self.top_rows, self.top_supers, self.group_supers, self.group_ptr,
-               self.max_width, max(self.max_height, 1), self.split_panel, out)
+               self.split_panel, self._y, self._acc, self._work, self._tmp, out)
         return out

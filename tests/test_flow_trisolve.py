@@ -11,7 +11,7 @@ import scipy.sparse as sp
 
 from flow import PoreNetwork, StokesSolver
 from flow.solver import THREADED_SOLVE_AFTER, cholmod_available, factorize, nested_dissection
-from flow.sparse import ParallelCSR
+from flow.sparse import ParallelCSR, _csr_matvec
 from flow.trisolve import SupernodalSolve
 
 LO, HI = np.zeros(3), np.full(3, 1e-2)
@@ -148,6 +148,9 @@ def test_parallel_csr_is_bitwise_scipy_for_one_and_two_threads():
     try:
         for nt in (1, 2):
             numba.set_num_threads(min(nt, numba.config.NUMBA_NUM_THREADS))
+            out = np.empty(700)                   # the kernel itself (op @ x calls SciPy on 1)
+            _csr_matvec(op._bounds, op._indptr, op._indices, op._data, x, out)
+            assert np.array_equal(out, ref)
             assert np.array_equal(op @ x, ref)
     finally:
         numba.set_num_threads(threads)

@@ -777,7 +777,7 @@ class ThermalParticipant:
             # values summed into the CSR pattern of the network (kept per network);
             # advection: row downstream, column upstream; free rows only; the fixed
             # columns hold constant temperatures: their heat goes into ``base``
-            ptr, col, prow, inverse, transpose, slot_ab, slot_ba = self._pattern(op)
+            ptr, col, inverse, transpose, slot_ab, slot_ba = self._pattern(op)
             values = np.concatenate([x for _, _, lg in op["links"] for x in (lg, lg)])
             weight = np.empty(col.size)
             to_fixed = np.zeros(n_nodes)
@@ -817,13 +817,12 @@ class ThermalParticipant:
 
     def _pattern(self, op):
         """CSR pattern of the network links in both directions (sorted columns), kept
-        in the network data: ``indptr``, ``indices`` (uint32), the row of each entry,
-        for each entry the link end it holds (index into the links of ``op["links"]``
+        in the network data: ``indptr``, ``indices`` (uint32), for each entry the link end it holds (index into the links of ``op["links"]``
         concatenated in both directions; every pair of nodes has one link), the entry
         of its transpose, and the entry of each throat ``(a, b)`` and ``(b, a)``."""
         nd, n_nodes = self._net, op["n_nodes"]
         pat = nd.get("pattern")
-        if pat is not None and pat[0] == (n_nodes, 2):      # 2: layout of this version
+        if pat is not None and pat[0] == (n_nodes, 3):      # 3: layout of this version
             return pat[1]
         rows = np.concatenate([x for li, lj, _ in op["links"] for x in (li, lj)])
         cols = np.concatenate([x for li, lj, _ in op["links"] for x in (lj, li)])
@@ -836,11 +835,11 @@ class ThermalParticipant:
         prow, pcol = uniq // n_nodes, uniq % n_nodes
         indptr = np.concatenate([[0], np.cumsum(np.bincount(prow, minlength=n_nodes))])
         ta, tb = nd["node_throat_a"], nd["node_throat_b"]
-        out = (indptr.astype(np.int64), pcol.astype(np.uint32), prow, order.astype(np.int64),
+        out = (indptr.astype(np.int64), pcol.astype(np.uint32), order.astype(np.int64),
                np.searchsorted(uniq, pcol * n_nodes + prow),
                np.searchsorted(uniq, ta * n_nodes + tb),
                np.searchsorted(uniq, tb * n_nodes + ta))
-        nd["pattern"] = ((n_nodes, 2), out)
+        nd["pattern"] = ((n_nodes, 3), out)
         return out
 
     def _stiff_set(self, op, diag):
