@@ -295,8 +295,9 @@ class DaskEvaluator(SerialEvaluator):
         for k in range(n_chunks):
             self._start_actor(k, workers[k * len(workers) // n_chunks])
 
-    def _recover(self) -> bool:
-        """Rebuild the actors of dead workers on live ones; True if any was rebuilt."""
+    def _recover(self, failed: set[int]) -> bool:
+        """Rebuild on live workers the actors whose worker is gone and those whose call
+        failed (`failed`); True if any was rebuilt."""
         deadline = time.monotonic() + 60.0
         live = self.worker_addresses()
         while not live and time.monotonic() < deadline:
@@ -304,17 +305,20 @@ class DaskEvaluator(SerialEvaluator):
             live = self.worker_addresses()
         if not live:
             raise ConnectionError("all Dask workers were lost")
-        lost = [k for k, w in enumerate(self._workers) if w not in live]
+        lost = sorted({k for k, w in enumerate(self._workers) if w not in live} | set(failed))
         for j, k in enumerate(lost):
-            self._start_actor(k, live[j % len(live)])
+            # a failed actor's worker may still be listed for a moment: prefer another one
+            others = [w for w in live if w != self._workers[k]] or live
+            self._start_actor(k, others[j % len(others)])
         self.recoveries += len(lost)
         return bool(lost)
 
-    def _gather(self, futures) -> tuple[list, bool]:
-        """Results of actor futures; polls, so a dead worker is noticed even if its future hangs."""
+    def _gather(self, futures) -> tuple[list, set[int]]:
+        """Results of actor futures (None: not issued) and the indices whose worker was lost;
+        polls, so a dead worker is noticed even if its future hangs."""
         results = [None] * len(futures)
-        pending = set(range(len(futures)))
-        lost = False
+        pending = {k for k, f in enumerate(futures) if f is not None}
+        lost = set()
         next_check = time.monotonic() + self.liveness_interval
         while pending:
             for k in [k for k in pending if futures[k].done()]:
@@ -324,13 +328,12 @@ class DaskEvaluator(SerialEvaluator):
                 except PointFailure:
                     raise
                 except (OSError, RuntimeError):      # the actor's worker is gone
-                    lost = True
+                    lost.add(k)
             if pending and time.monotonic() >= next_check:
                 live = set(self.worker_addresses())
                 dead = {k for k in pending if self._workers[k] not in live}
-                if dead:
-                    lost = True
-                    pending -= dead
+                lost |= dead
+                pending -= dead
                 next_check = time.monotonic() + self.liveness_interval
             if pending:
                 time.sleep(0.002)
@@ -344,12 +347,18 @@ class DaskEvaluator(SerialEvaluator):
         the call is simply re-issued on all actors.
         """
         for _ in range(3):
-            futures = [getattr(a, method)(*args_of(k)) for k, a in enumerate(self._actors)]
+            futures, refused = [], set()
+            for k, a in enumerate(self._actors):
+                try:
+                    futures.append(getattr(a, method)(*args_of(k)))
+                except (OSError, RuntimeError):      # the proxy already knows its worker died
+                    futures.append(None)
+                    refused.add(k)
             results, lost = self._gather(futures)
+            lost |= refused
             if not lost:
                 return results
-            if not self._recover():
-                raise RuntimeError(f"Dask call {method!r} failed but no worker was lost")
+            self._recover(lost)
         raise RuntimeError(f"Dask call {method!r} kept failing after worker recovery")
 
     def update(self, strain_increments):

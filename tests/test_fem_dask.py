@@ -1,6 +1,7 @@
 """Gauss points on Dask: 1 and 2 workers bitwise identical to serial; worker-kill recovery."""
 import os
 import signal
+import time
 
 import numpy as np
 import pytest
@@ -72,17 +73,24 @@ def test_dask_two_workers_bitwise_identical_to_serial(reference, two_workers, ch
         assert len(set(ev._workers)) == 2 and len(ev._chunks) == 2 * chunks
 
 
-@pytest.mark.parametrize("backup_every", [2, None])
-def test_worker_kill_recovers_from_last_committed_state(reference, backup_every):
+@pytest.mark.parametrize("backup_every, noticed", [(2, False), (None, False), (None, True)])
+def test_worker_kill_recovers_from_last_committed_state(reference, backup_every, noticed):
     """SIGKILL of a worker after step 3: its points are rebuilt on a live worker from the last
-    backup (or the factory) plus the recorded committed steps; the run ends bitwise identical."""
+    backup (or the factory) plus the recorded committed steps; the run ends bitwise identical.
+    With `noticed`, the next call is issued only once the scheduler has dropped the dead worker,
+    so the actor proxy itself refuses the call (the case a loaded CI machine hit)."""
     with DaskEvaluator(n_workers=2, backup_every=backup_every) as ev:
         s = _problem(ev)
 
         def kill(solver, report):
             if len(solver.reports) == 3:
                 pids = ev.client.run(os.getpid)
-                os.kill(pids[ev._workers[-1]], signal.SIGKILL)
+                victim = ev._workers[-1]
+                os.kill(pids[victim], signal.SIGKILL)
+                deadline = time.monotonic() + 30.0
+                while noticed and victim in ev.worker_addresses() and time.monotonic() < deadline:
+                    time.sleep(0.01)
+                assert not noticed or victim not in ev.worker_addresses()
 
         s.solve(1.0, n_steps=6, callback=kill)
         assert ev.recoveries >= 1
