@@ -295,9 +295,9 @@ class DaskEvaluator(SerialEvaluator):
         for k in range(n_chunks):
             self._start_actor(k, workers[k * len(workers) // n_chunks])
 
-    def _recover(self, failed: set[int]) -> bool:
+    def _recover(self, failed: set[int]) -> None:
         """Rebuild on live workers the actors whose worker is gone and those whose call
-        failed (`failed`); True if any was rebuilt."""
+        failed (`failed`)."""
         deadline = time.monotonic() + 60.0
         live = self.worker_addresses()
         while not live and time.monotonic() < deadline:
@@ -311,14 +311,13 @@ class DaskEvaluator(SerialEvaluator):
             others = [w for w in live if w != self._workers[k]] or live
             self._start_actor(k, others[j % len(others)])
         self.recoveries += len(lost)
-        return bool(lost)
 
-    def _gather(self, futures) -> tuple[list, set[int]]:
-        """Results of actor futures (None: not issued) and the indices whose worker was lost;
-        polls, so a dead worker is noticed even if its future hangs."""
+    def _gather(self, futures) -> tuple[list, set[int], Exception | None]:
+        """Results of actor futures (None: not issued), the indices whose worker was lost and
+        the last error seen; polls, so a dead worker is noticed even if its future hangs."""
         results = [None] * len(futures)
         pending = {k for k, f in enumerate(futures) if f is not None}
-        lost = set()
+        lost, error = set(), None
         next_check = time.monotonic() + self.liveness_interval
         while pending:
             for k in [k for k in pending if futures[k].done()]:
@@ -327,8 +326,9 @@ class DaskEvaluator(SerialEvaluator):
                     results[k] = futures[k].result()
                 except PointFailure:
                     raise
-                except (OSError, RuntimeError):      # the actor's worker is gone
+                except (OSError, RuntimeError) as exc:   # the actor's worker is gone
                     lost.add(k)
+                    error = exc
             if pending and time.monotonic() >= next_check:
                 live = set(self.worker_addresses())
                 dead = {k for k in pending if self._workers[k] not in live}
@@ -337,7 +337,7 @@ class DaskEvaluator(SerialEvaluator):
                 next_check = time.monotonic() + self.liveness_interval
             if pending:
                 time.sleep(0.002)
-        return results, lost
+        return results, lost, error
 
     def _call_all(self, method: str, args_of: Callable[[int], tuple]):
         """Call `method` on every actor (in parallel) and gather, recovering lost workers.
@@ -346,20 +346,23 @@ class DaskEvaluator(SerialEvaluator):
         from it, ``commit``/``rollback`` are no-ops the second time), so after a recovery
         the call is simply re-issued on all actors.
         """
+        error = None
         for _ in range(3):
             futures, refused = [], set()
             for k, a in enumerate(self._actors):
                 try:
                     futures.append(getattr(a, method)(*args_of(k)))
-                except (OSError, RuntimeError):      # the proxy already knows its worker died
+                except (OSError, RuntimeError) as exc:   # the proxy knows its worker died
                     futures.append(None)
                     refused.add(k)
-            results, lost = self._gather(futures)
+                    error = exc
+            results, lost, gathered_error = self._gather(futures)
             lost |= refused
+            error = gathered_error or error
             if not lost:
                 return results
             self._recover(lost)
-        raise RuntimeError(f"Dask call {method!r} kept failing after worker recovery")
+        raise RuntimeError(f"Dask call {method!r} kept failing after worker recovery") from error
 
     def update(self, strain_increments):
         t0 = time.perf_counter()
