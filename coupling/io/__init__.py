@@ -8,9 +8,17 @@ so readers and restarts see the previous complete file or the new one, and
 each write removes the temporary files that killed writers left in its folder.
 The physics packages import it as they import the coupling protocol
 (:mod:`coupling.field`); it imports nothing from multigrain.
+
+:mod:`coupling.io.checkpoint` is the one checkpoint format: a *state tree*
+(nested dicts of arrays, scalars, strings and lists; what every participant's
+``save_state()`` returns) in an HDF5 file that h5py alone reads, with no pickle.
 """
 from .atomic import (atomic_write, check_folder, remove_stale_temporaries, stale_temporary,
                      temporary_path, write_bytes, write_text)
 
-__all__ = ["atomic_write", "check_folder", "remove_stale_temporaries", "stale_temporary",
+from .checkpoint import (CheckpointError, check_tree, read_checkpoint, read_tree,
+                         write_checkpoint, write_tree)
+
+__all__ = ["CheckpointError", "check_tree", "read_checkpoint", "read_tree", "write_checkpoint",
+           "write_tree", "atomic_write", "check_folder", "remove_stale_temporaries", "stale_temporary",
            "temporary_path", "write_bytes", "write_text"]
