@@ -211,7 +211,8 @@ def kernel(**options):
 
     def wrap(py_func):
         dispatcher = njit(**settings)(py_func)
-        if settings.get("cache") and StableFunctionCache is not None:
+        # (with NUMBA_DISABLE_JIT=1 njit returns the Python function itself: nothing to cache)
+        if settings.get("cache") and StableFunctionCache is not None and hasattr(dispatcher, "py_func"):
             dispatcher._cache = StableFunctionCache(dispatcher.py_func)
         return dispatcher
     return wrap

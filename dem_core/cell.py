@@ -372,7 +372,8 @@ class PeriodicScene(Scene):
             return
         use_rolling = bool(np.any(self._table[..., mat.C_ROLL_K] > 0))
         predict = self._has_dashpots()
-        fast_linear = self._fast_linear(use_rolling, predict)
+        fast = self._fast_path(use_rolling, predict)
+        laws = self._law_kernels()
         global_threads = get_num_threads()
         threads = self.threads()
         if threads != global_threads:
@@ -388,13 +389,13 @@ class PeriodicScene(Scene):
                 cs = self.contacts
                 clock = np.array([self.time, float(self.step_count)])
                 k, again = pk.advance_periodic(
-                    n_steps - done, dt, ps.position, ps.velocity, ps.angular_velocity, ps.orientation,
+                    laws, n_steps - done, dt, ps.position, ps.velocity, ps.angular_velocity, ps.orientation,
                     ps.force, ps.torque, ps.external_force, ps.external_torque, ps.prescribed_velocity,
                     ps.radius, ps.mass, ps.inertia, ps.material, ps.blocked, self._table,
                     cs.pair_i, cs.pair_j, self.pair_shift, cs.shear, cs.rolling, cs.pair_force,
                     use_rolling, self.gravity, self.damping, self._reference, self._h_ref_inv,
                     self.verlet_distance, float(ps.radius.max()), self._has_external(), predict,
-                    b["f"], b["t"], b["ei"], b["disp"], clock, fast_linear, b["scratch"], b["selected"],
+                    b["f"], b["t"], b["ei"], b["disp"], clock, fast, b["scratch"], b["selected"],
                     pb["acc"], cell.hsize, cell.velocity_gradient, ctl["mask"], ctl["target"],
                     ctl["gain"], ctl["max_rate"], pb["sums"])
                 self.time = float(clock[0])
@@ -480,41 +481,22 @@ class PeriodicScene(Scene):
         return float(1.0 - np.sum(4.0 / 3.0 * np.pi * self.particles.radius ** 3) / self.volume)
 
     def _contact_stiffness(self, touch):
-        """Normal and tangential tangent stiffness [N/m] of the touching contacts (per law)."""
+        """Normal and tangential tangent stiffness [N/m] of the touching contacts (the laws' ``stiffness``)."""
         ps, cs = self.particles, self.contacts
         i, j = cs.pair_i[touch], cs.pair_j[touch]
         l = self.branch_vectors()[touch]
         d = np.linalg.norm(l, axis=1)
         ri, rj = ps.radius[i], ps.radius[j]
         delta = ri + rj - d
-        p = self._table[ps.material[i], ps.material[j]]
-        law = p[:, mat.C_LAW].astype(int)
         kn = np.zeros(d.size)
         ks = np.zeros(d.size)
-        lin = law == mat.LAWS["linear"]
-        if lin.any():
-            e1, e2 = p[lin, 2] * ri[lin], p[lin, 3] * rj[lin]
-            kn[lin] = 2 * e1 * e2 / (e1 + e2)
-            a1, a2 = p[lin, 4] * ri[lin], p[lin, 5] * rj[lin]
-            with np.errstate(invalid="ignore", divide="ignore"):
-                ks[lin] = np.where(a1 + a2 > 0, 2 * a1 * a2 / (a1 + a2), 0.0)
-        hz = law == mat.LAWS["hertz_mindlin"]
-        if hz.any():
-            sq = np.sqrt(ri[hz] * rj[hz] / (ri[hz] + rj[hz]) * delta[hz])
-            kn[hz] = 2.0 * p[hz, 2] * sq
-            ks[hz] = 8.0 * p[hz, 3] * sq
-        ve = law == mat.LAWS["viscoelastic"]
-        if ve.any():
-            m_eff = ps.mass[i[ve]] * ps.mass[j[ve]] / (ps.mass[i[ve]] + ps.mass[j[ve]])
-            tc = p[ve, 2]
-            with np.errstate(invalid="ignore", divide="ignore"):
-                ln_n, ln_t = np.log(p[ve, 3]), np.log(p[ve, 4])
-                kn[ve] = np.where(tc > 0, m_eff * (np.pi ** 2 + ln_n ** 2) / tc ** 2, p[ve, 5])
-                ks[ve] = np.where(tc > 0, 2 / 7 * m_eff * (np.pi ** 2 + ln_t ** 2) / tc ** 2, p[ve, 7])
+        fn = np.zeros(d.size)
+        _, laws = mat.scene_laws(self.materials)
+        pk.contact_stiffness(laws, self._table, ps.material, ps.radius, ps.mass, i, j, delta, kn, ks, fn)
+        mu = self._table[ps.material[i], ps.material[j], mat.C_MU]
         # sliding contacts (spring at the Coulomb limit) carry no tangential stiffness
         fs = np.linalg.norm(cs.shear[touch], axis=1)
-        fn = kn * delta if not hz.any() else np.where(hz, 2.0 / 3.0 * kn * delta, kn * delta)
-        sliding = fs >= p[:, mat.C_MU] * fn * (1.0 - 1e-9)
+        sliding = fs >= mu * fn * (1.0 - 1e-9)
         ks = np.where(sliding & (fs > 0), 0.0, ks)
         return l, d, kn, ks
 
@@ -578,16 +560,17 @@ class PeriodicScene(Scene):
             ps.velocity[:] = 0.0
             ps.angular_velocity[:] = 0.0
             use_rolling = bool(np.any(self._table[..., mat.C_ROLL_K] > 0))
-            table = _elastic_table(self._table)
+            used, laws = mat.scene_laws(self.materials)
+            table = _elastic_table(self._table, used)
             b = self._buffers()
             pb = self._periodic_buffers()
             cs = self.contacts
-            linear = bool(np.all(table[..., mat.C_LAW] == mat.LAWS["linear"])) and not use_rolling
-            pk.force_pass(ps.position, ps.velocity, ps.angular_velocity, ps.radius, ps.mass, ps.material,
+            fast = len(used) == 1 and used[0].block and not use_rolling
+            pk.force_pass(laws, ps.position, ps.velocity, ps.angular_velocity, ps.radius, ps.mass, ps.material,
                           table, cs.pair_i, cs.pair_j, self.pair_shift, self.cell.hsize, g / dt,
                           cs.shear, cs.rolling, cs.pair_force, use_rolling, dt, b["f"], b["t"], False,
                           ps.force, ps.torque, ps.inertia, ps.blocked, self.gravity,
-                          linear, b["scratch"], b["selected"], pb["acc"], pb["sums"])
+                          fast, b["scratch"], b["selected"], pb["acc"], pb["sums"])
             return pb["sums"][:9].reshape(3, 3) / self.volume
         finally:
             self.load_state(state)
@@ -725,17 +708,14 @@ class PeriodicScene(Scene):
                 f"time={self.time:.6g} s, step={self.step_count})")
 
 
-def _elastic_table(table: np.ndarray) -> np.ndarray:
-    """Copy of a pair table with the dashpots removed (Hertz damping 0, viscoelastic restitution 1 / c = 0)."""
+def _elastic_table(table: np.ndarray, used) -> np.ndarray:
+    """Copy of a pair table with the dashpots removed (``ContactLaw.elastic`` of each pair's law)."""
     t = table.copy()
-    hz = t[..., mat.C_LAW] == mat.LAWS["hertz_mindlin"]
-    t[hz, 4] = 0.0
-    ve = t[..., mat.C_LAW] == mat.LAWS["viscoelastic"]
-    with_tc = ve & (t[..., 2] > 0)
-    t[with_tc, 3] = 1.0
-    t[with_tc, 4] = 1.0
-    t[ve & ~with_tc, 6] = 0.0
-    t[ve & ~with_tc, 8] = 0.0
+    for a in range(t.shape[0]):
+        for b in range(t.shape[1]):
+            slot = int(t[a, b, mat.C_SLOT])
+            if slot >= 0:
+                t[a, b] = used[slot].elastic(t[a, b])
     return t
 
 

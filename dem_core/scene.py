@@ -861,12 +861,13 @@ class Scene(ExtensionsMixin):
                 f"the scene is left as it is for inspection")
 
     def _default_dt(self) -> float:
-        """:attr:`dt` if set, else half the critical step (a quarter with Hertz–Mindlin,
-        whose Rayleigh estimate ignores the stiffening of fast impacts)."""
+        """:attr:`dt` if set, else the smallest ``dt_fraction`` of the scene's laws times the
+        critical step (a half; a quarter with Hertz–Mindlin, whose Rayleigh estimate ignores
+        the stiffening of fast impacts)."""
         if self.dt is not None:
             return self.dt
-        hertz = any(m.law == "hertz_mindlin" for m in self.materials)
-        return (0.25 if hertz else 0.5) * self.critical_dt()
+        used, _ = mat.scene_laws(self.materials)
+        return min((law.dt_fraction for law in used), default=0.5) * self.critical_dt()
 
     def _advance(self, n_steps: int, dt: float) -> None:
         """Run ``n_steps`` steps, rebuilding the candidate lists whenever needed."""
@@ -881,7 +882,8 @@ class Scene(ExtensionsMixin):
             return self._advance_extended(n_steps, dt)
         use_rolling = bool(np.any(self._table[..., mat.C_ROLL_K] > 0))
         predict = self._has_dashpots()
-        fast_linear = self._fast_linear(use_rolling, predict)
+        fast = self._fast_path(use_rolling, predict)
+        laws = self._law_kernels()
         global_threads = get_num_threads()
         threads = self.threads()
         if threads != global_threads:
@@ -895,7 +897,7 @@ class Scene(ExtensionsMixin):
                 cs = self.contacts
                 clock = np.array([self.time, float(self.step_count)])
                 k, again = stepper.advance(
-                    n_steps - done, dt, ps.position, ps.velocity, ps.angular_velocity, ps.orientation,
+                    laws, n_steps - done, dt, ps.position, ps.velocity, ps.angular_velocity, ps.orientation,
                     ps.force, ps.torque, ps.external_force, ps.external_torque, ps.prescribed_velocity,
                     ps.radius, ps.mass, ps.inertia, ps.material, ps.blocked, self._table,
                     cs.pair_i, cs.pair_j, cs.shear, cs.rolling, cs.pair_force,
@@ -904,7 +906,7 @@ class Scene(ExtensionsMixin):
                     use_rolling, self.gravity, self.damping, self._reference, self._wall_reference,
                     self.verlet_distance, self._has_external(), self.track_energy, predict,
                     b["f"], b["t"], b["w"], b["ec"], b["ei"], b["disp"], clock, b["ww"],
-                    fast_linear, b["scratch"], b["selected"])
+                    fast, b["scratch"], b["selected"])
                 self.time = float(clock[0])
                 self.step_count = int(clock[1])
                 done += k
@@ -916,18 +918,42 @@ class Scene(ExtensionsMixin):
         if self.track_energy:
             self._fold_energy()
 
-    def _fast_linear(self, use_rolling: bool, predict: bool) -> bool:
-        """Whether the sphere–sphere forces may take the linear-law fast path
-        (:func:`~dem_core.kernels.forces.linear_sphere_sphere_forces`): every material
-        pair uses the linear law, no rolling resistance, no dashpots, no energy tracking."""
-        linear = bool(np.all(self._table[..., mat.C_LAW] == mat.LAWS["linear"]))
-        return linear and not use_rolling and not predict and not self.track_energy
+    def _law_kernels(self) -> tuple:
+        """The law tuple the kernels take (:func:`dem_core.laws.slots`), after checking that
+        every law of the scene has the features it asks for.
+
+        Raises
+        ------
+        ValueError
+            Energy tracking with a law that reports no energy terms.
+        """
+        used, kernels = mat.scene_laws(self.materials)
+        if self.track_energy:
+            for law in used:
+                if not law.energy:
+                    raise ValueError(f"track_energy=True, but the {law.name} contact law reports no energy "
+                                     "terms; use another law or Scene(track_energy=False)")
+        return kernels
+
+    def _fast_path(self, use_rolling: bool, predict: bool) -> bool:
+        """Whether the sphere–sphere forces may take the block fast path
+        (:func:`~dem_core.kernels.forces.block_sphere_sphere_forces`): one law in the scene
+        and it allows the block path (``ContactLaw.block``), no rolling resistance, no
+        dashpots, no energy tracking."""
+        used, _ = mat.scene_laws(self.materials)
+        block = len(used) <= 1 and all(law.block for law in used)
+        return block and not use_rolling and not predict and not self.track_energy
 
     def _has_dashpots(self) -> bool:
+        """Whether a material pair of the scene has dashpots (``ContactLaw.has_dashpots``)."""
+        used, _ = mat.scene_laws(self.materials)
         t = self._table
-        hertz = (t[..., mat.C_LAW] == mat.LAWS["hertz_mindlin"]) & (t[..., mat.C2] > 0)
-        visco = t[..., mat.C_LAW] == mat.LAWS["viscoelastic"]
-        return bool(np.any(hertz) or np.any(visco))
+        for a in range(t.shape[0]):
+            for b in range(t.shape[1]):
+                slot = int(t[a, b, mat.C_SLOT])
+                if slot >= 0 and used[slot].has_dashpots(t[a, b]):
+                    return True
+        return False
 
     def _has_external(self) -> bool:
         if self._external_dirty:

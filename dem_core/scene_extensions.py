@@ -522,7 +522,8 @@ class ExtensionsMixin:
         ps, ws = self.particles, self.walls
         use_rolling = bool(np.any(self._table[..., mat.C_ROLL_K] > 0))
         predict = self._has_dashpots()
-        fast_linear = self._fast_linear(use_rolling, predict)
+        fast = self._fast_path(use_rolling, predict)
+        laws = self._law_kernels()
         global_threads = get_num_threads()
         threads = self.threads()
         if threads != global_threads:
@@ -539,7 +540,7 @@ class ExtensionsMixin:
                 cs, bs, fs, cl = self.contacts, self.bonds, self.facets, self.clumps
                 clock = np.array([self.time, float(self.step_count)])
                 k, again, broken = stepper_extended.advance_extended(
-                    n_steps - done, dt, ps.position, ps.velocity, ps.angular_velocity, ps.orientation,
+                    laws, n_steps - done, dt, ps.position, ps.velocity, ps.angular_velocity, ps.orientation,
                     ps.force, ps.torque, ps.external_force, ps.external_torque, ps.prescribed_velocity,
                     ps.radius, ps.mass, ps.inertia, ps.material, ps.blocked, self._table,
                     cs.pair_i, cs.pair_j, cs.shear, cs.rolling, cs.pair_force,
@@ -548,7 +549,7 @@ class ExtensionsMixin:
                     use_rolling, self.gravity, self.damping, self._reference, self._wall_reference,
                     self.verlet_distance, self._has_external(), self.track_energy, predict,
                     b["f"], b["t"], b["w"], b["ec"], b["ei"], b["disp"], clock, b["ww"],
-                    fast_linear, b["scratch"], b["selected"],
+                    fast, b["scratch"], b["selected"],
                     bs.bond_i, bs.bond_j, bs.rest, bs.kn, bs.ks, bs.kr, bs.kt, bs.fn_max, bs.fs_max,
                     bs.mb_max, bs.mt_max, bs.friction, bs.fragile, bs.shear, bs.bending, bs.twisting,
                     bs.normal_force, bs.state, bs.break_time, bs.break_position,

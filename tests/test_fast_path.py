@@ -2,8 +2,8 @@
 
 Reference: the same run with the generic sphere–sphere kernel
 (:func:`dem_core.kernels.forces.sphere_sphere_forces` with ``fast_linear`` off,
-forced here by patching :meth:`Scene._fast_linear`). The fast path
-(:func:`~dem_core.kernels.forces.linear_sphere_sphere_forces`) performs the same
+forced here by patching :meth:`Scene._fast_path`). The fast path
+(:func:`~dem_core.kernels.forces.block_sphere_sphere_forces`) performs the same
 floating-point operations in the same order and sums the forces in the same
 order, so the runs agree bit for bit; the tolerance asserted,
 ``|a - b| <= 1e-12 max|a|`` per array after 100 steps, leaves room only for
@@ -86,7 +86,7 @@ def _run(packing, n_threads, generic, monkeypatch):
     numba.set_num_threads(n_threads)
     with monkeypatch.context() as m:
         if generic:
-            m.setattr(Scene, "_fast_linear", lambda self, use_rolling, predict: False)
+            m.setattr(Scene, "_fast_path", lambda self, use_rolling, predict: False)
         s.run(N_STEPS, dt, progress=False)
     return s
 
@@ -96,7 +96,7 @@ def test_fast_path_matches_generic_kernel(packing, n_threads, restore_threads, m
     if n_threads > numba.config.NUMBA_NUM_THREADS:
         pytest.skip("needs 2 Numba threads")
     scene, _ = packing
-    assert scene._fast_linear(False, False), "the scene must qualify for the fast path"
+    assert scene._fast_path(False, False), "the scene must qualify for the fast path"
     fast = _run(packing, n_threads, False, monkeypatch)
     ref = _run(packing, n_threads, True, monkeypatch)
     assert np.array_equal(fast.contacts.pair_i, ref.contacts.pair_i)
@@ -129,14 +129,14 @@ def test_fast_path_only_for_plain_linear_scenes():
     m = Material(young=1e6, poisson=0.3, density=2500.0, friction=0.4)
     s = Scene(track_energy=True)
     s.add_spheres(np.zeros((1, 3)), 1e-3, m)
-    assert not s._fast_linear(False, False)
+    assert not s._fast_path(False, False)
     s = Scene()
     s.add_spheres(np.zeros((1, 3)), 1e-3, Material(young=1e6, poisson=0.3, density=2500.0, friction=0.4,
                                                     law="hertz_mindlin"))
     s.rebuild()
-    assert not s._fast_linear(False, False)
+    assert not s._fast_path(False, False)
     s = Scene()
     s.add_spheres(np.zeros((1, 3)), 1e-3, m)
     s.rebuild()
-    assert s._fast_linear(False, False)
-    assert not s._fast_linear(True, False)
+    assert s._fast_path(False, False)
+    assert not s._fast_path(True, False)

@@ -25,7 +25,7 @@ from __future__ import annotations
 
 import math
 
-from coupling._jit import JIT, njit
+from coupling._jit import JIT, kernel, njit
 from .contact_laws import released_energy
 from .forces import sphere_body_contact
 
@@ -145,8 +145,8 @@ def scan_facets(position, radius, group_mask, margin, vertices, triangles, facet
     return count
 
 
-@njit(**JIT)
-def sphere_facet_forces(position, velocity, angular_velocity, radius, mass, material, table,
+@kernel(**JIT)
+def sphere_facet_forces(laws, position, velocity, angular_velocity, radius, mass, material, table,
                         vertices, triangles, facet_mesh, facet_material, mesh_center, mesh_velocity,
                         mesh_angular_velocity, facet_particle, facet_index, shear, rolling, contact_force,
                         contact_point, contact_dist, contact_region, use_rolling, dt,
@@ -224,7 +224,7 @@ def sphere_facet_forces(position, velocity, angular_velocity, radius, mass, mate
                 mx = rolling[k, 0] if use_rolling else 0.0
                 my = rolling[k, 1] if use_rolling else 0.0
                 mz = rolling[k, 2] if use_rolling else 0.0
-                d_f += released_energy(table[material[i], facet_material[f]], ri, ri, ri, mass[i],
+                d_f += released_energy(laws, table[material[i], facet_material[f]], ri, ri, ri, mass[i],
                                        shear[k, 0], shear[k, 1], shear[k, 2], mx, my, mz)
             for d in range(3):
                 shear[k, d] = 0.0
@@ -252,7 +252,7 @@ def sphere_facet_forces(position, velocity, angular_velocity, radius, mass, mate
         ufz = mesh_velocity[m, 2] + omx * ry - omy * rx
         p = table[material[i], facet_material[f]]
         fx, fy, fz, mx, my, mz, en, es, df, dv = sphere_body_contact(
-            k, i, nx, ny, nz, delta, dist, ufx, ufy, ufz, omx, omy, omz, p, ri, velocity,
+            laws, k, i, nx, ny, nz, delta, dist, ufx, ufy, ufz, omx, omy, omz, p, ri, velocity,
             angular_velocity, force, torque, mass, inertia, blocked, gravity, predict, shear, rolling,
             use_rolling, dt)
         contact_force[k, 0] = fx

@@ -10,12 +10,18 @@ Energy buffer ``ebuf`` (``n_threads, 4``): elastic normal and elastic shear +
 rolling energy of the current configuration [J] (overwritten every call),
 friction and viscous dissipation [J] (accumulated).
 
-Fast path (:func:`linear_sphere_sphere_forces`, chosen by ``fast_linear``):
-the linear law without rolling resistance, dashpots or energies, computed per
-block of candidates as gather + compaction of the touching pairs into a
-structure-of-arrays scratch, one branch-free loop over the scratch that LLVM
-vectorizes (``JIT_VECTOR``), and a scatter into the buffers. It performs the
-generic kernel's floating-point operations in the same order: identical results.
+Contact laws: ``laws`` is the scene's
+:class:`~dem_core.laws.SceneLaws` (the functions of each slot); the loops call the law of
+each pair through :mod:`~dem_core.kernels.contact_laws`.
+
+Fast path (:func:`block_sphere_sphere_forces`, chosen by ``fast``): a scene
+whose one law allows it (``ContactLaw.block``, e.g. the linear law), without
+rolling resistance, dashpots or energies, is computed per block of candidates
+as gather + compaction of the touching pairs into a structure-of-arrays
+scratch, one branch-free loop over the scratch calling ``laws.force0`` that
+LLVM vectorizes (``JIT_VECTOR``), and a scatter into the buffers. It performs
+the generic kernel's floating-point operations in the same order: identical
+results.
 """
 from __future__ import annotations
 
@@ -23,9 +29,8 @@ import math
 
 import numpy as np
 
-from coupling._jit import JIT_PARALLEL, njit, prange
-from coupling._jit import JIT, JIT_VECTOR
-from .contact_laws import contact_law, released_energy, rolling_moment, rotate_spring
+from coupling._jit import JIT, JIT_PARALLEL, JIT_VECTOR, kernel, njit, prange
+from .contact_laws import law_force, released_energy, rolling_moment, rotate_spring
 
 
 @njit(**JIT)
@@ -63,13 +68,13 @@ def predicted_velocity(k, velocity, angular_velocity, force, torque, mass, inert
     return vx, vy, vz, wx, wy, wz
 
 
-@njit(**JIT)
-def touching_pair(k, i, j, t, dx, dy, dz, d2, lvx, lvy, lvz, velocity, angular_velocity, radius, mass,
+@kernel(**JIT)
+def touching_pair(laws, k, i, j, t, dx, dy, dz, d2, lvx, lvy, lvz, velocity, angular_velocity, radius, mass,
                   material, table, shear, rolling, pair_force, use_rolling, dt, fbuf, tbuf, predict,
                   force, torque, inertia, blocked, gravity):
     """One touching candidate ``k = (i, j)`` with branch vector ``d`` (``0 < d2 < (ri+rj)^2``).
 
-    Contact law (:func:`~dem_core.kernels.contact_laws.contact_law`) with the
+    Contact law of the pair (:func:`~dem_core.kernels.contact_laws.law_force`) with the
     rotated shear spring, rolling resistance and predicted-velocity dashpots;
     ``j`` moves with the extra velocity ``lv`` (the affine field ``L d`` of a
     periodic cell, 0 otherwise). Stores the spring and the pair force, adds force
@@ -117,8 +122,8 @@ def touching_pair(k, i, j, t, dx, dy, dz, d2, lvx, lvy, lvz, velocity, angular_v
     mi = mass[i]
     mj = mass[j]
     p = table[material[i], material[j]]
-    fn, ftx, fty, ftz, sx, sy, sz, ks, en, es, df, dv = contact_law(
-        p, delta, nx, ny, nz, vtx, vty, vtz, un, utx, uty, utz, ri, rj, ri * rj / rs,
+    fn, ftx, fty, ftz, sx, sy, sz, ks, en, es, df, dv = law_force(
+        laws, p, delta, vtx, vty, vtz, un, utx, uty, utz, ri, rj, ri * rj / rs,
         mi * mj / (mi + mj), sx, sy, sz, dt)
     shear[k, 0] = sx
     shear[k, 1] = sy
@@ -164,26 +169,26 @@ def touching_pair(k, i, j, t, dx, dy, dz, d2, lvx, lvy, lvz, velocity, angular_v
     tbuf[t, j, 2] += aj * cz - mz
     return fx, fy, fz, fn, ks, nx, ny, nz, delta, en, es, df, dv
 
-@njit(**JIT_PARALLEL)
-def sphere_sphere_forces(position, velocity, angular_velocity, radius, mass, material, table,
+@kernel(**JIT_PARALLEL)
+def sphere_sphere_forces(laws, position, velocity, angular_velocity, radius, mass, material, table,
                          pair_i, pair_j, shear, rolling, pair_force, use_rolling, dt,
                          fbuf, tbuf, ebuf, predict, force, torque, inertia, blocked, gravity,
-                         fast_linear, scratch, selected):
+                         fast, scratch, selected):
     """Add sphere–sphere contact forces of all candidate pairs to the buffers.
 
     ``predict`` (any law with dashpots): the dashpots see the predicted
     velocities of :func:`predicted_velocity`, computed from ``force, torque``
     (the contact force and torque of the previous step).
 
-    ``fast_linear`` (every pair uses the linear law, no rolling resistance, no
-    dashpots, energies not tracked): run :func:`linear_sphere_sphere_forces`
+    ``fast`` (one law that allows the block path, no rolling resistance, no
+    dashpots, energies not tracked): run :func:`block_sphere_sphere_forces`
     instead, which gives the same forces, springs and buffers bit for bit but
     computes no energies (``ebuf[:, :2]`` is zeroed, the dissipation columns are
     left); ``scratch, selected`` are its work arrays (see there).
     """
-    if fast_linear:
-        linear_sphere_sphere_forces(position, velocity, angular_velocity, radius, material, table,
-                                    pair_i, pair_j, shear, pair_force, dt, fbuf, tbuf, scratch, selected)
+    if fast:
+        block_sphere_sphere_forces(laws, position, velocity, angular_velocity, radius, material, table,
+                                   pair_i, pair_j, shear, pair_force, dt, fbuf, tbuf, scratch, selected)
         for t in range(ebuf.shape[0]):
             ebuf[t, 0] = 0.0
             ebuf[t, 1] = 0.0
@@ -213,7 +218,7 @@ def sphere_sphere_forces(position, velocity, angular_velocity, radius, mass, mat
                     mx = rolling[k, 0] if use_rolling else 0.0
                     my = rolling[k, 1] if use_rolling else 0.0
                     mz = rolling[k, 2] if use_rolling else 0.0
-                    d_f += released_energy(table[material[i], material[j]], ri, rj, ri * rj / rs,
+                    d_f += released_energy(laws, table[material[i], material[j]], ri, rj, ri * rj / rs,
                                            mass[i] * mass[j] / (mass[i] + mass[j]),
                                            shear[k, 0], shear[k, 1], shear[k, 2], mx, my, mz)
                 shear[k, 0] = 0.0
@@ -228,7 +233,7 @@ def sphere_sphere_forces(position, velocity, angular_velocity, radius, mass, mat
                     rolling[k, 2] = 0.0
                 continue
             (fx, fy, fz, fn, ks, nx, ny, nz, delta, en, es, df, dv) = touching_pair(
-                k, i, j, t, dx, dy, dz, d2, 0.0, 0.0, 0.0, velocity, angular_velocity, radius, mass,
+                laws, k, i, j, t, dx, dy, dz, d2, 0.0, 0.0, 0.0, velocity, angular_velocity, radius, mass,
                 material, table, shear, rolling, pair_force, use_rolling, dt, fbuf, tbuf, predict,
                 force, torque, inertia, blocked, gravity)
             e_n += en
@@ -241,8 +246,8 @@ def sphere_sphere_forces(position, velocity, angular_velocity, radius, mass, mat
         ebuf[t, 3] += d_v
 
 
-@njit(**JIT)
-def sphere_body_contact(k, i, nx, ny, nz, delta, arm, ubx, uby, ubz, obx, oby, obz, p, ri,
+@kernel(**JIT)
+def sphere_body_contact(laws, k, i, nx, ny, nz, delta, arm, ubx, uby, ubz, obx, oby, obz, p, ri,
                         velocity, angular_velocity, force, torque, mass, inertia, blocked, gravity,
                         predict, shear, rolling, use_rolling, dt):
     """Contact k of sphere i with the surface of a rigid body (a wall, a facet).
@@ -275,8 +280,8 @@ def sphere_body_contact(k, i, nx, ny, nz, delta, arm, ubx, uby, ubz, obx, oby, o
         utz = vtz
     twist = 0.5 * dt * ((wix + obx) * nx + (wiy + oby) * ny + (wiz + obz) * nz)
     sx, sy, sz = rotate_spring(shear[k, 0], shear[k, 1], shear[k, 2], nx, ny, nz, twist)
-    fn, ftx, fty, ftz, sx, sy, sz, ks, en, es, df, dv = contact_law(
-        p, delta, nx, ny, nz, vtx, vty, vtz, un, utx, uty, utz, ri, ri, ri, mass[i], sx, sy, sz, dt)
+    fn, ftx, fty, ftz, sx, sy, sz, ks, en, es, df, dv = law_force(
+        laws, p, delta, vtx, vty, vtz, un, utx, uty, utz, ri, ri, ri, mass[i], sx, sy, sz, dt)
     shear[k, 0] = sx
     shear[k, 1] = sy
     shear[k, 2] = sz
@@ -302,8 +307,8 @@ def sphere_body_contact(k, i, nx, ny, nz, delta, arm, ubx, uby, ubz, obx, oby, o
     return fx, fy, fz, mx, my, mz, en, es, df, dv
 
 
-@njit(**JIT_PARALLEL)
-def sphere_wall_forces(position, velocity, angular_velocity, radius, mass, material,
+@kernel(**JIT_PARALLEL)
+def sphere_wall_forces(laws, position, velocity, angular_velocity, radius, mass, material,
                        wall_point, wall_normal, wall_velocity, wall_material, table,
                        wall_particle, wall_index, shear, rolling, wall_force, use_rolling, dt,
                        fbuf, tbuf, wbuf, ebuf, predict, force, torque, inertia, blocked, gravity):
@@ -339,7 +344,7 @@ def sphere_wall_forces(position, velocity, angular_velocity, radius, mass, mater
                     mx = rolling[k, 0] if use_rolling else 0.0
                     my = rolling[k, 1] if use_rolling else 0.0
                     mz = rolling[k, 2] if use_rolling else 0.0
-                    d_f += released_energy(table[material[i], wall_material[w]], ri, ri, ri, mass[i],
+                    d_f += released_energy(laws, table[material[i], wall_material[w]], ri, ri, ri, mass[i],
                                            shear[k, 0], shear[k, 1], shear[k, 2], mx, my, mz)
                 shear[k, 0] = 0.0
                 shear[k, 1] = 0.0
@@ -355,7 +360,7 @@ def sphere_wall_forces(position, velocity, angular_velocity, radius, mass, mater
             ai = ri - 0.5 * delta
             p = table[material[i], wall_material[w]]
             fx, fy, fz, mx, my, mz, en, es, df, dv = sphere_body_contact(
-                k, i, nx, ny, nz, delta, ai, wall_velocity[w, 0], wall_velocity[w, 1],
+                laws, k, i, nx, ny, nz, delta, ai, wall_velocity[w, 0], wall_velocity[w, 1],
                 wall_velocity[w, 2], 0.0, 0.0, 0.0, p, ri, velocity, angular_velocity, force, torque,
                 mass, inertia, blocked, gravity, predict, shear, rolling, use_rolling, dt)
             wall_force[k, 0] = fx
@@ -381,26 +386,27 @@ def sphere_wall_forces(position, velocity, angular_velocity, radius, mass, mater
 
 
 # ---------------------------------------------------------------------------
-# Fast path: linear Cundall–Strack law only, no rolling, no dashpots, no energy
+# Fast path: one block law, no rolling, no dashpots, no energy
 # ---------------------------------------------------------------------------
 #: candidate pairs per block of the fast path (the scratch of one block stays in L1)
 BLOCK = 128
-# rows of the per-thread scratch (each BLOCK long): gathered inputs, then law outputs
+# rows of the per-thread scratch (each BLOCK long): gathered inputs, law outputs, then the
+# pair-table columns (column c in row _P0 + c; the law reads them as P[base + c * BLOCK])
 (_D2, _DX, _DY, _DZ, _RI, _RJ, _VX, _VY, _VZ, _WIX, _WIY, _WIZ, _WJX, _WJY, _WJZ,
- _SX, _SY, _SZ, _E1, _E2, _S1, _S2, _MU,
- _FX, _FY, _FZ, _TIX, _TIY, _TIZ, _TJX, _TJY, _TJZ, _OX, _OY, _OZ) = range(35)
+ _SX, _SY, _SZ,
+ _FX, _FY, _FZ, _TIX, _TIY, _TIZ, _TJX, _TJY, _TJZ, _OX, _OY, _OZ, _P0) = range(31)
 #: length of one thread's scratch row: ``N_SCRATCH * BLOCK`` floats
-N_SCRATCH = 35
-#: placeholders for the periodic arguments of :func:`_gather_linear` in a plain scene
+N_SCRATCH = _P0 + 11
+#: placeholders for the periodic arguments of :func:`_gather_block` in a plain scene
 #: (compile-time constants: no allocation per call)
 _NO_SHIFT = np.zeros((0, 3), np.int32)
 _NO_MATRIX = np.zeros((3, 3))
 
 
 @njit(**JIT)
-def _gather_linear(k0, k1, position, velocity, angular_velocity, radius, material, table,
-                   pair_i, pair_j, periodic, pair_shift, h, vel_grad, shear, pair_force, uniform,
-                   sparse, s, sel):
+def _gather_block(k0, k1, position, velocity, angular_velocity, radius, material, table, n_columns,
+                  pair_i, pair_j, periodic, pair_shift, h, vel_grad, shear, pair_force, uniform,
+                  sparse, s, sel):
     """Gather the inputs of the touching candidates ``k0 <= k < k1`` into the scratch ``s``;
     returns ``(m, q)``, the number of touching pairs and of listed others.
 
@@ -409,11 +415,11 @@ def _gather_linear(k0, k1, position, velocity, angular_velocity, radius, materia
     Without ``sparse`` it is branch-free: every candidate is written to
     ``sel[m]`` and row ``m``, and ``m`` advances only for a touching pair; the
     others are listed in ``sel[BLOCK - q:]`` (reversed) for
-    :func:`_scatter_linear` to reset. With ``sparse`` (few touching pairs, as
+    :func:`_scatter_block` to reset. With ``sparse`` (few touching pairs, as
     in the previous block: the branch is predictable) the others are reset
     here and ``q = 0``. Pass 2 adds velocities, spins, springs and, unless
     ``uniform`` (one material for all spheres: rows filled once by the caller),
-    the pair parameters of the touching pairs.
+    the pair-table columns ``1 .. n_columns - 1`` of the touching pairs.
 
     ``periodic``: candidate k joins i to the image ``x_j + H S_k`` of j
     (``pair_shift`` S, cell matrix ``h``), whose velocity is ``v_j + L d``
@@ -477,7 +483,7 @@ def _gather_linear(k0, k1, position, velocity, angular_velocity, radius, materia
         s[_SY * BLOCK + r] = shear[k, 1]
         s[_SZ * BLOCK + r] = shear[k, 2]
         if not uniform:
-            _put_parameters(s, r, table, material[i], material[j])
+            _put_parameters(s, r, table, material[i], material[j], n_columns)
     return m, q
 
 
@@ -500,13 +506,10 @@ def _put_geometry(s, m, d2, dx, dy, dz, ri, rj):
 
 
 @njit(**JIT)
-def _put_parameters(s, r, table, a, b):
-    """Linear-law parameters of the material pair ``(a, b)`` into row r of the scratch."""
-    s[_E1 * BLOCK + r] = table[a, b, 2]
-    s[_E2 * BLOCK + r] = table[a, b, 3]
-    s[_S1 * BLOCK + r] = table[a, b, 4]
-    s[_S2 * BLOCK + r] = table[a, b, 5]
-    s[_MU * BLOCK + r] = table[a, b, 1]
+def _put_parameters(s, r, table, a, b, n_columns):
+    """Pair-table columns ``1 .. n_columns - 1`` of the material pair ``(a, b)`` into row r."""
+    for c in range(1, n_columns):
+        s[(_P0 + c) * BLOCK + r] = table[a, b, c]
 
 
 @njit(**JIT)
@@ -521,35 +524,31 @@ def uniform_material(material):
 
 
 @njit(**JIT)
-def fill_uniform_parameters(s, table, m0):
-    """Write the parameters of material pair ``(m0, m0)`` to every row of a scratch."""
+def fill_uniform_parameters(s, table, m0, n_columns):
+    """Write the pair-table columns of material pair ``(m0, m0)`` to every row of a scratch."""
     for r in range(BLOCK):
-        _put_parameters(s, r, table, m0, m0)
+        _put_parameters(s, r, table, m0, m0, n_columns)
 
 
-@njit(**JIT_VECTOR)
-def _linear_law_block(m, dt, s):
-    r"""Linear Cundall–Strack contacts of scratch rows ``0..m-1`` (branch-free, vectorizable).
+@kernel(**JIT_VECTOR)
+def _law_block(laws, m, dt, s):
+    r"""Contacts of scratch rows ``0..m-1`` with the law of slot 0 (``laws.force0``;
+    branch-free, vectorizable).
 
-    The same operations, in the same order, as :func:`sphere_sphere_forces`
-    with :func:`rotate_spring` and law 0 of :func:`contact_law` (without
-    dashpots: :math:`c_n = c_t = 0`), so the results agree bit for bit:
+    The same operations, in the same order, as :func:`touching_pair` without
+    dashpots and rolling, so the results agree bit for bit:
 
     .. math::
         n = d/|d|,\quad \delta = r_i + r_j - |d|,\quad
-        k_n = \frac{2 E_1 r_i E_2 r_j}{E_1 r_i + E_2 r_j},\quad
-        k_s = \frac{2 S_1 r_i S_2 r_j}{S_1 r_i + S_2 r_j},
-
-        F_s \leftarrow R(F_s) + k_s v_t\,dt,\quad
-        F_s \leftarrow F_s \min(1, \mu k_n\delta/|F_s|),\quad
-        F_i = -k_n\delta\, n + F_s,
+        F_s \leftarrow R(F_s),\quad (F_n, F_t, F_s) = \text{law}(\delta, v_t, F_s),\quad
+        F_i = -F_n\, n + F_t,
 
     with ``R`` the spring rotation (twist ``dt/2 (w_i + w_j).n`` about ``n``,
     projection on the tangent plane, length restored). Outputs: force on ``i``
     (rows ``_FX..``), torques ``a_i n x F``, ``a_j n x F`` (``_TIX.., _TJX..``),
-    new spring (``_OX..``).
+    new spring (``_OX..``). The law reads its columns at ``base = _P0 BLOCK + r``,
+    ``stride = BLOCK`` and gets ``m_eff = 0`` (masses are not gathered).
     """
-    hdt = 0.5 * dt
     for r in range(m):
         d2 = s[_D2 * BLOCK + r]
         ri = s[_RI * BLOCK + r]
@@ -576,49 +575,15 @@ def _linear_law_block(m, dt, s):
         vtx = vx - vn * nx
         vty = vy - vn * ny
         vtz = vz - vn * nz
-        twist = hdt * ((wix + wjx) * nx + (wiy + wjy) * ny + (wiz + wjz) * nz)
-        # rotate_spring
-        sx = s[_SX * BLOCK + r]
-        sy = s[_SY * BLOCK + r]
-        sz = s[_SZ * BLOCK + r]
-        s2 = sx * sx + sy * sy + sz * sz
-        cx = ny * sz - nz * sy
-        cy = nz * sx - nx * sz
-        cz = nx * sy - ny * sx
-        sx += twist * cx
-        sy += twist * cy
-        sz += twist * cz
-        sn = sx * nx + sy * ny + sz * nz
-        sx -= sn * nx
-        sy -= sn * ny
-        sz -= sn * nz
-        p2 = sx * sx + sy * sy + sz * sz
-        f = math.sqrt(s2 / p2) if (p2 > 0.0) & (p2 != s2) else 1.0
-        f = 0.0 if s2 == 0.0 else f
-        sx *= f
-        sy *= f
-        sz *= f
-        # contact_law, law 0
-        e1r1 = s[_E1 * BLOCK + r] * ri
-        e2r2 = s[_E2 * BLOCK + r] * rj
-        kn = 2.0 * e1r1 * e2r2 / (e1r1 + e2r2)
-        a1 = s[_S1 * BLOCK + r] * ri
-        a2 = s[_S2 * BLOCK + r] * rj
-        a12 = a1 + a2
-        ks = 2.0 * a1 * a2 / a12 if a12 != 0.0 else 0.0
-        fn = kn * delta
-        sx += ks * vtx * dt
-        sy += ks * vty * dt
-        sz += ks * vtz * dt
-        s2 = sx * sx + sy * sy + sz * sz
-        fmax = s[_MU * BLOCK + r] * fn
-        scale = fmax / math.sqrt(s2) if s2 > fmax * fmax else 1.0
-        sx *= scale
-        sy *= scale
-        sz *= scale
-        fx = -fn * nx + sx
-        fy = -fn * ny + sy
-        fz = -fn * nz + sz
+        twist = 0.5 * dt * ((wix + wjx) * nx + (wiy + wjy) * ny + (wiz + wjz) * nz)
+        sx, sy, sz = rotate_spring(s[_SX * BLOCK + r], s[_SY * BLOCK + r], s[_SZ * BLOCK + r],
+                                   nx, ny, nz, twist)
+        fn, ftx, fty, ftz, sx, sy, sz, _, _, _, _, _ = laws.force0(
+            s, _P0 * BLOCK + r, BLOCK, delta, vtx, vty, vtz, vn, vtx, vty, vtz, ri, rj, ri * rj / rs, 0.0,
+            sx, sy, sz, dt)
+        fx = -fn * nx + ftx
+        fy = -fn * ny + fty
+        fz = -fn * nz + ftz
         cx = ny * fz - nz * fy
         cy = nz * fx - nx * fz
         cz = nx * fy - ny * fx
@@ -637,7 +602,7 @@ def _linear_law_block(m, dt, s):
 
 
 @njit(**JIT)
-def _scatter_linear(m, q, t, pair_i, pair_j, shear, pair_force, fbuf, tbuf, s, sel):
+def _scatter_block(m, q, t, pair_i, pair_j, shear, pair_force, fbuf, tbuf, s, sel):
     """Store springs and pair forces of the block and add forces/torques to row ``t``
     of the buffers (touching pairs in pair order); zero the ``q`` others listed."""
     for r in range(m):
@@ -675,19 +640,24 @@ def _scatter_linear(m, q, t, pair_i, pair_j, shear, pair_force, fbuf, tbuf, s, s
         pair_force[k, 2] = 0.0
 
 
-@njit(**JIT_PARALLEL)
-def linear_sphere_sphere_forces(position, velocity, angular_velocity, radius, material, table,
-                                pair_i, pair_j, shear, pair_force, dt, fbuf, tbuf, scratch, selected):
-    """:func:`sphere_sphere_forces` for the linear law without rolling, dashpots or energies.
+#: pair-table columns the fast path gathers, ``1 .. BLOCK_COLUMNS - 1`` (friction and the law's
+#: columns; not the slot and the rolling columns)
+BLOCK_COLUMNS = 9
+
+
+@kernel(**JIT_PARALLEL)
+def block_sphere_sphere_forces(laws, position, velocity, angular_velocity, radius, material, table,
+                               pair_i, pair_j, shear, pair_force, dt, fbuf, tbuf, scratch, selected):
+    """:func:`sphere_sphere_forces` for one block law without rolling, dashpots or energies.
 
     Each thread's chunk of candidates is processed in blocks of ``BLOCK``:
     gather + compaction of the touching pairs into the thread's scratch row
-    (:func:`_gather_linear`), the law over the compacted rows as one
-    branch-free loop that LLVM vectorizes (:func:`_linear_law_block`), then
-    the scatter into the thread's buffers (:func:`_scatter_linear`); a block
-    follows a block with fewer than 1/8 touching candidates in ``sparse`` mode
-    (a loose packing, a gas). Same chunks and summation order as the generic
-    kernel: identical results.
+    (:func:`_gather_block`), the law over the compacted rows as one
+    branch-free loop that LLVM vectorizes (:func:`_law_block` with
+    ``laws.force0``), then the scatter into the thread's buffers
+    (:func:`_scatter_block`); a block follows a block with fewer than 1/8
+    touching candidates in ``sparse`` mode (a loose packing, a gas). Same
+    chunks and summation order as the generic kernel: identical results.
     ``scratch`` is ``(n_threads, N_SCRATCH * BLOCK)`` float64, ``selected``
     ``(n_threads, BLOCK)`` int64. When all spheres share one material, its
     parameters are written to the scratch once instead of gathered per pair.
@@ -696,19 +666,20 @@ def linear_sphere_sphere_forces(position, velocity, angular_velocity, radius, ma
     n_pairs = pair_i.shape[0]
     chunk = (n_pairs + n_threads - 1) // n_threads
     uniform, m0 = uniform_material(material)
+    n_columns = BLOCK_COLUMNS
     for t in prange(n_threads):
         k0 = t * chunk
         k1 = min(n_pairs, k0 + chunk)
         s = scratch[t]
         sel = selected[t]
         if uniform:
-            fill_uniform_parameters(s, table, m0)
+            fill_uniform_parameters(s, table, m0, n_columns)
         sparse = False
         for b0 in range(k0, k1, BLOCK):
             b1 = min(k1, b0 + BLOCK)
-            m, q = _gather_linear(b0, b1, position, velocity, angular_velocity, radius, material, table,
-                                  pair_i, pair_j, False, _NO_SHIFT, _NO_MATRIX, _NO_MATRIX, shear,
-                                  pair_force, uniform, sparse, s, sel)
-            _linear_law_block(m, dt, s)
-            _scatter_linear(m, q, t, pair_i, pair_j, shear, pair_force, fbuf, tbuf, s, sel)
+            m, q = _gather_block(b0, b1, position, velocity, angular_velocity, radius, material, table,
+                                 n_columns, pair_i, pair_j, False, _NO_SHIFT, _NO_MATRIX, _NO_MATRIX, shear,
+                                 pair_force, uniform, sparse, s, sel)
+            _law_block(laws, m, dt, s)
+            _scatter_block(m, q, t, pair_i, pair_j, shear, pair_force, fbuf, tbuf, s, sel)
             sparse = 8 * m < b1 - b0

@@ -68,11 +68,11 @@ import math
 
 import numpy as np
 
-from coupling._jit import JIT, JIT_PARALLEL, JIT_VECTOR, njit, prange
-from .forces import (BLOCK, _D2, _DX, _DY, _DZ, _E1, _E2, _FX, _FY, _FZ, _RI,
-                     _RJ, _S1, _S2, _gather_linear, _linear_law_block,
-                     _scatter_linear, fill_uniform_parameters, touching_pair,
-                     uniform_material)
+from coupling._jit import JIT, JIT_PARALLEL, JIT_VECTOR, kernel, njit, prange
+from .contact_laws import law_dashpots, law_stiffness
+from .forces import (BLOCK, BLOCK_COLUMNS, _D2, _DX, _DY, _DZ, _FX, _FY, _FZ, _P0, _RI,
+                     _RJ, _gather_block, _law_block, _scatter_block, fill_uniform_parameters,
+                     touching_pair, uniform_material)
 from .integrate import leapfrog
 from .neighbors import sort_into_cells
 
@@ -251,9 +251,10 @@ def _stress_block(m, s, acc):
     acc[8] += a22
 
 
-@njit(**JIT_VECTOR)
-def _stiffness_block(m, s, acc):
-    """Add the servo stiffness sums of scratch rows ``0..m-1`` to ``acc[9:18]``."""
+@kernel(**JIT_VECTOR)
+def _stiffness_block(laws, m, s, acc):
+    """Add the servo stiffness sums of scratch rows ``0..m-1`` to ``acc[9:18]``
+    (``kn, kt`` from ``laws.stiffness0``)."""
     k00 = k01 = k02 = k10 = k11 = k12 = k20 = k21 = k22 = 0.0
     for r in range(m):
         lx = s[_DX * BLOCK + r]
@@ -261,14 +262,9 @@ def _stiffness_block(m, s, acc):
         lz = s[_DZ * BLOCK + r]
         ri = s[_RI * BLOCK + r]
         rj = s[_RJ * BLOCK + r]
-        e1 = s[_E1 * BLOCK + r] * ri
-        e2 = s[_E2 * BLOCK + r] * rj
-        kn = 2.0 * e1 * e2 / (e1 + e2)
-        t1 = s[_S1 * BLOCK + r] * ri
-        t2 = s[_S2 * BLOCK + r] * rj
-        t12 = t1 + t2
-        kt = 2.0 * t1 * t2 / t12 if t12 != 0.0 else 0.0
         d2 = s[_D2 * BLOCK + r]
+        delta = ri + rj - math.sqrt(d2)
+        kn, kt, _ = laws.stiffness0(s, _P0 * BLOCK + r, BLOCK, delta, ri, rj, ri * rj / (ri + rj), 0.0)
         inv = 1.0 / d2
         x2 = lx * lx * inv
         y2 = ly * ly * inv
@@ -294,13 +290,13 @@ def _stiffness_block(m, s, acc):
     acc[17] += k22
 
 
-@njit(**JIT_PARALLEL)
-def periodic_linear_forces(position, velocity, angular_velocity, radius, material, table,
+@kernel(**JIT_PARALLEL)
+def periodic_block_forces(laws, position, velocity, angular_velocity, radius, material, table,
                            pair_i, pair_j, pair_shift, h, vel_grad, shear, pair_force, dt,
                            fbuf, tbuf, scratch, selected, acc, stiffness):
-    """Linear law, no rolling, no dashpots: blocks of gather (with shifts) / vectorized law
-    (:func:`~dem_core.kernels.forces._linear_law_block`) / scatter, plus the ``acc`` sums
-    (the stiffness columns only when ``stiffness``)."""
+    """One block law (slot 0), no rolling, no dashpots: blocks of gather (with shifts) /
+    vectorized law (:func:`~dem_core.kernels.forces._law_block`) / scatter, plus the ``acc``
+    sums (the stiffness columns only when ``stiffness``)."""
     n_threads = fbuf.shape[0]
     n_pairs = pair_i.shape[0]
     chunk = (n_pairs + n_threads - 1) // n_threads
@@ -313,45 +309,26 @@ def periodic_linear_forces(position, velocity, angular_velocity, radius, materia
         for c in range(N_ACC if stiffness else 9):
             acc[t, c] = 0.0
         if uniform:
-            fill_uniform_parameters(s, table, m0)
+            fill_uniform_parameters(s, table, m0, BLOCK_COLUMNS)
         sparse = False
         for b0 in range(k0, k1, BLOCK):
             b1 = min(k1, b0 + BLOCK)
-            m, q = _gather_linear(b0, b1, position, velocity, angular_velocity, radius, material, table,
-                                  pair_i, pair_j, True, pair_shift, h, vel_grad, shear, pair_force,
-                                  uniform, sparse, s, sel)
-            _linear_law_block(m, dt, s)
+            m, q = _gather_block(b0, b1, position, velocity, angular_velocity, radius, material, table,
+                                 BLOCK_COLUMNS, pair_i, pair_j, True, pair_shift, h, vel_grad, shear,
+                                 pair_force, uniform, sparse, s, sel)
+            _law_block(laws, m, dt, s)
             _stress_block(m, s, acc[t])
             if stiffness:
-                _stiffness_block(m, s, acc[t])
-            _scatter_linear(m, q, t, pair_i, pair_j, shear, pair_force, fbuf, tbuf, s, sel)
+                _stiffness_block(laws, m, s, acc[t])
+            _scatter_block(m, q, t, pair_i, pair_j, shear, pair_force, fbuf, tbuf, s, sel)
             sparse = 8 * m < b1 - b0
 
 
-@njit(**JIT)
-def _dashpot_coefficients(p, ks, r_eff, m_eff, delta):
-    """Normal and tangential dashpot coefficients [N s/m] of one contact, as in
-    :func:`~dem_core.kernels.contact_laws.contact_law` (0 for the linear law)."""
-    law = int(p[0])
-    if law == 1:
-        g = p[4]
-        if g <= 0.0:
-            return 0.0, 0.0
-        sn = 2.0 * p[2] * math.sqrt(r_eff * delta)
-        return g * math.sqrt(m_eff * sn), g * math.sqrt(m_eff * ks)
-    if law == 2:
-        tc = p[2]
-        if tc > 0.0:
-            return -2.0 * m_eff * math.log(p[3]) / tc, -(2.0 / 7.0) * 2.0 * m_eff * math.log(p[4]) / tc
-        return p[6], p[8]
-    return 0.0, 0.0
-
-
-@njit(**JIT_PARALLEL)
-def periodic_forces(position, velocity, angular_velocity, radius, mass, material, table,
+@kernel(**JIT_PARALLEL)
+def periodic_forces(laws, position, velocity, angular_velocity, radius, mass, material, table,
                     pair_i, pair_j, pair_shift, h, vel_grad, shear, rolling, pair_force, use_rolling, dt,
                     fbuf, tbuf, predict, force, torque, inertia, blocked, gravity, acc, stiffness):
-    """Any contact law (:func:`~dem_core.kernels.contact_laws.contact_law`), rolling resistance
+    """Any contact law (:func:`~dem_core.kernels.contact_laws.law_force`), rolling resistance
     and predicted-velocity dashpots, as :func:`~dem_core.kernels.forces.sphere_sphere_forces`
     but across periodic images; fills ``acc`` (stiffness from ``fn/delta`` and ``ks``)."""
     n_threads = fbuf.shape[0]
@@ -386,7 +363,7 @@ def periodic_forces(position, velocity, angular_velocity, radius, mass, material
             lvy = vel_grad[1, 0] * dx + vel_grad[1, 1] * dy + vel_grad[1, 2] * dz
             lvz = vel_grad[2, 0] * dx + vel_grad[2, 1] * dy + vel_grad[2, 2] * dz
             (fx, fy, fz, fn, ks, nx, ny, nz, delta, _, _, _, _) = touching_pair(
-                k, i, j, t, dx, dy, dz, d2, lvx, lvy, lvz, velocity, angular_velocity, radius, mass,
+                laws, k, i, j, t, dx, dy, dz, d2, lvx, lvy, lvz, velocity, angular_velocity, radius, mass,
                 material, table, shear, rolling, pair_force, use_rolling, dt, fbuf, tbuf, predict,
                 force, torque, inertia, blocked, gravity)
             acc[t, 0] += fx * dx
@@ -402,8 +379,11 @@ def periodic_forces(position, velocity, angular_velocity, radius, mass, material
                 kn = fn / delta if delta > 0.0 else 0.0
                 mi = mass[i]
                 mj = mass[j]
-                cn, ct = _dashpot_coefficients(table[material[i], material[j]], ks, ri * rj / rs,
-                                               mi * mj / (mi + mj), delta)
+                p = table[material[i], material[j]]
+                r_eff = ri * rj / rs
+                m_eff = mi * mj / (mi + mj)
+                k_tangent, _, _ = law_stiffness(laws, p, delta, ri, rj, r_eff, m_eff)
+                cn, ct = law_dashpots(laws, p, delta, k_tangent, ks, r_eff, m_eff)
                 n2 = (nx * nx, ny * ny, nz * nz)
                 for u in range(3):
                     for w in range(3):
@@ -503,12 +483,12 @@ def _det3(h):
             + h[0, 2] * (h[1, 0] * h[2, 1] - h[1, 1] * h[2, 0]))
 
 
-@njit(**JIT)
-def advance_periodic(n_steps, dt, position, velocity, angular_velocity, orientation, force, torque,
+@kernel(**JIT)
+def advance_periodic(laws, n_steps, dt, position, velocity, angular_velocity, orientation, force, torque,
                      external_force, external_torque, prescribed_velocity, radius, mass, inertia, material,
                      blocked, table, pair_i, pair_j, pair_shift, shear, rolling, pair_force,
                      use_rolling, gravity, damping, reference, h_ref_inv, margin, r_max, has_external,
-                     predict, fbuf, tbuf, ei, disp2, clock, fast_linear, scratch, selected, acc,
+                     predict, fbuf, tbuf, ei, disp2, clock, fast, scratch, selected, acc,
                      h, vel_grad, control, target, gain, max_rate, sums):
     """Advance up to ``n_steps`` periodic steps; returns ``(steps_done, needs_rebuild)``.
 
@@ -527,12 +507,12 @@ def advance_periodic(n_steps, dt, position, velocity, angular_velocity, orientat
                 any_control = True
     for k in range(n_steps):
         stiff = any_control and (k % STIFFNESS_EVERY == 0)
-        if fast_linear:
-            periodic_linear_forces(position, velocity, angular_velocity, radius, material, table,
-                                   pair_i, pair_j, pair_shift, h, vel_grad, shear, pair_force, dt,
-                                   fbuf, tbuf, scratch, selected, acc, stiff)
+        if fast:
+            periodic_block_forces(laws, position, velocity, angular_velocity, radius, material, table,
+                                  pair_i, pair_j, pair_shift, h, vel_grad, shear, pair_force, dt,
+                                  fbuf, tbuf, scratch, selected, acc, stiff)
         else:
-            periodic_forces(position, velocity, angular_velocity, radius, mass, material, table,
+            periodic_forces(laws, position, velocity, angular_velocity, radius, mass, material, table,
                             pair_i, pair_j, pair_shift, h, vel_grad, shear, rolling, pair_force, use_rolling,
                             dt, fbuf, tbuf, predict, force, torque, inertia, blocked, gravity, acc, stiff)
         for c in range(N_ACC if stiff else 9):
@@ -585,17 +565,17 @@ def advance_periodic(n_steps, dt, position, velocity, angular_velocity, orientat
     return n_steps, False
 
 
-@njit(**JIT)
-def force_pass(position, velocity, angular_velocity, radius, mass, material, table, pair_i, pair_j,
+@kernel(**JIT)
+def force_pass(laws, position, velocity, angular_velocity, radius, mass, material, table, pair_i, pair_j,
                pair_shift, h, vel_grad, shear, rolling, pair_force, use_rolling, dt, fbuf, tbuf, predict,
-               force, torque, inertia, blocked, gravity, fast_linear, scratch, selected, acc, sums):
+               force, torque, inertia, blocked, gravity, fast, scratch, selected, acc, sums):
     """One force evaluation without motion (affine probes); buffers are zeroed afterwards."""
-    if fast_linear:
-        periodic_linear_forces(position, velocity, angular_velocity, radius, material, table,
-                               pair_i, pair_j, pair_shift, h, vel_grad, shear, pair_force, dt,
-                               fbuf, tbuf, scratch, selected, acc, True)
+    if fast:
+        periodic_block_forces(laws, position, velocity, angular_velocity, radius, material, table,
+                              pair_i, pair_j, pair_shift, h, vel_grad, shear, pair_force, dt,
+                              fbuf, tbuf, scratch, selected, acc, True)
     else:
-        periodic_forces(position, velocity, angular_velocity, radius, mass, material, table,
+        periodic_forces(laws, position, velocity, angular_velocity, radius, mass, material, table,
                         pair_i, pair_j, pair_shift, h, vel_grad, shear, rolling, pair_force, use_rolling,
                         dt, fbuf, tbuf, predict, force, torque, inertia, blocked, gravity, acc, True)
     for c in range(N_ACC):
@@ -605,3 +585,18 @@ def force_pass(position, velocity, angular_velocity, radius, mass, material, tab
         sums[c] = s
     fbuf[:] = 0.0
     tbuf[:] = 0.0
+
+
+@kernel(**JIT)
+def contact_stiffness(laws, table, material, radius, mass, pair_i, pair_j, delta, kn, ks, fel):
+    """``kn, ks, fel`` [N/m, N/m, N] of the law of each listed pair at overlap ``delta`` [m]
+    (the law's ``stiffness``: tangent normal and tangential stiffness, elastic normal force)."""
+    for q in range(pair_i.shape[0]):
+        i = pair_i[q]
+        j = pair_j[q]
+        ri = radius[i]
+        rj = radius[j]
+        mi = mass[i]
+        mj = mass[j]
+        kn[q], ks[q], fel[q] = law_stiffness(laws, table[material[i], material[j]], delta[q], ri, rj,
+                                              ri * rj / (ri + rj), mi * mj / (mi + mj))

@@ -9,24 +9,24 @@ from __future__ import annotations
 
 import math
 
-from coupling._jit import JIT, njit
+from coupling._jit import JIT, kernel, njit
 from .forces import sphere_sphere_forces, sphere_wall_forces
 from .integrate import leapfrog
 
 
-@njit(**JIT)
-def contact_forces(position, velocity, angular_velocity, radius, mass, material, table, pair_i, pair_j,
+@kernel(**JIT)
+def contact_forces(laws, position, velocity, angular_velocity, radius, mass, material, table, pair_i, pair_j,
                    shear, rolling, pair_force, wall_point, wall_normal, wall_velocity, wall_material,
                    wall_particle, wall_index, wall_shear, wall_rolling, wall_force, use_rolling, dt,
                    fbuf, tbuf, wbuf, ec, predict, force, torque, inertia, blocked, gravity,
-                   fast_linear, scratch, selected):
+                   fast, scratch, selected):
     """Sphere–sphere then sphere–wall contact forces of one step into the buffers."""
-    sphere_sphere_forces(position, velocity, angular_velocity, radius, mass, material, table,
+    sphere_sphere_forces(laws, position, velocity, angular_velocity, radius, mass, material, table,
                          pair_i, pair_j, shear, rolling, pair_force, use_rolling, dt, fbuf, tbuf, ec,
                          predict, force, torque, inertia, blocked, gravity,
-                         fast_linear, scratch, selected)
+                         fast, scratch, selected)
     if wall_particle.shape[0] > 0:
-        sphere_wall_forces(position, velocity, angular_velocity, radius, mass, material,
+        sphere_wall_forces(laws, position, velocity, angular_velocity, radius, mass, material,
                            wall_point, wall_normal, wall_velocity, wall_material, table,
                            wall_particle, wall_index, wall_shear, wall_rolling, wall_force,
                            use_rolling, dt, fbuf, tbuf, wbuf, ec, predict, force, torque, inertia,
@@ -65,28 +65,29 @@ def move_walls(wall_point, wall_normal, wall_velocity, wall_reference, wall_forc
     return wdisp
 
 
-@njit(**JIT)
-def advance(n_steps, dt, position, velocity, angular_velocity, orientation, force, torque,
+@kernel(**JIT)
+def advance(laws, n_steps, dt, position, velocity, angular_velocity, orientation, force, torque,
             external_force, external_torque, prescribed_velocity, radius, mass, inertia, material,
             blocked, table, pair_i, pair_j, shear, rolling, pair_force,
             wall_point, wall_normal, wall_velocity, wall_material, wall_force_total,
             wall_particle, wall_index, wall_shear, wall_rolling, wall_force,
             use_rolling, gravity, damping, reference, wall_reference, margin, has_external,
             track_energy, predict, fbuf, tbuf, wbuf, ec, ei, disp2, clock, work_walls,
-            fast_linear, scratch, selected):
+            fast, scratch, selected):
     """Advance up to ``n_steps`` steps; returns ``(steps_done, needs_rebuild)``.
 
     ``clock = [time, step_count]`` is updated in place; ``work_walls[0]``
     accumulates the work done by moving walls on the spheres [J].
-    ``fast_linear, scratch, selected``: the linear-law fast path of
+    ``laws``: the scene's law tuple (:func:`dem_core.laws.slots`);
+    ``fast, scratch, selected``: the block fast path of
     :func:`~dem_core.kernels.forces.sphere_sphere_forces` and its work arrays.
     """
     for k in range(n_steps):
-        contact_forces(position, velocity, angular_velocity, radius, mass, material, table, pair_i,
+        contact_forces(laws, position, velocity, angular_velocity, radius, mass, material, table, pair_i,
                        pair_j, shear, rolling, pair_force, wall_point, wall_normal, wall_velocity,
                        wall_material, wall_particle, wall_index, wall_shear, wall_rolling, wall_force,
                        use_rolling, dt, fbuf, tbuf, wbuf, ec, predict, force, torque, inertia,
-                       blocked, gravity, fast_linear, scratch, selected)
+                       blocked, gravity, fast, scratch, selected)
         sum_wall_forces(wbuf, wall_force_total)
         leapfrog(position, velocity, angular_velocity, orientation, force, torque, external_force,
                  external_torque, prescribed_velocity, mass, inertia, blocked, fbuf, tbuf,

@@ -19,7 +19,7 @@ from __future__ import annotations
 
 import math
 
-from coupling._jit import JIT, njit
+from coupling._jit import JIT, kernel
 from .clumps import integrate_clumps
 from .cohesion import bond_forces
 from .facets import move_meshes, sphere_facet_forces
@@ -27,15 +27,15 @@ from .integrate import leapfrog
 from .stepper import contact_forces, move_walls, sum_wall_forces
 
 
-@njit(**JIT)
-def advance_extended(n_steps, dt, position, velocity, angular_velocity, orientation, force, torque,
+@kernel(**JIT)
+def advance_extended(laws, n_steps, dt, position, velocity, angular_velocity, orientation, force, torque,
                      external_force, external_torque, prescribed_velocity, radius, mass, inertia, material,
                      blocked, table, pair_i, pair_j, shear, rolling, pair_force,
                      wall_point, wall_normal, wall_velocity, wall_material, wall_force_total,
                      wall_particle, wall_index, wall_shear, wall_rolling, wall_force,
                      use_rolling, gravity, damping, reference, wall_reference, margin, has_external,
                      track_energy, predict, fbuf, tbuf, wbuf, ec, ei, disp2, clock, work_walls,
-                     fast_linear, scratch, selected,
+                     fast, scratch, selected,
                      bond_i, bond_j, bond_rest, bond_kn, bond_ks, bond_kr, bond_kt, bond_fn_max, bond_fs_max,
                      bond_mb_max, bond_mt_max, bond_friction, bond_fragile, bond_shear, bond_bending,
                      bond_twisting, bond_normal_force, bond_state, bond_break_time, bond_break_position,
@@ -56,11 +56,11 @@ def advance_extended(n_steps, dt, position, velocity, angular_velocity, orientat
     """
     broken = 0
     for k in range(n_steps):
-        contact_forces(position, velocity, angular_velocity, radius, mass, material, table, pair_i,
+        contact_forces(laws, position, velocity, angular_velocity, radius, mass, material, table, pair_i,
                        pair_j, shear, rolling, pair_force, wall_point, wall_normal, wall_velocity,
                        wall_material, wall_particle, wall_index, wall_shear, wall_rolling, wall_force,
                        use_rolling, dt, fbuf, tbuf, wbuf, ec, predict, force, torque, inertia,
-                       blocked, gravity, fast_linear, scratch, selected)
+                       blocked, gravity, fast, scratch, selected)
         if bond_i.shape[0] > 0:
             broken += bond_forces(position, velocity, angular_velocity, radius, bond_i, bond_j, bond_rest,
                                   bond_kn, bond_ks, bond_kr, bond_kt, bond_fn_max, bond_fs_max, bond_mb_max,
@@ -68,7 +68,7 @@ def advance_extended(n_steps, dt, position, velocity, angular_velocity, orientat
                                   bond_twisting, bond_normal_force, bond_state, bond_break_time,
                                   bond_break_position, clock[0], dt, fbuf, tbuf, ec)
         if triangles.shape[0] > 0:
-            sphere_facet_forces(position, velocity, angular_velocity, radius, mass, material, table,
+            sphere_facet_forces(laws, position, velocity, angular_velocity, radius, mass, material, table,
                                 vertices, triangles, facet_mesh, facet_material, mesh_center, mesh_velocity,
                                 mesh_angular_velocity, facet_particle, facet_index, facet_shear, facet_rolling,
                                 facet_contact_force, facet_point, facet_dist, facet_region, use_rolling, dt,
