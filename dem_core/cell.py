@@ -62,7 +62,7 @@ import numpy as np
 
 from . import _checks as chk
 from . import materials as mat
-from coupling._jit import get_num_threads, set_num_threads
+from coupling._jit import get_num_threads
 from .kernels import neighbors
 from .kernels import periodic as pk
 from .scene import NonFiniteStateError, Scene
@@ -72,6 +72,12 @@ __all__ = ["Cell", "PeriodicScene", "check_cell_matrix", "finite_difference_tang
 
 #: Voigt order of the (6, 6) tangent: index pairs of xx, yy, zz, yz, xz, xy
 VOIGT = ((0, 0), (1, 1), (2, 2), (1, 2), (0, 2), (0, 1))
+#: arguments of :func:`~dem_core.kernels.periodic.advance_periodic` passed with a fixed type, not keyed
+_PERIODIC_VOLATILE = ("n_steps", "dt", "use_rolling", "damping", "margin", "r_max", "has_external", "predict",
+                      "clock", "fast", "gain", "max_rate")
+#: the same for :func:`~dem_core.kernels.periodic.force_pass` (the elastic table and ``L`` are
+#: new arrays of each probe)
+_FORCE_PASS_VOLATILE = ("table", "vel_grad", "use_rolling", "dt", "predict", "fast")
 #: a cell matrix with a condition number above this is refused as (nearly) singular
 MAX_CONDITION = 1e8
 
@@ -359,54 +365,38 @@ class PeriodicScene(Scene):
             self._pbufs = pb
         return pb
 
-    def _advance(self, n_steps: int, dt: float) -> None:
-        ps = self.particles
+    def _advance_without_spheres(self, n_steps: int, dt: float) -> None:
+        """Steps of a cell without spheres: the cell deforms with ``L``."""
         cell = self.cell
-        if ps.n == 0:
-            a = np.zeros((3, 3))
-            for _ in range(n_steps):
-                pk.cayley_increment(cell.velocity_gradient, dt, a)
-                cell.hsize[:] = a @ cell.hsize
-                self.time += dt
-                self.step_count += 1
-            return
-        use_rolling = bool(np.any(self._table[..., mat.C_ROLL_K] > 0))
-        predict = self._has_dashpots()
-        fast = self._fast_path(use_rolling, predict)
-        laws = self._law_kernels()
-        global_threads = get_num_threads()
-        threads = self.threads()
-        if threads != global_threads:
-            set_num_threads(threads)
-        ctl = self._control
-        try:
-            done = 0
-            while done < n_steps:
-                if self._need_rebuild or (use_rolling and self.contacts.rolling.shape[0] != self.contacts.pair_i.shape[0]):
-                    self.rebuild()
-                b = self._buffers()
-                pb = self._periodic_buffers()
-                cs = self.contacts
-                clock = np.array([self.time, float(self.step_count)])
-                k, again = pk.advance_periodic(
-                    laws, n_steps - done, dt, ps.position, ps.velocity, ps.angular_velocity, ps.orientation,
-                    ps.force, ps.torque, ps.external_force, ps.external_torque, ps.prescribed_velocity,
-                    ps.radius, ps.mass, ps.inertia, ps.material, ps.blocked, self._table,
-                    cs.pair_i, cs.pair_j, self.pair_shift, cs.shear, cs.rolling, cs.pair_force,
-                    use_rolling, self.gravity, self.damping, self._reference, self._h_ref_inv,
-                    self.verlet_distance, float(ps.radius.max()), self._has_external(), predict,
-                    b["f"], b["t"], b["ei"], b["disp"], clock, fast, b["scratch"], b["selected"],
-                    pb["acc"], cell.hsize, cell.velocity_gradient, ctl["mask"], ctl["target"],
-                    ctl["gain"], ctl["max_rate"], pb["sums"])
-                self.time = float(clock[0])
-                self.step_count = int(clock[1])
-                done += k
-                if again:
-                    self._need_rebuild = True
-        finally:
-            if threads != global_threads:
-                set_num_threads(global_threads)
-        if float(np.linalg.det(cell.hsize)) <= 0.0:
+        a = np.zeros((3, 3))
+        for _ in range(n_steps):
+            pk.cayley_increment(cell.velocity_gradient, dt, a)
+            cell.hsize[:] = a @ cell.hsize
+            self.time += dt
+            self.step_count += 1
+
+    def _advance_kernel(self, laws, n_steps: int, dt: float, clock, use_rolling: bool, predict: bool,
+                        fast: bool) -> tuple[int, bool, int]:
+        """One call of :func:`~dem_core.kernels.periodic.advance_periodic` (no bonds break)."""
+        ps, cs, cell, ctl = self.particles, self.contacts, self.cell, self._control
+        b = self._buffers()
+        pb = self._periodic_buffers()
+        k, again = self._resolved(pk.advance_periodic, _PERIODIC_VOLATILE)(
+            laws, int(n_steps), float(dt), ps.position, ps.velocity, ps.angular_velocity, ps.orientation,
+            ps.force, ps.torque, ps.external_force, ps.external_torque, ps.prescribed_velocity,
+            ps.radius, ps.mass, ps.inertia, ps.material, ps.blocked, self._table,
+            cs.pair_i, cs.pair_j, self.pair_shift, cs.shear, cs.rolling, cs.pair_force,
+            bool(use_rolling), self.gravity, float(self.damping), self._reference, self._h_ref_inv,
+            float(self.verlet_distance), float(ps.radius.max()), bool(self._has_external()), bool(predict),
+            b["f"], b["t"], b["ei"], b["disp"], clock, bool(fast), b["scratch"], b["selected"],
+            pb["acc"], cell.hsize, cell.velocity_gradient, ctl["mask"], ctl["target"],
+            float(ctl["gain"]), float(ctl["max_rate"]), pb["sums"])
+        return k, again, 0
+
+    def _after_advance(self) -> None:
+        """End of :meth:`Scene._advance`: the cell must not have collapsed."""
+        super()._after_advance()
+        if float(np.linalg.det(self.cell.hsize)) <= 0.0:
             raise ValueError("the periodic cell collapsed (det H <= 0); the velocity gradient or the "
                              "strain increment is far too large")
 
@@ -492,7 +482,8 @@ class PeriodicScene(Scene):
         ks = np.zeros(d.size)
         fn = np.zeros(d.size)
         _, laws = mat.scene_laws(self.materials)
-        pk.contact_stiffness(laws, self._table, ps.material, ps.radius, ps.mass, i, j, delta, kn, ks, fn)
+        self._resolved(pk.contact_stiffness, ("pair_i", "pair_j", "delta", "kn", "ks", "fel"))(
+            laws, self._table, ps.material, ps.radius, ps.mass, i, j, delta, kn, ks, fn)
         mu = self._table[ps.material[i], ps.material[j], mat.C_MU]
         # sliding contacts (spring at the Coulomb limit) carry no tangential stiffness
         fs = np.linalg.norm(cs.shear[touch], axis=1)
@@ -566,11 +557,12 @@ class PeriodicScene(Scene):
             pb = self._periodic_buffers()
             cs = self.contacts
             fast = len(used) == 1 and used[0].block and not use_rolling
-            pk.force_pass(laws, ps.position, ps.velocity, ps.angular_velocity, ps.radius, ps.mass, ps.material,
-                          table, cs.pair_i, cs.pair_j, self.pair_shift, self.cell.hsize, g / dt,
-                          cs.shear, cs.rolling, cs.pair_force, use_rolling, dt, b["f"], b["t"], False,
-                          ps.force, ps.torque, ps.inertia, ps.blocked, self.gravity,
-                          fast, b["scratch"], b["selected"], pb["acc"], pb["sums"])
+            self._resolved(pk.force_pass, _FORCE_PASS_VOLATILE)(
+                laws, ps.position, ps.velocity, ps.angular_velocity, ps.radius, ps.mass, ps.material,
+                table, cs.pair_i, cs.pair_j, self.pair_shift, self.cell.hsize, g / float(dt),
+                cs.shear, cs.rolling, cs.pair_force, bool(use_rolling), float(dt), b["f"], b["t"], False,
+                ps.force, ps.torque, ps.inertia, ps.blocked, self.gravity,
+                bool(fast), b["scratch"], b["selected"], pb["acc"], pb["sums"])
             return pb["sums"][:9].reshape(3, 3) / self.volume
         finally:
             self.load_state(state)

@@ -36,6 +36,7 @@ from __future__ import annotations
 import json
 import math
 import os
+import weakref
 from functools import partial
 from typing import Callable
 
@@ -48,6 +49,7 @@ from coupling.field import Field
 from . import _checks as chk
 from . import materials as mat
 from .kernels import forces, neighbors, stepper
+from .kernels.entry import ResolvedKernel
 from .materials import Material
 from .scene_extensions import EXTENSION_STATE_ATTRS, ExtensionsMixin
 from .state import DOF_NAMES, ContactState, ParticleState, WallState
@@ -75,6 +77,13 @@ _PARTICLE_FIELDS = [
     Field("contact_pairs", "contacts", (2,), "", False, "r", np.int64),
     Field("contact_overlap", "contacts", (), "m", False, "r"),
 ]
+
+
+#: arguments of :func:`~dem_core.kernels.stepper.advance` passed with a fixed type, not keyed
+_ADVANCE_VOLATILE = ("n_steps", "dt", "use_rolling", "damping", "margin", "has_external", "track_energy",
+                     "predict", "clock", "fast")
+#: per scene: the :class:`ResolvedKernel` of each kernel it calls
+_RESOLVED: "weakref.WeakKeyDictionary" = weakref.WeakKeyDictionary()
 
 
 def _check_radius(radius: np.ndarray) -> None:
@@ -870,16 +879,25 @@ class Scene(ExtensionsMixin):
         return min((law.dt_fraction for law in used), default=0.5) * self.critical_dt()
 
     def _advance(self, n_steps: int, dt: float) -> None:
-        """Run ``n_steps`` steps, rebuilding the candidate lists whenever needed."""
-        ps, ws = self.particles, self.walls
-        if ps.n == 0:
-            for _ in range(n_steps):
-                ws.point += ws.velocity * dt
-                self.time += dt
-                self.step_count += 1
+        """Run ``n_steps`` steps, rebuilding the candidate lists whenever needed.
+
+        The one driver of every scene: the compiled call itself is
+        :meth:`_advance_kernel` (a :class:`~dem_core.cell.PeriodicScene` has its
+        own), a scene without spheres steps in :meth:`_advance_without_spheres`,
+        and :meth:`_after_advance` ends the call.
+
+        Raises
+        ------
+        ValueError
+            Energy tracking with blocked clump members or with a law that reports
+            no energy terms.
+        """
+        if self.particles.n == 0:
+            self._advance_without_spheres(n_steps, dt)
             return
-        if self._has_extensions():
-            return self._advance_extended(n_steps, dt)
+        if self.track_energy and self.clumps.n and np.any(self.particles.blocked[self.clumps.members]):
+            raise ValueError("energy tracking needs clump members without blocked DOFs "
+                             "(blocking a member has no effect on the clump)")
         use_rolling = bool(np.any(self._table[..., mat.C_ROLL_K] > 0))
         predict = self._has_dashpots()
         fast = self._fast_path(use_rolling, predict)
@@ -891,30 +909,84 @@ class Scene(ExtensionsMixin):
         try:
             done = 0
             while done < n_steps:
-                if self._need_rebuild or (use_rolling and self.contacts.rolling.shape[0] != self.contacts.pair_i.shape[0]):
+                if self._need_rebuild or (use_rolling and (
+                        self.contacts.rolling.shape[0] != self.contacts.pair_i.shape[0]
+                        or self.facets.rolling.shape[0] != self.facets.particle.shape[0])):
                     self.rebuild()
-                b = self._buffers()
-                cs = self.contacts
                 clock = np.array([self.time, float(self.step_count)])
-                k, again = stepper.advance(
-                    laws, n_steps - done, dt, ps.position, ps.velocity, ps.angular_velocity, ps.orientation,
-                    ps.force, ps.torque, ps.external_force, ps.external_torque, ps.prescribed_velocity,
-                    ps.radius, ps.mass, ps.inertia, ps.material, ps.blocked, self._table,
-                    cs.pair_i, cs.pair_j, cs.shear, cs.rolling, cs.pair_force,
-                    ws.point, ws.normal, ws.velocity, ws.material, ws.force,
-                    cs.wall_particle, cs.wall_index, cs.wall_shear, cs.wall_rolling, cs.wall_force,
-                    use_rolling, self.gravity, self.damping, self._reference, self._wall_reference,
-                    self.verlet_distance, self._has_external(), self.track_energy, predict,
-                    b["f"], b["t"], b["w"], b["ec"], b["ei"], b["disp"], clock, b["ww"],
-                    fast, b["scratch"], b["selected"])
+                k, again, broken = self._advance_kernel(laws, n_steps - done, dt, clock, use_rolling,
+                                                        predict, fast)
                 self.time = float(clock[0])
                 self.step_count = int(clock[1])
                 done += k
                 if again:
                     self._need_rebuild = True
+                if broken:
+                    self._critical_dt = None
         finally:
             if threads != global_threads:
                 set_num_threads(global_threads)
+        self._after_advance()
+
+    def _advance_without_spheres(self, n_steps: int, dt: float) -> None:
+        """Steps of a scene without spheres: the walls move."""
+        ws = self.walls
+        for _ in range(n_steps):
+            ws.point += ws.velocity * dt
+            self.time += dt
+            self.step_count += 1
+
+    def _advance_kernel(self, laws, n_steps: int, dt: float, clock, use_rolling: bool, predict: bool,
+                        fast: bool) -> tuple[int, bool, int]:
+        """One call of :func:`~dem_core.kernels.stepper.advance`; returns
+        ``(steps_done, needs_rebuild, bonds_broken)``."""
+        ps, ws, cs = self.particles, self.walls, self.contacts
+        bs, fs, cl = self.bonds, self.facets, self.clumps
+        b = self._buffers()
+        return self._resolved(stepper.advance, _ADVANCE_VOLATILE)(
+            laws, int(n_steps), float(dt), ps.position, ps.velocity, ps.angular_velocity, ps.orientation,
+            ps.force, ps.torque, ps.external_force, ps.external_torque, ps.prescribed_velocity,
+            ps.radius, ps.mass, ps.inertia, ps.material, ps.blocked, self._table,
+            cs.pair_i, cs.pair_j, cs.shear, cs.rolling, cs.pair_force,
+            ws.point, ws.normal, ws.velocity, ws.material, ws.force,
+            cs.wall_particle, cs.wall_index, cs.wall_shear, cs.wall_rolling, cs.wall_force,
+            bool(use_rolling), self.gravity, float(self.damping), self._reference, self._wall_reference,
+            float(self.verlet_distance), bool(self._has_external()), bool(self.track_energy), bool(predict),
+            b["f"], b["t"], b["w"], b["ec"], b["ei"], b["disp"], clock, b["ww"],
+            bool(fast), b["scratch"], b["selected"],
+            bs.bond_i, bs.bond_j, bs.rest, bs.kn, bs.ks, bs.kr, bs.kt, bs.fn_max, bs.fs_max,
+            bs.mb_max, bs.mt_max, bs.friction, bs.fragile, bs.shear, bs.bending, bs.twisting,
+            bs.normal_force, bs.state, bs.break_time, bs.break_position,
+            fs.vertices, fs.vertex_local, fs.vertex_mesh, fs.vertex_reference, fs.triangles,
+            fs.facet_mesh, fs.material, fs.force, fs.mesh_center, fs.mesh_orientation,
+            fs.mesh_velocity, fs.mesh_angular_velocity, fs.mesh_force, fs.mesh_torque,
+            fs.particle, fs.index, fs.shear, fs.rolling, fs.contact_force, fs.point, fs.dist,
+            fs.region,
+            cl.position, cl.velocity, cl.angular_momentum, cl.angular_velocity, cl.orientation,
+            cl.mass, cl.inertia, cl.force, cl.torque, cl.member_start, cl.members,
+            cl.member_offset, cl.member_orientation, self._member_buffer())
+
+    def _resolved(self, dispatcher, volatile) -> ResolvedKernel:
+        """This scene's :class:`~dem_core.kernels.entry.ResolvedKernel` of ``dispatcher``
+        (kept outside the instance, which stays picklable and copyable)."""
+        per_scene = _RESOLVED.get(self)
+        if per_scene is None:
+            per_scene = _RESOLVED[self] = {}
+        r = per_scene.get(dispatcher)
+        if r is None:
+            r = per_scene[dispatcher] = ResolvedKernel(dispatcher, volatile)
+        return r
+
+    def _member_buffer(self) -> np.ndarray:
+        """``(m, 9)`` scratch of the clump members' state before a step (energy tracking only)."""
+        b = self._buffers()
+        m = self.clumps.members.size if self.track_energy else 0
+        if b.get("members") is None or b["members"].shape[0] != m:
+            b["members"] = np.zeros((m, 9))
+        return b["members"]
+
+    def _after_advance(self) -> None:
+        """End of :meth:`_advance`: fold the energy terms of the call."""
         if self.track_energy:
             self._fold_energy()
 

@@ -13,9 +13,9 @@ each stored as a SoA dataclass next to the particle, wall and contact states:
 * ``scene.facets`` (:class:`~dem_core.facets.FacetState`): triangle meshes made by
   :meth:`ExtensionsMixin.add_mesh` / :meth:`ExtensionsMixin.add_facets`.
 
-A scene that has none of them steps exactly as before (the fused
-:func:`~dem_core.kernels.stepper.advance` and its linear fast path); one that
-has any steps with :func:`~dem_core.kernels.stepper_extended.advance_extended`.
+Every scene steps with the fused :func:`~dem_core.kernels.stepper.advance`
+(:meth:`Scene._advance`); empty bond, clump and facet arrays switch these
+terms off.
 All three are saved in checkpoints (:meth:`Scene.save` / :meth:`Scene.load`,
 :meth:`Scene.save_state`), so restarts continue bit for bit, and written by
 :meth:`Scene.write_vtk` (``facets.pvd``, ``bonds.pvd``).
@@ -40,12 +40,11 @@ import math
 import numpy as np
 
 from . import materials as mat
-from coupling._jit import get_num_threads, set_num_threads
 from .bonds import FAILURE_MODES, BondParameters, BondState
 from .clumps import ClumpState, mass_properties, quaternion_from_matrix, rotation_matrix
 from .facets import FacetState, mesh_triangles, read_surface_mesh
 from .kernels import facets as kfacets
-from .kernels import neighbors, stepper_extended
+from .kernels import neighbors
 
 #: state attributes added to ``Scene._STATE_ATTRS`` (copied by save_state)
 EXTENSION_STATE_ATTRS = ("bonds", "clumps", "facets")
@@ -513,66 +512,6 @@ class ExtensionsMixin:
                 dk = mat.critical_dt_material(m, ps.radius[k:k + 1], ps.mass[k:k + 1])
                 dt = min(dt, dk * math.sqrt(min(1.0, m_eff / ps.mass[k])))
         return dt
-
-    def _advance_extended(self, n_steps: int, dt: float) -> None:
-        """:meth:`Scene._advance` for scenes with bonds, clumps or facets."""
-        if self.track_energy and self.clumps.n and np.any(self.particles.blocked[self.clumps.members]):
-            raise ValueError("energy tracking needs clump members without blocked DOFs "
-                             "(blocking a member has no effect on the clump)")
-        ps, ws = self.particles, self.walls
-        use_rolling = bool(np.any(self._table[..., mat.C_ROLL_K] > 0))
-        predict = self._has_dashpots()
-        fast = self._fast_path(use_rolling, predict)
-        laws = self._law_kernels()
-        global_threads = get_num_threads()
-        threads = self.threads()
-        if threads != global_threads:
-            set_num_threads(threads)
-        member_before = np.zeros((self.clumps.members.size if self.track_energy else 0, 9))
-        try:
-            done = 0
-            while done < n_steps:
-                if self._need_rebuild or (use_rolling and (
-                        self.contacts.rolling.shape[0] != self.contacts.pair_i.shape[0]
-                        or self.facets.rolling.shape[0] != self.facets.particle.shape[0])):
-                    self.rebuild()
-                b = self._buffers()
-                cs, bs, fs, cl = self.contacts, self.bonds, self.facets, self.clumps
-                clock = np.array([self.time, float(self.step_count)])
-                k, again, broken = stepper_extended.advance_extended(
-                    laws, n_steps - done, dt, ps.position, ps.velocity, ps.angular_velocity, ps.orientation,
-                    ps.force, ps.torque, ps.external_force, ps.external_torque, ps.prescribed_velocity,
-                    ps.radius, ps.mass, ps.inertia, ps.material, ps.blocked, self._table,
-                    cs.pair_i, cs.pair_j, cs.shear, cs.rolling, cs.pair_force,
-                    ws.point, ws.normal, ws.velocity, ws.material, ws.force,
-                    cs.wall_particle, cs.wall_index, cs.wall_shear, cs.wall_rolling, cs.wall_force,
-                    use_rolling, self.gravity, self.damping, self._reference, self._wall_reference,
-                    self.verlet_distance, self._has_external(), self.track_energy, predict,
-                    b["f"], b["t"], b["w"], b["ec"], b["ei"], b["disp"], clock, b["ww"],
-                    fast, b["scratch"], b["selected"],
-                    bs.bond_i, bs.bond_j, bs.rest, bs.kn, bs.ks, bs.kr, bs.kt, bs.fn_max, bs.fs_max,
-                    bs.mb_max, bs.mt_max, bs.friction, bs.fragile, bs.shear, bs.bending, bs.twisting,
-                    bs.normal_force, bs.state, bs.break_time, bs.break_position,
-                    fs.vertices, fs.vertex_local, fs.vertex_mesh, fs.vertex_reference, fs.triangles,
-                    fs.facet_mesh, fs.material, fs.force, fs.mesh_center, fs.mesh_orientation,
-                    fs.mesh_velocity, fs.mesh_angular_velocity, fs.mesh_force, fs.mesh_torque,
-                    fs.particle, fs.index, fs.shear, fs.rolling, fs.contact_force, fs.point, fs.dist,
-                    fs.region,
-                    cl.position, cl.velocity, cl.angular_momentum, cl.angular_velocity, cl.orientation,
-                    cl.mass, cl.inertia, cl.force, cl.torque, cl.member_start, cl.members,
-                    cl.member_offset, cl.member_orientation, member_before)
-                self.time = float(clock[0])
-                self.step_count = int(clock[1])
-                done += k
-                if again:
-                    self._need_rebuild = True
-                if broken:
-                    self._critical_dt = None
-        finally:
-            if threads != global_threads:
-                set_num_threads(global_threads)
-        if self.track_energy:
-            self._fold_energy()
 
     # ------------------------------------------------------------- output/io
     def _extension_groups(self) -> dict:
