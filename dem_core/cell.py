@@ -63,6 +63,7 @@ import numpy as np
 from . import _checks as chk
 from . import materials as mat
 from coupling._jit import get_num_threads
+from .kernels import containers as ct
 from .kernels import neighbors
 from .kernels import periodic as pk
 from .scene import NonFiniteStateError, Scene
@@ -72,13 +73,6 @@ __all__ = ["Cell", "PeriodicScene", "check_cell_matrix", "finite_difference_tang
 
 #: Voigt order of the (6, 6) tangent: index pairs of xx, yy, zz, yz, xz, xy
 VOIGT = ((0, 0), (1, 1), (2, 2), (1, 2), (0, 2), (0, 1))
-#: arguments of :func:`~dem_core.kernels.periodic.advance_periodic` passed with a fixed type, not keyed
-_PERIODIC_VOLATILE = ("n_steps", "dt", "use_rolling", "damping", "margin", "r_max", "has_external", "predict",
-                      "clock", "fast", "gain", "max_rate")
-#: the same for :func:`~dem_core.kernels.periodic.force_pass` (the elastic table and ``L`` are
-#: new arrays of each probe)
-_FORCE_PASS_VOLATILE = ("table", "vel_grad", "use_rolling", "dt", "predict", "fast")
-#: a cell matrix with a condition number above this is refused as (nearly) singular
 MAX_CONDITION = 1e8
 
 
@@ -378,20 +372,16 @@ class PeriodicScene(Scene):
     def _advance_kernel(self, laws, n_steps: int, dt: float, clock, use_rolling: bool, predict: bool,
                         fast: bool) -> tuple[int, bool, int]:
         """One call of :func:`~dem_core.kernels.periodic.advance_periodic` (no bonds break)."""
-        ps, cs, cell, ctl = self.particles, self.contacts, self.cell, self._control
-        b = self._buffers()
-        pb = self._periodic_buffers()
-        k, again = self._resolved(pk.advance_periodic, _PERIODIC_VOLATILE)(
-            laws, int(n_steps), float(dt), ps.position, ps.velocity, ps.angular_velocity, ps.orientation,
-            ps.force, ps.torque, ps.external_force, ps.external_torque, ps.prescribed_velocity,
-            ps.radius, ps.mass, ps.inertia, ps.material, ps.blocked, self._table,
-            cs.pair_i, cs.pair_j, self.pair_shift, cs.shear, cs.rolling, cs.pair_force,
-            bool(use_rolling), self.gravity, float(self.damping), self._reference, self._h_ref_inv,
-            float(self.verlet_distance), float(ps.radius.max()), bool(self._has_external()), bool(predict),
-            b["f"], b["t"], b["ei"], b["disp"], clock, bool(fast), b["scratch"], b["selected"],
-            pb["acc"], cell.hsize, cell.velocity_gradient, ctl["mask"], ctl["target"],
-            float(ctl["gain"]), float(ctl["max_rate"]), pb["sums"])
+        k, again = self._resolved(pk.advance_periodic, ("n_steps", "cell", "settings"))(
+            laws, int(n_steps), self._bodies(), self._pairs(), self._cell(self.cell.velocity_gradient),
+            self._settings(dt, clock, use_rolling, predict, fast), self._work(self._buffers()))
         return k, again, 0
+
+    def _cell(self, vel_grad) -> ct.Cell:
+        ctl, pb = self._control, self._periodic_buffers()
+        return ct.Cell(self.pair_shift, self.cell.hsize, self._h_ref_inv, vel_grad, ctl["mask"], ctl["target"],
+                       float(ctl["gain"]), float(ctl["max_rate"]), float(self.particles.radius.max()),
+                       pb["acc"], pb["sums"])
 
     def _after_advance(self) -> None:
         """End of :meth:`Scene._advance`: the cell must not have collapsed."""
@@ -557,12 +547,10 @@ class PeriodicScene(Scene):
             pb = self._periodic_buffers()
             cs = self.contacts
             fast = len(used) == 1 and used[0].block and not use_rolling
-            self._resolved(pk.force_pass, _FORCE_PASS_VOLATILE)(
-                laws, ps.position, ps.velocity, ps.angular_velocity, ps.radius, ps.mass, ps.material,
-                table, cs.pair_i, cs.pair_j, self.pair_shift, self.cell.hsize, g / float(dt),
-                cs.shear, cs.rolling, cs.pair_force, bool(use_rolling), float(dt), b["f"], b["t"], False,
-                ps.force, ps.torque, ps.inertia, ps.blocked, self.gravity,
-                bool(fast), b["scratch"], b["selected"], pb["acc"], pb["sums"])
+            clock = np.array([self.time, float(self.step_count)])
+            self._resolved(pk.force_pass, ("pairs", "cell", "settings"))(
+                laws, self._bodies(), self._pairs(table), self._cell(g / float(dt)),
+                self._settings(dt, clock, use_rolling, False, fast), self._work(b))
             return pb["sums"][:9].reshape(3, 3) / self.volume
         finally:
             self.load_state(state)

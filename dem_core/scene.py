@@ -48,6 +48,7 @@ from coupling.field import Field
 
 from . import _checks as chk
 from . import materials as mat
+from .kernels import containers as ct
 from .kernels import forces, neighbors, stepper
 from .kernels.entry import ResolvedKernel
 from .materials import Material
@@ -79,9 +80,6 @@ _PARTICLE_FIELDS = [
 ]
 
 
-#: arguments of :func:`~dem_core.kernels.stepper.advance` passed with a fixed type, not keyed
-_ADVANCE_VOLATILE = ("n_steps", "dt", "use_rolling", "damping", "margin", "has_external", "track_energy",
-                     "predict", "clock", "fast")
 #: per scene: the :class:`ResolvedKernel` of each kernel it calls
 _RESOLVED: "weakref.WeakKeyDictionary" = weakref.WeakKeyDictionary()
 
@@ -943,30 +941,45 @@ class Scene(ExtensionsMixin):
         ps, ws, cs = self.particles, self.walls, self.contacts
         bs, fs, cl = self.bonds, self.facets, self.clumps
         b = self._buffers()
-        return self._resolved(stepper.advance, _ADVANCE_VOLATILE)(
-            laws, int(n_steps), float(dt), ps.position, ps.velocity, ps.angular_velocity, ps.orientation,
-            ps.force, ps.torque, ps.external_force, ps.external_torque, ps.prescribed_velocity,
-            ps.radius, ps.mass, ps.inertia, ps.material, ps.blocked, self._table,
-            cs.pair_i, cs.pair_j, cs.shear, cs.rolling, cs.pair_force,
-            ws.point, ws.normal, ws.velocity, ws.material, ws.force,
-            cs.wall_particle, cs.wall_index, cs.wall_shear, cs.wall_rolling, cs.wall_force,
-            bool(use_rolling), self.gravity, float(self.damping), self._reference, self._wall_reference,
-            float(self.verlet_distance), bool(self._has_external()), bool(self.track_energy), bool(predict),
-            b["f"], b["t"], b["w"], b["ec"], b["ei"], b["disp"], clock, b["ww"],
-            bool(fast), b["scratch"], b["selected"],
-            bs.bond_i, bs.bond_j, bs.rest, bs.kn, bs.ks, bs.kr, bs.kt, bs.fn_max, bs.fs_max,
-            bs.mb_max, bs.mt_max, bs.friction, bs.fragile, bs.shear, bs.bending, bs.twisting,
-            bs.normal_force, bs.state, bs.break_time, bs.break_position,
-            fs.vertices, fs.vertex_local, fs.vertex_mesh, fs.vertex_reference, fs.triangles,
-            fs.facet_mesh, fs.material, fs.force, fs.mesh_center, fs.mesh_orientation,
-            fs.mesh_velocity, fs.mesh_angular_velocity, fs.mesh_force, fs.mesh_torque,
-            fs.particle, fs.index, fs.shear, fs.rolling, fs.contact_force, fs.point, fs.dist,
-            fs.region,
-            cl.position, cl.velocity, cl.angular_momentum, cl.angular_velocity, cl.orientation,
-            cl.mass, cl.inertia, cl.force, cl.torque, cl.member_start, cl.members,
-            cl.member_offset, cl.member_orientation, self._member_buffer())
+        return self._resolved(stepper.advance, ("n_steps", "settings"))(
+            laws, int(n_steps), self._bodies(), self._pairs(),
+            ct.Walls(ws.point, ws.normal, ws.velocity, ws.material, ws.force, cs.wall_particle, cs.wall_index,
+                     cs.wall_shear, cs.wall_rolling, cs.wall_force, self._wall_reference),
+            ct.Bonds(bs.bond_i, bs.bond_j, bs.rest, bs.kn, bs.ks, bs.kr, bs.kt, bs.fn_max, bs.fs_max,
+                     bs.mb_max, bs.mt_max, bs.friction, bs.fragile, bs.shear, bs.bending, bs.twisting,
+                     bs.normal_force, bs.state, bs.break_time, bs.break_position),
+            ct.Facets(fs.vertices, fs.vertex_local, fs.vertex_mesh, fs.vertex_reference, fs.triangles,
+                      fs.facet_mesh, fs.material, fs.force, fs.mesh_center, fs.mesh_orientation,
+                      fs.mesh_velocity, fs.mesh_angular_velocity, fs.mesh_force, fs.mesh_torque,
+                      fs.particle, fs.index, fs.shear, fs.rolling, fs.contact_force, fs.point, fs.dist,
+                      fs.region),
+            ct.Clumps(cl.position, cl.velocity, cl.angular_momentum, cl.angular_velocity, cl.orientation,
+                      cl.mass, cl.inertia, cl.force, cl.torque, cl.member_start, cl.members,
+                      cl.member_offset, cl.member_orientation, self._member_buffer()),
+            self._settings(dt, clock, use_rolling, predict, fast), self._work(b))
 
-    def _resolved(self, dispatcher, volatile) -> ResolvedKernel:
+    def _bodies(self) -> ct.Bodies:
+        ps = self.particles
+        return ct.Bodies(ps.position, ps.velocity, ps.angular_velocity, ps.orientation, ps.force, ps.torque,
+                         ps.external_force, ps.external_torque, ps.prescribed_velocity, ps.radius, ps.mass,
+                         ps.inertia, ps.material, ps.blocked)
+
+    def _pairs(self, table=None) -> ct.Pairs:
+        cs = self.contacts
+        return ct.Pairs(self._table if table is None else table, cs.pair_i, cs.pair_j, cs.shear, cs.rolling,
+                        cs.pair_force)
+
+    def _settings(self, dt, clock, use_rolling, predict, fast) -> ct.Settings:
+        """The call's scalars, each of one fixed type (the entry point does not check them)."""
+        return ct.Settings(float(dt), self.gravity, float(self.damping), float(self.verlet_distance),
+                           bool(use_rolling), bool(self._has_external()), bool(self.track_energy),
+                           bool(predict), bool(fast), clock)
+
+    def _work(self, b) -> ct.Work:
+        return ct.Work(b["f"], b["t"], b["w"], b["ec"], b["ei"], b["disp"], b["ww"], b["scratch"],
+                       b["selected"], self._reference)
+
+    def _resolved(self, dispatcher, volatile=()) -> ResolvedKernel:
         """This scene's :class:`~dem_core.kernels.entry.ResolvedKernel` of ``dispatcher``
         (kept outside the instance, which stays picklable and copyable)."""
         per_scene = _RESOLVED.get(self)

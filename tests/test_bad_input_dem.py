@@ -17,7 +17,7 @@ import numpy as np
 import pytest
 
 from dem_core import Material, Scene
-from dem_core import _checks, materials
+from dem_core import _checks, laws
 from dem_core.cell import PeriodicScene
 from dem_core.packing import random_cloud, regular_lattice
 from dem_core.periodic_control import stress_strain_control
@@ -210,7 +210,7 @@ def test_poisson_as_numpy_float_is_accepted_and_stored_as_float(nu):
     s = Scene()
     s.add_spheres([[0, 0, 0]], R, m)
     e_star = 2e8 / (2 * (1 - float(nu) ** 2))
-    assert s._table[0, 0, materials.C0] == pytest.approx(e_star, rel=1e-15)
+    assert s._table[0, 0, laws.get("hertz_mindlin").column("e_star")] == pytest.approx(e_star, rel=1e-15)
     json.dumps(m.to_dict())
 
 

@@ -179,7 +179,8 @@ def test_sphere_dropped_on_wall_duration_vs_harmonic_oscillator():
 
 
 def test_rolling_resistance_is_refused_for_a_law_without_it():
-    with pytest.raises(ValueError, match=r"test_constant_stiffness law has no rolling resistance.*rolling_stiffness=0.2"):
+    message = r"test_constant_stiffness law has no rolling resistance.*rolling_stiffness=0.2"
+    with pytest.raises(ValueError, match=message):
         Material(young=1e7, poisson=0.3, density=DENSITY, friction=0.5, law="test_constant_stiffness",
                  law_parameters={"kn": KN, "ks": KS}, rolling_stiffness=0.2)
 

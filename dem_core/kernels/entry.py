@@ -4,31 +4,36 @@ Numba's dispatcher types every argument of every call; for an argument that
 holds compiled functions (the :class:`~dem_core.laws.SceneLaws` of a scene)
 this costs hundreds of microseconds, more than a step of a small scene.
 :class:`ResolvedKernel` types the arguments once, keeps the compiled entry
-point and calls it directly as long as the same argument objects come back.
+point and calls it directly as long as the same objects come back.
 
-Contract: the arguments named ``volatile`` (scalars, a clock array allocated
-per call) must always be passed with the same type (``int``, ``float``,
-``bool``, a float64 array); every other argument is part of the key by
-identity: when one of them is another object than at the last call, the
-arguments are typed again. The key objects are held, so their ``id`` cannot
-be reused by another object while the entry is cached. An entry point does
-not check the types of what it is given: this is why the key is checked.
+Contract: the arguments named ``volatile`` are built by the caller for each
+call with fixed types (``int``/``float``/``bool`` scalars, containers of
+arrays of fixed dtype, dimension and layout); every other argument is part of
+the key by identity, a tuple of arrays (a container of
+:mod:`~dem_core.kernels.containers`) by the identity of its items: when one
+of them is another object than at the last call, the arguments are typed
+again. The key objects are held, so their ``id`` cannot be reused by another
+object while the entry is cached. An entry point does not check the types of
+what it is given: this is why the key is checked.
 """
 from __future__ import annotations
 
 import inspect
-from operator import itemgetter
 
-#: Numba types of tuple arguments (law tuples: typing their functions is the slow part), by
-#: ``id``, with the object held so that the id stays its own
-_TUPLE_TYPES: dict[int, tuple] = {}
+#: Numba types of the law tuples (typing their functions is the slow part), by ``id``, with
+#: the tuple held so that the id stays its own
+_LAW_TYPES: dict[int, tuple] = {}
+
+
+def _is_function_tuple(value) -> bool:
+    return isinstance(value, tuple) and all(hasattr(x, "py_func") for x in value)
 
 
 def _typeof(dispatcher, value):
-    if isinstance(value, tuple):
-        hit = _TUPLE_TYPES.get(id(value))
+    if _is_function_tuple(value):
+        hit = _LAW_TYPES.get(id(value))
         if hit is None or hit[0] is not value:
-            hit = _TUPLE_TYPES[id(value)] = (value, dispatcher.typeof_pyval(value))
+            hit = _LAW_TYPES[id(value)] = (value, dispatcher.typeof_pyval(value))
         return hit[1]
     return dispatcher.typeof_pyval(value)
 
@@ -40,9 +45,10 @@ class ResolvedKernel:
     ----------
     dispatcher : numba Dispatcher
         The ``@njit``/``kernel()`` function (compiled or loaded from the cache on
-        the first call with new argument types).
+        the first call with new argument types). Anything else (a profiler's
+        wrapper, a plain function under ``NUMBA_DISABLE_JIT``) is called as it is.
     volatile : tuple of str
-        Parameters that change from call to call with a fixed type.
+        Parameters built anew for each call with fixed types.
     """
 
     def __init__(self, dispatcher, volatile=()):
@@ -51,21 +57,29 @@ class ResolvedKernel:
         self._held = None
         self._entry = None
         self._plain = not hasattr(dispatcher, "typeof_pyval")
-        if self._plain:   # NUMBA_DISABLE_JIT, or a wrapper (a profiler's): called as it is
+        if self._plain:
             return
-        py_func = dispatcher.py_func
-        names = list(inspect.signature(py_func).parameters)
+        names = list(inspect.signature(dispatcher.py_func).parameters)
         unknown = set(volatile) - set(names)
         if unknown:
-            raise ValueError(f"{py_func.__name__} has no parameters {sorted(unknown)}")
-        keep = [k for k, name in enumerate(names) if name not in volatile]
-        self._pick = itemgetter(*keep) if len(keep) > 1 else (lambda args: (args[keep[0]],))
+            raise ValueError(f"{dispatcher.py_func.__name__} has no parameters {sorted(unknown)}")
+        self._keyed = tuple(k for k, name in enumerate(names) if name not in volatile)
+
+    def _held_objects(self, args) -> list:
+        held = []
+        for k in self._keyed:
+            a = args[k]
+            if isinstance(a, tuple) and not _is_function_tuple(a):
+                held.extend(a)
+            else:
+                held.append(a)
+        return held
 
     def __call__(self, *args):
         """``dispatcher(*args)``, through the cached entry point."""
         if self._plain:
             return self.dispatcher(*args)
-        held = self._pick(args)
+        held = self._held_objects(args)
         ids = tuple(map(id, held))
         if ids != self._key:
             d = self.dispatcher
@@ -73,7 +87,3 @@ class ResolvedKernel:
             self._key = ids
             self._held = held
         return self._entry(*args)
-
-    def forget(self) -> None:
-        """Drop the cached entry (and the objects it holds)."""
-        self._key = self._held = self._entry = None

@@ -484,19 +484,23 @@ def _det3(h):
 
 
 @kernel(**JIT)
-def advance_periodic(laws, n_steps, dt, position, velocity, angular_velocity, orientation, force, torque,
-                     external_force, external_torque, prescribed_velocity, radius, mass, inertia, material,
-                     blocked, table, pair_i, pair_j, pair_shift, shear, rolling, pair_force,
-                     use_rolling, gravity, damping, reference, h_ref_inv, margin, r_max, has_external,
-                     predict, fbuf, tbuf, ei, disp2, clock, fast, scratch, selected, acc,
-                     h, vel_grad, control, target, gain, max_rate, sums):
+def advance_periodic(laws, n_steps, bodies, pairs, cell, settings, work):
     """Advance up to ``n_steps`` periodic steps; returns ``(steps_done, needs_rebuild)``.
 
-    ``h`` (cell matrix) and ``vel_grad`` are updated in place (the servo writes the
-    stress-controlled components of ``vel_grad``); ``sums[0:9]`` receives the contact
-    stress sum ``sum f (x) l`` of the last step, ``sums[9:18]`` the stiffness and ``sums[18:27]`` the dashpot sums
-    (none divided by the volume). ``clock = [time, step_count]``.
+    The state in the containers of :mod:`~dem_core.kernels.containers` (``walls``,
+    bonds, facets and clumps do not exist in a cell; ``settings.track_energy`` is
+    not read). ``cell.h`` (cell matrix) and ``cell.vel_grad`` are updated in place
+    (the servo writes the stress-controlled components of ``vel_grad``);
+    ``cell.sums[0:9]`` receives the contact stress sum ``sum f (x) l`` of the last
+    step, ``sums[9:18]`` the stiffness and ``sums[18:27]`` the dashpot sums (none
+    divided by the volume). ``settings.clock = [time, step_count]``.
     """
+    (position, velocity, angular_velocity, orientation, force, torque, external_force, external_torque,
+     prescribed_velocity, radius, mass, inertia, material, blocked) = bodies
+    table, pair_i, pair_j, shear, rolling, pair_force = pairs
+    pair_shift, h, h_ref_inv, vel_grad, control, target, gain, max_rate, r_max, acc, sums = cell
+    dt, gravity, damping, margin, use_rolling, has_external, _, predict, fast, clock = settings
+    fbuf, tbuf, _, _, ei, disp2, _, scratch, selected, reference = work
     amat = np.empty((3, 3))
     atot = np.empty((3, 3))
     n_chunks = disp2.shape[0]
@@ -566,18 +570,20 @@ def advance_periodic(laws, n_steps, dt, position, velocity, angular_velocity, or
 
 
 @kernel(**JIT)
-def force_pass(laws, position, velocity, angular_velocity, radius, mass, material, table, pair_i, pair_j,
-               pair_shift, h, vel_grad, shear, rolling, pair_force, use_rolling, dt, fbuf, tbuf, predict,
-               force, torque, inertia, blocked, gravity, fast, scratch, selected, acc, sums):
-    """One force evaluation without motion (affine probes); buffers are zeroed afterwards."""
-    if fast:
-        periodic_block_forces(laws, position, velocity, angular_velocity, radius, material, table,
-                              pair_i, pair_j, pair_shift, h, vel_grad, shear, pair_force, dt,
-                              fbuf, tbuf, scratch, selected, acc, True)
+def force_pass(laws, bodies, pairs, cell, settings, work):
+    """One force evaluation without motion (affine probes); buffers are zeroed afterwards
+    (containers as :func:`advance_periodic`)."""
+    b, p, w = bodies, pairs, work
+    if settings.fast:
+        periodic_block_forces(laws, b.position, b.velocity, b.angular_velocity, b.radius, b.material, p.table,
+                              p.pair_i, p.pair_j, cell.pair_shift, cell.h, cell.vel_grad, p.shear, p.pair_force,
+                              settings.dt, w.fbuf, w.tbuf, w.scratch, w.selected, cell.acc, True)
     else:
-        periodic_forces(laws, position, velocity, angular_velocity, radius, mass, material, table,
-                        pair_i, pair_j, pair_shift, h, vel_grad, shear, rolling, pair_force, use_rolling,
-                        dt, fbuf, tbuf, predict, force, torque, inertia, blocked, gravity, acc, True)
+        periodic_forces(laws, b.position, b.velocity, b.angular_velocity, b.radius, b.mass, b.material, p.table,
+                        p.pair_i, p.pair_j, cell.pair_shift, cell.h, cell.vel_grad, p.shear, p.rolling, p.pair_force,
+                        settings.use_rolling, settings.dt, w.fbuf, w.tbuf, settings.predict, b.force, b.torque,
+                        b.inertia, b.blocked, settings.gravity, cell.acc, True)
+    acc, sums, fbuf, tbuf = cell.acc, cell.sums, w.fbuf, w.tbuf
     for c in range(N_ACC):
         s = 0.0
         for t in range(acc.shape[0]):

@@ -81,36 +81,33 @@ def move_walls(wall_point, wall_normal, wall_velocity, wall_reference, wall_forc
 
 
 @kernel(**JIT)
-def advance(laws, n_steps, dt, position, velocity, angular_velocity, orientation, force, torque,
-            external_force, external_torque, prescribed_velocity, radius, mass, inertia, material,
-            blocked, table, pair_i, pair_j, shear, rolling, pair_force,
-            wall_point, wall_normal, wall_velocity, wall_material, wall_force_total,
-            wall_particle, wall_index, wall_shear, wall_rolling, wall_force,
-            use_rolling, gravity, damping, reference, wall_reference, margin, has_external,
-            track_energy, predict, fbuf, tbuf, wbuf, ec, ei, disp2, clock, work_walls,
-            fast, scratch, selected,
-            bond_i, bond_j, bond_rest, bond_kn, bond_ks, bond_kr, bond_kt, bond_fn_max, bond_fs_max,
-            bond_mb_max, bond_mt_max, bond_friction, bond_fragile, bond_shear, bond_bending,
-            bond_twisting, bond_normal_force, bond_state, bond_break_time, bond_break_position,
-            vertices, vertex_local, vertex_mesh, vertex_reference, triangles, facet_mesh,
-            facet_material, facet_force, mesh_center, mesh_orientation, mesh_velocity,
-            mesh_angular_velocity, mesh_force, mesh_torque, facet_particle, facet_index,
-            facet_shear, facet_rolling, facet_contact_force, facet_point, facet_dist, facet_region,
-            clump_position, clump_velocity, clump_momentum, clump_angular_velocity,
-            clump_orientation, clump_mass, clump_inertia, clump_force, clump_torque,
-            member_start, members, member_offset, member_orientation, member_before):
+def advance(laws, n_steps, bodies, pairs, walls, bonds, facets, clumps, settings, work):
     """Advance up to ``n_steps`` steps; returns ``(steps_done, needs_rebuild, bonds_broken)``.
 
-    ``laws``: the scene's :class:`~dem_core.laws.SceneLaws`; ``clock = [time,
-    step_count]`` is updated in place; ``work_walls[0]`` accumulates the work
-    done by moving walls and facets on the spheres [J]; ``fast, scratch,
-    selected``: the block fast path of
+    ``laws``: the scene's :class:`~dem_core.laws.SceneLaws`; the state in the
+    containers of :mod:`~dem_core.kernels.containers`. ``settings.clock =
+    [time, step_count]`` is updated in place; ``work.work_walls[0]``
+    accumulates the work done by moving walls and facets on the spheres [J];
+    ``settings.fast``, ``work.scratch, work.selected``: the block fast path of
     :func:`~dem_core.kernels.forces.sphere_sphere_forces` and its work arrays.
-    Then the bond arrays (:class:`~dem_core.bonds.BondState`), the facet arrays
-    (:class:`~dem_core.facets.FacetState`), the clump arrays
-    (:class:`~dem_core.clumps.ClumpState`) and ``member_before`` (``(m, 9)``
-    scratch for the members' energy with ``track_energy``).
     """
+    (position, velocity, angular_velocity, orientation, force, torque, external_force, external_torque,
+     prescribed_velocity, radius, mass, inertia, material, blocked) = bodies
+    table, pair_i, pair_j, shear, rolling, pair_force = pairs
+    (wall_point, wall_normal, wall_velocity, wall_material, wall_force_total, wall_particle, wall_index,
+     wall_shear, wall_rolling, wall_force, wall_reference) = walls
+    (bond_i, bond_j, bond_rest, bond_kn, bond_ks, bond_kr, bond_kt, bond_fn_max, bond_fs_max, bond_mb_max,
+     bond_mt_max, bond_friction, bond_fragile, bond_shear, bond_bending, bond_twisting, bond_normal_force,
+     bond_state, bond_break_time, bond_break_position) = bonds
+    (vertices, vertex_local, vertex_mesh, vertex_reference, triangles, facet_mesh, facet_material, facet_force,
+     mesh_center, mesh_orientation, mesh_velocity, mesh_angular_velocity, mesh_force, mesh_torque,
+     facet_particle, facet_index, facet_shear, facet_rolling, facet_contact_force, facet_point, facet_dist,
+     facet_region) = facets
+    (clump_position, clump_velocity, clump_momentum, clump_angular_velocity, clump_orientation, clump_mass,
+     clump_inertia, clump_force, clump_torque, member_start, members, member_offset, member_orientation,
+     member_before) = clumps
+    dt, gravity, damping, margin, use_rolling, has_external, track_energy, predict, fast, clock = settings
+    fbuf, tbuf, wbuf, ec, ei, disp2, work_walls, scratch, selected, reference = work
     broken = 0
     for k in range(n_steps):
         contact_forces(laws, position, velocity, angular_velocity, radius, mass, material, table, pair_i,

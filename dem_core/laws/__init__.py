@@ -44,7 +44,8 @@ Every function is compiled with ``JIT_VECTOR`` (``error_model="numpy"``), so a
 division by zero must be selected away rather than trapped.
 
 A scene passes one :class:`SceneLaws` (the functions of its laws in slot
-order, padded with :data:`NO_LAW`) to the kernels, which dispatch on column 0; each distinct tuple compiles the stepper once (then it loads from
+order, padded with :data:`NO_LAW`) to the kernels, which dispatch on column 0;
+each distinct tuple compiles the stepper once (then it loads from
 the cache).
 """
 from __future__ import annotations
