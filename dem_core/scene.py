@@ -80,6 +80,7 @@ _PARTICLE_FIELDS = [
 ]
 
 
+_new = tuple.__new__
 #: per scene: the :class:`ResolvedKernel` of each kernel it calls
 _RESOLVED: "weakref.WeakKeyDictionary" = weakref.WeakKeyDictionary()
 
@@ -938,46 +939,54 @@ class Scene(ExtensionsMixin):
                         fast: bool) -> tuple[int, bool, int]:
         """One call of :func:`~dem_core.kernels.stepper.advance`; returns
         ``(steps_done, needs_rebuild, bonds_broken)``."""
-        ps, ws, cs = self.particles, self.walls, self.contacts
+        ws, cs = self.walls, self.contacts
         bs, fs, cl = self.bonds, self.facets, self.clumps
         b = self._buffers()
+        # tuple.__new__: the named tuples' own __new__ (keyword handling) costs more than the call;
+        # no bonds, facets or clumps: None (the stepper's specialisation without their terms)
+        bonds = facets = clumps = None
+        if bs.n:
+            bonds = _new(ct.Bonds, (bs.bond_i, bs.bond_j, bs.rest, bs.kn, bs.ks, bs.kr, bs.kt, bs.fn_max,
+                                    bs.fs_max, bs.mb_max, bs.mt_max, bs.friction, bs.fragile, bs.shear,
+                                    bs.bending, bs.twisting, bs.normal_force, bs.state, bs.break_time,
+                                    bs.break_position))
+        if fs.n:
+            facets = _new(ct.Facets, (fs.vertices, fs.vertex_local, fs.vertex_mesh, fs.vertex_reference,
+                                      fs.triangles, fs.facet_mesh, fs.material, fs.force, fs.mesh_center,
+                                      fs.mesh_orientation, fs.mesh_velocity, fs.mesh_angular_velocity,
+                                      fs.mesh_force, fs.mesh_torque, fs.particle, fs.index, fs.shear,
+                                      fs.rolling, fs.contact_force, fs.point, fs.dist, fs.region))
+        if cl.n:
+            clumps = _new(ct.Clumps, (cl.position, cl.velocity, cl.angular_momentum, cl.angular_velocity,
+                                      cl.orientation, cl.mass, cl.inertia, cl.force, cl.torque,
+                                      cl.member_start, cl.members, cl.member_offset, cl.member_orientation,
+                                      self._member_buffer(b)))
         return self._resolved(stepper.advance, ("n_steps", "settings"))(
             laws, int(n_steps), self._bodies(), self._pairs(),
-            ct.Walls(ws.point, ws.normal, ws.velocity, ws.material, ws.force, cs.wall_particle, cs.wall_index,
-                     cs.wall_shear, cs.wall_rolling, cs.wall_force, self._wall_reference),
-            ct.Bonds(bs.bond_i, bs.bond_j, bs.rest, bs.kn, bs.ks, bs.kr, bs.kt, bs.fn_max, bs.fs_max,
-                     bs.mb_max, bs.mt_max, bs.friction, bs.fragile, bs.shear, bs.bending, bs.twisting,
-                     bs.normal_force, bs.state, bs.break_time, bs.break_position),
-            ct.Facets(fs.vertices, fs.vertex_local, fs.vertex_mesh, fs.vertex_reference, fs.triangles,
-                      fs.facet_mesh, fs.material, fs.force, fs.mesh_center, fs.mesh_orientation,
-                      fs.mesh_velocity, fs.mesh_angular_velocity, fs.mesh_force, fs.mesh_torque,
-                      fs.particle, fs.index, fs.shear, fs.rolling, fs.contact_force, fs.point, fs.dist,
-                      fs.region),
-            ct.Clumps(cl.position, cl.velocity, cl.angular_momentum, cl.angular_velocity, cl.orientation,
-                      cl.mass, cl.inertia, cl.force, cl.torque, cl.member_start, cl.members,
-                      cl.member_offset, cl.member_orientation, self._member_buffer()),
-            self._settings(dt, clock, use_rolling, predict, fast), self._work(b))
+            _new(ct.Walls, (ws.point, ws.normal, ws.velocity, ws.material, ws.force, cs.wall_particle,
+                            cs.wall_index, cs.wall_shear, cs.wall_rolling, cs.wall_force, self._wall_reference)),
+            bonds, facets, clumps, self._settings(dt, clock, use_rolling, predict, fast), self._work(b))
 
     def _bodies(self) -> ct.Bodies:
         ps = self.particles
-        return ct.Bodies(ps.position, ps.velocity, ps.angular_velocity, ps.orientation, ps.force, ps.torque,
-                         ps.external_force, ps.external_torque, ps.prescribed_velocity, ps.radius, ps.mass,
-                         ps.inertia, ps.material, ps.blocked)
+        return _new(ct.Bodies, (ps.position, ps.velocity, ps.angular_velocity, ps.orientation, ps.force,
+                                ps.torque, ps.external_force, ps.external_torque, ps.prescribed_velocity,
+                                ps.radius, ps.mass, ps.inertia, ps.material, ps.blocked))
 
     def _pairs(self, table=None) -> ct.Pairs:
         cs = self.contacts
-        return ct.Pairs(self._table if table is None else table, cs.pair_i, cs.pair_j, cs.shear, cs.rolling,
-                        cs.pair_force)
+        return _new(ct.Pairs, (self._table if table is None else table, cs.pair_i, cs.pair_j, cs.shear,
+                               cs.rolling, cs.pair_force))
 
     def _settings(self, dt, clock, use_rolling, predict, fast) -> ct.Settings:
         """The call's scalars, each of one fixed type (the entry point does not check them)."""
-        return ct.Settings(float(dt), self.gravity, float(self.damping), float(self.verlet_distance),
-                           bool(use_rolling), bool(self._has_external()), bool(self.track_energy),
-                           bool(predict), bool(fast), clock)
+        return _new(ct.Settings, (float(dt), self.gravity, float(self.damping), float(self.verlet_distance),
+                                  bool(use_rolling), bool(self._has_external()), bool(self.track_energy),
+                                  bool(predict), bool(fast), clock))
 
     def _work(self, b) -> ct.Work:
-        return ct.Work(b["f"], b["t"], b["w"], b["ec"], b["ei"], b["disp"], b["ww"], b["scratch"],
-                       b["selected"], self._reference)
+        return _new(ct.Work, (b["f"], b["t"], b["w"], b["ec"], b["ei"], b["disp"], b["ww"], b["scratch"],
+                              b["selected"], self._reference))
 
     def _resolved(self, dispatcher, volatile=()) -> ResolvedKernel:
         """This scene's :class:`~dem_core.kernels.entry.ResolvedKernel` of ``dispatcher``
@@ -990,9 +999,9 @@ class Scene(ExtensionsMixin):
             r = per_scene[dispatcher] = ResolvedKernel(dispatcher, volatile)
         return r
 
-    def _member_buffer(self) -> np.ndarray:
-        """``(m, 9)`` scratch of the clump members' state before a step (energy tracking only)."""
-        b = self._buffers()
+    def _member_buffer(self, b) -> np.ndarray:
+        """``(m, 9)`` scratch of the clump members' state before a step (energy tracking only),
+        kept in the buffers ``b``."""
         m = self.clumps.members.size if self.track_energy else 0
         if b.get("members") is None or b["members"].shape[0] != m:
             b["members"] = np.zeros((m, 9))

@@ -9,8 +9,8 @@ point and calls it directly as long as the same objects come back.
 Contract: the arguments named ``volatile`` are built by the caller for each
 call with fixed types (``int``/``float``/``bool`` scalars, containers of
 arrays of fixed dtype, dimension and layout); every other argument is part of
-the key by identity, a tuple of arrays (a container of
-:mod:`~dem_core.kernels.containers`) by the identity of its items: when one
+the key by identity, a container of :mod:`~dem_core.kernels.containers` by
+the identity of its items (``None`` for an absent one is a key too): when one
 of them is another object than at the last call, the arguments are typed
 again. The key objects are held, so their ``id`` cannot be reused by another
 object while the entry is cached. An entry point does not check the types of
@@ -19,6 +19,12 @@ what it is given: this is why the key is checked.
 from __future__ import annotations
 
 import inspect
+
+from . import containers as _ct
+
+#: argument types held by their items (the containers), not whole
+_CONTAINERS = frozenset(getattr(_ct, name) for name in ("Bodies", "Pairs", "Walls", "Bonds", "Facets", "Clumps",
+                                                         "Cell", "Settings", "Work"))
 
 #: Numba types of the law tuples (typing their functions is the slow part), by ``id``, with
 #: the tuple held so that the id stays its own
@@ -65,14 +71,11 @@ class ResolvedKernel:
             raise ValueError(f"{dispatcher.py_func.__name__} has no parameters {sorted(unknown)}")
         self._keyed = tuple(k for k, name in enumerate(names) if name not in volatile)
 
-    def _held_objects(self, args) -> list:
-        held = []
+    def _held_objects(self, args) -> tuple:
+        held = ()
         for k in self._keyed:
             a = args[k]
-            if isinstance(a, tuple) and not _is_function_tuple(a):
-                held.extend(a)
-            else:
-                held.append(a)
+            held += a if type(a) in _CONTAINERS else (a,)
         return held
 
     def __call__(self, *args):

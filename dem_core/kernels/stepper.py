@@ -13,8 +13,8 @@ kernels instead of the Python dispatch. One step::
     walls move; meshes move (facets.move_meshes)
     Verlet check: spheres, clump members, walls and facet vertices
 
-Bonds, facets and clumps are switched off by empty arrays (a scene without
-them runs the sphere and wall terms only). The call also stops right after a
+Bonds, facets and clumps are switched off by ``None`` (a specialisation of
+the stepper without their terms) or by empty arrays. The call also stops right after a
 bond broke (the pair then needs an ordinary contact candidate).
 """
 from __future__ import annotations
@@ -80,32 +80,97 @@ def move_walls(wall_point, wall_normal, wall_velocity, wall_reference, wall_forc
     return wdisp
 
 
+@njit(**JIT)
+def _bond_term(bonds, position, velocity, angular_velocity, radius, time, dt, fbuf, tbuf, ec):
+    """Bond forces (``bonds`` None or empty: none); returns the number of bonds broken."""
+    if bonds is None:
+        return 0
+    b = bonds
+    if b.bond_i.shape[0] == 0:
+        return 0
+    return bond_forces(position, velocity, angular_velocity, radius, b.bond_i, b.bond_j, b.rest, b.kn, b.ks,
+                       b.kr, b.kt, b.fn_max, b.fs_max, b.mb_max, b.mt_max, b.friction, b.fragile, b.shear,
+                       b.bending, b.twisting, b.normal_force, b.state, b.break_time, b.break_position,
+                       time, dt, fbuf, tbuf, ec)
+
+
+@kernel(**JIT)
+def _facet_term(laws, facets, position, velocity, angular_velocity, radius, mass, material, table, use_rolling,
+                dt, fbuf, tbuf, ec, work_walls, predict, force, torque, inertia, blocked, gravity):
+    """Sphere–facet forces (``facets`` None or without triangles: none)."""
+    if facets is None:
+        return
+    f = facets
+    if f.triangles.shape[0] == 0:
+        return
+    sphere_facet_forces(laws, position, velocity, angular_velocity, radius, mass, material, table,
+                        f.vertices, f.triangles, f.facet_mesh, f.material, f.mesh_center, f.mesh_velocity,
+                        f.mesh_angular_velocity, f.particle, f.index, f.shear, f.rolling, f.contact_force,
+                        f.point, f.dist, f.region, use_rolling, dt, fbuf, tbuf, f.force, f.mesh_force,
+                        f.mesh_torque, ec, work_walls, predict, force, torque, inertia, blocked, gravity)
+
+
+@njit(**JIT)
+def _remember_members(clumps, position, velocity, angular_velocity):
+    """Velocities, spins and positions of the clump members before the step (energy terms)."""
+    if clumps is None:
+        return
+    members = clumps.members
+    member_before = clumps.member_before
+    for q in range(members.shape[0]):
+        m = members[q]
+        for d in range(3):
+            member_before[q, d] = velocity[m, d]
+            member_before[q, 3 + d] = angular_velocity[m, d]
+            member_before[q, 6 + d] = position[m, d]
+
+
+@njit(**JIT)
+def _clump_term(clumps, position, velocity, angular_velocity, orientation, force, torque, external_force,
+                external_torque, has_external, reference, gravity, damping, dt, track_energy, mass, inertia, ei):
+    """Clumps as rigid bodies, members placed; returns the largest squared member displacement."""
+    if clumps is None:
+        return 0.0
+    c = clumps
+    if c.mass.shape[0] == 0:
+        return 0.0
+    return integrate_clumps(c.position, c.velocity, c.angular_momentum, c.angular_velocity, c.orientation,
+                            c.mass, c.inertia, c.force, c.torque, c.member_start, c.members, c.member_offset,
+                            c.member_orientation, position, velocity, angular_velocity, orientation, force,
+                            torque, external_force, external_torque, has_external, reference, gravity,
+                            damping, dt, track_energy, mass, inertia, c.member_before, ei)
+
+
+@njit(**JIT)
+def _move_meshes(facets, wdisp, dt):
+    """Move the facet meshes; returns ``max(wdisp, largest vertex displacement)``."""
+    if facets is None:
+        return wdisp
+    f = facets
+    if f.mesh_center.shape[0] == 0:
+        return wdisp
+    return max(wdisp, move_meshes(f.mesh_center, f.mesh_orientation, f.mesh_velocity, f.mesh_angular_velocity,
+                                  f.vertex_mesh, f.vertex_local, f.vertices, f.vertex_reference, dt))
+
+
 @kernel(**JIT)
 def advance(laws, n_steps, bodies, pairs, walls, bonds, facets, clumps, settings, work):
     """Advance up to ``n_steps`` steps; returns ``(steps_done, needs_rebuild, bonds_broken)``.
 
     ``laws``: the scene's :class:`~dem_core.laws.SceneLaws`; the state in the
-    containers of :mod:`~dem_core.kernels.containers`. ``settings.clock =
-    [time, step_count]`` is updated in place; ``work.work_walls[0]``
-    accumulates the work done by moving walls and facets on the spheres [J];
-    ``settings.fast``, ``work.scratch, work.selected``: the block fast path of
-    :func:`~dem_core.kernels.forces.sphere_sphere_forces` and its work arrays.
+    containers of :mod:`~dem_core.kernels.containers`, ``bonds``, ``facets`` and
+    ``clumps`` ``None`` for a scene without them (a specialisation without
+    their terms). ``settings.clock = [time, step_count]`` is updated in place;
+    ``work.work_walls[0]`` accumulates the work done by moving walls and facets
+    on the spheres [J]; ``settings.fast``, ``work.scratch, work.selected``: the
+    block fast path of :func:`~dem_core.kernels.forces.sphere_sphere_forces`
+    and its work arrays.
     """
     (position, velocity, angular_velocity, orientation, force, torque, external_force, external_torque,
      prescribed_velocity, radius, mass, inertia, material, blocked) = bodies
     table, pair_i, pair_j, shear, rolling, pair_force = pairs
     (wall_point, wall_normal, wall_velocity, wall_material, wall_force_total, wall_particle, wall_index,
      wall_shear, wall_rolling, wall_force, wall_reference) = walls
-    (bond_i, bond_j, bond_rest, bond_kn, bond_ks, bond_kr, bond_kt, bond_fn_max, bond_fs_max, bond_mb_max,
-     bond_mt_max, bond_friction, bond_fragile, bond_shear, bond_bending, bond_twisting, bond_normal_force,
-     bond_state, bond_break_time, bond_break_position) = bonds
-    (vertices, vertex_local, vertex_mesh, vertex_reference, triangles, facet_mesh, facet_material, facet_force,
-     mesh_center, mesh_orientation, mesh_velocity, mesh_angular_velocity, mesh_force, mesh_torque,
-     facet_particle, facet_index, facet_shear, facet_rolling, facet_contact_force, facet_point, facet_dist,
-     facet_region) = facets
-    (clump_position, clump_velocity, clump_momentum, clump_angular_velocity, clump_orientation, clump_mass,
-     clump_inertia, clump_force, clump_torque, member_start, members, member_offset, member_orientation,
-     member_before) = clumps
     dt, gravity, damping, margin, use_rolling, has_external, track_energy, predict, fast, clock = settings
     fbuf, tbuf, wbuf, ec, ei, disp2, work_walls, scratch, selected, reference = work
     broken = 0
@@ -115,43 +180,22 @@ def advance(laws, n_steps, bodies, pairs, walls, bonds, facets, clumps, settings
                        wall_material, wall_particle, wall_index, wall_shear, wall_rolling, wall_force,
                        use_rolling, dt, fbuf, tbuf, wbuf, ec, predict, force, torque, inertia,
                        blocked, gravity, fast, scratch, selected)
-        if bond_i.shape[0] > 0:
-            broken += bond_forces(position, velocity, angular_velocity, radius, bond_i, bond_j, bond_rest,
-                                  bond_kn, bond_ks, bond_kr, bond_kt, bond_fn_max, bond_fs_max, bond_mb_max,
-                                  bond_mt_max, bond_friction, bond_fragile, bond_shear, bond_bending,
-                                  bond_twisting, bond_normal_force, bond_state, bond_break_time,
-                                  bond_break_position, clock[0], dt, fbuf, tbuf, ec)
-        if triangles.shape[0] > 0:
-            sphere_facet_forces(laws, position, velocity, angular_velocity, radius, mass, material, table,
-                                vertices, triangles, facet_mesh, facet_material, mesh_center, mesh_velocity,
-                                mesh_angular_velocity, facet_particle, facet_index, facet_shear, facet_rolling,
-                                facet_contact_force, facet_point, facet_dist, facet_region, use_rolling, dt,
-                                fbuf, tbuf, facet_force, mesh_force, mesh_torque, ec, work_walls, predict,
-                                force, torque, inertia, blocked, gravity)
+        broken += _bond_term(bonds, position, velocity, angular_velocity, radius, clock[0], dt, fbuf, tbuf, ec)
+        _facet_term(laws, facets, position, velocity, angular_velocity, radius, mass, material, table,
+                    use_rolling, dt, fbuf, tbuf, ec, work_walls, predict, force, torque, inertia, blocked,
+                    gravity)
         sum_wall_forces(wbuf, wall_force_total)
         if track_energy:
-            for q in range(members.shape[0]):
-                m = members[q]
-                for d in range(3):
-                    member_before[q, d] = velocity[m, d]
-                    member_before[q, 3 + d] = angular_velocity[m, d]
-                    member_before[q, 6 + d] = position[m, d]
+            _remember_members(clumps, position, velocity, angular_velocity)
         leapfrog(position, velocity, angular_velocity, orientation, force, torque, external_force,
                  external_torque, prescribed_velocity, mass, inertia, blocked, fbuf, tbuf,
                  gravity, damping, dt, reference, has_external, track_energy, disp2, ei)
-        dmax = 0.0
-        if clump_mass.shape[0] > 0:
-            dmax = integrate_clumps(clump_position, clump_velocity, clump_momentum, clump_angular_velocity,
-                                    clump_orientation, clump_mass, clump_inertia, clump_force, clump_torque,
-                                    member_start, members, member_offset, member_orientation,
-                                    position, velocity, angular_velocity, orientation, force, torque,
-                                    external_force, external_torque, has_external, reference, gravity,
-                                    damping, dt, track_energy, mass, inertia, member_before, ei)
+        dmax = _clump_term(clumps, position, velocity, angular_velocity, orientation, force, torque,
+                           external_force, external_torque, has_external, reference, gravity, damping, dt,
+                           track_energy, mass, inertia, ei)
         wdisp = move_walls(wall_point, wall_normal, wall_velocity, wall_reference, wall_force_total,
                            track_energy, work_walls, dt)
-        if mesh_center.shape[0] > 0:
-            wdisp = max(wdisp, move_meshes(mesh_center, mesh_orientation, mesh_velocity, mesh_angular_velocity,
-                                           vertex_mesh, vertex_local, vertices, vertex_reference, dt))
+        wdisp = _move_meshes(facets, wdisp, dt)
         clock[0] += dt
         clock[1] += 1.0
         for t in range(disp2.shape[0]):
