@@ -190,6 +190,9 @@ if _HAVE_PRIVATE_CACHE_API:
             cres = super().load_overload(sig, target_context)
             if cres is not None and isinstance(sig, tuple):
                 cres = cres._replace(signature=_signature(cres.signature.return_type, *sig))
+                # the descriptor's argument types register the implementation that a caller
+                # compiled in this process looks up to lower its call: this process's types too
+                cres.fndesc.argtypes = tuple(sig)
             return cres
 else:   # pragma: no cover
     StableFunctionCache = None

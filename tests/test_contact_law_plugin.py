@@ -57,10 +57,11 @@ def _dashpots(P, base, stride, delta, kn, ks, r_eff, m_eff):
 
 
 @njit(**JIT_VECTOR)
-def _force(P, base, stride, delta, vtx, vty, vtz, vn, wtx, wty, wtz, r1, r2, r_eff, m_eff, sx, sy, sz, dt):
+def _force(P, base, stride, delta, vtx, vty, vtz, vn, wtx, wty, wtz, r1, r2, r_eff, m_eff, sx, sy, sz, dt,
+          energy):
     kn, ks, fel = _stiffness(P, base, stride, delta, r1, r2, r_eff, m_eff)
     return coulomb_contact(P[base + stride], fel, 0.5 * kn * delta * delta, 0.0, 0.0, True, ks, vn,
-                           vtx, vty, vtz, wtx, wty, wtz, sx, sy, sz, dt)
+                           vtx, vty, vtz, wtx, wty, wtz, sx, sy, sz, dt, energy, False)
 
 
 def _mix(a, b):

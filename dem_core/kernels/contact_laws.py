@@ -55,7 +55,8 @@ def rotate_spring(sx, sy, sz, nx, ny, nz, twist):
 
 
 @njit(**JIT_VECTOR)
-def coulomb_contact(mu, fel, e_n, cn, ct, clamp, ks, vn, vtx, vty, vtz, wtx, wty, wtz, sx, sy, sz, dt):
+def coulomb_contact(mu, fel, e_n, cn, ct, clamp, ks, vn, vtx, vty, vtz, wtx, wty, wtz, sx, sy, sz, dt, energy,
+                    dashpots=True):
     r"""Normal dashpot, incremental tangential spring and Coulomb friction of one contact.
 
     .. math::
@@ -71,10 +72,12 @@ def coulomb_contact(mu, fel, e_n, cn, ct, clamp, ks, vn, vtx, vty, vtz, wtx, wty
     (the force on ``i`` is ``-fn n + ft``), ``ft`` the total tangential force on
     ``i``, ``s`` the new elastic spring, ``e_s`` its energy, ``d_fric, d_visc``
     the energy [J] dissipated during the step by sliding and by the dashpots.
+    Without ``energy`` (the fast path, a constant ``False``: the terms are
+    compiled away, which keeps its loop vectorisable) ``e_s, d_fric, d_visc`` are 0.
+    ``dashpots=False`` (a law without any, a constant): ``cn, ct`` are not read.
     """
-    fn = fel - cn * vn
+    fn = fel - cn * vn if dashpots else fel
     fn = 0.0 if clamp and fn < 0.0 else fn
-    d_visc = (fel - fn) * vn * dt  # dashpot power: -(F_d) . v
     ox = sx
     oy = sy
     oz = sz
@@ -86,17 +89,25 @@ def coulomb_contact(mu, fel, e_n, cn, ct, clamp, ks, vn, vtx, vty, vtz, wtx, wty
     fmax = 0.0 if fmax < 0.0 else fmax
     slide = s2 > fmax * fmax
     s = math.sqrt(s2)
-    # work of the mean spring force on the slip, (s_trial - s_new).(s_old + s_new) / (2 ks)
-    d_fric = 0.5 * (s - fmax) * (fmax + (ox * sx + oy * sy + oz * sz) / s) / ks if slide and ks > 0.0 else 0.0
+    d_fric = 0.0
+    d_visc = 0.0
+    if energy:
+        d_visc = (fel - fn) * vn * dt  # dashpot power: -(F_d) . v
+        # work of the mean spring force on the slip, (s_trial - s_new).(s_old + s_new) / (2 ks)
+        if slide and ks > 0.0:
+            d_fric = 0.5 * (s - fmax) * (fmax + (ox * sx + oy * sy + oz * sz) / s) / ks
+        if dashpots and not slide:
+            d_visc += ct * (wtx * wtx + wty * wty + wtz * wtz) * dt
     scale = fmax / s if slide else 1.0
     sx *= scale
     sy *= scale
     sz *= scale
-    ftx = sx if slide else sx + ct * wtx
-    fty = sy if slide else sy + ct * wty
-    ftz = sz if slide else sz + ct * wtz
-    d_visc = d_visc if slide else d_visc + ct * (wtx * wtx + wty * wty + wtz * wtz) * dt
-    e_s = 0.5 * (sx * sx + sy * sy + sz * sz) / ks if ks > 0.0 else 0.0
+    ftx = sx if slide or not dashpots else sx + ct * wtx
+    fty = sy if slide or not dashpots else sy + ct * wty
+    ftz = sz if slide or not dashpots else sz + ct * wtz
+    e_s = 0.0
+    if energy and ks > 0.0:
+        e_s = 0.5 * (sx * sx + sy * sy + sz * sz) / ks
     return fn, ftx, fty, ftz, sx, sy, sz, ks, e_n, e_s, d_fric, d_visc
 
 
@@ -106,15 +117,15 @@ def law_force(laws, p, delta, vtx, vty, vtz, vn, wtx, wty, wtz, r1, r2, r_eff, m
     slot = p[0]
     if slot == 1.0:
         return laws.force1(p, 0, 1, delta, vtx, vty, vtz, vn, wtx, wty, wtz, r1, r2, r_eff, m_eff,
-                             sx, sy, sz, dt)
+                             sx, sy, sz, dt, True)
     if slot == 2.0:
         return laws.force2(p, 0, 1, delta, vtx, vty, vtz, vn, wtx, wty, wtz, r1, r2, r_eff, m_eff,
-                             sx, sy, sz, dt)
+                             sx, sy, sz, dt, True)
     if slot == 3.0:
         return laws.force3(p, 0, 1, delta, vtx, vty, vtz, vn, wtx, wty, wtz, r1, r2, r_eff, m_eff,
-                             sx, sy, sz, dt)
+                             sx, sy, sz, dt, True)
     return laws.force0(p, 0, 1, delta, vtx, vty, vtz, vn, wtx, wty, wtz, r1, r2, r_eff, m_eff,
-                         sx, sy, sz, dt)
+                         sx, sy, sz, dt, True)
 
 
 @kernel(**JIT_VECTOR)

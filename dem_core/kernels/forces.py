@@ -580,7 +580,7 @@ def _law_block(laws, m, dt, s):
                                    nx, ny, nz, twist)
         fn, ftx, fty, ftz, sx, sy, sz, _, _, _, _, _ = laws.force0(
             s, _P0 * BLOCK + r, BLOCK, delta, vtx, vty, vtz, vn, vtx, vty, vtz, ri, rj, ri * rj / rs, 0.0,
-            sx, sy, sz, dt)
+            sx, sy, sz, dt, False)
         fx = -fn * nx + ftx
         fy = -fn * ny + fty
         fz = -fn * nz + ftz

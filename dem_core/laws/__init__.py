@@ -29,8 +29,9 @@ of the fast path a scratch of ``BLOCK`` contacts with one row per column
 (``stride = BLOCK``); indexing this way (never taking a row view) keeps the
 block loop vectorisable. Symbols as in :mod:`dem_core.kernels.contact_laws`.
 
-``force(P, base, stride, delta, vtx, vty, vtz, vn, wtx, wty, wtz, r1, r2, r_eff, m_eff, sx, sy, sz, dt)``
+``force(P, base, stride, delta, vtx, vty, vtz, vn, wtx, wty, wtz, r1, r2, r_eff, m_eff, sx, sy, sz, dt, energy)``
     returns ``(fn, ftx, fty, ftz, sx, sy, sz, ks, e_n, e_s, d_fric, d_visc)``
+    (``energy`` False: the fast path, which reads no energy terms)
     (:func:`dem_core.kernels.contact_laws.coulomb_contact` does the
     frictional part for most laws).
 ``stiffness(P, base, stride, delta, r1, r2, r_eff, m_eff)``
@@ -78,7 +79,7 @@ N_COLUMNS = 11
 
 @njit(**JIT_VECTOR)
 def _no_force(P, base, stride, delta, vtx, vty, vtz, vn, wtx, wty, wtz, r1, r2, r_eff, m_eff,
-              sx, sy, sz, dt):
+              sx, sy, sz, dt, energy):
     return 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0
 
 

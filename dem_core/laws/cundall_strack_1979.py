@@ -47,11 +47,12 @@ def dashpots(P, base, stride, delta, kn, ks, r_eff, m_eff):
 
 
 @njit(**JIT_VECTOR)
-def force(P, base, stride, delta, vtx, vty, vtz, vn, wtx, wty, wtz, r1, r2, r_eff, m_eff, sx, sy, sz, dt):
+def force(P, base, stride, delta, vtx, vty, vtz, vn, wtx, wty, wtz, r1, r2, r_eff, m_eff, sx, sy, sz, dt,
+          energy):
     """One contact (see :func:`dem_core.kernels.contact_laws.coulomb_contact`)."""
     kn, ks, fel = stiffness(P, base, stride, delta, r1, r2, r_eff, m_eff)
     return coulomb_contact(P[base + stride], fel, 0.5 * kn * delta * delta, 0.0, 0.0, True, ks, vn,
-                           vtx, vty, vtz, wtx, wty, wtz, sx, sy, sz, dt)
+                           vtx, vty, vtz, wtx, wty, wtz, sx, sy, sz, dt, energy, False)
 
 
 def mix(a, b):

@@ -54,12 +54,13 @@ def dashpots(P, base, stride, delta, kn, ks, r_eff, m_eff):
 
 
 @njit(**JIT_VECTOR)
-def force(P, base, stride, delta, vtx, vty, vtz, vn, wtx, wty, wtz, r1, r2, r_eff, m_eff, sx, sy, sz, dt):
+def force(P, base, stride, delta, vtx, vty, vtz, vn, wtx, wty, wtz, r1, r2, r_eff, m_eff, sx, sy, sz, dt,
+          energy):
     """One contact (see :func:`dem_core.kernels.contact_laws.coulomb_contact`)."""
     sn, ks, fel = stiffness(P, base, stride, delta, r1, r2, r_eff, m_eff)
     cn, ct = dashpots(P, base, stride, delta, sn, ks, r_eff, m_eff)
     return coulomb_contact(P[base + stride], fel, 0.4 * fel * delta, cn, ct, True, ks, vn,
-                           vtx, vty, vtz, wtx, wty, wtz, sx, sy, sz, dt)
+                           vtx, vty, vtz, wtx, wty, wtz, sx, sy, sz, dt, energy)
 
 
 def _restitution(name, value):

@@ -62,11 +62,12 @@ def dashpots(P, base, stride, delta, kn, ks, r_eff, m_eff):
 
 
 @njit(**JIT_VECTOR)
-def force(P, base, stride, delta, vtx, vty, vtz, vn, wtx, wty, wtz, r1, r2, r_eff, m_eff, sx, sy, sz, dt):
+def force(P, base, stride, delta, vtx, vty, vtz, vn, wtx, wty, wtz, r1, r2, r_eff, m_eff, sx, sy, sz, dt,
+          energy):
     """One contact (see :func:`dem_core.kernels.contact_laws.coulomb_contact`); no clamp."""
     kn, cn, ks, ct = coefficients(P, base, stride, m_eff)
     return coulomb_contact(P[base + stride], kn * delta, 0.5 * kn * delta * delta, cn, ct, False, ks, vn,
-                           vtx, vty, vtz, wtx, wty, wtz, sx, sy, sz, dt)
+                           vtx, vty, vtz, wtx, wty, wtz, sx, sy, sz, dt, energy)
 
 
 def mix(a, b):
