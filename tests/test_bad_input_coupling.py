@@ -174,7 +174,6 @@ def test_thermal_safety_as_numpy_scalar_scales_the_stable_step(value):
     ("name", 3, TypeError, r"name must be a non-empty str, got 3"),
     ("name", "", TypeError, r"name must be a non-empty str, got ''"),
     ("fluid", {"density": 998.0}, TypeError, r"fluid must be a thermal.Fluid, got dict"),
-    ("flow", 3, TypeError, r"flow must be a flow participant with 'network' and 'pressure'.*got int"),
     ("gap_conduction", "0.1", TypeError, r"gap_conduction must be a real number, got '0\.1' \(str\)"),
     ("uniform_reynolds", -1.0, ValueError, r"uniform_reynolds must be >= 0, got -1\.0"),
 ])
@@ -186,11 +185,9 @@ def test_thermal_option_is_refused(name, bad, error, message):
         participant(**kw)
 
 
-def test_thermal_flow_without_fluid_is_refused():
-    class FakeFlow:
-        network = pressure = None
-    with pytest.raises(ValueError, match=r"flow needs a fluid"):
-        participant(flow=FakeFlow())
+def test_thermal_network_without_fluid_is_refused():
+    with pytest.raises(ValueError, match=r"network_version 1: a flow network needs a fluid"):
+        participant().exchange.write("network_version", 1)
 
 
 @pytest.mark.parametrize("name, bad, error, message", [
@@ -280,7 +277,9 @@ def test_thermal_exchange_value_not_a_real_number_is_refused(values, kind, value
 
 
 def test_thermal_writing_a_read_only_field_lists_the_writable_ones():
-    writable = r"\['contact_overlap', 'contact_pairs', 'heat_source', 'pore_heat_source', 'position'\]"
+    from thermal.participant import FLOW_FIELDS
+    own = ["contact_overlap", "contact_pairs", "heat_source", "pore_heat_source", "position"]
+    writable = re.escape(repr(sorted(own + list(FLOW_FIELDS))))
     with pytest.raises(ValueError, match=rf"field 'temperature' is read-only; writable fields: {writable}"):
         participant().exchange.write("temperature", [300.0] * 3)
 

@@ -187,7 +187,7 @@ def test_undrained_heating_pore_pressure_rise():
     n_steps, dt = 20, 0.01
     for _ in range(n_steps):                 # uniform heating: sources proportional to capacity
         th.exchange.write("heat_source", th.capacity_particles * dtemp / (n_steps * dt))
-        th.exchange.write("pore_heat_source", th._net["capacity"] * dtemp / (n_steps * dt))
+        th.exchange.write("pore_heat_source", th.pore_heat_capacity() * dtemp / (n_steps * dt))
         th.step(dt)
         flow.step(dt, source=th.exchange.read("fluid_volume_source"))
     assert np.allclose(th.temperature, 302.0, rtol=1e-9)
@@ -428,20 +428,25 @@ def test_balance_holds_when_particles_reach_a_fixed_temperature_face():
 
 
 def test_undrained_heating_through_the_coupling_manager():
+    """The same undrained heating as above with a transient FlowParticipant, the network,
+    pressure and the thermal volume travelling only through the manager's routes
+    (:func:`thermal.routes_with_flow`)."""
     from coupling import CouplingManager
     from flow import FlowParticipant
+    from thermal import routes_with_flow
     c, r, lo, hi, net, _, _ = saturated_column()
     kf, alpha, dtemp, w, n_heat = 2.2e9, 1e-5, 2.0, 0.01, 5
     flow = FlowParticipant(c, r, lo, hi, bulk_modulus=kf)          # sealed, transient
     fluid = Fluid(expansion=2.1e-4)
     th = ThermalParticipant(c, r, lo, hi, temperature=300.0, fluid=fluid, expansion=alpha,
-                            flow=flow, scheme="implicit", **SOLID)
-    m = CouplingManager([flow, th], [], window=w)
+                            scheme="implicit", **SOLID)
+    m = CouplingManager([flow, th], routes_with_flow(), window=w)
     m.run(n_windows=1, progress=False)                             # builds the network
+    assert th.network_version == flow.network_version == 1
     for k in range(n_heat + 1):                                    # flow lags one window
         on = k < n_heat
         th.exchange.write("heat_source", th.capacity_particles * dtemp / (n_heat * w) * on)
-        th.exchange.write("pore_heat_source", th._net["capacity"] * dtemp / (n_heat * w) * on)
+        th.exchange.write("pore_heat_source", th.pore_heat_capacity() * dtemp / (n_heat * w) * on)
         m.run(n_windows=1, progress=False)
     assert flow.n_triangulations == 1
     # (the small pressure-driven flows between pores mix the fluid a little)
@@ -449,6 +454,7 @@ def test_undrained_heating_through_the_coupling_manager():
     n = flow.network.porosity()
     expected = kf * dtemp * (fluid.expansion + 3 * alpha * (1 - n) / n)
     assert flow.solver.mean_pressure() == pytest.approx(expected, rel=0.01)
+    assert np.array_equal(th.pressure, flow.pressure)              # flow ran first
 
 
 def test_implicit_iterative_solve_matches_the_direct_one():

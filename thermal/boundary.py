@@ -36,7 +36,9 @@ def impose(n_particles, r, touch, lo, hi, face_temperature, face_flux, inlet_tem
     Parameters
     ----------
     n_particles : int
-        The nodes are the particles, then the pores of ``network`` (None: none).
+        The nodes are the particles, then the pores of ``network`` (a
+        :class:`thermal.pores.PoreFields`, or anything with ``n_pores``, ``boundary``
+        (bool, (n_pores, 6)) and ``wall_area`` [m²]; None: no pores).
     r : ndarray, shape (n_particles,)
         Radii [m]; a face flux goes to the particles touching the face (mask
         ``touch``, shape (n_particles, 6)) split by :math:`r^2` (share

@@ -5,8 +5,11 @@ Contract
 :class:`ThermalParticipant` is seen by :class:`coupling.manager.CouplingManager`
 through ``name`` (``"thermal"``), ``exchange``, ``max_dt()``, ``step(dt)``,
 ``save_state()``, ``load_state(s)`` and ``write_vtk(folder)``; it is also used
-on its own (a dry packing needs no flow solver). It imports ``flow`` (the graph
-Laplacian, the pore network), never ``dem_core``.
+on its own (a dry packing needs no flow solver). It imports ``flow``'s geometry
+functions (the graph Laplacian, the particle--pore links), never ``dem_core`` and
+never a flow participant: the pore network, its pressure and fluxes arrive as
+exchange fields (routes of the coupling manager, :func:`thermal.routes_with_flow`),
+and the thermal volume source leaves as one.
 
 Energy balance of the nodes (particles :math:`p`, pores :math:`f`):
 
@@ -73,19 +76,21 @@ checks the assembly to round-off (``balance_error``).
 
 Exchanged fields
 ----------------
-=====================  =========  =====  ====  ======  =================================
-name                   location   shape  unit  access  meaning
-=====================  =========  =====  ====  ======  =================================
-``position``           particles  (3,)   m     rw      sphere centres (from the DEM)
-``radius``             particles  ()     m     r       :math:`r_0 (1 + \alpha (T - T_0))`
-``temperature``        particles  ()     K     r       particle temperatures
-``heat_source``        particles  ()     W     rw      extra heat into each particle
-``contact_pairs``      contacts   (2,)         w       touching pairs (``contacts="exchange"``)
-``contact_overlap``    contacts   ()     m     w       their overlaps
-``pore_temperature``   pores      ()     K     r       fluid temperatures
-``pore_heat_source``   pores      ()     W     rw      extra heat into each pore
-``fluid_volume_source`` pores     ()     m³/s  r       thermal volume source of the last step
-=====================  =========  =====  ====  ======  =================================
+========================  ==========  =====  ====  ======  ==============================
+name                      location    shape  unit  access  meaning
+========================  ==========  =====  ====  ======  ==============================
+``position``              particles   (3,)   m     rw      sphere centres (from the DEM)
+``radius``                particles   ()     m     r       :math:`r_0 (1 + \alpha (T - T_0))`
+``temperature``           particles   ()     K     r       particle temperatures
+``heat_source``           particles   ()     W     rw      extra heat into each particle
+``contact_pairs``         contacts    (2,)         w       touching pairs (``contacts="exchange"``)
+``contact_overlap``       contacts    ()     m     w       their overlaps
+``pore_temperature``      pores       ()     K     r       fluid temperatures
+``pore_heat_source``      pores       ()     W     rw      extra heat into each pore
+``fluid_volume_source``   pores       ()     m³/s  r       thermal volume source of the last step
+``fluid_volume_added``    pores       ()     m³    r       cumulative volume added (below)
+``fluid_volume_version``  network     ()           r       network version it refers to (int64)
+========================  ==========  =====  ====  ======  ==============================
 
 Set sources, contacts and positions through ``exchange.write`` (it marks the
 operator for reassembly); assigning into the arrays directly does not.
@@ -93,6 +98,45 @@ operator for reassembly); assigning into the arrays directly does not.
 ``fluid_volume_source`` is :math:`\beta_f V_f \dot T_f + \sum_p A_{pf}\dot r_p`
 (fluid expansion plus the void lost to the growing spheres), the source
 :meth:`flow.transient.TransientSolver.step` takes as ``source``.
+``fluid_volume_added`` is its integral :math:`\sum_{steps} s_f\,\Delta t` [m³] over
+the steps since the network ``fluid_volume_version`` (the one this participant holds)
+arrived; it restarts from 0 with each new network. A transient
+:class:`flow.engine.FlowParticipant` reading both applies ``added - seen`` at its step,
+so a window repeated after :meth:`~ThermalParticipant.load_state` (an implicit
+coupling iteration, a restart) adds nothing twice. Do not also route the expanded
+radii to the flow: the source already holds the void lost to the grains.
+
+The pore network arrives written into these stored fields (access ``w``, the flow
+participant's read-only fields of the same names, see :mod:`flow.engine`; the
+``pores``, ``throats`` and ``pore_links`` counts follow the writes):
+
+======================  ==========  =====  ======  ====  ==================================
+name                    location    shape  dtype   unit  meaning
+======================  ==========  =====  ======  ====  ==================================
+``network_version``     network     ()     int64         1, 2, ... per network (0: none)
+``network_porosity``    network     ()     float         void volume / box volume
+``pore_pressure``       pores       ()     float   Pa    pore pressure
+``pore_inflow``         pores       ()     float   m³/s  inflow from outside the network
+``pore_centre``         pores       (3,)   float   m     power centres
+``pore_void_volume``    pores       ()     float   m³    void volume
+``pore_volume``         pores       ()     float   m³    cell volume
+``pore_boundary``       pores       (6,)   int64         1: the pore touches face ``f``
+``pore_wall_area``      pores       (6,)   float   m²    its area on each face
+``throat_flux``         throats     ()     float   m³/s  flux from pore a to pore b
+``throat_pores``        throats     (2,)   int64         the pores a, b
+``throat_fluid_area``   throats     ()     float   m²    fluid cross-section
+``throat_length``       throats     ()     float   m     length
+``pore_link_pairs``     pore_links  (2,)   int64         (sphere, pore)
+``pore_link_area``      pore_links  ()     float   m²    sphere surface inside the pore
+======================  ==========  =====  ======  ====  ==================================
+
+They are read at the next :meth:`~ThermalParticipant.step` (or ``max_dt``,
+``energy``), once all are written: a ``network_version`` other than the one held
+rebuilds the pore data from the geometry fields (the pore temperatures carried over
+from the nearest old pore centres, the change booked in ``remap``); pressure, inflow or
+fluxes other than those held update the advection and the particle--fluid exchange.
+:meth:`~ThermalParticipant.set_flow` writes the same fields from a
+:class:`~flow.network.PoreNetwork` for stand-alone use.
 """
 
 from __future__ import annotations
@@ -118,10 +162,11 @@ from .energy import ENERGY_TERMS, energy_balance, energy_scalars
 from .fluid import Fluid
 from .implicit import factorize, implicit_matrices, implicit_solve, iterative
 from .operator import assemble, pattern, rates, static_operator
-from .pores import network_links, pore_inflow, pore_particle_links, pore_reynolds, throat_flux
+from .pores import (GEOMETRY_FIELDS, PoreFields, network_links, pore_fields, pore_inflow,
+                    pore_particle_links, pore_reynolds, throat_flux)
 from .stiff import stiff_set, stiff_solve
 
-__all__ = ["Fluid", "ThermalParticipant", "pore_particle_links"]
+__all__ = ["FLOW_FIELDS", "Fluid", "ThermalParticipant", "VOLUME_FIELDS", "pore_particle_links"]
 
 
 _FIELDS = (
@@ -134,21 +179,53 @@ _FIELDS = (
     Field("pore_temperature", "pores", (), "K", False, "r"),
     Field("pore_heat_source", "pores", (), "W", True, "rw"),
     Field("fluid_volume_source", "pores", (), "m³/s", True, "r"),
+    Field("fluid_volume_added", "pores", (), "m³", True, "r"),
+    Field("fluid_volume_version", "network", (), "", False, "r", np.int64),
 )
+
+#: the pore network and its solution, written by a flow participant (stored)
+_FLOW_FIELDS = (
+    Field("network_version", "network", (), "", False, "w", np.int64),
+    Field("network_porosity", "network", (), "", False, "w"),
+    Field("pore_pressure", "pores", (), "Pa", False, "w"),
+    Field("pore_inflow", "pores", (), "m³/s", True, "w"),
+    Field("pore_centre", "pores", (3,), "m", False, "w"),
+    Field("pore_void_volume", "pores", (), "m³", True, "w"),
+    Field("pore_volume", "pores", (), "m³", True, "w"),
+    Field("pore_boundary", "pores", (6,), "", False, "w", np.int64),
+    Field("pore_wall_area", "pores", (6,), "m²", True, "w"),
+    Field("throat_flux", "throats", (), "m³/s", True, "w"),
+    Field("throat_pores", "throats", (2,), "", False, "w", np.int64),
+    Field("throat_fluid_area", "throats", (), "m²", False, "w"),
+    Field("throat_length", "throats", (), "m", False, "w"),
+    Field("pore_link_pairs", "pore_links", (2,), "", False, "w", np.int64),
+    Field("pore_link_area", "pore_links", (), "m²", True, "w"),
+)
+
+#: names of the fields a flow participant writes into this one
+FLOW_FIELDS = tuple(f.name for f in _FLOW_FIELDS)
+#: names of the fields this participant writes into a transient flow participant
+VOLUME_FIELDS = ("fluid_volume_added", "fluid_volume_version")
 
 
 def thermal_exchange(owner) -> Exchange:
-    """The exchange of a :class:`ThermalParticipant`: every field behind a getter over
+    """The exchange of a :class:`ThermalParticipant`: its own fields behind getters over
     the participant's state (``owner._get``), writes through ``owner._set`` or, for the
-    ``contacts`` location, ``owner._set_contacts``. The ``contacts`` location has a
-    variable count: a write sets it (the pairs and overlaps must then agree in length
-    before a step). Positions written must lie in the box (``owner._check_inside``)."""
+    ``contacts`` location, ``owner._set_contacts``; the flow fields stored by the
+    exchange (read by ``owner._sync`` at the next step). The ``contacts``, ``pores``,
+    ``throats`` and ``pore_links`` locations have variable counts: a write sets them
+    (pairs and overlaps, resp. the fields of one network, must agree in length before a
+    step; ``pore_heat_source`` must match the pores held, ``owner._check_pores``).
+    Positions written must lie in the box (``owner._check_inside``); a network needs a
+    fluid (``owner._check_network``)."""
     get = {f.name: partial(owner._get, f.name) for f in _FIELDS}
     put = {f.name: partial(owner._set_contacts if f.location == "contacts" else owner._set, f.name)
            for f in _FIELDS if "w" in f.access}
-    counts = {"particles": owner.n_particles, "pores": partial(owner._count, "pores"),
-              "contacts": None}
-    return Exchange(_FIELDS, counts, get=get, set=put, check={"position": owner._check_inside})
+    counts = {"particles": owner.n_particles, "pores": None, "throats": None,
+              "pore_links": None, "network": 1, "contacts": None}
+    check = {"position": owner._check_inside, "pore_heat_source": owner._check_pores,
+             "network_version": owner._check_network}
+    return Exchange(_FIELDS + _FLOW_FIELDS, counts, get=get, set=put, check=check)
 
 
 class ThermalParticipant:
@@ -174,15 +251,8 @@ class ThermalParticipant:
         :math:`T_0` [K] at which the radii are ``radii``; default the mean
         initial temperature.
     fluid : Fluid, optional
-        Pore fluid; needed with a network (:meth:`set_flow`, ``flow``).
-    flow : object, optional
-        A participant with ``network`` (:class:`~flow.network.PoreNetwork`)
-        and ``pressure`` (e.g. :class:`flow.engine.FlowParticipant`), read at
-        every step (the network is shared, its pressure gives the fluxes). If
-        it is transient (``bulk_modulus`` set), its ``volume_source`` receives
-        the mean ``fluid_volume_source`` of the thermal steps since its last
-        step (thermal pressurisation; do not also feed it the expanded radii,
-        the source already holds the void lost to the grains).
+        Pore fluid; needed with a network (:meth:`set_flow`, or the flow fields
+        written through the exchange, :func:`thermal.routes_with_flow`).
     pore_temperature : float, optional
         Initial fluid temperature [K] (default: ``reference_temperature``).
     contacts : {"detect", "exchange"}
@@ -224,13 +294,23 @@ class ThermalParticipant:
         message names them and lists the valid options).
     TypeError
         A string, bool, complex number or None where a number is expected
-        (NumPy would convert or truncate it silently), a ``flow`` without
-        ``network`` and ``pressure``, a non-str ``name``.
+        (NumPy would convert or truncate it silently), a non-str ``name``.
+
+    Attributes
+    ----------
+    pores : PoreFields or None
+        The pore network held (:class:`thermal.pores.PoreFields`), None without.
+    network_version : int
+        Its version (0: none).
+    pressure : ndarray or None
+        Its pore pressures [Pa].
+    fluid_volume_added : ndarray
+        Cumulative thermal volume source [m³] per pore since the network arrived.
     """
 
     def __init__(self, centers, radii, lo, hi, *, density, heat_capacity, conductivity,
                  temperature=293.15, expansion=0.0, reference_temperature=None, fluid=None,
-                 flow=None, pore_temperature=None, contacts="detect", contact_model="pipe",
+                 pore_temperature=None, contacts="detect", contact_model="pipe",
                  contact_radius="intersection", gap_conduction=None, pore_conduction=True,
                  uniform_reynolds=None, stiff_pores=0.3,
                  scheme="explicit", safety=1.0, name="thermal"):
@@ -274,15 +354,6 @@ class ThermalParticipant:
         safety = fraction("safety", safety, lo_open=True, hi_closed=True)
         if fluid is not None and not isinstance(fluid, Fluid):
             raise TypeError(f"fluid must be a thermal.Fluid, got {type(fluid).__name__}")
-        if flow is not None:
-            missing = [a for a in ("network", "pressure") if not hasattr(flow, a)]
-            if missing:
-                raise TypeError(f"flow must be a flow participant with 'network' and 'pressure' "
-                                f"(e.g. flow.FlowParticipant), got {type(flow).__name__} "
-                                f"without {missing}")
-            if fluid is None:
-                raise ValueError("flow needs a fluid: ThermalParticipant(..., flow=..., "
-                                 "fluid=Fluid(...))")
         if not isinstance(pore_conduction, (bool, np.bool_)):
             raise TypeError(f"pore_conduction must be True or False, got {pore_conduction!r}")
         if not isinstance(name, str) or not name:
@@ -296,7 +367,6 @@ class ThermalParticipant:
                                                 allow_zero=True)
         self.stiff_pores = fraction("stiff_pores", stiff_pores, lo_open=False, hi_closed=False)
         self.fluid = fluid
-        self.flow = flow
         self.contacts = contacts
         self.contact_model = contact_model
         self.contact_radius_model = contact_radius
@@ -315,12 +385,16 @@ class ThermalParticipant:
         self._pair_i = self._pair_j = np.zeros(0, np.int32)
         self.contact_overlap = np.zeros(0)
         # network state
-        self.network = None
+        self.pores = None
+        self.network_version = 0
         self.pressure = None
         self.pore_temperature = np.zeros(0)
         self.pore_heat_source = np.zeros(0)
         self.fluid_volume_source = np.zeros(0)
+        self.fluid_volume_added = np.zeros(0)
         self._net = None
+        self._synced = None          # exchange versions of the flow fields last read
+        self._standalone = None      # the PoreNetwork of the last set_flow
         # boundary conditions
         self.face_temperature = [None] * 6
         self.face_flux = [None] * 6
@@ -341,19 +415,27 @@ class ThermalParticipant:
         self._last_stored = None
 
     # -- exchange plumbing -----------------------------------------------------------------
-    def _count(self, location):
-        if location == "particles":
-            return self.n_particles
-        if location == "pores":
-            return self.pore_temperature.size
-        return self._pair_i.shape[0]
-
     def _get(self, name):
         if name == "radius":
             return self.radius()
         if name == "contact_pairs":
             return self.contact_pairs
+        if name == "fluid_volume_version":
+            return np.array([self.network_version], dtype=np.int64)
         return getattr(self, name)
+
+    def _check_pores(self, arr):
+        n = self.pore_temperature.size
+        if arr.shape[0] != n:
+            raise ValueError(f"field 'pore_heat_source' must have one value per pore held "
+                             f"({n}), got {arr.shape[0]}")
+
+    def _check_network(self, arr):
+        if self.fluid is None and arr.size and int(arr[0]) != 0:
+            raise ValueError(f"network_version {int(arr[0])}: a flow network needs a fluid "
+                             "(ThermalParticipant(..., fluid=Fluid(...)))")
+        if arr.size and int(arr[0]) < 0:
+            raise ValueError(f"network_version must be >= 0, got {int(arr[0])}")
 
     @property
     def contact_pairs(self):
@@ -415,60 +497,130 @@ class ThermalParticipant:
 
     # -- flow network ------------------------------------------------------------------------
     def set_flow(self, network, pressure=None, inflow=None):
-        """Use ``network`` (a :class:`~flow.network.PoreNetwork`) and its pore
-        ``pressure`` [Pa] (None: still fluid). A new network takes the pore
-        temperatures of the nearest old pores (power centres); the heat this
-        creates or removes is booked in ``remap`` at the next step."""
+        r"""Use ``network`` (a :class:`~flow.network.PoreNetwork`) and its pore
+        ``pressure`` [Pa] (None: still fluid) on its own, without a flow participant.
+
+        Writes the flow fields of the exchange (see the module docstring) from the
+        network, as a flow participant publishes them: the throat fluxes from
+        ``network.conductance``, the inflow ``inflow`` [m³/s] (default
+        :math:`(\mathsf L p)_f` on the pores touching a box face); a network other
+        than that of the last call gets the next ``network_version``. A new network
+        takes the pore temperatures of the nearest old pores (power centres); the heat
+        this creates or removes is booked in ``remap`` at the next step.
+        """
         if self.fluid is None:
             raise ValueError("a flow network needs a fluid (ThermalParticipant(fluid=Fluid(...)))")
-        if network is not self.network:
-            if np.any(network.void_volume <= 0.0):
-                bad = int(np.flatnonzero(network.void_volume <= 0.0)[0])
-                raise ValueError(f"pore {bad} has void volume {network.void_volume[bad]:.3g} m^3 "
-                                 "<= 0 (spheres overlap too much): its heat capacity would be <= 0")
-            centre = network.geometry["centre"][network.cells]
-            if self.network is None:
-                tf = np.full(network.n_pores, self.initial_pore_temperature)
-            else:
-                old = self.network.geometry["centre"][self.network.cells]
-                tf = self.pore_temperature[cKDTree(old).query(centre)[1]]
-            self._net = network_links(network, self.fluid, self.n_particles, self.pore_conduction)
-            self.network = network
-            self.pore_temperature = tf
-            self.pore_heat_source = np.zeros(network.n_pores)
-            self.fluid_volume_source = np.zeros(network.n_pores)
         if pressure is not None:
             pressure = np.array(as_real("pressure", pressure, "Pa"), dtype=np.float64)
             if pressure.shape != (network.n_pores,) or not np.all(np.isfinite(pressure)):
                 raise ValueError(f"pressure must be finite with shape ({network.n_pores},) "
                                  f"(one per pore), got shape {pressure.shape}")
-        self.pressure = pressure
-        flux = self.throat_flux()
         if inflow is None:
-            inflow = self.pore_inflow()
+            inflow = pore_inflow(network, pressure)
         else:
-            inflow = as_real("inflow", inflow, "m^3/s")
+            inflow = np.array(as_real("inflow", inflow, "m^3/s"), dtype=np.float64)
             if inflow.shape != (network.n_pores,) or not np.all(np.isfinite(inflow)):
                 raise ValueError(f"inflow must be finite with shape ({network.n_pores},) "
                                  f"(one per pore), got shape {inflow.shape}")
-        self._net = dict(self._net)      # a saved state may hold the previous dict
+        version = int(self.exchange.array("network_version")[0])
+        if network is not self._standalone:
+            version = max(version, self.network_version) + 1
+        values = {"pore_pressure": np.zeros(network.n_pores) if pressure is None else pressure,
+                  "pore_inflow": inflow, "throat_flux": throat_flux(network, pressure)}
+        if network is not self._standalone or version != self.network_version:
+            pf = pore_fields(network, version)
+            values.update({GEOMETRY_FIELDS[k]: v for k, v in pf.as_tree().items()})
+            values["pore_boundary"] = pf.boundary.astype(np.int64)
+        values["network_version"] = version
+        for name, v in values.items():
+            self.exchange.set(name, v)
+        self._standalone = network
+        self._sync()
+        self.pressure = pressure             # None: no pressure given (still fluid)
+
+    def _sync(self):
+        """Read the flow fields written since the last call (see the module docstring):
+        a new ``network_version`` installs its network, new pressures, inflows or
+        fluxes update the advection and the particle--fluid exchange."""
+        ex = self.exchange
+        key = tuple(ex.version(name) for name in FLOW_FIELDS)
+        if key == self._synced:
+            return
+        version = int(ex.array("network_version")[0])
+        if version == 0:                     # nothing written yet
+            self._synced = key
+            return
+        new = version != self.network_version
+        if new:
+            geometry = {k: ex.array(name) for k, name in GEOMETRY_FIELDS.items()
+                        if k not in ("version", "porosity")}
+            pf = PoreFields.from_arrays(version, float(ex.array("network_porosity")[0]),
+                                        **geometry)
+        else:
+            pf = self.pores
+        p, e, q = (ex.array(name) for name in ("pore_pressure", "pore_inflow", "throat_flux"))
+        for name, a, n in (("pore_pressure", p, pf.n_pores), ("pore_inflow", e, pf.n_pores),
+                           ("throat_flux", q, pf.n_throats)):
+            if a.shape[0] != n:
+                raise ValueError(f"field {name!r} has {a.shape[0]} items but network version "
+                                 f"{version} has {n}: write the fields of one network together")
+        if new:
+            self._install(pf)
+        elif self.pressure is not None and np.array_equal(p, self.pressure) \
+                and np.array_equal(q, self._net["flux"]) \
+                and np.array_equal(e, self._net["inflow"]):
+            self._synced = key
+            return
+        self._set_solution(p.copy(), q.copy(), e.copy())
+        self._synced = key
+
+    def _install(self, pf):
+        """Hold the network ``pf`` (:class:`PoreFields`): pore temperatures from the
+        nearest old pore centres, pore sources and the cumulative volume reset."""
+        if self.pores is None:
+            tf = np.full(pf.n_pores, self.initial_pore_temperature)
+        else:
+            tf = self.pore_temperature[cKDTree(self.pores.centre).query(pf.centre)[1]]
+        self._net = network_links(pf, self.fluid, self.n_particles, self.pore_conduction)
+        self.pores = pf
+        self.network_version = pf.version
+        self.pore_temperature = tf
+        self.pore_heat_source = np.zeros(pf.n_pores)
+        self.fluid_volume_source = np.zeros(pf.n_pores)
+        self.fluid_volume_added = np.zeros(pf.n_pores)
+        self._op = None
+
+    def _set_solution(self, pressure, flux, inflow, nusselt=None):
+        """Pore ``pressure`` [Pa], throat ``flux`` and ``inflow`` [m³/s] of the network
+        held; the Nusselt numbers follow from them (or are given, from a saved state)."""
+        self.pressure = pressure
         self._net["flux"], self._net["inflow"] = flux, inflow
-        self._net["nusselt"] = wakao_kaguei_nusselt(self.reynolds(flux, inflow), self.fluid.prandtl)
+        if nusselt is None:
+            nusselt = wakao_kaguei_nusselt(self.reynolds(flux, inflow), self.fluid.prandtl)
+        self._net["nusselt"] = nusselt
         self._net.pop("gp", None)
         self._op = None
 
     def throat_flux(self):
-        """Flux through each throat from ``throats[:, 0]`` to ``throats[:, 1]`` [m³/s]."""
-        return throat_flux(self.network, self.pressure)
+        """Flux through each throat from ``throats[:, 0]`` to ``throats[:, 1]`` [m³/s]
+        (of the network held; empty without)."""
+        self._sync()
+        return np.zeros(0) if self._net is None else self._net["flux"].copy()
 
     def pore_inflow(self):
-        r"""Net fluid inflow from outside the network into each pore [m³/s].
+        r"""Net fluid inflow from outside the network into each pore [m³/s] (the
+        ``pore_inflow`` field held; empty without network).
 
+        From a flow participant: its external inflow; from :meth:`set_flow`:
         :math:`(\mathsf L p)_f` on the pores touching a box face, 0 inside (where,
-        for a steady solve, it vanishes to solver precision; a transient solve's
-        storage term is not an exchange with the outside)."""
-        on_face = self._net.get("on_face") if self._net is not None else None
-        return pore_inflow(self.network, self.pressure, on_face)
+        for a steady solve, it vanishes to solver precision)."""
+        self._sync()
+        return np.zeros(0) if self._net is None else self._net["inflow"].copy()
+
+    def pore_heat_capacity(self):
+        """Heat capacity :math:`\rho_f c_f V_f` [J/K] of each pore held (empty without)."""
+        self._sync()
+        return np.zeros(0) if self._net is None else self._net["capacity"].copy()
 
     def reynolds(self, flux=None, inflow=None):
         r"""Particle Reynolds number of each pore.
@@ -478,12 +630,13 @@ class ThermalParticipant:
         :math:`u_s = Q_f / V_f^{2/3}`, :math:`Q_f = \tfrac12(\sum_t |q_t| + |e_f|)`
         the throughput of the pore and :math:`V_f` its total (cell) volume;
         ``uniform_reynolds`` overrides it (:func:`thermal.pores.pore_reynolds`).
+        ``flux``, ``inflow`` [m³/s]: default those held.
         """
-        net = self.network
+        net = self.pores
         if self.uniform_reynolds is not None:
             return np.full(net.n_pores, self.uniform_reynolds)
-        flux = self.throat_flux() if flux is None else flux
-        inflow = self.pore_inflow() if inflow is None else inflow
+        flux = self._net["flux"] if flux is None else flux
+        inflow = self._net["inflow"] if inflow is None else inflow
         return pore_reynolds(net, self._net, self.fluid, flux, inflow, self.radius,
                              cache_diameter=not self._expanding)
 
@@ -558,7 +711,7 @@ class ThermalParticipant:
         self._op = assemble(
             r=r, capacity_particles=self.capacity_particles, heat_source=self.heat_source,
             reference_temperature=self.reference_temperature, touch=self.touching_faces(r),
-            lo=self.lo, hi=self.hi, network=self.network, nd=self._net, fluid=self.fluid,
+            lo=self.lo, hi=self.hi, network=self.pores, nd=self._net, fluid=self.fluid,
             expanding=self._expanding, conductivity=self.conductivity,
             pore_heat_source=self.pore_heat_source, face_temperature=self.face_temperature,
             face_flux=self.face_flux, inlet_temperature=self.inlet_temperature,
@@ -646,28 +799,9 @@ class ThermalParticipant:
     _no_g = np.zeros(0)
     _no_links = np.zeros(0, np.int64)
 
-    def _sync_flow(self):
-        if self.flow is not None and getattr(self.flow, "network", None) is not None:
-            if self.flow.network is not self.network or self.flow.pressure is not self._flow_p:
-                self.set_flow(self.flow.network, self.flow.pressure, self._flow_inflow())
-                self._flow_p = self.flow.pressure
-
-    _flow_p = None
-
-    def _flow_inflow(self):
-        """External inflow of a transient ``flow`` [m³/s]: at its imposed-pressure
-        pores and from its imposed face fluxes (None for a steady solve, where
-        :meth:`pore_inflow` is exact)."""
-        flow = self.flow
-        solver = getattr(flow, "solver", None)
-        if getattr(flow, "bulk_modulus", None) is None or solver is None \
-                or getattr(solver, "_fixed", None) is None or flow.n_solves == 0:
-            return None
-        return solver.boundary_inflow() + solver._source(solver._fixed)
-
     def stable_dt(self) -> float:
         r"""Largest explicit step :math:`\min_{free} C_i/D_i` [s] of the current operator."""
-        self._sync_flow()
+        self._sync()
         op = self._op if self._op is not None else self._assemble()
         _, _, diag, _, _ = self._rates(op)
         return float(kernels.stable_step(op["capacity"], diag, op["skip"]))
@@ -705,7 +839,7 @@ class ThermalParticipant:
                                  "contact_pairs and contact_overlap into this participant "
                                  "(an empty array when nothing touches), or use "
                                  "contacts='detect'")
-        self._sync_flow()
+        self._sync()
         op = self._op if self._op is not None else self._assemble()
         n = self.n_particles
         temp, rate, diag, totals, before = self._rates(op)
@@ -738,35 +872,20 @@ class ThermalParticipant:
         old_p, old_f = self.temperature, self.pore_temperature
         self.temperature = new_p
         self.pore_temperature = new_f
-        if self.network is not None and self.fluid is not None:
+        if self.pores is not None and self.fluid is not None:
             nd = self._net
-            vs = np.empty(self.network.n_pores)
+            vs = np.empty(self.pores.n_pores)
             links = (nd["link_particle"], nd["link_pore"], nd["link_area"]) if self._expanding \
                 else (self._no_links, self._no_links, self._no_g)     # no radius change
-            kernels.volume_source(new_f, old_f, self.network.void_volume, self.fluid.expansion,
+            kernels.volume_source(new_f, old_f, self.pores.void_volume, self.fluid.expansion,
                                   new_p, old_p, self.radius0, self.expansion, *links, dt, vs)
             self.fluid_volume_source = vs
-            self._hand_over_volume_source(vs, dt)
+            self.fluid_volume_added = self.fluid_volume_added + vs * dt
         if self._expanding or (self.contacts == "detect" and
                                                self.gap_conduction is not None):
             self._op = None     # radii (hence conductances) follow the temperatures
         self.time += dt
         self.step_count += 1
-
-    def _hand_over_volume_source(self, vs, dt):
-        """Give a transient ``flow`` participant the mean thermal volume source [m³/s]
-        of the thermal steps since its last step (its ``volume_source``)."""
-        flow = self.flow
-        if flow is None or getattr(flow, "bulk_modulus", None) is None \
-                or getattr(flow, "network", None) is not self.network:
-            return
-        if self._handover is None or self._handover[0] != flow.step_count:
-            self._handover = [flow.step_count, np.zeros_like(vs), 0.0]
-        self._handover[1] += vs * dt
-        self._handover[2] += dt
-        flow.volume_source = self._handover[1] / self._handover[2]
-
-    _handover = None
 
     def _implicit(self, op, temp, dt):
         """Backward Euler step (:mod:`thermal.implicit`); the factorisation is kept
@@ -790,7 +909,7 @@ class ThermalParticipant:
     def energy(self) -> dict:
         """Energy bookkeeping [J] (see the module docstring) and ``balance_error``
         (stored change minus the sum of the boundary terms)."""
-        self._sync_flow()
+        self._sync()
         op = self._op if self._op is not None else self._assemble()
         stored = float(kernels.stored_heat(self._with_fixed(op), op["capacity"], op["fixed"]))
         return energy_balance(self._energy, stored, self._stored0, self._last_stored)
@@ -803,40 +922,66 @@ class ThermalParticipant:
         return energy_scalars(self, prefix)
 
     def save_state(self) -> dict:
-        """Copies of temperatures, sources, contacts, positions, energy and counters;
-        the network by reference (picklable)."""
+        """The state as a state tree (:mod:`coupling.io.checkpoint`): temperatures,
+        sources, contacts, positions, energy, counters, the flow fields written into the
+        exchange, the network held (its arrays, pressure, fluxes, inflow and Nusselt
+        numbers) and the cumulative ``fluid_volume_added``."""
+        net = None
+        if self.pores is not None:
+            nd = self._net
+            net = dict(fields=self.pores.as_tree(), flux=nd["flux"].copy(),
+                       inflow=nd["inflow"].copy(), nusselt=nd["nusselt"].copy(),
+                       pressure=None if self.pressure is None else self.pressure.copy())
         return dict(temperature=self.temperature.copy(), pore=self.pore_temperature.copy(),
                     heat_source=self.heat_source.copy(),
                     pore_heat_source=self.pore_heat_source.copy(),
                     position=self.position.copy(), pairs=self.contact_pairs.copy(),
-                    overlap=self.contact_overlap.copy(), energy=dict(self._energy),
-                    stored0=self._stored0, last_stored=self._last_stored,
-                    counters=(self.time, self.step_count),
-                    network=self.network, pressure=None if self.pressure is None
-                    else self.pressure.copy(), net=self._net,
-                    fvs=self.fluid_volume_source.copy(),
+                    overlap=self.contact_overlap.copy(),
+                    energy={k: float(v) for k, v in self._energy.items()},
+                    stored0=None if self._stored0 is None else float(self._stored0),
+                    last_stored=None if self._last_stored is None else float(self._last_stored),
+                    time=float(self.time), step_count=int(self.step_count),
+                    exchange=self.exchange.snapshot(), network_version=int(self.network_version),
+                    network=net, fvs=self.fluid_volume_source.copy(),
+                    volume_added=self.fluid_volume_added.copy(),
                     contacts_written=sorted(self._contacts_written))
 
     def load_state(self, s: dict) -> None:
-        """Restore :meth:`save_state`."""
-        self.network, self._net = s["network"], s["net"]
-        self.pressure = None if s["pressure"] is None else s["pressure"].copy()
-        self.temperature = s["temperature"].copy()
-        self.pore_temperature = s["pore"].copy()
-        self.heat_source = s["heat_source"].copy()
-        self.pore_heat_source = s["pore_heat_source"].copy()
-        self.position = s["position"].copy()
-        self._pair_i = np.ascontiguousarray(s["pairs"][:, 0], dtype=np.int32)
-        self._pair_j = np.ascontiguousarray(s["pairs"][:, 1], dtype=np.int32)
-        self.contact_overlap = s["overlap"].copy()
-        self.fluid_volume_source = s["fvs"].copy()
-        self._contacts_written = set(s.get("contacts_written", ("contact_pairs",
-                                                                 "contact_overlap")))
+        """Restore :meth:`save_state` (also as read back by
+        :func:`coupling.io.checkpoint.read_checkpoint`); the run continues bit for bit."""
+        self.exchange.restore(s["exchange"])
+        net = s["network"]
+        if net is None:
+            self.pores, self._net, self.pressure = None, None, None
+        else:
+            f = dict(net["fields"])
+            pf = PoreFields.from_arrays(f.pop("version"), f.pop("porosity"), **f)
+            self._net = network_links(pf, self.fluid, self.n_particles, self.pore_conduction)
+            self.pores = pf
+            pressure = None if net["pressure"] is None else np.array(net["pressure"], np.float64)
+            self._set_solution(pressure, np.array(net["flux"], np.float64),
+                               np.array(net["inflow"], np.float64),
+                               np.array(net["nusselt"], np.float64))
+        self.network_version = int(s["network_version"])
+        self.temperature = np.array(s["temperature"], np.float64)
+        self.pore_temperature = np.array(s["pore"], np.float64)
+        self.heat_source = np.array(s["heat_source"], np.float64)
+        self.pore_heat_source = np.array(s["pore_heat_source"], np.float64)
+        self.position = np.array(s["position"], np.float64)
+        pairs = np.asarray(s["pairs"]).reshape(-1, 2)
+        self._pair_i = np.ascontiguousarray(pairs[:, 0], dtype=np.int32)
+        self._pair_j = np.ascontiguousarray(pairs[:, 1], dtype=np.int32)
+        self.contact_overlap = np.array(s["overlap"], np.float64)
+        self.fluid_volume_source = np.array(s["fvs"], np.float64)
+        self.fluid_volume_added = np.array(s["volume_added"], np.float64)
+        self._contacts_written = set(s["contacts_written"])
         self._energy = dict(s["energy"])
         self._stored0 = s["stored0"]
         self._last_stored = s["last_stored"]
-        self.time, self.step_count = s["counters"]
-        self._flow_p = self.flow.pressure if self.flow is not None else None
+        self.time, self.step_count = float(s["time"]), int(s["step_count"])
+        self._synced = None          # compare the restored fields with the network held
+        self._contact_version += 1
+        self._rates_cache = None
         self._op = None
 
     def write_vtk(self, folder):
@@ -861,8 +1006,8 @@ class ThermalParticipant:
         write(os.path.join(os.fspath(folder), f"thermal_particles_{k:06d}.vtu"), self.position,
               {"temperature": self.temperature, "radius": self.radius(),
                "heat_source": self.heat_source})
-        if self.network is not None:
-            c = self.network.geometry["centre"][self.network.cells]
+        if self.pores is not None:
+            c = self.pores.centre
             write(os.path.join(os.fspath(folder), f"thermal_pores_{k:06d}.vtu"), c,
                   {"temperature": self.pore_temperature,
                    "fluid_volume_source": self.fluid_volume_source})

@@ -1,0 +1,89 @@
+"""Coupling routes of the thermal participant, as plain data for the coupling manager.
+
+Contract
+--------
+Each function returns a list of tuples ``(source, source_field, target,
+target_field)``, the form :class:`coupling.manager.CouplingManager` accepts as
+``couplings``; participant names are arguments (the defaults are the participants'
+default names). Nothing here imports the manager or another physics package: the
+field names are those of :mod:`thermal.participant` and of the flow and DEM
+participants' exchanges.
+"""
+
+from __future__ import annotations
+
+from .participant import FLOW_FIELDS, VOLUME_FIELDS
+
+__all__ = ["routes_with_dem", "routes_with_flow"]
+
+
+def _name(what, value):
+    if not isinstance(value, str) or not value:
+        raise TypeError(f"{what} must be a non-empty str (a participant name), got {value!r}")
+    return value
+
+
+def routes_with_flow(flow="flow", thermal="thermal"):
+    """Routes between a :class:`flow.engine.FlowParticipant` and a
+    :class:`~thermal.participant.ThermalParticipant`.
+
+    Flow to thermal: the pore network, its pressure, inflow and throat fluxes
+    (:data:`thermal.participant.FLOW_FIELDS`); thermal to flow: the cumulative thermal
+    volume source ``fluid_volume_added`` and its ``fluid_volume_version`` (read by a
+    transient flow participant: thermal pressurisation).
+
+    Parameters
+    ----------
+    flow, thermal : str
+        Participant names.
+
+    Returns
+    -------
+    list of tuple
+        ``(source, source_field, target, target_field)``.
+
+    Notes
+    -----
+    Put the flow participant before the thermal one in the manager's order: the
+    network then reaches the thermal participant in the window it is built, and in an
+    implicit window only the volume fields (with any other backward route) are
+    iterated. The network must stay the same within an implicit window (the iterated
+    volume has one value per pore): re-triangulate on displacement only (do not route
+    the expanded radii to the flow; the volume source already holds the void lost to
+    the grains).
+    """
+    flow, thermal = _name("flow", flow), _name("thermal", thermal)
+    return ([(flow, name, thermal, name) for name in FLOW_FIELDS]
+            + [(thermal, name, flow, name) for name in VOLUME_FIELDS])
+
+
+def routes_with_dem(dem="dem", thermal="thermal", *, contacts=True, temperature=True):
+    """Routes between a DEM participant (:class:`dem_core.Scene`) and a
+    :class:`~thermal.participant.ThermalParticipant`.
+
+    DEM to thermal: ``position`` and, with ``contacts`` (a thermal participant built
+    with ``contacts="exchange"``), ``contact_pairs`` and ``contact_overlap``; thermal
+    to DEM: the expanded ``radius`` and, with ``temperature``, the particle
+    ``temperature``.
+
+    Parameters
+    ----------
+    dem, thermal : str
+        Participant names.
+    contacts, temperature : bool
+        Include the contact routes, resp. the temperature route.
+
+    Returns
+    -------
+    list of tuple
+        ``(source, source_field, target, target_field)``.
+    """
+    dem, thermal = _name("dem", dem), _name("thermal", thermal)
+    out = [(dem, "position", thermal, "position")]
+    if contacts:
+        out += [(dem, "contact_pairs", thermal, "contact_pairs"),
+                (dem, "contact_overlap", thermal, "contact_overlap")]
+    out.append((thermal, "radius", dem, "radius"))
+    if temperature:
+        out.append((thermal, "temperature", dem, "temperature"))
+    return out
