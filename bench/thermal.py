@@ -45,8 +45,9 @@ step and the contacts copied into the thermal participant every window; ``share`
 (thermal + field copies) / DEM wall time, from the manager's timing over three
 windows after one warm-up window. ``coupled_flow`` uses the frozen Stokes field of
 ``thermal_flow``; ``coupled_thm`` adds a live :class:`flow.FlowParticipant` (10 Pa
-across x, re-solved every window, fluid forces to the DEM), so the thermal
-participant re-assembles its operator for the new throat fluxes every window
+across x, re-solved every window, fluid forces to the DEM; its network, pressure and
+fluxes copied to the thermal participant by :func:`thermal.routes_with_flow`), so the
+thermal participant re-assembles its operator whenever the throat fluxes change
 (``coupled_thm_flow``: the flow participant's own time per DEM step).
 
 ``thermal_dt_flow_all_explicit`` is the stable step with ``stiff_pores=0`` (every
@@ -190,11 +191,15 @@ def run(n, steps, repeat, flow, packing="lattice", max_substeps=1000):
         live = FlowParticipant(c, r, lo, hi, viscosity=1e-3, displacement_tolerance=float("inf"))
         live.set_face_pressure("x_lo", 10.0)
         live.set_face_pressure("x_hi", 0.0)
+        from thermal import routes_with_flow
         heat = ThermalParticipant(c, r, lo, hi, contacts="exchange", temperature=300.0,
-                                  fluid=Fluid(), flow=live, **solid)
+                                  fluid=Fluid(), **solid)
         heat.set_inlet_temperature("x_lo", 350.0)
         scene = boxed()
         live.step(dt)                             # a network for the thermal max_dt
+        for source, field, _, target in routes_with_flow(live.name, heat.name):
+            if source == live.name:
+                heat.exchange.write(target, live.exchange.read(field))
         row.update({f"coupled_thm_{k}": v for k, v in
                     coupled(scene, heat, dt, max_substeps, flow=live).items()})
     return row
@@ -216,9 +221,11 @@ def coupled(scene, thermal, dem_dt, max_substeps, n_windows=3, flow=None):
                  Coupling(scene.name, "contact_overlap", thermal.name, "contact_overlap")]
     participants = [scene, thermal]
     if flow is not None:                  # DEM -> flow -> heat, fluid forces back to the DEM
+        from thermal import routes_with_flow
         participants = [scene, flow, thermal]
         couplings += [Coupling(scene.name, "position", flow.name, "position"),
                       Coupling(flow.name, "fluid_force", scene.name, "external_force")]
+        couplings += [Coupling(*route) for route in routes_with_flow(flow.name, thermal.name)]
     m = CouplingManager(participants, couplings, window=window, substeps={scene.name: substeps})
     m.run(n_windows=1, progress=False)                              # warm-up
     before = {k: v["wall_time"] for k, v in m.timing.items()}

@@ -3,11 +3,14 @@
 Shows: three participants of one :class:`coupling.CouplingManager` -- the DEM
 scene (spheres in a fixed box), the pore-scale flow (:class:`flow.FlowParticipant`,
 a flux imposed on x_lo, 0 Pa on x_hi) and the heat network
-(:class:`thermal.ThermalParticipant`, implicit, sharing the flow's network:
+(:class:`thermal.ThermalParticipant`, implicit, on the flow's network:
 particle--fluid exchange by Wakao & Kaguei, advection with the throat fluxes,
-inlet water at T_IN, contact conduction from the DEM contacts). The grains
-expand (alpha) and their new radii go back to the DEM and to the flow, which
-re-triangulates. Prints and plots (``results/thermo_hydro_mechanical/history.png``)
+inlet water at T_IN, contact conduction from the DEM contacts). The participants
+meet only through the manager's routes: the flow publishes its pore network,
+pressure and throat fluxes (``thermal.routes_with_flow``), the DEM its positions
+and contacts (``thermal.routes_with_dem``). The grains expand (alpha) and their
+new radii go back to the DEM and to the flow, which re-triangulates; each new
+network reaches the heat network as a new ``network_version``. Prints and plots (``results/thermo_hydro_mechanical/history.png``)
 the mean particle and outlet temperatures, the inlet pressure and the solid
 volumetric strain 3 alpha (T - T0) against time, the energy balance, and writes VTK
 of the particles, pores and temperatures every few windows.
@@ -20,7 +23,7 @@ from coupling import CouplingManager
 from dem_core import Material, Scene
 from dem_core.packing import random_cloud
 from flow import FlowParticipant
-from thermal import Fluid, ThermalParticipant
+from thermal import Fluid, ThermalParticipant, routes_with_dem, routes_with_flow
 
 SMOKE = os.environ.get("MULTIGRAIN_SMOKE") == "1"
 
@@ -49,15 +52,12 @@ def main():
     flow.set_face_pressure("x_hi", 0.0)
     heat = ThermalParticipant(c, r, np.zeros(3), BOX, density=DENSITY, heat_capacity=HEAT_CAPACITY,
                               conductivity=CONDUCTIVITY, temperature=T0, expansion=ALPHA,
-                              fluid=Fluid(), flow=flow, contacts="exchange", scheme="implicit")
+                              fluid=Fluid(), contacts="exchange", scheme="implicit")
     heat.set_inlet_temperature("x_lo", T_IN)
-    couplings = [("dem", "position", "flow", "position"), ("dem", "radius", "flow", "radius"),
-                 ("flow", "fluid_force", "dem", "external_force"),
-                 ("dem", "position", "thermal", "position"),
-                 ("dem", "contact_pairs", "thermal", "contact_pairs"),
-                 ("dem", "contact_overlap", "thermal", "contact_overlap"),
-                 ("thermal", "radius", "dem", "radius"),
-                 ("thermal", "temperature", "dem", "temperature")]
+    couplings = ([("dem", "position", "flow", "position"), ("dem", "radius", "flow", "radius"),
+                  ("flow", "fluid_force", "dem", "external_force")]
+                 + routes_with_flow("flow", "thermal")        # network, pressure, fluxes
+                 + routes_with_dem("dem", "thermal"))         # positions, contacts; radii back
     m = CouplingManager([dem, flow, heat], couplings, window=WINDOW, scheme="serial")
     os.makedirs(OUT, exist_ok=True)
     m.write_vtk(OUT, participants=["dem", "flow", "thermal"], every=max(1, N_WINDOWS // 6))
@@ -71,13 +71,13 @@ def main():
     hist = []
     for k in range(N_WINDOWS):
         m.run(n_windows=1, progress=False)
-        net = flow.network
-        outlet = net.boundary[:, 1]
+        pores = heat.pores                    # the network the heat participant holds
+        outlet = pores.boundary[:, 1]
         e = heat.pore_inflow()
         q = np.where(outlet, -e, 0.0).clip(min=0)
         t_out = (q * heat.pore_temperature).sum() / max(q.sum(), 1e-300)
-        inlet = net.boundary[:, 0]
-        p_in = float(flow.pressure[inlet].mean())
+        inlet = pores.boundary[:, 0]
+        p_in = float(heat.pressure[inlet].mean())
         strain = float(np.mean(3 * ALPHA * (heat.temperature - T0)))
         hist.append((m.time, heat.temperature.mean(), t_out, p_in, strain))
         if k % max(1, N_WINDOWS // 6) == 0 or k == N_WINDOWS - 1:
@@ -88,7 +88,7 @@ def main():
     print(f"energy: stored change {en['stored_change']:.4g} J = advected in {en['advected_in']:.4g}"
           f" - out {en['advected_out']:.4g} + conduction {en['boundary_in']:.3g} + remap "
           f"{en['remap']:.3g} (error {en['balance_error']:.2g} J); "
-          f"{flow.n_triangulations} triangulations")
+          f"{flow.n_triangulations} triangulations (network version {heat.network_version})")
     print(m.timing_table())
     import matplotlib
     matplotlib.use("Agg")

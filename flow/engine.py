@@ -313,8 +313,8 @@ class FlowParticipant:
         1, 2, ... per installed network (0: none); the exchange's ``network_version``.
     volume_source : ndarray or None
         Transient mode: an extra volume source per pore of ``network`` [m³/s]
-        added to each step, set directly by ``thermal.ThermalParticipant(flow=...)``;
-        ignored if its length is not ``n_pores`` (a new network). Coupled solvers
+        added to each step, set directly by a caller; ignored if its length is not
+        ``n_pores`` (a new network). Coupled solvers (``thermal.routes_with_flow``)
         write ``fluid_volume_added`` instead (module docstring).
     n_triangulations, n_solves, n_factorizations, step_count : int
         Counters (factorisations summed over all networks).
