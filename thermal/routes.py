@@ -48,9 +48,10 @@ def routes_with_flow(flow="flow", thermal="thermal"):
     network then reaches the thermal participant in the window it is built, and in an
     implicit window only the volume fields (with any other backward route) are
     iterated. The network must stay the same within an implicit window (the iterated
-    volume has one value per pore): re-triangulate on displacement only (do not route
-    the expanded radii to the flow; the volume source already holds the void lost to
-    the grains).
+    volume has one value per pore): build it before the first implicit window (e.g.
+    one explicit window) and re-triangulate on displacement only (do not route the
+    expanded radii to a transient flow; the volume source already holds the void lost
+    to the grains).
     """
     flow, thermal = _name("flow", flow), _name("thermal", thermal)
     return ([(flow, name, thermal, name) for name in FLOW_FIELDS]
