@@ -169,6 +169,18 @@ def _as_coupling(c) -> Coupling:
     return out
 
 
+@dataclass(frozen=True)
+class _Target:
+    """A target field and the couplings into it (several: summed in this order)."""
+
+    participant: str
+    field: str
+    couplings: tuple
+
+    def label(self) -> str:
+        return f"{self.participant}.{self.field}"
+
+
 class _Schedule:
     """Due every ``every`` windows or whenever the time crosses a multiple of ``interval`` [s]."""
 
@@ -400,12 +412,17 @@ class CouplingManager:
             self.substeps[name] = _integer(f"substeps[{name!r}]", n, 1)
         self.start_time = _real("start_time", start_time, "seconds")
         self.couplings = [_as_coupling(c) for c in couplings]
-        self._check_couplings()
+        #: raw source reads by coupling: ``id(c) -> (version, array)`` (see :meth:`_pull`)
+        self._reads: dict[int, tuple[int, np.ndarray]] = {}
+        self._targets = self._check_couplings()
         rank = {name: k for k, name in enumerate(self.order)}
         parallel = scheme == "parallel" or (scheme == "implicit" and implicit_order == "parallel")
         self._parallel = parallel
-        #: couplings whose values are fixed before the sweep (and iterated when implicit)
-        self._iterated = [c for c in self.couplings if parallel or rank[c.source] >= rank[c.target]]
+        #: couplings whose values are taken at the window start (their source runs at or after
+        #: their target); a target written by one of them is iterated when implicit
+        self._backward = {id(c) for c in self.couplings if parallel or rank[c.source] >= rank[c.target]}
+        self._iterated = [k for k, t in enumerate(self._targets)
+                          if any(id(c) in self._backward for c in t.couplings)]
         self.window_index = 0
         self.omega = self.relaxation[1]
         self.convergence: list[dict] = []
@@ -441,41 +458,73 @@ class CouplingManager:
                              f"{kind} fields of {pname!r}: {valid}")
         return f
 
-    def _check_couplings(self) -> None:
-        targets = set()
+    def _check_couplings(self) -> list["_Target"]:
+        """Validate the couplings; group them by target field, in the order given."""
+        groups: dict[tuple[str, str], list[Coupling]] = {}
         for c in self.couplings:
             if c.mapping is not None and not callable(c.mapping):
                 raise TypeError(f"coupling {c.label()}: mapping must be callable, got {c.mapping!r}")
-            fs = self._field(c.source, c.source_field, "r")
-            ft = self._field(c.target, c.target_field, "w")
+            self._field(c.source, c.source_field, "r")
+            self._field(c.target, c.target_field, "w")
             if c.source == c.target:
                 raise ValueError(f"coupling {c.label()} couples a participant with itself")
-            if (c.target, c.target_field) in targets:
-                raise ValueError(f"field {c.target}.{c.target_field} is the target of two couplings")
-            targets.add((c.target, c.target_field))
-            if fs.unit != ft.unit:
-                raise ValueError(f"coupling {c.label()}: unit {fs.unit!r} of the source differs from "
-                                 f"{ft.unit!r} of the target (units are not converted)")
-            if bool(fs.extensive) != bool(ft.extensive):
-                kinds = {True: "extensive", False: "intensive"}
-                raise ValueError(f"coupling {c.label()}: the source is {kinds[bool(fs.extensive)]}, the target "
-                                 f"{kinds[bool(ft.extensive)]}")
-            if c.mapping is None and fs.location != ft.location:
-                raise ValueError(f"coupling {c.label()}: the source lives on {fs.location!r}, the target "
-                                 f"on {ft.location!r}; give a mapping between them")
-            if c.mapping is None and tuple(fs.shape) != tuple(ft.shape):
-                raise ValueError(f"coupling {c.label()}: item shape {tuple(fs.shape)} of the source differs "
-                                 f"from {tuple(ft.shape)} of the target")
-            values = self._pull(c)
-            if "r" in ft.access:
-                expected = tuple(np.shape(self.participants[c.target].exchange.read(c.target_field)))
-                ok = values.shape == expected
-            else:  # the item count of a write-only target is unknown here; write() checks it
-                expected = ("n", *ft.shape)
-                ok = values.ndim == len(expected) and values.shape[1:] == tuple(ft.shape)
-            if not ok:
-                raise ValueError(f"coupling {c.label()}: the (mapped) source has shape {values.shape}, "
-                                 f"the target expects {expected}")
+            group = groups.setdefault((c.target, c.target_field), [])
+            if any((d.source, d.source_field) == (c.source, c.source_field) for d in group):
+                raise ValueError(f"coupling {c.label()} is given twice: the field would be added "
+                                 "to itself")
+            group.append(c)
+        for (target, tfield), group in groups.items():
+            if len(group) > 1:
+                self._check_sources(target, tfield, group)
+        for c in self.couplings:
+            self._check_coupling(c)
+        return [_Target(target, tfield, tuple(group)) for (target, tfield), group in groups.items()]
+
+    def _check_sources(self, target: str, tfield: str, group: list[Coupling]) -> None:
+        """Several sources into ``target.tfield``: allowed for an extensive field whose
+        sources agree in unit and (mapped) shape; they are summed."""
+        ft = self.participants[target].exchange.fields[tfield]
+        sources = ", ".join(f"{c.source}.{c.source_field}" for c in group)
+        what = f"field {target}.{tfield} is the target of {len(group)} couplings (from {sources})"
+        if not ft.extensive:
+            raise ValueError(f"{what}: only an extensive field (forces, heat rates) sums several "
+                             "sources, this one is intensive")
+        units = [self.participants[c.source].exchange.fields[c.source_field].unit for c in group]
+        if len(set(units)) > 1:
+            shown = ", ".join(f"{c.source}.{c.source_field} [{u}]" for c, u in zip(group, units))
+            raise ValueError(f"{what}: the sources have different units ({shown}); units are not "
+                             "converted")
+        shapes = [self._pull(c).shape for c in group]
+        if len(set(shapes)) > 1:
+            shown = ", ".join(f"{c.source}.{c.source_field} {s}" for c, s in zip(group, shapes))
+            raise ValueError(f"{what}: the (mapped) sources have different shapes ({shown})")
+
+    def _check_coupling(self, c: Coupling) -> None:
+        fs = self._field(c.source, c.source_field, "r")
+        ft = self._field(c.target, c.target_field, "w")
+        if fs.unit != ft.unit:
+            raise ValueError(f"coupling {c.label()}: unit {fs.unit!r} of the source differs from "
+                             f"{ft.unit!r} of the target (units are not converted)")
+        if bool(fs.extensive) != bool(ft.extensive):
+            kinds = {True: "extensive", False: "intensive"}
+            raise ValueError(f"coupling {c.label()}: the source is {kinds[bool(fs.extensive)]}, the target "
+                             f"{kinds[bool(ft.extensive)]}")
+        if c.mapping is None and fs.location != ft.location:
+            raise ValueError(f"coupling {c.label()}: the source lives on {fs.location!r}, the target "
+                             f"on {ft.location!r}; give a mapping between them")
+        if c.mapping is None and tuple(fs.shape) != tuple(ft.shape):
+            raise ValueError(f"coupling {c.label()}: item shape {tuple(fs.shape)} of the source differs "
+                             f"from {tuple(ft.shape)} of the target")
+        values = self._pull(c)
+        if "r" in ft.access:
+            expected = tuple(np.shape(self.participants[c.target].exchange.read(c.target_field)))
+            ok = values.shape == expected
+        else:  # the item count of a write-only target is unknown here; write() checks it
+            expected = ("n", *ft.shape)
+            ok = values.ndim == len(expected) and values.shape[1:] == tuple(ft.shape)
+        if not ok:
+            raise ValueError(f"coupling {c.label()}: the (mapped) source has shape {values.shape}, "
+                             f"the target expects {expected}")
 
     def _check_window(self, n_windows: int) -> None:
         """Before a run of ``n_windows``: refuse a window the clock cannot resolve, and warn
@@ -513,10 +562,42 @@ class CouplingManager:
                           CouplingWindowWarning, stacklevel=3)
 
     def _pull(self, c: Coupling) -> np.ndarray:
-        values = self.participants[c.source].exchange.read(c.source_field)
+        """The mapped source values of ``c`` (float64, a fresh array).
+
+        The source is read again only when its ``exchange.version(field)`` differs
+        from the version of the last read (or is None: unknown); otherwise the
+        copy of that read is reused. The mapping is applied on every call (it may
+        depend on more than the source values). :meth:`_forget_reads` empties
+        the store whenever states are loaded.
+        """
+        exchange = self.participants[c.source].exchange
+        version_of = getattr(exchange, "version", None)
+        version = version_of(c.source_field) if callable(version_of) else None
+        known = self._reads.get(id(c))
+        if version is not None and known is not None and known[0] == version:
+            raw = known[1]
+        else:
+            raw = exchange.read(c.source_field)
+            if version is not None:
+                self._reads[id(c)] = (version, raw)
+            else:
+                self._reads.pop(id(c), None)
         if c.mapping is not None:
-            values = c.mapping(values)
-        return np.array(values, dtype=np.float64, copy=True)
+            raw = c.mapping(raw.copy() if version is not None else raw)
+        return np.array(raw, dtype=np.float64, copy=True)
+
+    def _forget_reads(self) -> None:
+        """Drop the stored source reads (after ``load_state``: a version may repeat)."""
+        self._reads.clear()
+
+    def _value(self, target: "_Target", start: Mapping[int, np.ndarray]) -> np.ndarray:
+        """Sum of the mapped sources of ``target`` in the coupling order; a coupling in
+        ``start`` contributes its start-of-window values."""
+        total = None
+        for c in target.couplings:
+            v = start[id(c)] if id(c) in start else self._pull(c)
+            total = v.copy() if total is None else total + v
+        return total
 
     # ------------------------------------------------------------ writers
     def record(self, path, fields: Sequence = (), scalars: Mapping[str, Callable] | None = None,
@@ -707,35 +788,45 @@ class CouplingManager:
             self._steps[name] += 1
             tau += dt
 
-    def _sweep(self, fixed: dict[int, np.ndarray]) -> None:
-        """Run every participant once over the window; ``fixed`` holds the iterated couplings' values."""
+    def _sweep(self, fixed: Mapping[int, np.ndarray], start: Mapping[int, np.ndarray]) -> None:
+        """Run every participant once over the window. ``fixed`` holds the values of the
+        iterated targets (by index in ``self._targets``), ``start`` the start-of-window
+        values of the backward couplings (by ``id``); other sources are read when their
+        target is about to run."""
+        targets = self._targets
+
+        def write(k):
+            t = targets[k]
+            values = fixed[k] if k in fixed else self._value(t, start)
+            self.participants[t.participant].exchange.write(t.field, values)
+
         if self._parallel:
-            for c in self.couplings:
-                self.participants[c.target].exchange.write(c.target_field, fixed[id(c)])
+            for k in range(len(targets)):
+                write(k)
             for name in self.order:
                 self._subcycle(name)
             return
         for name in self.order:
-            for c in self.couplings:
-                if c.target == name:
-                    values = fixed[id(c)] if id(c) in fixed else self._pull(c)
-                    self.participants[name].exchange.write(c.target_field, values)
+            for k, t in enumerate(targets):
+                if t.participant == name:
+                    write(k)
             self._subcycle(name)
 
     def _window(self) -> None:
         implicit = self.scheme == "implicit"
         names = self.order
         states = {n: self.participants[n].save_state() for n in names} if implicit else None
-        fixed = {id(c): self._pull(c) for c in self._iterated}
+        start = {id(c): self._pull(c) for c in self.couplings if id(c) in self._backward}
         if not implicit or not self._iterated:
-            self._sweep(fixed)
+            self._sweep({}, start)
             if implicit:
                 self.convergence.append({"window": self.window_index + 1, "time": self.time + self.window,
                                          "iterations": 1, "residual": 0.0, "converged": True})
             return
         kind, omega0 = self.relaxation
         omega = math.copysign(min(abs(self.omega), omega0), self.omega) if kind == "aitken" else omega0
-        keys = [id(c) for c in self._iterated]
+        keys = self._iterated
+        fixed = {k: self._value(self._targets[k], start) for k in keys}
         v = np.concatenate([fixed[k].ravel() for k in keys])
         sizes = [fixed[k].size for k in keys]
         shapes = [fixed[k].shape for k in keys]
@@ -746,8 +837,9 @@ class CouplingManager:
             if it > 1:
                 for n in names:
                     self.participants[n].load_state(states[n])
-            self._sweep(fixed)
-            h = np.concatenate([self._pull(c).ravel() for c in self._iterated])
+                self._forget_reads()
+            self._sweep(fixed, start)
+            h = np.concatenate([self._value(self._targets[k], {}).ravel() for k in keys])
             r = h - v
             norm_h = float(np.linalg.norm(h))
             residual = float(np.linalg.norm(r)) / (norm_h if norm_h > 0 else 1.0)

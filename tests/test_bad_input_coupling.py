@@ -350,8 +350,8 @@ class Decay:
         return self._max_dt
 
     def step(self, dt):
-        u, w = self.exchange.array(self.own), self.exchange.array(self.other)[0]
-        u[0] = w + (u[0] - w) * math.exp(-dt)
+        u, w = self.exchange.array(self.own)[0], self.exchange.array(self.other)[0]
+        self.exchange.set(self.own, [w + (u - w) * math.exp(-dt)])
         self.dts.append(dt)
 
     def save_state(self):

@@ -62,10 +62,10 @@ class ODEParticipant:
         return self._max_dt
 
     def step(self, dt):
-        u = self.exchange.array(self.own)
+        u = self.exchange.array(self.own)[0]
         w = self.exchange.array(self.other)[0]
         e = math.exp(-self.k * dt)
-        u[0] = u[0] * e + self.g * w / self.k * (1.0 - e)
+        self.exchange.set(self.own, [u * e + self.g * w / self.k * (1.0 - e)])  # bumps its version
         self.time += dt
         self.calls += 1
         self.dts.append(dt)
@@ -338,7 +338,7 @@ def test_bad_input_raises_value_error_naming_it():
     bad("relaxation", relaxation=("anderson", 0.5))
     bad("substeps", substeps={"Z": 2})
     bad("substeps", substeps={"X": 0})
-    bad("target of two couplings", couplings=[("X", "x", "Y", "x"), ("Y", "y", "X", "y"),
+    bad(r"coupling X\.x -> Y\.x is given twice", couplings=[("X", "x", "Y", "x"), ("Y", "y", "X", "y"),
                                                ("X", "x", "Y", "x")])
     x, y, couplings = pair()
     with pytest.raises(ValueError, match="duplicate participant name 'X'"):
