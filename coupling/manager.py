@@ -870,7 +870,8 @@ class CouplingManager:
                 raise CouplingConvergenceError(msg)
             warnings.warn(msg, CouplingConvergenceWarning, stacklevel=3)
 
-    def run(self, t_end: float | None = None, n_windows: int | None = None, progress: bool = True) -> None:
+    def run(self, n_windows: int | None = None, *, t_end: float | None = None, progress: bool = True,
+            callback: Callable[["CouplingManager"], Any] | None = None) -> None:
         r"""Advance ``n_windows`` windows, or until the first window end >= ``t_end`` [s].
 
         The loop (``W`` = :attr:`window`; *iterated* couplings: all of them for the
@@ -898,16 +899,25 @@ class CouplingManager:
                     omega = Aitken(omega, r, r_prev); v = v + omega r
                 t += W; window_index += 1
                 for each writer due this window: write (HDF5, VTK, checkpoint)
+                callback(manager)
+
+        A target field with several couplings receives the sum of their mapped
+        sources, in the coupling order; an iterated target is iterated on that sum.
+        A source is read again only when its ``exchange.version(field)`` changed
+        since the last read (or is None); the stored reads are dropped whenever
+        states are loaded.
 
         Parameters
         ----------
+        n_windows : int, optional
+            Number of windows; give exactly one of ``n_windows`` and ``t_end``.
         t_end : float, optional
             End time [s]; the run stops at the first window end ``>= t_end``
             (windows are never shortened, so restarts stay bit for bit).
-        n_windows : int, optional
-            Number of windows; give exactly one of ``t_end`` and ``n_windows``.
         progress : bool
             Show a progress bar over windows (tqdm, on stderr).
+        callback : callable(manager), optional
+            Called after each window, once its writers have run.
 
         Warns
         -----
@@ -934,7 +944,10 @@ class CouplingManager:
         the ``"coupling"`` logger (standard :mod:`logging`; nothing is printed).
         """
         if (t_end is None) == (n_windows is None):
-            raise ValueError("give exactly one of t_end and n_windows")
+            raise ValueError(f"give exactly one of t_end and n_windows, got t_end={t_end!r}, "
+                             f"n_windows={n_windows!r}")
+        if callback is not None and not callable(callback):
+            raise TypeError(f"callback must be callable(manager), got {callback!r}")
         if n_windows is not None:
             n = _integer("n_windows", n_windows, 0)
         else:
@@ -954,6 +967,8 @@ class CouplingManager:
                 for w in self.writers:
                     if w.schedule.due(self.window_index, t_before, self.time):
                         w.write(self)
+                if callback is not None:
+                    callback(self)
                 if bar is not None:
                     bar.update(1)
         finally:

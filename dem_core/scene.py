@@ -942,26 +942,56 @@ class Scene(ExtensionsMixin):
                 func(self)
                 self._external_dirty = True  # a callback may have set external forces
 
-    def run(self, n_steps: int, dt: float | None = None, progress: bool = True) -> None:
-        """Run ``n_steps`` steps of ``dt`` [s] (default :attr:`dt`, else a safe fraction of the critical step).
+    def run(self, n_steps: int | None = None, dt: float | None = None, *, t_end: float | None = None,
+            progress: bool = True, callback: Callable[["Scene"], object] | None = None) -> None:
+        """Run ``n_steps`` steps of ``dt`` [s], or steps until the first step end >= ``t_end`` [s].
 
+        ``dt`` defaults to :attr:`dt`, else a safe fraction of the critical step.
         The state is checked for NaN and inf at every candidate-list rebuild
         (positions) and after the steps, and before each callback or progress-bar
         update (positions, velocities, angular velocities): a diverged run
         stops there with the step and the particle named.
 
+        Parameters
+        ----------
+        n_steps : int, optional
+            Number of steps; give exactly one of ``n_steps`` and ``t_end``.
+        dt : float, optional
+            Time step [s].
+        t_end : float, optional
+            End time [s]: ``ceil((t_end - time) / dt)`` steps (none if the scene
+            is already there); steps are never shortened, so the end time is
+            reached or passed by less than one step.
+        progress : bool
+            Show a progress bar over steps (tqdm, on stderr) for 100 steps or more.
+        callback : callable(scene), optional
+            Called after every step (the steps then run one at a time); for
+            callbacks every N steps use :meth:`add_callback`.
+
         Raises
         ------
         ValueError
-            As :meth:`step`, or ``n_steps`` negative.
+            As :meth:`step`, ``n_steps`` negative, both or neither of
+            ``n_steps`` and ``t_end``, a non-finite ``t_end``.
         TypeError
-            ``n_steps`` not an integer (an integral float such as ``1e5`` is accepted).
+            ``n_steps`` not an integer (an integral float such as ``1e5`` is
+            accepted), ``t_end`` not a real number, ``callback`` not callable.
         NonFiniteStateError
             If the state became non-finite (a ``FloatingPointError``).
         """
-        n_steps = chk.integer("n_steps", n_steps, lo=0)
+        if (n_steps is None) == (t_end is None):
+            raise ValueError(f"give exactly one of n_steps and t_end, got n_steps={n_steps!r}, "
+                             f"t_end={t_end!r}")
+        if callback is not None and not callable(callback):
+            raise TypeError(f"callback must be callable(scene), got {callback!r}")
+        if n_steps is not None:
+            n_steps = chk.integer("n_steps", n_steps, lo=0)
+        else:
+            t_end = chk.real_scalar("t_end", t_end, unit="s")
         progress = chk.flag("progress", progress)
         dt = self._step_dt(dt)
+        if n_steps is None:
+            n_steps = max(0, math.ceil((t_end - self.time) / dt - 1e-9))
         self._external_dirty = True
         bar = None
         if progress and n_steps >= 100:
@@ -975,12 +1005,17 @@ class Scene(ExtensionsMixin):
                     k = min(k, every - self.step_count % every)
                 if bar is not None:
                     k = min(k, max(1, n_steps // 100))
+                if callback is not None:
+                    k = 1
                 self._check_written_overlaps()        # a callback may have written through the exchange
                 self._advance(k, dt)
                 self._check_finite_state()
                 done += k
                 if self._callbacks:
                     self._after_step()
+                if callback is not None:
+                    callback(self)
+                    self._external_dirty = True
                 if bar is not None:
                     bar.update(k)
         finally:

@@ -233,15 +233,75 @@ class Injection:
                     self.overflow_volume += excess
         raise RuntimeError("overflow cascade did not terminate")  # pragma: no cover
 
-    def run(self, dt, t_end, *, stop_at_outlet=True, callback=None):
-        """Step until ``t_end`` [s], the outlet is reached (if ``stop_at_outlet``) or
-        no dry pore is reachable. ``callback(self)`` after every step. Returns ``self``."""
+    def run(self, n_steps=None, dt=None, *, t_end=None, stop_at_outlet=True, progress=False,
+            callback=None):
+        """Take ``n_steps`` steps of ``dt`` [s], or step until ``t_end`` [s]; stop earlier
+        when the outlet is reached (if ``stop_at_outlet``) or no dry pore is reachable.
+
+        Parameters
+        ----------
+        n_steps : int, optional
+            Number of steps; give exactly one of ``n_steps`` and ``t_end``.
+        dt : float
+            Time step [s], > 0 (required: the injection has no stability limit).
+        t_end : float, optional
+            End time [s]; the last step is shortened to end there.
+        stop_at_outlet : bool
+            Stop once a saturated pore touches the outlet face.
+        progress : bool
+            Show a progress bar (tqdm, on stderr) over steps or over time.
+        callback : callable(injection), optional
+            Called after every step.
+
+        Returns
+        -------
+        Injection
+            ``self``.
+
+        Raises
+        ------
+        ValueError
+            Both or neither of ``n_steps`` and ``t_end``, ``dt`` missing or
+            <= 0, ``n_steps`` < 0, a non-finite ``t_end``.
+        TypeError
+            ``n_steps`` not an int, ``dt`` or ``t_end`` not a real number,
+            ``callback`` not callable.
+        """
+        if (n_steps is None) == (t_end is None):
+            raise ValueError(f"give exactly one of n_steps and t_end, got n_steps={n_steps!r}, "
+                             f"t_end={t_end!r}")
+        if n_steps is not None:
+            if isinstance(n_steps, (bool, np.bool_)) or not isinstance(n_steps, (int, np.integer)):
+                raise TypeError(f"n_steps must be an int >= 0, got {n_steps!r} "
+                                f"({type(n_steps).__name__})")
+            if n_steps < 0:
+                raise ValueError(f"n_steps must be an int >= 0, got {n_steps!r}")
+        if dt is None:
+            raise ValueError("dt [s] is required: an injection has no default time step")
         dt = real_number(dt, "dt", "s", positive=True)
-        t_end = real_number(t_end, "t_end", "s")
-        while self.time < t_end * (1.0 - 1e-12) and not self.complete():
-            if stop_at_outlet and self.outlet_reached():
-                break
-            self.step(min(dt, t_end - self.time))
-            if callback is not None:
-                callback(self)
+        if t_end is not None:
+            t_end = real_number(t_end, "t_end", "s")
+        if callback is not None and not callable(callback):
+            raise TypeError(f"callback must be callable(injection), got {callback!r}")
+        bar = None
+        if progress:
+            from tqdm.auto import tqdm
+            bar = tqdm(total=int(n_steps) if n_steps is not None else max(t_end - self.time, 0.0),
+                       unit="step" if n_steps is not None else "s", mininterval=0.5, leave=False)
+        done = 0
+        try:
+            while (done < n_steps if n_steps is not None else self.time < t_end * (1.0 - 1e-12)) \
+                    and not self.complete():
+                if stop_at_outlet and self.outlet_reached():
+                    break
+                t_before = self.time
+                self.step(dt if n_steps is not None else min(dt, t_end - self.time))
+                done += 1
+                if callback is not None:
+                    callback(self)
+                if bar is not None:
+                    bar.update(1 if n_steps is not None else self.time - t_before)
+        finally:
+            if bar is not None:
+                bar.close()
         return self

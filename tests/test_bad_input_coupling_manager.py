@@ -67,3 +67,52 @@ def test_the_same_source_twice_is_refused():
     a = Source("a")
     with pytest.raises(ValueError, match=r"coupling a\.out -> target\.force is given twice"):
         CouplingManager([a, Target()], [("a", "out", "target", "force")] * 2, window=0.1)
+
+
+# --------------------------------------------------------------- run() arguments
+def scene():
+    from dem_core.materials import Material
+    from dem_core.scene import Scene
+
+    s = Scene(gravity=(0.0, 0.0, -9.81))
+    s.add_spheres([[0.0, 0.0, 1.0]], 0.01, Material(young=1e7, poisson=0.3, density=2500.0,
+                                                     friction=0.5))
+    return s
+
+
+def manager():
+    a = Source("a")
+    return CouplingManager([a, Target()], [("a", "out", "target", "force")], window=0.1)
+
+
+@pytest.mark.parametrize("make, kw, error, message", [
+    (scene, dict(), ValueError, r"give exactly one of n_steps and t_end, got n_steps=None, t_end=None"),
+    (scene, dict(n_steps=2, t_end=1.0), ValueError, r"exactly one of n_steps and t_end, got n_steps=2, "
+                                                    r"t_end=1\.0"),
+    (scene, dict(t_end="1"), TypeError, r"t_end must be a real number, got '1'"),
+    (scene, dict(t_end=math.nan), ValueError, r"t_end must be finite, got nan"),
+    (scene, dict(n_steps=1, callback="print"), TypeError, r"callback must be callable\(scene\), got 'print'"),
+    (manager, dict(), ValueError, r"give exactly one of t_end and n_windows, got t_end=None, n_windows=None"),
+    (manager, dict(n_windows=1, callback=3), TypeError, r"callback must be callable\(manager\), got 3"),
+])
+def test_run_arguments_are_refused(make, kw, error, message):
+    obj = make()
+    with pytest.raises(error, match=message):
+        obj.run(progress=False, **kw)
+
+
+@pytest.mark.parametrize("kw, error, message", [
+    (dict(dt=1.0), ValueError, r"give exactly one of n_steps and t_end, got n_steps=None, t_end=None"),
+    (dict(n_steps=2, t_end=1.0, dt=1.0), ValueError, r"got n_steps=2, t_end=1\.0"),
+    (dict(n_steps=2.0, dt=1.0), TypeError, r"n_steps must be an int >= 0, got 2\.0 \(float\)"),
+    (dict(n_steps=-1, dt=1.0), ValueError, r"n_steps must be an int >= 0, got -1"),
+    (dict(n_steps=1), ValueError, r"dt \[s\] is required"),
+    (dict(t_end=1.0, dt=-1.0), ValueError, r"dt.*-1\.0"),
+    (dict(n_steps=1, dt=1.0, callback=3), TypeError, r"callback must be callable\(injection\), got 3"),
+])
+def test_injection_run_arguments_are_refused(kw, error, message):
+    from flow.injection import Injection
+
+    inj = Injection.__new__(Injection)       # run() checks its arguments before touching a network
+    with pytest.raises(error, match=message):
+        inj.run(**kw)

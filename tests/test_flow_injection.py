@@ -38,7 +38,7 @@ def test_mass_balance_and_monotone_front_to_outlet(net):
         previous = s.saturated.copy()
         reach.append(s.network.geometry["centre"][s.network.cells][s.saturated, 0].max())
 
-    inj.run(dt, 1e3 * dt, callback=check)
+    inj.run(dt=dt, t_end=1e3 * dt, callback=check)
     assert inj.outlet_reached()
     assert max(errors) < 1e-9
     assert inj.injected_volume > 0 and inj.drained_volume == 0.0
@@ -61,7 +61,7 @@ def test_saturated_state_gives_steady_darcy_flux(net):
     system, round-off only); all pores are saturated."""
     dt = fill_time(net) / 5
     inj = Injection(net, "x_lo", P_IN, "x_hi")
-    inj.run(dt, 1e4 * dt, stop_at_outlet=False)
+    inj.run(dt=dt, t_end=1e4 * dt, stop_at_outlet=False)
     assert inj.complete() and inj.saturated.all()
     inj.step(dt)
     steady = StokesSolver(net)
@@ -83,7 +83,7 @@ def test_bad_input(net):
     with pytest.raises(ValueError, match="dt"):
         inj.step(0.0)
     with pytest.raises(ValueError, match="dt"):
-        inj.run(-1.0, 1.0)
+        inj.run(dt=-1.0, t_end=1.0)
     fake = type("Net", (), {})()
     fake.boundary = np.zeros((3, 6), dtype=bool)
     with pytest.raises(ValueError, match="no pore touches"):
