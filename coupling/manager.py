@@ -68,8 +68,6 @@ from __future__ import annotations
 import logging
 import math
 import os
-import pickle
-import shutil
 import time as _time
 import warnings
 from dataclasses import dataclass
@@ -77,13 +75,16 @@ from typing import Any, Callable, Mapping, Sequence
 
 import numpy as np
 
-from .io.atomic import atomic_write
+from .io.checkpoint import CheckpointError, check_tree, read_checkpoint, write_checkpoint
+from .io.timeseries import TimeSeries
 
 log = logging.getLogger("coupling")
 
 SCHEMES = ("serial", "parallel", "implicit")
-CHECKPOINT_FORMAT = "multigrain-coupling-checkpoint"
-CHECKPOINT_VERSION = 1
+#: ``kind`` of a coupling checkpoint (:mod:`coupling.io.checkpoint`)
+CHECKPOINT_KIND = "coupling.manager"
+#: version of the ``manager`` group of a coupling checkpoint (1 was a pickle, not read)
+CHECKPOINT_VERSION = 2
 #: sub-steps shorter than this fraction of the window are merged into the previous one
 _WINDOW_EPS = 1e-12
 
@@ -205,66 +206,44 @@ class _Schedule:
 class HDF5Recorder:
     """Appends chosen fields and scalars to an HDF5 time series (see :meth:`CouplingManager.record`).
 
-    File layout: datasets ``time`` (n,) [s] and ``window`` (n,), ``fields/<participant>/<field>``
-    ``(n, n_items, *shape)`` with attribute ``unit``, ``scalars/<name>`` (n,); all
-    resizable along axis 0 (``maxshape=None``), chunked.
+    File layout (a :class:`coupling.io.timeseries.TimeSeries`): datasets ``time``
+    (n,) [s] and ``window`` (n,), ``fields/<participant>/<field>`` ``(n, n_items,
+    *shape)`` with attribute ``unit``, ``scalars/<name>`` (n,); all resizable along
+    axis 0 and chunked; the root attribute ``n_rows`` counts the complete rows.
 
-    Crash safety: each write copies the file to ``path + ".tmp-<pid>"``, appends
-    there, closes and fsyncs it and renames it over ``path``
-    (:func:`coupling.io.atomic.atomic_write`), so ``path`` is always a complete
-    file holding either the old or the new rows.
-    The copy costs O(file size) per write; record every N windows for long runs.
+    Each row is appended in place and flushed (O(row), no copy of the file): a
+    killed run leaves a readable file with every row recorded before the kill.
     Rows at or after the time of a new row (left by a run restarted from an
-    earlier checkpoint) are dropped, so a restart continues the series cleanly.
+    earlier checkpoint) are dropped, so a restart after :meth:`CouplingManager.restore`
+    continues the same file cleanly. The file stays open during
+    :meth:`CouplingManager.run` and is closed at its end.
     """
 
     def __init__(self, path, fields, scalars, schedule):
-        self.path = os.fspath(path)
-        folder = os.path.dirname(os.path.abspath(self.path))
+        path = os.fspath(path)
+        folder = os.path.dirname(os.path.abspath(path))
         if not os.path.isdir(folder):
-            raise ValueError(f"cannot record to {self.path!r}: folder {folder!r} does not exist")
+            raise ValueError(f"cannot record to {path!r}: folder {folder!r} does not exist")
+        self.series = TimeSeries(path)
+        self.path = self.series.path
         self.fields = list(fields)
         self.scalars = dict(scalars)
         self.schedule = schedule
 
     def write(self, manager: "CouplingManager") -> None:
-        import h5py
-
-        t = manager.time
-        rows = {}
+        row, units = {"window": manager.window_index}, {}
         for pname, fname in self.fields:
             p = manager.participants[pname]
-            rows[f"fields/{pname}/{fname}"] = (np.asarray(p.exchange.read(fname), dtype=np.float64),
-                                               getattr(p.exchange.fields[fname], "unit", ""))
+            key = f"fields/{pname}/{fname}"
+            row[key] = np.asarray(p.exchange.read(fname), dtype=np.float64)
+            units[key] = getattr(p.exchange.fields[fname], "unit", "")
         for name, func in self.scalars.items():
-            value = float(func(manager))
-            rows[f"scalars/{name}"] = (np.asarray(value), "")
-        with atomic_write(self.path, fsync=True) as tmp:
-            if os.path.exists(self.path):
-                shutil.copyfile(self.path, tmp)
-            with h5py.File(tmp, "a") as f:
-                if "time" in f:
-                    keep = int(np.count_nonzero(f["time"][...] < t))
-                else:
-                    f.create_dataset("time", shape=(0,), maxshape=(None,), dtype="f8", chunks=(256,))
-                    f.create_dataset("window", shape=(0,), maxshape=(None,), dtype="i8", chunks=(256,))
-                    for key, (arr, unit) in rows.items():
-                        ds = f.create_dataset(key, shape=(0, *arr.shape), maxshape=(None, *arr.shape),
-                                              dtype="f8", chunks=True)
-                        ds.attrs["unit"] = unit
-                    keep = 0
-                for key, (arr, _) in rows.items():
-                    if key not in f:
-                        raise ValueError(f"{self.path!r} has no dataset {key!r}; record into a new file")
-                    if f[key].shape[1:] != arr.shape:
-                        raise ValueError(f"{key!r} has item shape {arr.shape}, the series in "
-                                         f"{self.path!r} has {f[key].shape[1:]}")
-                for key in ["time", "window", *rows]:
-                    f[key].resize(keep + 1, axis=0)
-                f["time"][keep] = t
-                f["window"][keep] = manager.window_index
-                for key, (arr, _) in rows.items():
-                    f[key][keep] = arr
+            row[f"scalars/{name}"] = float(func(manager))
+        self.series.append(manager.time, row, units)
+
+    def close(self) -> None:
+        """Close the file (the next row reopens it)."""
+        self.series.close()
 
 
 class VTKWriter:
@@ -659,65 +638,94 @@ class CouplingManager:
 
     # ------------------------------------------------------------ checkpoint
     def checkpoint(self, path) -> None:
-        """Save the whole coupled state, for :meth:`restore` (atomic write).
+        """Save the whole coupled state to one HDF5 file, for :meth:`restore` (atomic write).
 
-        Stores each participant's ``save_state()``, the manager's time, window
-        index, Aitken factor and convergence history in one pickle, written to a
-        temporary file, fsynced and renamed over ``path``: a crash leaves the
-        previous checkpoint intact. Only restore files you wrote (pickle).
+        The file is a :mod:`coupling.io.checkpoint` state tree of kind
+        ``"coupling.manager"``, readable by h5py alone (no pickle)::
+
+            manager/       version, window [s], scheme, order (participant names),
+                           window_index, start_time [s], omega (Aitken factor),
+                           convergence (list of the per-window entries)
+            participants/<name>/   that participant's save_state()
+
+        It is written to a temporary file, fsynced and renamed over ``path``:
+        a crash leaves the previous checkpoint intact.
 
         Raises
         ------
         TypeError
-            If a participant's state cannot be pickled (the message names it).
+            A participant whose ``save_state()`` is not a state tree (the
+            message names the participant and the offending item).
+        ValueError
+            A participant name that cannot be a tree key (empty, with ``/``,
+            starting with ``__``).
         """
         path = os.fspath(path)
         states = {}
         for name in self.order:
-            s = self.participants[name].save_state()
+            state = self.participants[name].save_state()
             try:
-                pickle.dumps(s, protocol=pickle.HIGHEST_PROTOCOL)
-            except Exception as error:  # noqa: BLE001 - re-raised as TypeError naming the participant
-                raise TypeError(f"state of participant {name!r} cannot be pickled: {error}") from None
-            states[name] = s
-        payload = {"format": CHECKPOINT_FORMAT, "version": CHECKPOINT_VERSION, "window": self.window,
-                   "scheme": self.scheme, "window_index": self.window_index, "start_time": self.start_time,
-                   "omega": self.omega, "convergence": list(self.convergence), "participants": states}
-        with atomic_write(path, fsync=True) as tmp:
-            with open(tmp, "wb") as f:
-                pickle.dump(payload, f, protocol=pickle.HIGHEST_PROTOCOL)
+                check_tree(state, f"participants/{name}/")
+            except (TypeError, ValueError) as error:
+                raise TypeError(f"participant {name!r}: save_state() must return a state tree "
+                                f"(coupling.io.checkpoint) for a coupled checkpoint: {error}") from None
+            states[name] = state
+        manager = {"version": CHECKPOINT_VERSION, "window": self.window, "scheme": self.scheme,
+                   "order": list(self.order), "window_index": self.window_index,
+                   "start_time": self.start_time, "omega": self.omega,
+                   "convergence": [dict(e) for e in self.convergence]}
+        write_checkpoint(path, {"manager": manager, "participants": states}, kind=CHECKPOINT_KIND)
 
     def restore(self, path) -> None:
         """Load a :meth:`checkpoint` into these participants; the run continues bit for bit.
 
+        Calls ``load_state`` of every participant with its state tree, sets the
+        window index, time, Aitken factor and convergence history, and drops
+        the stored source reads. Recorders continue their files: rows after the
+        restored time are dropped when the next row is written.
+
         Raises
         ------
+        FileNotFoundError
+            If ``path`` does not exist.
         ValueError
-            If the file is not a coupling checkpoint, or its participants or
-            window length differ from this manager's.
+            A pickle file (the format of older coupling checkpoints, refused
+            unread: loading a pickle can execute code), a file that is not a
+            coupling checkpoint (:class:`coupling.io.CheckpointError`), a newer
+            checkpoint version, other participants or another window length
+            than this manager's.
         """
         path = os.fspath(path)
-        try:
+        if os.path.isfile(path):
             with open(path, "rb") as f:
-                payload = pickle.load(f)
-        except (pickle.UnpicklingError, EOFError, AttributeError, ImportError) as error:
-            raise ValueError(f"{path!r} is not a readable coupling checkpoint: {error}") from None
-        if not isinstance(payload, dict) or payload.get("format") != CHECKPOINT_FORMAT:
-            raise ValueError(f"{path!r} is not a multigrain coupling checkpoint")
-        if payload["version"] > CHECKPOINT_VERSION:
-            raise ValueError(f"{path!r} has checkpoint version {payload['version']}, newer than {CHECKPOINT_VERSION}")
-        if sorted(payload["participants"]) != sorted(self.order):
-            raise ValueError(f"{path!r} holds participants {sorted(payload['participants'])}, "
+                head = f.read(2)
+            if head[:1] == b"\x80":
+                raise CheckpointError(
+                    f"{path!r} is a pickle (the coupling checkpoint format before HDF5 state "
+                    "trees); pickles are not loaded, as loading one can execute code: write a "
+                    "new checkpoint with CouplingManager.checkpoint")
+        tree = read_checkpoint(path, kind=CHECKPOINT_KIND)
+        manager, states = tree.get("manager"), tree.get("participants")
+        if not isinstance(manager, dict) or not isinstance(states, dict):
+            raise CheckpointError(f"{path!r} is not a multigrain coupling checkpoint "
+                                  "(no 'manager' and 'participants' groups)")
+        version = manager.get("version")
+        if not isinstance(version, int) or version > CHECKPOINT_VERSION:
+            raise CheckpointError(f"{path!r} has coupling checkpoint version {version!r}, this "
+                                  f"multigrain reads up to {CHECKPOINT_VERSION}")
+        if sorted(states) != sorted(self.order):
+            raise ValueError(f"{path!r} holds participants {sorted(states)}, "
                              f"this manager has {sorted(self.order)}")
-        if payload["window"] != self.window:
-            raise ValueError(f"{path!r} was written with window {payload['window']!r} s, this manager "
+        if manager["window"] != self.window:
+            raise ValueError(f"{path!r} was written with window {manager['window']!r} s, this manager "
                              f"uses {self.window!r} s")
         for name in self.order:
-            self.participants[name].load_state(payload["participants"][name])
-        self.window_index = int(payload["window_index"])
-        self.start_time = float(payload["start_time"])
-        self.omega = float(payload["omega"])
-        self.convergence = list(payload["convergence"])
+            self.participants[name].load_state(states[name])
+        self.window_index = int(manager["window_index"])
+        self.start_time = float(manager["start_time"])
+        self.omega = float(manager["omega"])
+        self.convergence = [dict(e) for e in manager["convergence"]]
+        self._forget_reads()
 
     # ------------------------------------------------------------ running
     @property
@@ -975,4 +983,8 @@ class CouplingManager:
             self._wall_total += _time.perf_counter() - t_start
             if bar is not None:
                 bar.close()
+            for w in self.writers:
+                close = getattr(w, "close", None)
+                if callable(close):
+                    close()
         log.info("coupling run of %d windows done, t = %.6g s:\n%s", n, self.time, self.timing_table())

@@ -32,7 +32,6 @@ import numpy as np
 import pytest
 from scipy.linalg import expm
 
-import coupling.io.atomic as atomic_module
 from coupling import (Coupling, CouplingConvergenceError, CouplingConvergenceWarning,
                       CouplingManager, Exchange, Field, Participant)
 
@@ -243,27 +242,6 @@ def test_hdf5_series_and_vtk_calls(tmp_path):
     assert not [p for p in os.listdir(tmp_path) if ".tmp-" in p]
 
 
-def test_hdf5_failed_write_leaves_previous_file_intact(tmp_path, monkeypatch):
-    """A crash during a write (here: the final rename fails) keeps the old complete file."""
-    x, y, couplings = pair()
-    m = CouplingManager([x, y], couplings, window=0.1)
-    path = tmp_path / "series.h5"
-    m.record(path, fields=["X.x"], every=1)
-    m.run(n_windows=2, progress=False)
-    before = path.read_bytes()
-
-    def crash(tmp, target, fsync):
-        raise OSError("simulated crash")
-
-    monkeypatch.setattr(atomic_module, "_commit", crash)
-    with pytest.raises(OSError, match="simulated"):
-        m.run(n_windows=1, progress=False)
-    assert path.read_bytes() == before
-    with h5py.File(path, "r") as f:
-        assert f["time"].shape == (2,)
-    assert not [p for p in os.listdir(tmp_path) if ".tmp-" in p]
-
-
 # --------------------------------------------------------------- checkpoint
 def implicit_manager(tmp_path):
     x, y, couplings = pair(max_dt_y=0.4 / 3.5)
@@ -282,10 +260,10 @@ def test_checkpoint_restart_bit_for_bit(tmp_path):
 
     m1, x1, y1 = implicit_manager(run_dir)
     m1.run(n_windows=4, progress=False)
-    m1.checkpoint(run_dir / "state.pkl")
+    m1.checkpoint(run_dir / "state.h5")
     m1.run(n_windows=2, progress=False)     # then "crash": these rows are superseded on restart
     m2, x2, y2 = implicit_manager(run_dir)
-    m2.restore(run_dir / "state.pkl")
+    m2.restore(run_dir / "state.h5")
     assert m2.window_index == 4 and m2.time == m_ref.start_time + 4 * 0.4
     m2.run(n_windows=6, progress=False)
 
@@ -299,21 +277,27 @@ def test_checkpoint_restart_bit_for_bit(tmp_path):
 
 
 def test_scheduled_checkpoints_and_bad_checkpoint(tmp_path):
+    """Checkpoints every 2 windows are HDF5 state trees (h5py alone reads them); a pickle is
+    refused unread, a truncated file and another window length are refused."""
     x, y, couplings = pair()
     m = CouplingManager([x, y], couplings, window=0.1)
-    m.checkpoint_every(str(tmp_path / "ck_{window:03d}.pkl"), every=2)
+    m.checkpoint_every(str(tmp_path / "ck_{window:03d}.h5"), every=2)
     m.run(n_windows=4, progress=False)
-    assert sorted(os.listdir(tmp_path)) == ["ck_002.pkl", "ck_004.pkl"]
+    assert sorted(os.listdir(tmp_path)) == ["ck_002.h5", "ck_004.h5"]
+    with h5py.File(tmp_path / "ck_004.h5", "r") as f:
+        assert f.attrs["kind"].decode() == "coupling.manager"
+        assert f["manager"].attrs["window_index"] == 4
+        assert f["participants/X/arrays/x"][0] == x.value
     (tmp_path / "junk.pkl").write_bytes(pickle.dumps({"hello": 1}))
-    with pytest.raises(ValueError, match="not a multigrain coupling checkpoint"):
+    with pytest.raises(ValueError, match=r"junk\.pkl' is a pickle .* pickles are not loaded"):
         m.restore(tmp_path / "junk.pkl")
-    (tmp_path / "trunc.pkl").write_bytes((tmp_path / "ck_002.pkl").read_bytes()[:20])
-    with pytest.raises(ValueError, match="not a readable"):
-        m.restore(tmp_path / "trunc.pkl")
+    (tmp_path / "trunc.h5").write_bytes((tmp_path / "ck_002.h5").read_bytes()[:20])
+    with pytest.raises(ValueError, match="corrupted or not a multigrain checkpoint"):
+        m.restore(tmp_path / "trunc.h5")
     x2, y2, c2 = pair()
     other = CouplingManager([x2, y2], c2, window=0.2)
     with pytest.raises(ValueError, match="window"):
-        other.restore(tmp_path / "ck_002.pkl")
+        other.restore(tmp_path / "ck_002.h5")
 
 
 # --------------------------------------------------------------- bad input
@@ -544,7 +528,7 @@ def test_scene_coupled_checkpoint_vtk_and_timing(tmp_path, capsys, caplog):
     m.write_vtk(tmp_path / "vtk", every=2)
     m.record(tmp_path / "dem.h5", fields=["dem.position", "lift.external_force"], every=1)
     m.run(n_windows=2, progress=False)
-    m.checkpoint(tmp_path / "coupled.pkl")
+    m.checkpoint(tmp_path / "coupled.h5")
     capsys.readouterr()
     with caplog.at_level(logging.INFO, logger="coupling"):
         m.run(n_windows=2, progress=True)
@@ -559,7 +543,7 @@ def test_scene_coupled_checkpoint_vtk_and_timing(tmp_path, capsys, caplog):
         assert np.array_equal(f["fields/dem/position"][-1], scene.particles.position)
 
     m2, scene2 = build()
-    m2.restore(tmp_path / "coupled.pkl")
+    m2.restore(tmp_path / "coupled.h5")
     assert scene2.step_count == 20
     m2.run(n_windows=2, progress=False)
     for k, v in scene.particles.arrays().items():
