@@ -116,3 +116,66 @@ def test_injection_run_arguments_are_refused(kw, error, message):
     inj = Injection.__new__(Injection)       # run() checks its arguments before touching a network
     with pytest.raises(error, match=message):
         inj.run(**kw)
+
+
+# --------------------------------------------------------------- checkpoints
+class Opaque(Source):
+    """save_state() returns an object inside the dict: not a state tree."""
+
+    def save_state(self):
+        return {"exchange": self.exchange.snapshot(), "material": object()}
+
+
+def test_checkpoint_of_a_state_that_is_not_a_tree_is_refused(tmp_path):
+    a, b = Source("a"), Opaque("b")
+    m = CouplingManager([a, b, Target()], [("a", "out", "target", "force")], window=0.1)
+    with pytest.raises(TypeError, match=r"participant 'b': save_state\(\) must return a state tree .*"
+                                        r"'participants/b/material' is a object"):
+        m.checkpoint(tmp_path / "ck.h5")
+    assert not (tmp_path / "ck.h5").exists()
+
+
+class _Payload:
+    """Unpickling this would create the file ``marker``."""
+
+    def __init__(self, marker):
+        self.marker = marker
+
+    def __reduce__(self):
+        return (open, (self.marker, "w"))
+
+
+def test_pickle_checkpoint_is_refused_unread(tmp_path):
+    """An old pickle checkpoint is refused with a message saying so, and never unpickled
+    (this one would create a file when loaded)."""
+    import pickle
+
+    marker = tmp_path / "executed"
+    path = tmp_path / "old.pkl"
+    path.write_bytes(pickle.dumps({"format": "multigrain-coupling-checkpoint", "version": 1,
+                                   "payload": _Payload(str(marker))}, protocol=2))
+    m = manager()
+    with pytest.raises(ValueError, match=r"old\.pkl' is a pickle .* pickles are not loaded, as "
+                                         r"loading one can execute code"):
+        m.restore(path)
+    assert not marker.exists()
+
+
+def test_checkpoint_of_another_kind_or_newer_version_is_refused(tmp_path):
+    from coupling.io.checkpoint import write_checkpoint
+
+    m = manager()
+    write_checkpoint(tmp_path / "scene.h5", {"particles": {"x": np.zeros(3)}}, kind="dem.scene")
+    with pytest.raises(ValueError, match=r"is a 'dem\.scene' checkpoint, not a 'coupling\.manager' one"):
+        m.restore(tmp_path / "scene.h5")
+    m.checkpoint(tmp_path / "ck.h5")
+    from coupling.io.checkpoint import read_checkpoint
+
+    tree = read_checkpoint(tmp_path / "ck.h5")
+    tree["manager"]["version"] = 99
+    write_checkpoint(tmp_path / "new.h5", tree, kind="coupling.manager")
+    with pytest.raises(ValueError, match=r"coupling checkpoint version 99, this multigrain reads up to 2"):
+        m.restore(tmp_path / "new.h5")
+    write_checkpoint(tmp_path / "empty.h5", {"other": 1}, kind="coupling.manager")
+    with pytest.raises(ValueError, match=r"no 'manager' and 'participants' groups"):
+        m.restore(tmp_path / "empty.h5")
