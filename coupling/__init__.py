@@ -12,10 +12,13 @@ window (explicit serial or parallel staggering, or implicit with Aitken
 relaxation), and data are passed between them through user mappings (identity
 by default; a mapping should conserve the sums of extensive fields such as
 forces and heat rates and interpolate intensive ones such as pressure and
-temperature). The manager also schedules HDF5 time series, VTK output and
-checkpoints, and times each participant. :mod:`coupling.io` is the shared I/O
-of all packages (the one atomic file writer). This package imports no physics
-package.
+temperature); several sources into one extensive field (forces, heat rates)
+are summed. The manager also schedules HDF5 time series (appended in place,
+:mod:`coupling.io.timeseries`), VTK output and checkpoints (one HDF5 state tree
+of the manager and every participant, :mod:`coupling.io.checkpoint`, no
+pickle), and times each participant. :mod:`coupling.io` is the shared I/O of
+all packages (the one atomic file writer, the checkpoint format, the time
+series). This package imports no physics package.
 
 An OpenFOAM participant (:mod:`coupling.openfoam`) is one more
 participant behind the same interface: DPMFoam restarted once per window by

@@ -12,6 +12,27 @@ the windows they are due in. The manager imports no physics package: it sees onl
 ``name``, ``exchange``, ``max_dt()``, ``step(dt)``, ``save_state()``,
 ``load_state(s)`` and optionally ``write_vtk(folder)``.
 
+Several couplings may write one *extensive* target field (forces, heat rates:
+e.g. the pore-fluid force, an OpenFOAM drag force and a user's force into the
+DEM's ``external_force``): the target receives the sum of the mapped sources,
+added in the order the couplings are given (deterministic), and an implicit
+scheme iterates and relaxes that sum. The sources must agree in unit and
+(mapped) shape; an intensive target (pressure, temperature) takes one source.
+
+A source field is read again only when its ``exchange.version(field)``
+changed since the last read (a field whose version is None is read every
+time); the stored reads are dropped whenever the states are loaded (implicit
+repetitions, :meth:`CouplingManager.restore`). An owner that changes a stored
+field in place through ``exchange.array(name)`` must therefore publish the
+change with ``exchange.set(name, ...)``, which bumps the version.
+
+Checkpoints (:meth:`CouplingManager.checkpoint`) are one HDF5 state tree
+(:mod:`coupling.io.checkpoint`, kind ``"coupling.manager"``) holding the
+manager's clock and relaxation state and every participant's ``save_state()``,
+which must therefore be a state tree; no pickle is written or read. Time
+series (:meth:`CouplingManager.record`) are appended in place
+(:mod:`coupling.io.timeseries`).
+
 Schemes (preCICE vocabulary [1]_)
 ---------------------------------
 ``"serial"``
@@ -281,8 +302,8 @@ class CouplingManager:
     participants : sequence of Participant
         Solvers with unique ``name``; their order is the staggering order.
     couplings : sequence of Coupling, dict or tuple
-        ``(source, source_field, target, target_field[, mapping])``; at most one
-        coupling per target field.
+        ``(source, source_field, target, target_field[, mapping])``. Several
+        couplings into one target field are summed (extensive fields only).
     window : float
         Time-window length :math:`W` [s], > 0.
     scheme : {"serial", "parallel", "implicit"}
@@ -337,7 +358,9 @@ class CouplingManager:
         Duplicate or unknown participant names, unknown field names (the valid
         ones are listed), a field without the needed access (the fields with it
         are listed), a unit, location, shape or extensive/intensive mismatch
-        (location and shape only without a mapping), a window <= 0 or not
+        (location and shape only without a mapping), several couplings into an
+        intensive field or from sources of different units or shapes (the field
+        and the sources are named), the same coupling twice, a window <= 0 or not
         finite, an unknown scheme, bad ``tol``/``max_iterations``/``relaxation``/``substeps``.
     """
 
