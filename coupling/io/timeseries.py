@@ -13,7 +13,9 @@ Appending a row costs O(row), never a copy of the file: every dataset is
 extended by one row and written, then ``n_rows`` is updated and the file is
 flushed (``H5Fflush``; with ``fsync=True`` also ``os.fsync``). The file stays
 open between rows and is closed by :meth:`TimeSeries.close` (the coupling
-manager closes it at the end of each run).
+manager closes it at the end of each run). Opening it removes the temporary
+files that killed writers left in its folder
+(:func:`coupling.io.atomic.remove_stale_temporaries`), as every writer does.
 
 Safety against a kill: after a flush the file on disk is a complete HDF5
 file holding every row appended so far; a process killed later (``SIGKILL``,
@@ -41,7 +43,7 @@ from typing import Any
 
 import numpy as np
 
-from .atomic import check_folder
+from .atomic import check_folder, remove_stale_temporaries
 
 __all__ = ["TimeSeries", "read_series"]
 
@@ -88,6 +90,7 @@ class TimeSeries:
 
         if self._file is not None:
             return self._file
+        remove_stale_temporaries(os.path.dirname(os.path.abspath(self.path)))
         try:
             f = h5py.File(self.path, "a", locking=False)
         except TypeError:                       # h5py without the locking option
