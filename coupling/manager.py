@@ -54,8 +54,8 @@ Schemes (preCICE vocabulary [1]_)
 
 Fixed point of the implicit scheme
 ----------------------------------
-Let :math:`v` be the values carried by the iterated couplings at the *end* of the
-window and :math:`H(v)` the values the sources produce when the window is run with
+Let :math:`v` be the values of the iterated target fields (each the sum of its
+sources) at the *end* of the window and :math:`H(v)` the values the sources produce when the window is run with
 the targets holding :math:`v` constant over the window. The implicit scheme solves
 :math:`H(v) = v` by
 
@@ -905,25 +905,30 @@ class CouplingManager:
             callback: Callable[["CouplingManager"], Any] | None = None) -> None:
         r"""Advance ``n_windows`` windows, or until the first window end >= ``t_end`` [s].
 
-        The loop (``W`` = :attr:`window`; *iterated* couplings: all of them for the
+        The loop (``W`` = :attr:`window`; *backward* couplings: all of them for the
         ``"parallel"`` scheme and ``implicit_order="parallel"``, else those whose
-        source comes at or after their target in the participant order)::
+        source comes at or after their target in the participant order; an
+        *iterated* target field: one written by a backward coupling;
+        ``sum_f(...)`` adds the mapped sources of all couplings into target field
+        ``f``, in the coupling order)::
 
             for each window [t, t + W):
                 if implicit: s[p] = p.save_state() for every p
-                v = mapped(source.read(f)) for every iterated coupling   # start values
+                b = mapped(source.read(g)) for every backward coupling   # start values
+                v = sum_f(b) for every iterated target f (implicit only)
                 repeat (iteration k = 1, 2, ...):
                     if k > 1: p.load_state(s[p]) for every p
                     for p in order:                                   # serial: Gauss-Seidel
-                        for each coupling into p:
-                            p.exchange.write(f, v if iterated else mapped(q.exchange.read(g)))
+                        for each target field f of p:
+                            p.exchange.write(f, v_f if implicit and iterated
+                                             else sum_f(b if backward else mapped(q.exchange.read(g))))
                         tau = 0
                         while tau < W:                                # sub-cycling
                             dt = W / n_p if n_p fixed else min(p.max_dt(), W - tau)
                             p.step(dt); tau += dt
                     (parallel: all writes first, then every p sub-cycles)
                     if explicit: break
-                    h = mapped(source.read(f)) for every iterated coupling
+                    h = sum_f(mapped(q.exchange.read(g))) for every iterated target f
                     r = h - v
                     if |r| / |h| < tol: break                         # converged
                     if k == max_iterations: warn or raise             # on_nonconvergence
@@ -932,11 +937,11 @@ class CouplingManager:
                 for each writer due this window: write (HDF5, VTK, checkpoint)
                 callback(manager)
 
-        A target field with several couplings receives the sum of their mapped
-        sources, in the coupling order; an iterated target is iterated on that sum.
-        A source is read again only when its ``exchange.version(field)`` changed
-        since the last read (or is None); the stored reads are dropped whenever
-        states are loaded.
+        A target field with several couplings thus receives the sum of their
+        mapped sources, and an iterated target is iterated on that sum. A source
+        is read again only when its ``exchange.version(field)`` changed since the
+        last read (or is None); the stored reads are dropped whenever states are
+        loaded.
 
         Parameters
         ----------
