@@ -55,8 +55,9 @@ Schemes (preCICE vocabulary [1]_)
 Fixed point of the implicit scheme
 ----------------------------------
 Let :math:`v` be the values of the iterated target fields (each the sum of its
-sources) at the *end* of the window and :math:`H(v)` the values the sources produce when the window is run with
-the targets holding :math:`v` constant over the window. The implicit scheme solves
+sources) at the *end* of the window and :math:`H(v)` the values the sources
+produce when the window is run with the targets holding :math:`v` constant over
+the window. The implicit scheme solves
 :math:`H(v) = v` by
 
 .. math::
