@@ -415,8 +415,8 @@ class CouplingManager:
             self.substeps[name] = _integer(f"substeps[{name!r}]", n, 1)
         self.start_time = _real("start_time", start_time, "seconds")
         self.couplings = [_as_coupling(c) for c in couplings]
-        #: raw source reads by coupling: ``id(c) -> (version, array)`` (see :meth:`_pull`)
-        self._reads: dict[int, tuple[int, np.ndarray]] = {}
+        #: raw source reads: ``(participant, field) -> (version, array)`` (see :meth:`_pull`)
+        self._reads: dict[tuple[str, str], tuple[int, np.ndarray]] = {}
         self._targets = self._check_couplings()
         rank = {name: k for k, name in enumerate(self.order)}
         parallel = scheme == "parallel" or (scheme == "implicit" and implicit_order == "parallel")
@@ -569,22 +569,23 @@ class CouplingManager:
 
         The source is read again only when its ``exchange.version(field)`` differs
         from the version of the last read (or is None: unknown); otherwise the
-        copy of that read is reused. The mapping is applied on every call (it may
+        copy of that read is reused, by every coupling from that field. The mapping is applied on every call (it may
         depend on more than the source values). :meth:`_forget_reads` empties
         the store whenever states are loaded.
         """
         exchange = self.participants[c.source].exchange
         version_of = getattr(exchange, "version", None)
         version = version_of(c.source_field) if callable(version_of) else None
-        known = self._reads.get(id(c))
+        key = (c.source, c.source_field)
+        known = self._reads.get(key)
         if version is not None and known is not None and known[0] == version:
             raw = known[1]
         else:
             raw = exchange.read(c.source_field)
             if version is not None:
-                self._reads[id(c)] = (version, raw)
+                self._reads[key] = (version, raw)
             else:
-                self._reads.pop(id(c), None)
+                self._reads.pop(key, None)
         if c.mapping is not None:
             raw = c.mapping(raw.copy() if version is not None else raw)
         return np.array(raw, dtype=np.float64, copy=True)

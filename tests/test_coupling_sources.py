@@ -203,3 +203,15 @@ def test_unchanged_source_is_read_once():
     m.run(n_windows=2, progress=False)
     assert source.exchange.reads["force"] == 2
     assert np.array_equal(sink.seen, [F[0], F[0], F[1], F[1]])
+
+
+def test_one_read_serves_every_coupling_from_a_field():
+    """One source field coupled into two participants is read once for both."""
+    source, sink = counting_pair()
+    other = Sink()
+    other.name = "other"
+    m = CouplingManager([source, sink, other], [("source", "force", "sink", "force"),
+                                                ("source", "force", "other", "force")], window=0.1)
+    m.run(n_windows=3, progress=False)
+    assert source.exchange.reads["force"] == 1
+    assert np.array_equal(other.seen, [F[0]] * 3) and np.array_equal(sink.seen, [F[0]] * 3)
