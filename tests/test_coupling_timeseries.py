@@ -150,3 +150,12 @@ def test_killed_writer_leaves_every_flushed_row(tmp_path):
     assert np.array_equal(data["scalars/t2"], 2 * data["time"])
     with TimeSeries(path) as series:              # and the file can be continued
         assert series.n_rows == n
+
+
+def test_fsync_rows_read_back(tmp_path):
+    """With fsync=True every row is also fsynced; the rows are the same."""
+    path = tmp_path / "s.h5"
+    with TimeSeries(path, fsync=True) as series:
+        for k in range(3):
+            series.append(float(k), {"v": np.arange(2.0) + k})
+    assert np.array_equal(read_series(path)["v"], [[0.0, 1.0], [1.0, 2.0], [2.0, 3.0]])
