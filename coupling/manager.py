@@ -12,6 +12,27 @@ the windows they are due in. The manager imports no physics package: it sees onl
 ``name``, ``exchange``, ``max_dt()``, ``step(dt)``, ``save_state()``,
 ``load_state(s)`` and optionally ``write_vtk(folder)``.
 
+Several couplings may write one *extensive* target field (forces, heat rates:
+e.g. the pore-fluid force, an OpenFOAM drag force and a user's force into the
+DEM's ``external_force``): the target receives the sum of the mapped sources,
+added in the order the couplings are given (deterministic), and an implicit
+scheme iterates and relaxes that sum. The sources must agree in unit and
+(mapped) shape; an intensive target (pressure, temperature) takes one source.
+
+A source field is read again only when its ``exchange.version(field)``
+changed since the last read (a field whose version is None is read every
+time); the stored reads are dropped whenever the states are loaded (implicit
+repetitions, :meth:`CouplingManager.restore`). An owner that changes a stored
+field in place through ``exchange.array(name)`` must therefore publish the
+change with ``exchange.set(name, ...)``, which bumps the version.
+
+Checkpoints (:meth:`CouplingManager.checkpoint`) are one HDF5 state tree
+(:mod:`coupling.io.checkpoint`, kind ``"coupling.manager"``) holding the
+manager's clock and relaxation state and every participant's ``save_state()``,
+which must therefore be a state tree; no pickle is written or read. Time
+series (:meth:`CouplingManager.record`) are appended in place
+(:mod:`coupling.io.timeseries`).
+
 Schemes (preCICE vocabulary [1]_)
 ---------------------------------
 ``"serial"``
@@ -33,9 +54,10 @@ Schemes (preCICE vocabulary [1]_)
 
 Fixed point of the implicit scheme
 ----------------------------------
-Let :math:`v` be the values carried by the iterated couplings at the *end* of the
-window and :math:`H(v)` the values the sources produce when the window is run with
-the targets holding :math:`v` constant over the window. The implicit scheme solves
+Let :math:`v` be the values of the iterated target fields (each the sum of its
+sources) at the *end* of the window and :math:`H(v)` the values the sources
+produce when the window is run with the targets holding :math:`v` constant over
+the window. The implicit scheme solves
 :math:`H(v) = v` by
 
 .. math::
@@ -68,8 +90,6 @@ from __future__ import annotations
 import logging
 import math
 import os
-import pickle
-import shutil
 import time as _time
 import warnings
 from dataclasses import dataclass
@@ -77,13 +97,16 @@ from typing import Any, Callable, Mapping, Sequence
 
 import numpy as np
 
-from .io.atomic import atomic_write
+from .io.checkpoint import CheckpointError, check_tree, read_checkpoint, write_checkpoint
+from .io.timeseries import TimeSeries
 
 log = logging.getLogger("coupling")
 
 SCHEMES = ("serial", "parallel", "implicit")
-CHECKPOINT_FORMAT = "multigrain-coupling-checkpoint"
-CHECKPOINT_VERSION = 1
+#: ``kind`` of a coupling checkpoint (:mod:`coupling.io.checkpoint`)
+CHECKPOINT_KIND = "coupling.manager"
+#: version of the ``manager`` group of a coupling checkpoint (1 was a pickle, not read)
+CHECKPOINT_VERSION = 2
 #: sub-steps shorter than this fraction of the window are merged into the previous one
 _WINDOW_EPS = 1e-12
 
@@ -169,6 +192,18 @@ def _as_coupling(c) -> Coupling:
     return out
 
 
+@dataclass(frozen=True)
+class _Target:
+    """A target field and the couplings into it (several: summed in this order)."""
+
+    participant: str
+    field: str
+    couplings: tuple
+
+    def label(self) -> str:
+        return f"{self.participant}.{self.field}"
+
+
 class _Schedule:
     """Due every ``every`` windows or whenever the time crosses a multiple of ``interval`` [s]."""
 
@@ -193,66 +228,44 @@ class _Schedule:
 class HDF5Recorder:
     """Appends chosen fields and scalars to an HDF5 time series (see :meth:`CouplingManager.record`).
 
-    File layout: datasets ``time`` (n,) [s] and ``window`` (n,), ``fields/<participant>/<field>``
-    ``(n, n_items, *shape)`` with attribute ``unit``, ``scalars/<name>`` (n,); all
-    resizable along axis 0 (``maxshape=None``), chunked.
+    File layout (a :class:`coupling.io.timeseries.TimeSeries`): datasets ``time``
+    (n,) [s] and ``window`` (n,), ``fields/<participant>/<field>`` ``(n, n_items,
+    *shape)`` with attribute ``unit``, ``scalars/<name>`` (n,); all resizable along
+    axis 0 and chunked; the root attribute ``n_rows`` counts the complete rows.
 
-    Crash safety: each write copies the file to ``path + ".tmp-<pid>"``, appends
-    there, closes and fsyncs it and renames it over ``path``
-    (:func:`coupling.io.atomic.atomic_write`), so ``path`` is always a complete
-    file holding either the old or the new rows.
-    The copy costs O(file size) per write; record every N windows for long runs.
+    Each row is appended in place and flushed (O(row), no copy of the file): a
+    killed run leaves a readable file with every row recorded before the kill.
     Rows at or after the time of a new row (left by a run restarted from an
-    earlier checkpoint) are dropped, so a restart continues the series cleanly.
+    earlier checkpoint) are dropped, so a restart after :meth:`CouplingManager.restore`
+    continues the same file cleanly. The file stays open during
+    :meth:`CouplingManager.run` and is closed at its end.
     """
 
     def __init__(self, path, fields, scalars, schedule):
-        self.path = os.fspath(path)
-        folder = os.path.dirname(os.path.abspath(self.path))
+        path = os.fspath(path)
+        folder = os.path.dirname(os.path.abspath(path))
         if not os.path.isdir(folder):
-            raise ValueError(f"cannot record to {self.path!r}: folder {folder!r} does not exist")
+            raise ValueError(f"cannot record to {path!r}: folder {folder!r} does not exist")
+        self.series = TimeSeries(path)
+        self.path = self.series.path
         self.fields = list(fields)
         self.scalars = dict(scalars)
         self.schedule = schedule
 
     def write(self, manager: "CouplingManager") -> None:
-        import h5py
-
-        t = manager.time
-        rows = {}
+        row, units = {"window": manager.window_index}, {}
         for pname, fname in self.fields:
             p = manager.participants[pname]
-            rows[f"fields/{pname}/{fname}"] = (np.asarray(p.exchange.read(fname), dtype=np.float64),
-                                               getattr(p.exchange.fields[fname], "unit", ""))
+            key = f"fields/{pname}/{fname}"
+            row[key] = np.asarray(p.exchange.read(fname), dtype=np.float64)
+            units[key] = getattr(p.exchange.fields[fname], "unit", "")
         for name, func in self.scalars.items():
-            value = float(func(manager))
-            rows[f"scalars/{name}"] = (np.asarray(value), "")
-        with atomic_write(self.path, fsync=True) as tmp:
-            if os.path.exists(self.path):
-                shutil.copyfile(self.path, tmp)
-            with h5py.File(tmp, "a") as f:
-                if "time" in f:
-                    keep = int(np.count_nonzero(f["time"][...] < t))
-                else:
-                    f.create_dataset("time", shape=(0,), maxshape=(None,), dtype="f8", chunks=(256,))
-                    f.create_dataset("window", shape=(0,), maxshape=(None,), dtype="i8", chunks=(256,))
-                    for key, (arr, unit) in rows.items():
-                        ds = f.create_dataset(key, shape=(0, *arr.shape), maxshape=(None, *arr.shape),
-                                              dtype="f8", chunks=True)
-                        ds.attrs["unit"] = unit
-                    keep = 0
-                for key, (arr, _) in rows.items():
-                    if key not in f:
-                        raise ValueError(f"{self.path!r} has no dataset {key!r}; record into a new file")
-                    if f[key].shape[1:] != arr.shape:
-                        raise ValueError(f"{key!r} has item shape {arr.shape}, the series in "
-                                         f"{self.path!r} has {f[key].shape[1:]}")
-                for key in ["time", "window", *rows]:
-                    f[key].resize(keep + 1, axis=0)
-                f["time"][keep] = t
-                f["window"][keep] = manager.window_index
-                for key, (arr, _) in rows.items():
-                    f[key][keep] = arr
+            row[f"scalars/{name}"] = float(func(manager))
+        self.series.append(manager.time, row, units)
+
+    def close(self) -> None:
+        """Close the file (the next row reopens it)."""
+        self.series.close()
 
 
 class VTKWriter:
@@ -290,8 +303,8 @@ class CouplingManager:
     participants : sequence of Participant
         Solvers with unique ``name``; their order is the staggering order.
     couplings : sequence of Coupling, dict or tuple
-        ``(source, source_field, target, target_field[, mapping])``; at most one
-        coupling per target field.
+        ``(source, source_field, target, target_field[, mapping])``. Several
+        couplings into one target field are summed (extensive fields only).
     window : float
         Time-window length :math:`W` [s], > 0.
     scheme : {"serial", "parallel", "implicit"}
@@ -346,7 +359,9 @@ class CouplingManager:
         Duplicate or unknown participant names, unknown field names (the valid
         ones are listed), a field without the needed access (the fields with it
         are listed), a unit, location, shape or extensive/intensive mismatch
-        (location and shape only without a mapping), a window <= 0 or not
+        (location and shape only without a mapping), several couplings into an
+        intensive field or from sources of different units or shapes (the field
+        and the sources are named), the same coupling twice, a window <= 0 or not
         finite, an unknown scheme, bad ``tol``/``max_iterations``/``relaxation``/``substeps``.
     """
 
@@ -400,12 +415,17 @@ class CouplingManager:
             self.substeps[name] = _integer(f"substeps[{name!r}]", n, 1)
         self.start_time = _real("start_time", start_time, "seconds")
         self.couplings = [_as_coupling(c) for c in couplings]
-        self._check_couplings()
+        #: raw source reads: ``(participant, field) -> (version, array)`` (see :meth:`_pull`)
+        self._reads: dict[tuple[str, str], tuple[int, np.ndarray]] = {}
+        self._targets = self._check_couplings()
         rank = {name: k for k, name in enumerate(self.order)}
         parallel = scheme == "parallel" or (scheme == "implicit" and implicit_order == "parallel")
         self._parallel = parallel
-        #: couplings whose values are fixed before the sweep (and iterated when implicit)
-        self._iterated = [c for c in self.couplings if parallel or rank[c.source] >= rank[c.target]]
+        #: couplings whose values are taken at the window start (their source runs at or after
+        #: their target); a target written by one of them is iterated when implicit
+        self._backward = {id(c) for c in self.couplings if parallel or rank[c.source] >= rank[c.target]}
+        self._iterated = [k for k, t in enumerate(self._targets)
+                          if any(id(c) in self._backward for c in t.couplings)]
         self.window_index = 0
         self.omega = self.relaxation[1]
         self.convergence: list[dict] = []
@@ -441,41 +461,73 @@ class CouplingManager:
                              f"{kind} fields of {pname!r}: {valid}")
         return f
 
-    def _check_couplings(self) -> None:
-        targets = set()
+    def _check_couplings(self) -> list["_Target"]:
+        """Validate the couplings; group them by target field, in the order given."""
+        groups: dict[tuple[str, str], list[Coupling]] = {}
         for c in self.couplings:
             if c.mapping is not None and not callable(c.mapping):
                 raise TypeError(f"coupling {c.label()}: mapping must be callable, got {c.mapping!r}")
-            fs = self._field(c.source, c.source_field, "r")
-            ft = self._field(c.target, c.target_field, "w")
+            self._field(c.source, c.source_field, "r")
+            self._field(c.target, c.target_field, "w")
             if c.source == c.target:
                 raise ValueError(f"coupling {c.label()} couples a participant with itself")
-            if (c.target, c.target_field) in targets:
-                raise ValueError(f"field {c.target}.{c.target_field} is the target of two couplings")
-            targets.add((c.target, c.target_field))
-            if fs.unit != ft.unit:
-                raise ValueError(f"coupling {c.label()}: unit {fs.unit!r} of the source differs from "
-                                 f"{ft.unit!r} of the target (units are not converted)")
-            if bool(fs.extensive) != bool(ft.extensive):
-                kinds = {True: "extensive", False: "intensive"}
-                raise ValueError(f"coupling {c.label()}: the source is {kinds[bool(fs.extensive)]}, the target "
-                                 f"{kinds[bool(ft.extensive)]}")
-            if c.mapping is None and fs.location != ft.location:
-                raise ValueError(f"coupling {c.label()}: the source lives on {fs.location!r}, the target "
-                                 f"on {ft.location!r}; give a mapping between them")
-            if c.mapping is None and tuple(fs.shape) != tuple(ft.shape):
-                raise ValueError(f"coupling {c.label()}: item shape {tuple(fs.shape)} of the source differs "
-                                 f"from {tuple(ft.shape)} of the target")
-            values = self._pull(c)
-            if "r" in ft.access:
-                expected = tuple(np.shape(self.participants[c.target].exchange.read(c.target_field)))
-                ok = values.shape == expected
-            else:  # the item count of a write-only target is unknown here; write() checks it
-                expected = ("n", *ft.shape)
-                ok = values.ndim == len(expected) and values.shape[1:] == tuple(ft.shape)
-            if not ok:
-                raise ValueError(f"coupling {c.label()}: the (mapped) source has shape {values.shape}, "
-                                 f"the target expects {expected}")
+            group = groups.setdefault((c.target, c.target_field), [])
+            if any((d.source, d.source_field) == (c.source, c.source_field) for d in group):
+                raise ValueError(f"coupling {c.label()} is given twice: the field would be added "
+                                 "to itself")
+            group.append(c)
+        for (target, tfield), group in groups.items():
+            if len(group) > 1:
+                self._check_sources(target, tfield, group)
+        for c in self.couplings:
+            self._check_coupling(c)
+        return [_Target(target, tfield, tuple(group)) for (target, tfield), group in groups.items()]
+
+    def _check_sources(self, target: str, tfield: str, group: list[Coupling]) -> None:
+        """Several sources into ``target.tfield``: allowed for an extensive field whose
+        sources agree in unit and (mapped) shape; they are summed."""
+        ft = self.participants[target].exchange.fields[tfield]
+        sources = ", ".join(f"{c.source}.{c.source_field}" for c in group)
+        what = f"field {target}.{tfield} is the target of {len(group)} couplings (from {sources})"
+        if not ft.extensive:
+            raise ValueError(f"{what}: only an extensive field (forces, heat rates) sums several "
+                             "sources, this one is intensive")
+        units = [self.participants[c.source].exchange.fields[c.source_field].unit for c in group]
+        if len(set(units)) > 1:
+            shown = ", ".join(f"{c.source}.{c.source_field} [{u}]" for c, u in zip(group, units))
+            raise ValueError(f"{what}: the sources have different units ({shown}); units are not "
+                             "converted")
+        shapes = [self._pull(c).shape for c in group]
+        if len(set(shapes)) > 1:
+            shown = ", ".join(f"{c.source}.{c.source_field} {s}" for c, s in zip(group, shapes))
+            raise ValueError(f"{what}: the (mapped) sources have different shapes ({shown})")
+
+    def _check_coupling(self, c: Coupling) -> None:
+        fs = self._field(c.source, c.source_field, "r")
+        ft = self._field(c.target, c.target_field, "w")
+        if fs.unit != ft.unit:
+            raise ValueError(f"coupling {c.label()}: unit {fs.unit!r} of the source differs from "
+                             f"{ft.unit!r} of the target (units are not converted)")
+        if bool(fs.extensive) != bool(ft.extensive):
+            kinds = {True: "extensive", False: "intensive"}
+            raise ValueError(f"coupling {c.label()}: the source is {kinds[bool(fs.extensive)]}, the target "
+                             f"{kinds[bool(ft.extensive)]}")
+        if c.mapping is None and fs.location != ft.location:
+            raise ValueError(f"coupling {c.label()}: the source lives on {fs.location!r}, the target "
+                             f"on {ft.location!r}; give a mapping between them")
+        if c.mapping is None and tuple(fs.shape) != tuple(ft.shape):
+            raise ValueError(f"coupling {c.label()}: item shape {tuple(fs.shape)} of the source differs "
+                             f"from {tuple(ft.shape)} of the target")
+        values = self._pull(c)
+        if "r" in ft.access:
+            expected = tuple(np.shape(self.participants[c.target].exchange.read(c.target_field)))
+            ok = values.shape == expected
+        else:  # the item count of a write-only target is unknown here; write() checks it
+            expected = ("n", *ft.shape)
+            ok = values.ndim == len(expected) and values.shape[1:] == tuple(ft.shape)
+        if not ok:
+            raise ValueError(f"coupling {c.label()}: the (mapped) source has shape {values.shape}, "
+                             f"the target expects {expected}")
 
     def _check_window(self, n_windows: int) -> None:
         """Before a run of ``n_windows``: refuse a window the clock cannot resolve, and warn
@@ -513,10 +565,43 @@ class CouplingManager:
                           CouplingWindowWarning, stacklevel=3)
 
     def _pull(self, c: Coupling) -> np.ndarray:
-        values = self.participants[c.source].exchange.read(c.source_field)
+        """The mapped source values of ``c`` (float64, a fresh array).
+
+        The source is read again only when its ``exchange.version(field)`` differs
+        from the version of the last read (or is None: unknown); otherwise the
+        copy of that read is reused, by every coupling from that field. The mapping is applied on every call (it may
+        depend on more than the source values). :meth:`_forget_reads` empties
+        the store whenever states are loaded.
+        """
+        exchange = self.participants[c.source].exchange
+        version_of = getattr(exchange, "version", None)
+        version = version_of(c.source_field) if callable(version_of) else None
+        key = (c.source, c.source_field)
+        known = self._reads.get(key)
+        if version is not None and known is not None and known[0] == version:
+            raw = known[1]
+        else:
+            raw = exchange.read(c.source_field)
+            if version is not None:
+                self._reads[key] = (version, raw)
+            else:
+                self._reads.pop(key, None)
         if c.mapping is not None:
-            values = c.mapping(values)
-        return np.array(values, dtype=np.float64, copy=True)
+            raw = c.mapping(raw.copy() if version is not None else raw)
+        return np.array(raw, dtype=np.float64, copy=True)
+
+    def _forget_reads(self) -> None:
+        """Drop the stored source reads (after ``load_state``: a version may repeat)."""
+        self._reads.clear()
+
+    def _value(self, target: "_Target", start: Mapping[int, np.ndarray]) -> np.ndarray:
+        """Sum of the mapped sources of ``target`` in the coupling order; a coupling in
+        ``start`` contributes its start-of-window values."""
+        total = None
+        for c in target.couplings:
+            v = start[id(c)] if id(c) in start else self._pull(c)
+            total = v.copy() if total is None else total + v
+        return total
 
     # ------------------------------------------------------------ writers
     def record(self, path, fields: Sequence = (), scalars: Mapping[str, Callable] | None = None,
@@ -578,65 +663,94 @@ class CouplingManager:
 
     # ------------------------------------------------------------ checkpoint
     def checkpoint(self, path) -> None:
-        """Save the whole coupled state, for :meth:`restore` (atomic write).
+        """Save the whole coupled state to one HDF5 file, for :meth:`restore` (atomic write).
 
-        Stores each participant's ``save_state()``, the manager's time, window
-        index, Aitken factor and convergence history in one pickle, written to a
-        temporary file, fsynced and renamed over ``path``: a crash leaves the
-        previous checkpoint intact. Only restore files you wrote (pickle).
+        The file is a :mod:`coupling.io.checkpoint` state tree of kind
+        ``"coupling.manager"``, readable by h5py alone (no pickle)::
+
+            manager/       version, window [s], scheme, order (participant names),
+                           window_index, start_time [s], omega (Aitken factor),
+                           convergence (list of the per-window entries)
+            participants/<name>/   that participant's save_state()
+
+        It is written to a temporary file, fsynced and renamed over ``path``:
+        a crash leaves the previous checkpoint intact.
 
         Raises
         ------
         TypeError
-            If a participant's state cannot be pickled (the message names it).
+            A participant whose ``save_state()`` is not a state tree (the
+            message names the participant and the offending item).
+        ValueError
+            A participant name that cannot be a tree key (empty, with ``/``,
+            starting with ``__``).
         """
         path = os.fspath(path)
         states = {}
         for name in self.order:
-            s = self.participants[name].save_state()
+            state = self.participants[name].save_state()
             try:
-                pickle.dumps(s, protocol=pickle.HIGHEST_PROTOCOL)
-            except Exception as error:  # noqa: BLE001 - re-raised as TypeError naming the participant
-                raise TypeError(f"state of participant {name!r} cannot be pickled: {error}") from None
-            states[name] = s
-        payload = {"format": CHECKPOINT_FORMAT, "version": CHECKPOINT_VERSION, "window": self.window,
-                   "scheme": self.scheme, "window_index": self.window_index, "start_time": self.start_time,
-                   "omega": self.omega, "convergence": list(self.convergence), "participants": states}
-        with atomic_write(path, fsync=True) as tmp:
-            with open(tmp, "wb") as f:
-                pickle.dump(payload, f, protocol=pickle.HIGHEST_PROTOCOL)
+                check_tree(state, f"participants/{name}/")
+            except (TypeError, ValueError) as error:
+                raise TypeError(f"participant {name!r}: save_state() must return a state tree "
+                                f"(coupling.io.checkpoint) for a coupled checkpoint: {error}") from None
+            states[name] = state
+        manager = {"version": CHECKPOINT_VERSION, "window": self.window, "scheme": self.scheme,
+                   "order": list(self.order), "window_index": self.window_index,
+                   "start_time": self.start_time, "omega": self.omega,
+                   "convergence": [dict(e) for e in self.convergence]}
+        write_checkpoint(path, {"manager": manager, "participants": states}, kind=CHECKPOINT_KIND)
 
     def restore(self, path) -> None:
         """Load a :meth:`checkpoint` into these participants; the run continues bit for bit.
 
+        Calls ``load_state`` of every participant with its state tree, sets the
+        window index, time, Aitken factor and convergence history, and drops
+        the stored source reads. Recorders continue their files: rows after the
+        restored time are dropped when the next row is written.
+
         Raises
         ------
+        FileNotFoundError
+            If ``path`` does not exist.
         ValueError
-            If the file is not a coupling checkpoint, or its participants or
-            window length differ from this manager's.
+            A pickle file (the format of older coupling checkpoints, refused
+            unread: loading a pickle can execute code), a file that is not a
+            coupling checkpoint (:class:`coupling.io.CheckpointError`), a newer
+            checkpoint version, other participants or another window length
+            than this manager's.
         """
         path = os.fspath(path)
-        try:
+        if os.path.isfile(path):
             with open(path, "rb") as f:
-                payload = pickle.load(f)
-        except (pickle.UnpicklingError, EOFError, AttributeError, ImportError) as error:
-            raise ValueError(f"{path!r} is not a readable coupling checkpoint: {error}") from None
-        if not isinstance(payload, dict) or payload.get("format") != CHECKPOINT_FORMAT:
-            raise ValueError(f"{path!r} is not a multigrain coupling checkpoint")
-        if payload["version"] > CHECKPOINT_VERSION:
-            raise ValueError(f"{path!r} has checkpoint version {payload['version']}, newer than {CHECKPOINT_VERSION}")
-        if sorted(payload["participants"]) != sorted(self.order):
-            raise ValueError(f"{path!r} holds participants {sorted(payload['participants'])}, "
+                head = f.read(2)
+            if head[:1] == b"\x80":
+                raise CheckpointError(
+                    f"{path!r} is a pickle (the coupling checkpoint format before HDF5 state "
+                    "trees); pickles are not loaded, as loading one can execute code: write a "
+                    "new checkpoint with CouplingManager.checkpoint")
+        tree = read_checkpoint(path, kind=CHECKPOINT_KIND)
+        manager, states = tree.get("manager"), tree.get("participants")
+        if not isinstance(manager, dict) or not isinstance(states, dict):
+            raise CheckpointError(f"{path!r} is not a multigrain coupling checkpoint "
+                                  "(no 'manager' and 'participants' groups)")
+        version = manager.get("version")
+        if not isinstance(version, int) or version > CHECKPOINT_VERSION:
+            raise CheckpointError(f"{path!r} has coupling checkpoint version {version!r}, this "
+                                  f"multigrain reads up to {CHECKPOINT_VERSION}")
+        if sorted(states) != sorted(self.order):
+            raise ValueError(f"{path!r} holds participants {sorted(states)}, "
                              f"this manager has {sorted(self.order)}")
-        if payload["window"] != self.window:
-            raise ValueError(f"{path!r} was written with window {payload['window']!r} s, this manager "
+        if manager["window"] != self.window:
+            raise ValueError(f"{path!r} was written with window {manager['window']!r} s, this manager "
                              f"uses {self.window!r} s")
         for name in self.order:
-            self.participants[name].load_state(payload["participants"][name])
-        self.window_index = int(payload["window_index"])
-        self.start_time = float(payload["start_time"])
-        self.omega = float(payload["omega"])
-        self.convergence = list(payload["convergence"])
+            self.participants[name].load_state(states[name])
+        self.window_index = int(manager["window_index"])
+        self.start_time = float(manager["start_time"])
+        self.omega = float(manager["omega"])
+        self.convergence = [dict(e) for e in manager["convergence"]]
+        self._forget_reads()
 
     # ------------------------------------------------------------ running
     @property
@@ -707,35 +821,45 @@ class CouplingManager:
             self._steps[name] += 1
             tau += dt
 
-    def _sweep(self, fixed: dict[int, np.ndarray]) -> None:
-        """Run every participant once over the window; ``fixed`` holds the iterated couplings' values."""
+    def _sweep(self, fixed: Mapping[int, np.ndarray], start: Mapping[int, np.ndarray]) -> None:
+        """Run every participant once over the window. ``fixed`` holds the values of the
+        iterated targets (by index in ``self._targets``), ``start`` the start-of-window
+        values of the backward couplings (by ``id``); other sources are read when their
+        target is about to run."""
+        targets = self._targets
+
+        def write(k):
+            t = targets[k]
+            values = fixed[k] if k in fixed else self._value(t, start)
+            self.participants[t.participant].exchange.write(t.field, values)
+
         if self._parallel:
-            for c in self.couplings:
-                self.participants[c.target].exchange.write(c.target_field, fixed[id(c)])
+            for k in range(len(targets)):
+                write(k)
             for name in self.order:
                 self._subcycle(name)
             return
         for name in self.order:
-            for c in self.couplings:
-                if c.target == name:
-                    values = fixed[id(c)] if id(c) in fixed else self._pull(c)
-                    self.participants[name].exchange.write(c.target_field, values)
+            for k, t in enumerate(targets):
+                if t.participant == name:
+                    write(k)
             self._subcycle(name)
 
     def _window(self) -> None:
         implicit = self.scheme == "implicit"
         names = self.order
         states = {n: self.participants[n].save_state() for n in names} if implicit else None
-        fixed = {id(c): self._pull(c) for c in self._iterated}
+        start = {id(c): self._pull(c) for c in self.couplings if id(c) in self._backward}
         if not implicit or not self._iterated:
-            self._sweep(fixed)
+            self._sweep({}, start)
             if implicit:
                 self.convergence.append({"window": self.window_index + 1, "time": self.time + self.window,
                                          "iterations": 1, "residual": 0.0, "converged": True})
             return
         kind, omega0 = self.relaxation
         omega = math.copysign(min(abs(self.omega), omega0), self.omega) if kind == "aitken" else omega0
-        keys = [id(c) for c in self._iterated]
+        keys = self._iterated
+        fixed = {k: self._value(self._targets[k], start) for k in keys}
         v = np.concatenate([fixed[k].ravel() for k in keys])
         sizes = [fixed[k].size for k in keys]
         shapes = [fixed[k].shape for k in keys]
@@ -746,8 +870,9 @@ class CouplingManager:
             if it > 1:
                 for n in names:
                     self.participants[n].load_state(states[n])
-            self._sweep(fixed)
-            h = np.concatenate([self._pull(c).ravel() for c in self._iterated])
+                self._forget_reads()
+            self._sweep(fixed, start)
+            h = np.concatenate([self._value(self._targets[k], {}).ravel() for k in keys])
             r = h - v
             norm_h = float(np.linalg.norm(h))
             residual = float(np.linalg.norm(r)) / (norm_h if norm_h > 0 else 1.0)
@@ -778,44 +903,59 @@ class CouplingManager:
                 raise CouplingConvergenceError(msg)
             warnings.warn(msg, CouplingConvergenceWarning, stacklevel=3)
 
-    def run(self, t_end: float | None = None, n_windows: int | None = None, progress: bool = True) -> None:
+    def run(self, n_windows: int | None = None, *, t_end: float | None = None, progress: bool = True,
+            callback: Callable[["CouplingManager"], Any] | None = None) -> None:
         r"""Advance ``n_windows`` windows, or until the first window end >= ``t_end`` [s].
 
-        The loop (``W`` = :attr:`window`; *iterated* couplings: all of them for the
+        The loop (``W`` = :attr:`window`; *backward* couplings: all of them for the
         ``"parallel"`` scheme and ``implicit_order="parallel"``, else those whose
-        source comes at or after their target in the participant order)::
+        source comes at or after their target in the participant order; an
+        *iterated* target field: one written by a backward coupling;
+        ``sum_f(...)`` adds the mapped sources of all couplings into target field
+        ``f``, in the coupling order)::
 
             for each window [t, t + W):
                 if implicit: s[p] = p.save_state() for every p
-                v = mapped(source.read(f)) for every iterated coupling   # start values
+                b = mapped(source.read(g)) for every backward coupling   # start values
+                v = sum_f(b) for every iterated target f (implicit only)
                 repeat (iteration k = 1, 2, ...):
                     if k > 1: p.load_state(s[p]) for every p
                     for p in order:                                   # serial: Gauss-Seidel
-                        for each coupling into p:
-                            p.exchange.write(f, v if iterated else mapped(q.exchange.read(g)))
+                        for each target field f of p:
+                            p.exchange.write(f, v_f if implicit and iterated
+                                             else sum_f(b if backward else mapped(q.exchange.read(g))))
                         tau = 0
                         while tau < W:                                # sub-cycling
                             dt = W / n_p if n_p fixed else min(p.max_dt(), W - tau)
                             p.step(dt); tau += dt
                     (parallel: all writes first, then every p sub-cycles)
                     if explicit: break
-                    h = mapped(source.read(f)) for every iterated coupling
+                    h = sum_f(mapped(q.exchange.read(g))) for every iterated target f
                     r = h - v
                     if |r| / |h| < tol: break                         # converged
                     if k == max_iterations: warn or raise             # on_nonconvergence
                     omega = Aitken(omega, r, r_prev); v = v + omega r
                 t += W; window_index += 1
                 for each writer due this window: write (HDF5, VTK, checkpoint)
+                callback(manager)
+
+        A target field with several couplings thus receives the sum of their
+        mapped sources, and an iterated target is iterated on that sum. A source
+        is read again only when its ``exchange.version(field)`` changed since the
+        last read (or is None); the stored reads are dropped whenever states are
+        loaded.
 
         Parameters
         ----------
+        n_windows : int, optional
+            Number of windows; give exactly one of ``n_windows`` and ``t_end``.
         t_end : float, optional
             End time [s]; the run stops at the first window end ``>= t_end``
             (windows are never shortened, so restarts stay bit for bit).
-        n_windows : int, optional
-            Number of windows; give exactly one of ``t_end`` and ``n_windows``.
         progress : bool
             Show a progress bar over windows (tqdm, on stderr).
+        callback : callable(manager), optional
+            Called after each window, once its writers have run.
 
         Warns
         -----
@@ -842,7 +982,10 @@ class CouplingManager:
         the ``"coupling"`` logger (standard :mod:`logging`; nothing is printed).
         """
         if (t_end is None) == (n_windows is None):
-            raise ValueError("give exactly one of t_end and n_windows")
+            raise ValueError(f"give exactly one of t_end and n_windows, got t_end={t_end!r}, "
+                             f"n_windows={n_windows!r}")
+        if callback is not None and not callable(callback):
+            raise TypeError(f"callback must be callable(manager), got {callback!r}")
         if n_windows is not None:
             n = _integer("n_windows", n_windows, 0)
         else:
@@ -862,10 +1005,16 @@ class CouplingManager:
                 for w in self.writers:
                     if w.schedule.due(self.window_index, t_before, self.time):
                         w.write(self)
+                if callback is not None:
+                    callback(self)
                 if bar is not None:
                     bar.update(1)
         finally:
             self._wall_total += _time.perf_counter() - t_start
             if bar is not None:
                 bar.close()
+            for w in self.writers:
+                close = getattr(w, "close", None)
+                if callable(close):
+                    close()
         log.info("coupling run of %d windows done, t = %.6g s:\n%s", n, self.time, self.timing_table())
