@@ -71,8 +71,13 @@ the window. The implicit scheme solves
 window, :math:`\omega_0 \leftarrow \operatorname{sign}(\omega_{prev})
 \min(|\omega_{prev}|, \omega_0)` (as in preCICE). Convergence:
 :math:`\lVert r_k\rVert_2 / \lVert H(v_k)\rVert_2 <` ``tol`` (absolute when
-:math:`H(v_k) = 0`). The converged solution is the *monolithic* solution of the
-coupled problem with each participant's own time discretisation and the coupled
+:math:`H(v_k) = 0`), over the floating-point values of all iterated fields in their
+SI units: where fields of very different magnitudes are iterated together (fluid
+forces, radii, pore volumes), the largest sets the scale of the measure. Integer fields
+(network versions, indices) are not relaxed: they take the produced value, and
+converge when it repeats exactly. An iterated field whose length changes within a window
+(a new pore network) raises :class:`CouplingConvergenceError`. The converged solution
+is the *monolithic* solution of the coupled problem with each participant's own time discretisation and the coupled
 values held at their end-of-window values (e.g. a backward-Euler-like coupling of
 two exactly integrated ODEs; see ``tests/test_coupling.py``).
 
@@ -860,9 +865,10 @@ class CouplingManager:
         omega = math.copysign(min(abs(self.omega), omega0), self.omega) if kind == "aitken" else omega0
         keys = self._iterated
         fixed = {k: self._value(self._targets[k], start) for k in keys}
-        v = np.concatenate([fixed[k].ravel() for k in keys])
-        sizes = [fixed[k].size for k in keys]
-        shapes = [fixed[k].shape for k in keys]
+        # integer targets (versions, indices) are taken as produced, never relaxed
+        exact = {k for k in keys if fixed[k].dtype.kind in "iu"}
+        relaxed = [k for k in keys if k not in exact]
+        shapes = {k: fixed[k].shape for k in keys}
         r_prev = None
         residual = math.inf
         converged = False
@@ -872,26 +878,34 @@ class CouplingManager:
                     self.participants[n].load_state(states[n])
                 self._forget_reads()
             self._sweep(fixed, start)
-            h = np.concatenate([self._value(self._targets[k], {}).ravel() for k in keys])
-            r = h - v
-            norm_h = float(np.linalg.norm(h))
-            residual = float(np.linalg.norm(r)) / (norm_h if norm_h > 0 else 1.0)
-            if residual < self.tol:
+            h = {k: self._value(self._targets[k], {}) for k in keys}
+            for k in keys:
+                if h[k].shape != shapes[k]:
+                    raise CouplingConvergenceError(
+                        f"implicit window {self.window_index + 1}: iterated field "
+                        f"{self._targets[k].label()} changed shape within the window "
+                        f"({shapes[k]} -> {h[k].shape}); a changing topology cannot be iterated: "
+                        "let it change in an explicit window first")
+            r = {k: h[k] - fixed[k] for k in keys}
+            r_all = np.concatenate([r[k].ravel() for k in relaxed] or [np.zeros(0)])
+            h_all = np.concatenate([h[k].ravel() for k in relaxed] or [np.zeros(0)])
+            norm_h = float(np.linalg.norm(h_all))
+            residual = float(np.linalg.norm(r_all)) / (norm_h if norm_h > 0 else 1.0)
+            if residual < self.tol and all(np.array_equal(h[k], fixed[k]) for k in exact):
                 converged = True
                 break
             if it == self.max_iterations:
                 break
-            if kind == "aitken" and r_prev is not None:
-                dr = r - r_prev
-                denom = float(dr @ dr)
-                if denom > 0:
-                    omega = -omega * float(r_prev @ dr) / denom
-                if not math.isfinite(omega) or omega == 0.0:
-                    omega = omega0
-            v = v + omega * r
-            r_prev = r
-            parts = np.split(v, np.cumsum(sizes)[:-1])
-            fixed = {k: part.reshape(shape) for k, part, shape in zip(keys, parts, shapes)}
+            if relaxed:
+                if kind == "aitken" and r_prev is not None:
+                    dr = r_all - r_prev
+                    denom = float(dr @ dr)
+                    if denom > 0:
+                        omega = -omega * float(r_prev @ dr) / denom
+                    if not math.isfinite(omega) or omega == 0.0:
+                        omega = omega0
+                r_prev = r_all
+            fixed = {k: (h[k] if k in exact else fixed[k] + omega * r[k]) for k in keys}
         self.omega = omega
         entry = {"window": self.window_index + 1, "time": self.time + self.window, "iterations": it,
                  "residual": residual, "converged": converged}

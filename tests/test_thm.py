@@ -104,9 +104,10 @@ def test_implicit_window_matches_explicit_small_windows_and_undrained_pressure()
     has no lag, within 1e-3 of :math:`\Delta p` (it matches to about 1e-5). Temperatures
     follow the imposed sources; only the advection of the small internal fluxes of the
     sealed network differs (by the lag): 1e-4 K on particles, 2e-3 K on pores (0.1 %
-    of the rise; observed 1e-6 and 5e-4 K). The residual of the manager is over all
-    iterated values (the version 1 dominates the norm): 1e-10 resolves the radius
-    change of a window (2e-8 m) and the fluid forces; the volume handed to the flow
+    of the rise; observed 1e-6 and 5e-4 K). The residual of the manager is over the
+    floating-point iterated values (the radii dominate the norm; the integer network
+    version is not relaxed): 1e-10 resolves the radius change of a window (2e-8 m)
+    and the fluid forces; the volume handed to the flow
     agrees with the thermal one to 1e-4 per pore at convergence (checked; observed
     4e-5).
     """
