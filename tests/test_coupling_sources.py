@@ -215,3 +215,81 @@ def test_one_read_serves_every_coupling_from_a_field():
     m.run(n_windows=3, progress=False)
     assert source.exchange.reads["force"] == 1
     assert np.array_equal(other.seen, [F[0]] * 3) and np.array_equal(sink.seen, [F[0]] * 3)
+
+
+class Versioned:
+    """Publishes a float ``value`` and an integer ``version`` (network-like) that
+    follow what it is sent: value = 0.5 * input + 1, version = 7 (or a new length
+    of ``value`` once ``grow`` is set)."""
+
+    def __init__(self, name, grow=False):
+        self.name, self.grow, self.n = name, grow, 2
+        self.exchange = Exchange([Field("value", "items", (), "m", False, "r"),
+                                  Field("version", "network", (), "", False, "r", np.int64),
+                                  Field("input", "items", (), "m", False, "w")],
+                                 {"items": lambda: self.n, "network": 1})
+        self.exchange.set("input", np.zeros(2))
+        self.exchange.set("value", np.ones(2))
+        self.exchange.set("version", 7)
+
+    def max_dt(self):
+        return math.inf
+
+    def step(self, dt):
+        if self.grow:
+            self.n = 3
+        x = self.exchange.array("input")
+        self.exchange.set("value", 0.5 * np.resize(x, self.n) + 1.0)
+        self.exchange.set("version", 7)
+
+    def save_state(self):
+        return {"x": self.exchange.snapshot(), "n": self.n}
+
+    def load_state(self, state):
+        self.n = state["n"]
+        self.exchange.restore(state["x"])
+
+
+class Receiver:
+    def __init__(self, name):
+        self.name = name
+        self.exchange = Exchange([Field("value", "items", (), "m", False, "rw"),
+                                  Field("version", "network", (), "", False, "rw", np.int64)],
+                                 {"items": 2, "network": 1})
+
+    def max_dt(self):
+        return math.inf
+
+    def step(self, dt):
+        pass
+
+    def save_state(self):
+        return self.exchange.snapshot()
+
+    def load_state(self, state):
+        self.exchange.restore(state)
+
+
+def test_integer_targets_of_an_implicit_window_are_exact_and_not_relaxed():
+    """x = 0.5 x + 1 has the fixed point x = 2: the implicit window converges to it
+    (tolerance 1e-10 relative, the manager's tol), while the integer version is
+    handed over exactly as produced (no relaxed, fractional version)."""
+    a, b = Versioned("a"), Receiver("b")
+    m = CouplingManager([a, b], [("a", "value", "b", "value"), ("a", "version", "b", "version"),
+                                 ("b", "value", "a", "input")],
+                        window=1.0, scheme="implicit", tol=1e-12)
+    m.run(n_windows=1, progress=False)
+    assert m.convergence[0]["converged"] and m.convergence[0]["iterations"] > 1
+    assert b.exchange.read("version").dtype == np.int64
+    assert b.exchange.read("version").tolist() == [7]
+    np.testing.assert_allclose(b.exchange.read("value"), 2.0, rtol=1e-10)
+
+
+def test_an_iterated_field_changing_length_within_a_window_is_refused():
+    from coupling import CouplingConvergenceError
+
+    a, b = Versioned("a", grow=True), Receiver("b")
+    m = CouplingManager([a, b], [("a", "value", "b", "value"), ("b", "value", "a", "input")],
+                        window=1.0, scheme="implicit", implicit_order="parallel")
+    with pytest.raises(CouplingConvergenceError, match=r"b\.value.*\(2,\) -> \(3,\)"):
+        m.run(n_windows=1, progress=False)
