@@ -55,7 +55,8 @@ import os
 import meshio
 import numpy as np
 
-from coupling.io.atomic import atomic_write, write_text
+from coupling.io.atomic import atomic_write
+from coupling.io.pvd import PVDSeries
 
 from .triangulation import FACE_NORMALS, Triangulation, face_plane_offsets
 
@@ -323,34 +324,57 @@ def write_network_vtu(path, network, pressure, flux=None, *, throats_path=None, 
 
 
 class NetworkSeries:
-    """A ParaView ``.pvd`` time series of pore-network files (written atomically).
+    """ParaView ``.pvd`` time series of a pore network: pores and throats.
+
+    Two :class:`coupling.io.pvd.PVDSeries` in ``folder``: ``<name>.pvd`` lists
+    the pore files ``<name>_NNNNNN.vtu`` and ``<name>_throats.pvd`` the throat
+    files ``<name>_NNNNNN_throats.vtu`` (:func:`write_network_vtu`). Existing
+    series are resumed; a frame at time ``t`` drops the entries at or after
+    ``t`` first (a restart, or a new run in an old folder), and both ``.pvd``
+    files are rewritten atomically after each frame.
 
     Parameters
     ----------
     folder : str or os.PathLike
-        Created if missing; holds ``<name>_NNNNNN.vtu`` (+ ``_throats``) and ``<name>.pvd``.
+        Created if missing.
     name : str
-        File stem.
+        File stem (default ``"network"``).
+
+    Attributes
+    ----------
+    pores, throats : coupling.io.pvd.PVDSeries
+        The two series.
     """
 
     def __init__(self, folder, name="network"):
         self.folder = os.fspath(folder)
         self.name = str(name)
-        self.frames = []          # (time, pore file)
         os.makedirs(self.folder, exist_ok=True)
+        self.pores = PVDSeries(os.path.join(self.folder, f"{self.name}.pvd"))
+        self.throats = PVDSeries(os.path.join(self.folder, f"{self.name}_throats.pvd"))
+
+    @property
+    def frames(self) -> list[tuple[float, str]]:
+        """``(time [s], pore file)`` of every frame, in time order."""
+        return [(time, file) for time, file, _ in self.pores.entries]
 
     def write(self, time, network, pressure, flux=None, pore_data=None):
-        """Write one frame at ``time`` [s] and rewrite the ``.pvd``; returns the pore file."""
+        """Write one frame at ``time`` [s] (:func:`write_network_vtu`) and add it to both
+        series; returns the pore file.
+
+        Raises
+        ------
+        ValueError
+            If `time` is not finite, and as :func:`write_network_vtu`.
+        """
         time = float(time)
         if not np.isfinite(time):
             raise ValueError(f"time must be finite, got {time!r}")
-        self.frames = [f for f in self.frames if f[0] < time]
-        path = os.path.join(self.folder, f"{self.name}_{len(self.frames):06d}.vtu")
-        write_network_vtu(path, network, pressure, flux, pore_data=pore_data)
-        self.frames.append((time, os.path.basename(path)))
-        entries = "\n".join(f'    <DataSet timestep="{t:.12g}" part="0" file="{f}"/>'
-                            for t, f in self.frames)
-        text = ('<?xml version="1.0"?>\n<VTKFile type="Collection" version="0.1">\n'
-                f"  <Collection>\n{entries}\n  </Collection>\n</VTKFile>\n")
-        write_text(os.path.join(self.folder, f"{self.name}.pvd"), text)
+        self.pores.rewind(time)
+        self.throats.rewind(time)
+        name = self.pores.frame_name(self.name)
+        path = os.path.join(self.folder, name)
+        _, throats_path = write_network_vtu(path, network, pressure, flux, pore_data=pore_data)
+        self.pores.add(time, name)
+        self.throats.add(time, os.path.basename(throats_path))
         return path

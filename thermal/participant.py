@@ -840,30 +840,44 @@ class ThermalParticipant:
         self._op = None
 
     def write_vtk(self, folder):
-        """Write particles (and pores) with their temperatures as ``.vtu`` point clouds.
+        """Write particles (and pores) with their temperatures as ``.vtu`` point clouds,
+        appended to the ``.pvd`` series ``thermal_particles.pvd`` (and ``thermal_pores.pvd``)
+        in ``folder`` (:class:`coupling.io.pvd.PVDSeries`: resumed, entries at or after
+        :attr:`time` dropped first, so a restored run continues its series).
 
-        Returns the list of files written (atomic:
+        Returns the list of ``.vtu`` files written (atomic:
         :func:`coupling.io.atomic.atomic_write`).
         """
         import meshio
 
         from coupling.io.atomic import atomic_write
+        from coupling.io.pvd import PVDSeries
+        folder = os.fspath(folder)
         os.makedirs(folder, exist_ok=True)
+        key = os.path.abspath(folder)
+        cache = self.__dict__.setdefault("_vtk_series", {})
+        series = cache.setdefault(key, {})
         out = []
 
-        def write(path, points, data):
+        def write(stem, points, data):
+            if stem not in series:
+                series[stem] = PVDSeries(os.path.join(folder, f"{stem}.pvd"))
+            pvd = series[stem]
+            pvd.rewind(self.time)
+            name = pvd.frame_name(stem)
+            path = os.path.join(folder, name)
             cells = [("vertex", np.arange(points.shape[0]).reshape(-1, 1))]
             with atomic_write(path) as tmp:
                 meshio.write(tmp, meshio.Mesh(points, cells, point_data=data), file_format="vtu")
+            pvd.add(self.time, name)
             out.append(path)
 
-        k = self.step_count
-        write(os.path.join(os.fspath(folder), f"thermal_particles_{k:06d}.vtu"), self.position,
+        write("thermal_particles", self.position,
               {"temperature": self.temperature, "radius": self.radius(),
                "heat_source": self.heat_source})
         if self.network is not None:
             c = self.network.geometry["centre"][self.network.cells]
-            write(os.path.join(os.fspath(folder), f"thermal_pores_{k:06d}.vtu"), c,
+            write("thermal_pores", c,
                   {"temperature": self.pore_temperature,
                    "fluid_volume_source": self.fluid_volume_source})
         return out

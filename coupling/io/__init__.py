@@ -12,13 +12,18 @@ The physics packages import it as they import the coupling protocol
 :mod:`coupling.io.checkpoint` is the one checkpoint format: a *state tree*
 (nested dicts of arrays, scalars, strings and lists; what every participant's
 ``save_state()`` returns) in an HDF5 file that h5py alone reads, with no pickle.
+
+:mod:`coupling.io.pvd` is the one ParaView ``.pvd`` series writer
+(:class:`~coupling.io.pvd.PVDSeries`): resumed after a restart, later entries
+dropped, rewritten atomically.
 """
 from .atomic import (atomic_write, check_folder, remove_stale_temporaries, stale_temporary,
                      temporary_path, write_bytes, write_text)
 
 from .checkpoint import (CheckpointError, check_tree, read_checkpoint, read_tree,
                          write_checkpoint, write_tree)
+from .pvd import PVDSeries
 
-__all__ = ["CheckpointError", "check_tree", "read_checkpoint", "read_tree", "write_checkpoint",
+__all__ = ["CheckpointError", "PVDSeries", "check_tree", "read_checkpoint", "read_tree", "write_checkpoint",
            "write_tree", "atomic_write", "check_folder", "remove_stale_temporaries", "stale_temporary",
            "temporary_path", "write_bytes", "write_text"]

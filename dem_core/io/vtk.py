@@ -24,24 +24,24 @@ its number of cells.
   plus the given arrays.
 - :func:`write_contacts_vtu`: one line cell per contact between two points,
   cell data such as ``"normal_force"``.
-- :class:`PVDSeries`: a ParaView ``.pvd`` collection listing the files of one
-  kind (``particles.pvd``, ``walls.pvd``, ``contacts.pvd``) with their times;
-  rewritten atomically after each :meth:`PVDSeries.add`, so it is always valid,
-  and resumed when it already exists.
+- :class:`~coupling.io.pvd.PVDSeries` (the shared series writer, re-exported
+  here): a ParaView ``.pvd`` collection listing the files of one kind
+  (``particles.pvd``, ``walls.pvd``, ``contacts.pvd``) with their times;
+  rewritten atomically after each change, so it is always valid, and resumed
+  when it already exists.
 
 Units are SI; the writers do not convert anything.
 """
 from __future__ import annotations
 
-import math
 import os
-import xml.etree.ElementTree as ET
 from collections.abc import Mapping
 
 import meshio
 import numpy as np
 
-from coupling.io.atomic import atomic_write, check_folder
+from coupling.io.atomic import atomic_write
+from coupling.io.pvd import PVDSeries  # noqa: F401  (re-exported: dem_core.io.PVDSeries)
 
 #: the 12 edges of a box whose corner ``c`` has coordinate ``hi[a]`` iff bit ``a`` of ``c`` is set
 _BOX_EDGES = tuple(
@@ -351,132 +351,6 @@ def write_contacts_vtu(path: str | os.PathLike, p0: np.ndarray, p1: np.ndarray,
     mesh = meshio.Mesh(np.concatenate([p0, p1]), cells,
                        cell_data={name: [values] for name, values in data.items()})
     _write_vtu(path, mesh)
-
-
-class PVDSeries:
-    """A ParaView ``.pvd`` collection: data files with their times.
-
-    Parameters
-    ----------
-    path : str or os.PathLike
-        The ``.pvd`` file; its folder must exist. If the file exists, its
-        entries are loaded and the series continues it (restarts).
-
-    Attributes
-    ----------
-    path : str
-        The ``.pvd`` file.
-
-    Raises
-    ------
-    ValueError
-        If an existing file at `path` is not a ParaView collection.
-    FileNotFoundError
-        If the folder of `path` does not exist.
-
-    Notes
-    -----
-    The file is rewritten atomically after every change, so ParaView can open
-    it at any time during a run. Entries are kept in time order: after a
-    restart from a checkpoint at time ``t``, call :meth:`truncate` with ``t``
-    to drop the entries written after the checkpoint.
-
-    Examples
-    --------
-    >>> series = PVDSeries("results/particles.pvd")          # doctest: +SKIP
-    >>> write_particles_vtu("results/particles_000001.vtu", x, r)  # doctest: +SKIP
-    >>> series.add(1e-3, "particles_000001.vtu")              # doctest: +SKIP
-    """
-
-    def __init__(self, path: str | os.PathLike):
-        self.path = check_folder(path)
-        self._entries: list[tuple[float, str, int]] = []
-        if os.path.exists(self.path):
-            self._entries = self._read()
-
-    @property
-    def entries(self) -> list[tuple[float, str, int]]:
-        """``(time, file, part)`` of every data set, in time order (a copy)."""
-        return list(self._entries)
-
-    def __len__(self) -> int:
-        return len(self._entries)
-
-    def add(self, time: float, relative_file: str | os.PathLike, part: int = 0) -> None:
-        """Append a data file at `time` and rewrite the ``.pvd`` file.
-
-        Parameters
-        ----------
-        time : float
-            Simulation time [s], >= the time of the last entry. An entry with
-            the same time and part is replaced.
-        relative_file : str or os.PathLike
-            Data file, relative to the folder of the ``.pvd`` file (an absolute
-            path is made relative to it).
-        part : int, optional
-            ParaView part number, for several blocks at one time (default 0).
-
-        Raises
-        ------
-        ValueError
-            If `time` is not finite or is earlier than the last entry.
-        """
-        time = float(time)
-        if not math.isfinite(time):
-            raise ValueError(f"time must be finite, got {time}")
-        file = os.fspath(relative_file)
-        if os.path.isabs(file):
-            file = os.path.relpath(file, os.path.dirname(os.path.abspath(self.path)))
-        file = file.replace(os.sep, "/")
-        part = int(part)
-        if self._entries and time < self._entries[-1][0]:
-            raise ValueError(
-                f"time {time!r} s is earlier than the last entry of {self.path!r} "
-                f"({self._entries[-1][0]!r} s); call truncate() after a restart"
-            )
-        self._entries = [e for e in self._entries if (e[0], e[2]) != (time, part)]
-        self._entries.append((time, file, part))
-        self._write()
-
-    def truncate(self, time: float) -> None:
-        """Drop the entries later than `time` [s] and rewrite the ``.pvd`` file.
-
-        The data files themselves are not deleted.
-        """
-        time = float(time)
-        self._entries = [e for e in self._entries if e[0] <= time]
-        self._write()
-
-    def _read(self) -> list[tuple[float, str, int]]:
-        try:
-            root = ET.parse(self.path).getroot()
-        except ET.ParseError as error:
-            raise ValueError(f"{self.path!r} is not a valid ParaView .pvd file: {error}") from None
-        collection = root.find("Collection")
-        if root.tag != "VTKFile" or root.get("type") != "Collection" or collection is None:
-            raise ValueError(f"{self.path!r} is not a ParaView .pvd collection")
-        entries = []
-        for dataset in collection.iter("DataSet"):
-            try:
-                entries.append((float(dataset.attrib["timestep"]), dataset.attrib["file"],
-                                int(dataset.get("part", 0))))
-            except (KeyError, ValueError) as error:
-                raise ValueError(f"{self.path!r}: invalid DataSet entry "
-                                 f"{dataset.attrib}: {error}") from None
-        entries.sort(key=lambda e: e[0])
-        return entries
-
-    def _write(self) -> None:
-        root = ET.Element("VTKFile", type="Collection", version="0.1",
-                          byte_order="LittleEndian")
-        collection = ET.SubElement(root, "Collection")
-        for time, file, part in self._entries:
-            ET.SubElement(collection, "DataSet", timestep=repr(time), group="",
-                          part=str(part), file=file)
-        tree = ET.ElementTree(root)
-        ET.indent(tree)
-        with atomic_write(self.path) as tmp:
-            tree.write(tmp, encoding="utf-8", xml_declaration=True)
 
 
 def write_facets_vtu(path: str | os.PathLike, vertices: np.ndarray, triangles: np.ndarray,
