@@ -123,6 +123,7 @@ it only warm-starts the CG path (the direct solve does not depend on it).
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import numbers
 import os
@@ -143,7 +144,7 @@ from .network import PoreNetwork
 from .solver import StokesSolver
 from .sparse import ParallelCSR
 from .transient import TransientSolver, VolumeRate
-from .triangulation import FACES, face_index, regular_triangulation, validate_packing
+from .triangulation import FACES, Triangulation, face_index, regular_triangulation, validate_packing
 from .validity import PackingWarning, porosity_message
 
 __all__ = ["FlowParticipant", "flow_exchange"]
@@ -272,6 +273,69 @@ def _move_extensive(values, old, new):
     new_c = new.geometry["centre"][new.cells]
     nearest = cKDTree(new_c).query(old_c)[1]
     return np.bincount(nearest, weights=values, minlength=new.n_pores)
+
+
+#: the arrays of a Triangulation, in a state tree
+_TRIANGULATION_ARRAYS = tuple(f.name for f in dataclasses.fields(Triangulation))
+#: what FlowParticipant.save_state holds
+_STATE_KEYS = ("exchange", "network_version", "volume_seen", "volume_seen_version", "volume_source",
+               "triangulation", "pressure", "reference_position", "reference_radius",
+               "reference_box", "counters", "bc", "box")
+
+
+def _triangulation_tree(tri: Triangulation) -> dict:
+    """The arrays of `tri` as a state tree (shared, not copied)."""
+    return {name: getattr(tri, name) for name in _TRIANGULATION_ARRAYS}
+
+
+def _triangulation_of(tree) -> Triangulation:
+    """A :class:`Triangulation` of the arrays of :func:`_triangulation_tree` (copies)."""
+    return Triangulation(**{name: np.array(tree[name]) for name in _TRIANGULATION_ARRAYS})
+
+
+def _same_triangulation(tri: Triangulation, tree) -> bool:
+    """Whether the saved arrays `tree` are those of `tri` (the same objects or equal)."""
+    for name in _TRIANGULATION_ARRAYS:
+        a, b = getattr(tri, name), tree[name]
+        if a is b:
+            continue
+        b = np.asarray(b)
+        if a.shape != b.shape or a.dtype != b.dtype or not np.array_equal(a, b):
+            return False
+    return True
+
+
+def _bc_value(value):
+    return None if value is None else float(value)
+
+
+def _float_copy(value):
+    return None if value is None else np.array(value, dtype=np.float64)
+
+
+def _check_state(s, position_field, n_particles) -> None:
+    """Raise ValueError unless `s` has the layout of FlowParticipant.save_state."""
+    if not isinstance(s, dict):
+        raise ValueError(f"state must be a dict from FlowParticipant.save_state(), "
+                         f"got {type(s).__name__}")
+    missing = [key for key in _STATE_KEYS if key not in s]
+    if missing:
+        raise ValueError(f"state from FlowParticipant.save_state() lacks {missing[0]!r}")
+    tri = s["triangulation"]
+    if tri is not None:
+        if not isinstance(tri, dict):
+            raise ValueError(f"state item 'triangulation' must be a dict of arrays or None, "
+                             f"got {type(tri).__name__}")
+        absent = [name for name in _TRIANGULATION_ARRAYS if name not in tri]
+        if absent:
+            raise ValueError(f"state item 'triangulation' lacks {absent[0]!r}")
+        centers = np.asarray(tri["centers"])
+        if centers.shape != (n_particles, 3):
+            raise ValueError(f"state item 'triangulation/centers' has shape {centers.shape}, "
+                             f"expected ({n_particles}, 3) for this participant's spheres")
+    if len(s["counters"]) != 5 or len(s["bc"]) != 2:
+        raise ValueError(f"state items 'counters' (5 numbers) and 'bc' (2 lists) malformed: "
+                         f"{s['counters']!r}, {s['bc']!r}")
 
 
 class FlowParticipant:
@@ -651,65 +715,91 @@ class FlowParticipant:
         return self.solver.face_fluxes()
 
     def save_state(self) -> dict:
-        """Copies of the exchange (with the written ``fluid_volume_added`` and its
-        version), pressure, reference positions, counters, ``network_version``, the
-        applied part of the written volume and ``volume_source``; the triangulation by
-        reference (immutable arrays; picklable)."""
+        """The state to continue from, as a state tree (:mod:`coupling.io.checkpoint`).
+
+        Returns
+        -------
+        dict
+            ``exchange`` (copies of the stored fields, with the written
+            ``fluid_volume_added`` and its version), ``triangulation`` (the arrays
+            of the current network's :class:`~flow.triangulation.Triangulation`,
+            shared, not copied: a triangulation is never modified; None before the
+            first step), ``pressure`` [Pa], the reference positions of the
+            re-triangulation test (``reference_position``, ``reference_radius``,
+            ``reference_box`` [m]), ``network_version``, the applied part of the
+            written volume (``volume_seen`` [m³], ``volume_seen_version``),
+            ``volume_source`` [m³/s], ``counters`` (time [s], step count,
+            triangulations, solves, steps since the last triangulation), ``bc``
+            (imposed face pressures [Pa] and fluxes [m³/s], None where not imposed)
+            and ``box`` (a :meth:`set_box` pending).
+        """
         copy = (lambda a: None if a is None else np.array(a, dtype=np.float64))
         return dict(exchange=self.exchange.snapshot(),
-                    network_version=self.network_version,
+                    network_version=int(self.network_version),
                     volume_seen=copy(self._volume_seen),
-                    volume_seen_version=self._volume_seen_version,
+                    volume_seen_version=int(self._volume_seen_version),
                     volume_source=copy(self.volume_source),
-                    triangulation=None if self.network is None else self.network.triangulation,
-                    pressure=None if self.pressure is None else self.pressure.copy(),
-                    reference_position=None if self._reference_position is None
-                    else self._reference_position.copy(),
-                    reference_radius=None if self._reference_radius is None
-                    else self._reference_radius.copy(),
-                    reference_box=None if self._reference_box is None
-                    else self._reference_box.copy(),
-                    counters=(self.time, self.step_count, self.n_triangulations, self.n_solves,
-                              self._steps_since),
-                    bc=(list(self.face_pressure), list(self.face_flux)),
-                    box=self._box_changed)
+                    triangulation=None if self.network is None
+                    else _triangulation_tree(self.network.triangulation),
+                    pressure=copy(self.pressure),
+                    reference_position=copy(self._reference_position),
+                    reference_radius=copy(self._reference_radius),
+                    reference_box=copy(self._reference_box),
+                    counters=(float(self.time), int(self.step_count), int(self.n_triangulations),
+                              int(self.n_solves), int(self._steps_since)),
+                    bc=([_bc_value(v) for v in self.face_pressure],
+                        [_bc_value(v) for v in self.face_flux]),
+                    box=bool(self._box_changed))
 
     def load_state(self, s: dict) -> None:
-        """Restore :meth:`save_state`; the current network (and its factor) is kept
-        if it is the saved triangulation, else rebuilt from it."""
+        """Restore :meth:`save_state` (or the tree :func:`coupling.io.read_checkpoint`
+        gives back). The current network (and its factor) is kept if its triangulation
+        is the saved one (same arrays), else the network is rebuilt from the saved
+        triangulation.
+
+        Raises
+        ------
+        ValueError
+            If `s` is not a state of a :class:`FlowParticipant` (names the missing
+            item), or its triangulation is not one of this participant's spheres.
+        """
+        _check_state(s, self.exchange.fields["position"], self.exchange.count("particles"))
         self.exchange.restore(s["exchange"])
         self.face_pressure, self.face_flux = list(s["bc"][0]), list(s["bc"][1])
-        self._box_changed = s["box"]
+        self._box_changed = bool(s["box"])
         tri = s["triangulation"]
         if tri is None:
             self.network = self.solver = None
             self.pressure = None
-        elif self.network is None or self.network.triangulation is not tri:
-            self._install(PoreNetwork(tri, self.viscosity, **self.network_options), s["pressure"])
+        elif self.network is None or not _same_triangulation(self.network.triangulation, tri):
+            self._install(PoreNetwork(_triangulation_of(tri), self.viscosity, **self.network_options),
+                          s["pressure"])
         else:
             self._apply_bc()
-        self.pressure = None if s["pressure"] is None else s["pressure"].copy()
+        self.pressure = None if s["pressure"] is None else np.array(s["pressure"], dtype=np.float64)
         if self.solver is not None and (self.bulk_modulus is None or self.pressure is not None):
             # transient: the initial state; steady: the warm start of a CG solve
             self.solver.pressure = None if self.pressure is None else self.pressure.copy()
-        self.network_version = s["network_version"]
-        self._volume_seen = None if s["volume_seen"] is None else s["volume_seen"].copy()
-        self._volume_seen_version = s["volume_seen_version"]
-        self.volume_source = None if s["volume_source"] is None else s["volume_source"].copy()
+        self.network_version = int(s["network_version"])
+        self._volume_seen = _float_copy(s["volume_seen"])
+        self._volume_seen_version = int(s["volume_seen_version"])
+        self.volume_source = _float_copy(s["volume_source"])
         self._network_revision += 1
         self._solution_revision += 1
-        self._reference_position = None if s["reference_position"] is None \
-            else s["reference_position"].copy()
-        self._reference_radius = None if s["reference_radius"] is None \
-            else s["reference_radius"].copy()
-        self._reference_box = None if s["reference_box"] is None else s["reference_box"].copy()
-        (self.time, self.step_count, self.n_triangulations, self.n_solves,
-         self._steps_since) = s["counters"]
+        self._reference_position = _float_copy(s["reference_position"])
+        self._reference_radius = _float_copy(s["reference_radius"])
+        self._reference_box = _float_copy(s["reference_box"])
+        time, step_count, n_triangulations, n_solves, steps_since = s["counters"]
+        self.time = float(time)
+        self.step_count, self.n_triangulations = int(step_count), int(n_triangulations)
+        self.n_solves, self._steps_since = int(n_solves), int(steps_since)
 
     def write_vtk(self, folder):
         """Append the pore network with its pressure to the ``.pvd`` series in ``folder``
-        (:class:`flow.vtk.NetworkSeries`, stem ``network``). Returns the pore file, or
-        None before the first solve."""
+        (:class:`flow.vtk.NetworkSeries`: ``network.pvd`` of the pores and
+        ``network_throats.pvd`` of the throats; entries at or after :attr:`time` are
+        dropped first, so a restored run continues its series). Returns the pore file,
+        or None before the first solve."""
         if self.network is None or self.pressure is None:
             return None
         from .vtk import NetworkSeries
