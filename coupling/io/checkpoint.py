@@ -26,9 +26,11 @@ attribute of its group; strings are fixed-length UTF-8, and the names of the
 ``None`` items are listed in the group attribute ``__none__``. The root
 carries ``format = "multigrain-checkpoint"``, ``format_version``
 (:data:`FORMAT_VERSION`) and ``kind`` (who wrote it, e.g. ``"dem.scene"``,
-``"coupling.manager"``). Files use the HDF5 1.8 format, whose metadata carry
-checksums: a bit flipped on disk makes the file unreadable instead of silently
-wrong. Checkpoints of format version 1 (root groups of arrays and root
+``"coupling.manager"``). Files use the HDF5 1.10 file format, whose metadata,
+including the index that locates each array's chunks, carry checksums: a bit
+flipped on disk makes the file unreadable instead of silently wrong (in the
+1.8 format the chunk index has no checksum, and a flip there can make an
+array read back as zeros). Checkpoints of format version 1 (root groups of arrays and root
 attributes, some JSON-encoded) are read as the tree they describe.
 
 :func:`write_checkpoint` writes through :func:`coupling.io.atomic.atomic_write`
@@ -209,6 +211,9 @@ def _read_items(group: h5py.Group) -> Any:
             out[name] = _read_items(item)
         elif isinstance(item, h5py.Dataset):
             out[name] = np.array(item[...], copy=True)
+        elif item is None:
+            raise CheckpointError(f"HDF5 group {group.name!r}: item {name!r} cannot be opened "
+                                  f"(a dangling link)")
         else:
             raise CheckpointError(f"unexpected HDF5 object {item.name!r}")
     if kind is None:
@@ -261,7 +266,7 @@ def write_checkpoint(path: str | os.PathLike, tree: Mapping[str, Any], *, kind: 
     if reserved:
         raise ValueError(f"state tree keys {reserved} are reserved at the root of a checkpoint")
     with atomic_write(path, fsync=True) as tmp:
-        with h5py.File(tmp, "w", libver=("v108", "v108")) as f:
+        with h5py.File(tmp, "w", libver=("v110", "v110")) as f:
             f.attrs["format"] = FORMAT     # a plain string for other readers; if damaged: refused
             f.attrs["format_version"] = FORMAT_VERSION
             f.attrs["kind"] = _fixed_string(kind)
@@ -312,8 +317,11 @@ def read_checkpoint(path: str | os.PathLike, kind: str | None = None) -> dict[st
         with h5py.File(path, "r") as f:
             _check_format(path, f.attrs, kind)
             tree = _read_items(f)
-    except CheckpointError:
-        raise
+    except CheckpointError as error:
+        if path in str(error):
+            raise
+        raise CheckpointError(f"{path!r} is corrupted or not a multigrain checkpoint: "
+                              f"{error}") from error
     except _HDF5_ERRORS as error:
         raise CheckpointError(f"{path!r} is corrupted or not a multigrain checkpoint: not a valid "
                               f"HDF5 file (truncated, damaged on disk, or written by something "
