@@ -17,7 +17,8 @@ An evaluator owns the constitutive points of one problem (see
 ``measures() -> dict[str, ndarray (n,)]``
     Union of the points' measures (NaN where a point lacks one).
 ``save_state() -> list`` / ``load_state(list)``
-    Committed states of all points, in Gauss-point order.
+    Committed states of all points (state trees, :mod:`coupling.io.checkpoint`),
+    in Gauss-point order.
 ``close()``
     Release workers/cluster (context manager as well).
 

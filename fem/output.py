@@ -16,23 +16,22 @@ Contract
   rotation and fabric anisotropy of an RVE), so a shear band shows at the
   resolution of the integration points.
 
+Both are :class:`coupling.io.pvd.PVDSeries`: an existing series is continued,
+and with ``restart`` its entries at or after `time` are dropped first.
+
 :func:`save_checkpoint` writes the whole multiscale state (displacements,
 Gauss-point strains and stresses, load factor, step reports, the committed
-state of every point pickled) to one HDF5 file sealed with its size and
-SHA-256; :func:`load_checkpoint` verifies the seal and restores the state
-into a solver built with the same mesh, order and material.
+state of every point: :func:`state_tree`) as one checkpoint of the shared
+format (:mod:`coupling.io.checkpoint`, kind ``"fem.solver"``): HDF5 that
+h5py alone reads, no pickle, checksummed; :func:`load_checkpoint` checks it
+and restores the state into a solver built with the same mesh, order and
+material.
 Every file is written to a temporary name and renamed
 (:func:`coupling.io.atomic.atomic_write`): readers never see half a file.
 """
 from __future__ import annotations
 
-import dataclasses
-import hashlib
-import json
 import os
-import pickle
-import re
-import warnings
 
 import h5py
 import meshio
@@ -40,9 +39,8 @@ import numpy as np
 from skfem.io.meshio import to_meshio
 
 from coupling.io.atomic import atomic_write
-from dem_core.io.vtk import PVDSeries
-
-FORMAT = "multigrain-fem-checkpoint-1"
+from coupling.io.checkpoint import CheckpointError, read_checkpoint, write_checkpoint
+from coupling.io.pvd import PVDSeries
 
 
 def _cell_average(solver, values: np.ndarray) -> np.ndarray:
@@ -68,8 +66,10 @@ def write_vtk(solver, folder, time: float, restart: bool = False) -> tuple[str, 
     time : float
         Time or load factor of the data set (non-decreasing).
     restart : bool
-        Drop the entries of existing series later than `time` first (a new
-        run or a restart writing into an old folder).
+        Drop the entries of existing series at or later than `time` first
+        (:meth:`coupling.io.pvd.PVDSeries.rewind`: a new run or a restart
+        writing into an old folder); without it the existing series are
+        continued and `time` must not precede their last entry.
 
     Returns
     -------
@@ -83,9 +83,8 @@ def write_vtk(solver, folder, time: float, restart: bool = False) -> tuple[str, 
     mesh_series = PVDSeries(os.path.join(folder, "mesh.pvd"))
     gauss_series = PVDSeries(os.path.join(folder, "gauss.pvd"))
     if restart:
-        mesh_series.truncate(time)
-        gauss_series.truncate(time)
-    k = len(mesh_series)
+        mesh_series.rewind(time)
+        gauss_series.rewind(time)
     measures = solver.measures()
     cell = {"strain": _cell_average(solver, solver.strain), "stress": _cell_average(solver, solver.stress)}
     cell.update({name: _cell_average(solver, v) for name, v in measures.items()})
@@ -93,85 +92,139 @@ def write_vtk(solver, folder, time: float, restart: bool = False) -> tuple[str, 
                   cell_data={name: [v] for name, v in cell.items()}, encode_cell_data=False)
     if m.points.shape[1] == 2:
         m.points = np.column_stack([m.points, np.zeros(len(m.points))])
-    mesh_file = os.path.join(folder, f"mesh_{k:06d}.vtu")
+    mesh_file = os.path.join(folder, mesh_series.frame_name("mesh"))
     _write(mesh_file, m)
     gp = {"strain": solver.strain, "stress": solver.stress,
           "weight": np.asarray(solver.basis.dx).reshape(-1)}
     gp.update(measures)
     cloud = meshio.Mesh(solver.gauss_points, [("vertex", np.arange(solver.n_gauss)[:, None])], point_data=gp)
-    gauss_file = os.path.join(folder, f"gauss_{k:06d}.vtu")
+    gauss_file = os.path.join(folder, gauss_series.frame_name("gauss"))
     _write(gauss_file, cloud)
     mesh_series.add(time, os.path.basename(mesh_file))
     gauss_series.add(time, os.path.basename(gauss_file))
     return mesh_file, gauss_file
 
 
-#: datasets and attributes a checkpoint must have
-_DATASETS = ("mesh/p", "mesh/t", "displacement_dofs", "gauss/points", "gauss/strain", "gauss/stress",
-             "gauss/point_states")
-_ATTRS = ("format", "load_factor", "order", "intorder", "reports")
-#: HDF5 user block (bytes before the HDF5 data, ignored by HDF5 readers) holding the seal
+#: ``kind`` of a FEM checkpoint (:func:`coupling.io.write_checkpoint`)
+KIND = "fem.solver"
+#: items of a FEM checkpoint's state tree
+_ITEMS = ("load_factor", "order", "intorder", "reports", "mesh/p", "mesh/t", "displacement_dofs",
+          "gauss/points", "gauss/strain", "gauss/stress", "gauss/point_states")
+#: ``format`` attribute of the FEM checkpoints of older multigrain versions (a pickle inside)
+_PICKLE_FORMAT = "multigrain-fem-checkpoint-1"
+#: HDF5 user block of those files
 _USERBLOCK = 512
-_SEAL = b"multigrain-fem-checkpoint sha256 of the bytes after the first 512\n"
-_HDF5_SIGNATURE = b"\x89HDF\r\n\x1a\n"
 
 
-def _sha256_after_userblock(path: str) -> tuple[str, int]:
-    """SHA-256 (hex) and size [bytes] of the file content after the user block."""
-    h = hashlib.sha256()
-    with open(path, "rb") as fh:
-        fh.seek(_USERBLOCK)
-        while chunk := fh.read(1 << 20):
-            h.update(chunk)
-    return h.hexdigest(), os.path.getsize(path)
+def point_states_tree(states: list) -> dict:
+    """The committed states of all Gauss points as one state tree.
+
+    Parameters
+    ----------
+    states : list of dict
+        ``evaluator.save_state()``: one state tree per Gauss point.
+
+    Returns
+    -------
+    dict
+        ``layout = "stacked"`` when every state has the same keys and each key
+        holds, at every point, an array of one shape and dtype or a scalar of
+        one type (``arrays``/``scalars``: one array per key with the points
+        along the first axis, e.g. the stresses ``(n, 6)`` [Pa] and equivalent
+        plastic strains ``(n,)`` of Drucker–Prager points); else
+        ``layout = "list"`` with ``items``, the states themselves (e.g. the
+        periodic scenes of DEM RVEs).
+    """
+    stacked = _stacked(states)
+    if stacked is not None:
+        return {"layout": "stacked", **stacked}
+    return {"layout": "list", "items": list(states)}
 
 
-def _seal(path: str) -> None:
-    """Write the digest and size of the HDF5 content into the user block of `path`."""
-    digest, size = _sha256_after_userblock(path)
-    header = _SEAL + f"sha256={digest}\nsize={size}\n".encode()
-    with open(path, "r+b") as fh:
-        fh.write(header.ljust(_USERBLOCK, b"\0"))
+def _stacked(states: list) -> dict | None:
+    if not states or not all(isinstance(st, dict) for st in states):
+        return None
+    keys = list(states[0])
+    if any(list(st) != keys for st in states):
+        return None
+    arrays, scalars = {}, {}
+    for key in keys:
+        values = [st[key] for st in states]
+        first = values[0]
+        if isinstance(first, np.ndarray):
+            if first.dtype.kind not in "biufc" or not all(
+                    isinstance(v, np.ndarray) and v.shape == first.shape and v.dtype == first.dtype
+                    for v in values):
+                return None
+            arrays[key] = np.stack(values)
+        elif isinstance(first, (bool, int, float, np.bool_, np.integer, np.floating)) and \
+                all(type(v) is type(first) for v in values):
+            scalars[key] = np.array(values)
+            if scalars[key].dtype.kind not in "biuf":
+                return None
+        else:
+            return None
+    return {"arrays": arrays, "scalars": scalars}
 
 
-def _check_seal(path: str) -> bool:
-    """Verify the seal of a checkpoint before HDF5 parses it (a damaged HDF5 file can crash
-    the HDF5 library). Returns False for an unsealed file of an older multigrain."""
-    size = os.path.getsize(path)
-    if size == 0:
-        raise ValueError(f"checkpoint {path!r} is empty (0 bytes), not an HDF5 file")
-    with open(path, "rb") as fh:
-        head = fh.read(_USERBLOCK + len(_HDF5_SIGNATURE))
-    if head.startswith(_HDF5_SIGNATURE):
-        return False                                   # no user block: written before seals
-    if size <= _USERBLOCK and _SEAL.startswith(head[:len(_SEAL)]):
-        raise ValueError(f"checkpoint {path!r} is truncated: {size} bytes, shorter than its "
-                         f"{_USERBLOCK}-byte header (an interrupted copy or a full disk?)")
-    m = re.fullmatch(rb"sha256=([0-9a-f]{64})\nsize=([0-9]+)\n\0*", head[len(_SEAL):_USERBLOCK])
-    if not head.startswith(_SEAL) or m is None:
-        if head[_USERBLOCK:].startswith(_HDF5_SIGNATURE) or head.startswith(_SEAL[:16]):
-            raise ValueError(f"checkpoint {path!r} is damaged: its header (first {_USERBLOCK} bytes, "
-                             f"the sha256 seal) is unreadable")
-        raise ValueError(f"checkpoint {path!r} is not an HDF5 file (no HDF5 signature; {size} bytes)")
-    expected = int(m.group(2))
-    if size < expected:
-        raise ValueError(f"checkpoint {path!r} is truncated: {size} of {expected} bytes "
-                         f"(an interrupted copy or a full disk?)")
-    if size > expected:
-        raise ValueError(f"checkpoint {path!r} is damaged: {size} bytes, {size - expected} more than "
-                         f"were written")
-    if _sha256_after_userblock(path)[0] != m.group(1).decode():
-        raise ValueError(f"checkpoint {path!r} is damaged: its content does not match its sha256 "
-                         f"seal (bit flips or a partial overwrite); not loaded")
-    return True
+def point_states_of(tree: dict, path: str = "") -> list:
+    """The list of point states stored by :func:`point_states_tree` (new arrays).
+
+    Raises
+    ------
+    ValueError
+        If `tree` is not such a tree (the message starts with `path`).
+    """
+    layout = tree.get("layout") if isinstance(tree, dict) else None
+    if layout == "list" and isinstance(tree.get("items"), list):
+        return list(tree["items"])
+    if layout != "stacked" or not isinstance(tree.get("arrays"), dict) \
+            or not isinstance(tree.get("scalars"), dict):
+        raise ValueError(f"{path}'gauss/point_states' is not a tree of point states "
+                         f"(layout {layout!r})")
+    columns = {**tree["arrays"], **tree["scalars"]}
+    sizes = {np.shape(v)[:1] for v in columns.values()}
+    if len(sizes) != 1 or not all(isinstance(v, np.ndarray) and v.ndim for v in columns.values()):
+        raise ValueError(f"{path}'gauss/point_states' holds arrays of different lengths: "
+                         f"{ {k: np.shape(v) for k, v in columns.items()} }")
+    n = sizes.pop()[0]
+    return [{**{k: np.array(v[g]) for k, v in tree["arrays"].items()},
+             **{k: v[g].item() for k, v in tree["scalars"].items()}} for g in range(n)]
+
+
+def state_tree(solver) -> dict:
+    """The multiscale state of `solver` as a state tree (:mod:`coupling.io.checkpoint`).
+
+    Returns
+    -------
+    dict
+        ``load_factor``, ``order``, ``intorder``, ``reports`` (one dict per
+        converged step, residual histories as arrays), ``mesh`` (``p``, ``t``
+        as scikit-fem stores them), ``displacement_dofs`` [m], and ``gauss``:
+        ``points`` [m], ``strain`` [-], ``stress`` [Pa] and ``point_states``
+        (:func:`point_states_tree` of the committed point states).
+    """
+    reports = [{"load_factor": float(r.load_factor), "increment": float(r.increment),
+                "iterations": int(r.iterations), "cuts": int(r.cuts),
+                "residuals": np.array(r.residuals, dtype=np.float64),
+                "failed_residuals": [np.array(f, dtype=np.float64) for f in r.failed_residuals]}
+               for r in solver.reports]
+    return {"load_factor": float(solver.load_factor), "order": int(solver.order),
+            "intorder": int(solver.intorder), "reports": reports,
+            "mesh": {"p": np.asarray(solver.mesh.p), "t": np.asarray(solver.mesh.t)},
+            "displacement_dofs": np.asarray(solver.displacement_dofs),
+            "gauss": {"points": np.asarray(solver.gauss_points), "strain": np.asarray(solver.strain),
+                      "stress": np.asarray(solver.stress),
+                      "point_states": point_states_tree(solver.evaluator.save_state())}}
 
 
 def save_checkpoint(solver, path) -> None:
-    """Write the multiscale state of `solver` to HDF5 at `path`, atomically (fsync'd).
+    """Write the multiscale state of `solver` to the checkpoint file `path`, atomically.
 
-    The file is sealed: its first 512 bytes (an HDF5 user block, which HDF5
-    readers skip) hold the SHA-256 and the size of the rest, verified by
-    :func:`load_checkpoint` before the HDF5 library reads anything.
+    The file is the one checkpoint format of multigrain
+    (:func:`coupling.io.write_checkpoint`, kind ``"fem.solver"``) holding
+    :func:`state_tree`: HDF5 that h5py alone reads, no pickle, metadata and
+    arrays checksummed; temporary file, ``fsync`` and rename.
 
     Raises
     ------
@@ -179,60 +232,52 @@ def save_checkpoint(solver, path) -> None:
         If the folder of `path` does not exist.
     IsADirectoryError
         If `path` is a folder.
+    TypeError
+        If a point's state is not a state tree (naming the item).
     """
     if os.path.isdir(os.fspath(path)):
         raise IsADirectoryError(f"checkpoint path {os.fspath(path)!r} is a folder; give a file name, "
                                 f"e.g. {os.path.join(os.fspath(path), 'state.h5')!r}")
-    states = pickle.dumps(solver.evaluator.save_state(), protocol=pickle.HIGHEST_PROTOCOL)
-    with atomic_write(path, fsync=True) as tmp:
-        with h5py.File(tmp, "w", userblock_size=_USERBLOCK) as f:
-            f.attrs["format"] = FORMAT
-            f.attrs["load_factor"] = solver.load_factor
-            f.attrs["order"] = solver.order
-            f.attrs["intorder"] = solver.intorder
-            f.attrs["reports"] = json.dumps([dataclasses.asdict(r) for r in solver.reports])
-            f["mesh/p"] = solver.mesh.p
-            f["mesh/t"] = solver.mesh.t
-            f["displacement_dofs"] = solver.displacement_dofs
-            f["gauss/points"] = solver.gauss_points
-            f["gauss/strain"] = solver.strain
-            f["gauss/stress"] = solver.stress
-            f["gauss/point_states"] = np.void(states)
-        _seal(tmp)
+    write_checkpoint(path, state_tree(solver), kind=KIND)
 
 
-def _open_error(path: str, exc: OSError) -> ValueError:
-    """A user-facing error for a file that HDF5 cannot open."""
-    text = str(exc)
-    m = re.search(r"truncated file: eof = (\d+).*stored_eof = (\d+)", text)
-    if m:
-        return ValueError(f"checkpoint {path!r} is truncated: {int(m.group(1))} of {int(m.group(2))} bytes "
-                          f"(an interrupted copy or a full disk?)")
-    if not h5py.is_hdf5(path):
-        return ValueError(f"checkpoint {path!r} is not an HDF5 file (no HDF5 signature; "
-                          f"{os.path.getsize(path)} bytes)")
-    return ValueError(f"checkpoint {path!r} is a damaged HDF5 file that cannot be opened: {text}")
+def _item(tree: dict, name: str):
+    value = tree
+    for part in name.split("/"):
+        if not isinstance(value, dict) or part not in value:
+            raise KeyError(name)
+        value = value[part]
+    return value
 
 
-def _read(path: str, f) -> tuple[dict, dict]:
-    """Attributes and datasets of an open checkpoint; ValueError naming what is missing."""
-    if f.attrs.get("format") != FORMAT:
-        raise ValueError(f"{path!r} is not a {FORMAT} file (format attribute "
-                         f"{f.attrs.get('format')!r})")
-    missing = [f"attribute {a!r}" for a in _ATTRS if a not in f.attrs]
-    missing += [f"dataset {d!r}" for d in _DATASETS if d not in f]
-    if missing:
-        raise ValueError(f"checkpoint {path!r} is incomplete: it lacks {', '.join(missing)}")
-    return {a: f.attrs[a] for a in _ATTRS}, {d: f[d][()] for d in _DATASETS}
+def _refuse_pickle_format(path: str) -> None:
+    """Refuse a FEM checkpoint of an older multigrain (its point states are a pickle, which
+    loading must never execute) with a message saying so."""
+    try:
+        with open(path, "rb") as fh:
+            head = fh.read(_USERBLOCK)
+    except OSError:
+        return
+    old = head.startswith(b"multigrain-fem-checkpoint sha256")
+    if not old:
+        try:
+            with h5py.File(path, "r") as f:
+                old = f.attrs.get("format") in (_PICKLE_FORMAT, _PICKLE_FORMAT.encode())
+        except Exception:  # noqa: BLE001 - not readable: read_checkpoint names the problem
+            return
+    if old:
+        raise CheckpointError(f"checkpoint {path!r} is a FEM checkpoint of an older multigrain "
+                              f"({_PICKLE_FORMAT!r}), whose point states are a pickle that is not "
+                              f"loaded (loading a checkpoint never executes code); re-run to write "
+                              f"a new checkpoint")
 
 
 def load_checkpoint(solver, path) -> None:
     """Restore a checkpoint of :func:`save_checkpoint` into `solver`.
 
-    The seal (size and SHA-256, see :func:`save_checkpoint`) is verified
-    before HDF5 reads the file, so a truncated or bit-flipped file is refused
-    before anything is parsed, unpickled or changed. An unsealed file (written
-    by an older multigrain) is loaded with a warning that it is unverified.
+    The file is read with :func:`coupling.io.read_checkpoint` (kind
+    ``"fem.solver"``) and checked completely before anything in `solver`
+    changes.
 
     Raises
     ------
@@ -240,11 +285,15 @@ def load_checkpoint(solver, path) -> None:
         If `path` does not exist.
     IsADirectoryError
         If `path` is a folder.
+    coupling.io.CheckpointError
+        A ``ValueError`` naming the file: not HDF5, truncated, corrupted (a
+        checksum fails), another kind of checkpoint, a pickle-based FEM
+        checkpoint of an older multigrain, or an item missing.
     ValueError
-        If the file is truncated, not HDF5, not a multigrain FEM checkpoint,
-        lacks a dataset, is damaged (seal mismatch, unreadable data) or was
-        written for a different mesh, order or quadrature; the message names
-        the file and what is wrong, and `solver` is then unchanged.
+        If the checkpoint was written for a different mesh, order, quadrature
+        or material, or holds arrays of the wrong shape or non-finite values;
+        the message names the file and what is wrong, and `solver` is then
+        unchanged.
     """
     from .solver import StepReport
 
@@ -253,54 +302,53 @@ def load_checkpoint(solver, path) -> None:
         raise FileNotFoundError(f"checkpoint {path!r} does not exist")
     if os.path.isdir(path):
         raise IsADirectoryError(f"checkpoint {path!r} is a folder, not a checkpoint file")
-    if not _check_seal(path):
-        warnings.warn(f"checkpoint {path!r} has no sha256 seal (written by an older multigrain): "
-                      f"loaded without verification", stacklevel=3)
-    try:
-        f = h5py.File(path, "r")
-    except OSError as exc:
-        raise _open_error(path, exc) from None
-    with f:
+    if os.path.getsize(path) == 0:
+        raise CheckpointError(f"checkpoint {path!r} is empty (0 bytes), not an HDF5 file")
+    _refuse_pickle_format(path)
+    tree = read_checkpoint(path, kind=KIND)
+    missing = []
+    for name in _ITEMS:
         try:
-            attrs, data = _read(path, f)
-        except ValueError:
-            raise
-        except (OSError, RuntimeError, KeyError, TypeError) as exc:
-            raise ValueError(f"checkpoint {path!r} is damaged: reading it failed with "
-                             f"{type(exc).__name__}: {exc}") from None
-    p, t = np.asarray(data["mesh/p"]), np.asarray(data["mesh/t"])
+            _item(tree, name)
+        except KeyError:
+            missing.append(repr(name))
+    if missing:
+        raise CheckpointError(f"checkpoint {path!r} is incomplete: it lacks {', '.join(missing)}")
+    p, t = np.asarray(tree["mesh"]["p"]), np.asarray(tree["mesh"]["t"])
     if p.shape != solver.mesh.p.shape or t.shape != solver.mesh.t.shape or not (
             np.array_equal(t, solver.mesh.t) and np.allclose(p, solver.mesh.p, rtol=0, atol=1e-12 * np.abs(p).max())):
         raise ValueError(f"checkpoint {path!r} was written for a different mesh")
-    order, intorder = int(attrs["order"]), int(attrs["intorder"])
+    order, intorder = tree["order"], tree["intorder"]
     if order != solver.order or intorder != solver.intorder:
         raise ValueError(f"checkpoint {path!r} has order/intorder {order}/{intorder}, "
                          f"solver has {solver.order}/{solver.intorder}")
-    u = np.asarray(data["displacement_dofs"])
-    strain, stress = np.asarray(data["gauss/strain"]), np.asarray(data["gauss/stress"])
+    u = np.asarray(tree["displacement_dofs"])
+    strain, stress = np.asarray(tree["gauss"]["strain"]), np.asarray(tree["gauss"]["stress"])
     for name, v, shape in (("displacement_dofs", u, (solver.basis.N,)), ("gauss/strain", strain, (solver.n_gauss, 6)),
                            ("gauss/stress", stress, (solver.n_gauss, 6))):
         if v.shape != shape or v.dtype.kind != "f":
-            raise ValueError(f"checkpoint {path!r}: dataset {name!r} has shape {v.shape} ({v.dtype}), "
+            raise ValueError(f"checkpoint {path!r}: item {name!r} has shape {v.shape} ({v.dtype}), "
                              f"expected {shape} floats")
         if not np.all(np.isfinite(v)):
-            raise ValueError(f"checkpoint {path!r}: dataset {name!r} has non-finite values")
-    load_factor = float(attrs["load_factor"])
-    if not np.isfinite(load_factor):
+            raise ValueError(f"checkpoint {path!r}: item {name!r} has non-finite values")
+    load_factor = tree["load_factor"]
+    if isinstance(load_factor, bool) or not isinstance(load_factor, (int, float)) \
+            or not np.isfinite(load_factor):
         raise ValueError(f"checkpoint {path!r}: load_factor is {load_factor!r}")
     try:
-        reports = [StepReport(**r) for r in json.loads(str(attrs["reports"]))]
-    except (ValueError, TypeError) as exc:
-        raise ValueError(f"checkpoint {path!r}: the step reports cannot be read ({exc})") from None
-    raw = data["gauss/point_states"]
-    try:
-        states = pickle.loads(raw.tobytes() if isinstance(raw, np.void) else bytes(raw))
-    except Exception as exc:   # noqa: BLE001 - any unpickling failure is a checkpoint problem
-        raise ValueError(f"checkpoint {path!r}: the point states cannot be unpickled ({type(exc).__name__}: "
-                         f"{exc}; were the material's classes renamed or moved?)") from None
-    if not isinstance(states, list) or len(states) != solver.n_gauss:
-        n = len(states) if isinstance(states, list) else type(states).__name__
-        raise ValueError(f"checkpoint {path!r} has {n} point states, solver has {solver.n_gauss} Gauss points")
+        reports = [StepReport(load_factor=float(r["load_factor"]), increment=float(r["increment"]),
+                              iterations=int(r["iterations"]), cuts=int(r["cuts"]),
+                              residuals=np.asarray(r["residuals"], dtype=np.float64).tolist(),
+                              failed_residuals=[np.asarray(f, dtype=np.float64).tolist()
+                                                for f in r["failed_residuals"]])
+                   for r in tree["reports"]]
+    except (KeyError, ValueError, TypeError) as exc:
+        raise ValueError(f"checkpoint {path!r}: the step reports cannot be read "
+                         f"({type(exc).__name__}: {exc})") from None
+    states = point_states_of(tree["gauss"]["point_states"], f"checkpoint {path!r}: ")
+    if len(states) != solver.n_gauss:
+        raise ValueError(f"checkpoint {path!r} has {len(states)} point states, solver has "
+                         f"{solver.n_gauss} Gauss points")
     solver.evaluator.load_state(states)
     solver.displacement_dofs, solver.strain, solver.stress = u, strain, stress
-    solver.load_factor, solver.reports = load_factor, reports
+    solver.load_factor, solver.reports = float(load_factor), reports

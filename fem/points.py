@@ -25,7 +25,10 @@ and at most one *trial* state:
     equivalent plastic strain; an RVE adds void ratio, coordination number,
     mean rotation, fabric anisotropy).
 ``save_state() / load_state(s)``
-    The committed state as a picklable object (checkpoints, Dask recovery).
+    The committed state as a state tree (:mod:`coupling.io.checkpoint`: a
+    dict of arrays and scalars, no objects), for checkpoints and Dask
+    recovery; ``load_state`` takes what :func:`coupling.io.read_checkpoint`
+    gives back (NumPy scalars come back as Python scalars).
 
 Points pickle, so that groups of them can live on Dask workers
 (:mod:`fem.evaluator`). An RVE with the STYLE interface
@@ -173,7 +176,7 @@ class MaterialPoint:
         return {}
 
     def save_state(self) -> dict:
-        """Copy of the committed state (picklable)."""
+        """Copy of the committed state, a state tree (arrays and scalars)."""
         return copy.deepcopy(self._committed)
 
     def check_state(self, state) -> None:

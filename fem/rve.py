@@ -10,9 +10,12 @@ micro-manager's ``MicroSimulation`` (STYLE.md):
     shears, tension positive) over a duration ``dt`` [s]; return the
     homogenised stress (6,) [Pa] and the tangent (6, 6) [Pa] at the end. The
     RVE's own state advances (it is not a trial).
-``save_state() -> object`` / ``load_state(s)``
-    Snapshot and restore of the whole micro state (picklable, independent of
-    later changes).
+``save_state() -> dict`` / ``load_state(s)``
+    Snapshot and restore of the whole micro state: a state tree
+    (:mod:`coupling.io.checkpoint`: arrays, scalars, strings, nested dicts and
+    lists, no objects), independent of later changes; ``load_state`` takes
+    what :func:`coupling.io.read_checkpoint` gives back. FEM checkpoints
+    store it as it is (:mod:`fem.output`).
 ``measures() -> dict[str, float]`` (optional)
     Scalars written per Gauss point.
 
@@ -39,7 +42,8 @@ import), after Guo & Zhao (2014) [1]_:
   contact-based tangent (:meth:`PeriodicScene.tangent`: the affine, unrelaxed
   stiffness, an upper bound) or the finite-difference one
   (:func:`dem_core.cell.finite_difference_tangent`), selectable;
-* ``save_state``/``load_state``: the scene's (cell, image shifts, contacts);
+* ``save_state``/``load_state``: the scene's state tree (cell, image shifts,
+  contacts; :meth:`PeriodicScene.save_state`);
 * ``measures``: void ratio, coordination number, mean particle rotation,
   fabric anisotropy;
 * failure (non-finite stress, an increment the cell refuses, a cell too thin
@@ -73,9 +77,9 @@ class RVE(Protocol):
 
     def solve(self, strain_increment: np.ndarray, dt: float) -> tuple[np.ndarray, np.ndarray]: ...
 
-    def save_state(self) -> object: ...
+    def save_state(self) -> dict: ...
 
-    def load_state(self, state: object) -> None: ...
+    def load_state(self, state: dict) -> None: ...
 
 
 def velocity_gradient(strain_increment, dt: float) -> np.ndarray:

@@ -526,7 +526,7 @@ class QuasiStaticSolver:
         """Append the committed state to ``folder/mesh.pvd`` and ``folder/gauss.pvd``.
 
         The first write of this solver into a folder drops entries of older
-        runs later than `time` (default: the load factor). See
+        runs at or later than `time` (default: the load factor). See
         :func:`fem.output.write_vtk`.
         """
         from .output import write_vtk
@@ -535,7 +535,8 @@ class QuasiStaticSolver:
         self._vtk_folders.add(key)
 
     def checkpoint(self, path) -> None:
-        """Write the whole multiscale state to HDF5, atomically (:func:`fem.output.save_checkpoint`)."""
+        """Write the whole multiscale state to a checkpoint file, atomically
+        (:func:`fem.output.save_checkpoint`: the shared HDF5 format, no pickle)."""
         from .output import save_checkpoint
         save_checkpoint(self, path)
 

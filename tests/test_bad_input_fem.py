@@ -5,8 +5,9 @@ Cases: a Dask scheduler address that is silent, speaks HTTP, has nothing
 listening or is malformed; truncated, bit-flipped and incomplete FEM
 checkpoints; malformed gmsh files and unknown mesh extensions; a body that
 the prescribed displacements do not hold; and smaller argument checks of the
-public API. Where the input is legitimate (an unsealed checkpoint of an older
-version, a statically determinate support), the test checks the right answer.
+public API. Where the input is legitimate (a bit flip in unused bytes of a
+checkpoint, a statically determinate support), the test checks the right answer;
+a pickle-based checkpoint of an older version is refused without being unpickled.
 """
 import contextlib
 import os
@@ -21,6 +22,7 @@ import numpy as np
 import pytest
 import skfem
 
+from coupling.io import CheckpointError
 from fem import DruckerPragerPoint, LinearElasticPoint, QuasiStaticSolver, SerialEvaluator
 from fem.evaluator import CopyFactory
 from fem.forms import load_mesh
@@ -183,86 +185,114 @@ def _assert_untouched(s):
 
 
 @pytest.mark.parametrize("cut", ["header", "tenth", "half", "last-byte"])
-def test_truncated_checkpoint_names_the_file_and_the_missing_bytes(checkpoint, tmp_path, cut):
+def test_truncated_checkpoint_names_the_file(checkpoint, tmp_path, cut):
     _, data = checkpoint
     n = {"header": 100, "tenth": len(data) // 10, "half": len(data) // 2, "last-byte": len(data) - 1}[cut]
     path = tmp_path / "cut.h5"
     path.write_bytes(data[:n])
     s = _plastic_solver()
-    shown = rf"{n} bytes, shorter than its 512-byte header" if n < 512 else rf"{n} of {len(data)} bytes"
-    with pytest.raises(ValueError, match=rf"checkpoint '{re.escape(str(path))}' is truncated: {shown}"):
+    with pytest.raises(CheckpointError, match=rf"'{re.escape(str(path))}' is corrupted or not a "
+                                              rf"multigrain checkpoint"):
         s.restore(path)
     _assert_untouched(s)
 
 
-@pytest.mark.parametrize("where", [0.02, 0.25, 0.5, 0.75, 0.98])
-def test_bit_flipped_checkpoint_is_refused_not_loaded(checkpoint, tmp_path, where):
-    """Flipping 8 bytes anywhere (header, HDF5 metadata, data, pickled point states) is
-    caught by the seal before HDF5 parses the file (a damaged file can crash HDF5); before,
-    flips in the data loaded a wrong state silently."""
-    _, data = checkpoint
-    b = bytearray(data)
-    pos = int(where * len(b))
-    b[pos:pos + 8] = bytes(x ^ 0xFF for x in b[pos:pos + 8])
+def _same_state(s, ref):
+    return (np.array_equal(s.displacement_dofs, ref.displacement_dofs)
+            and np.array_equal(s.stress, ref.stress) and np.array_equal(s.strain, ref.strain)
+            and s.load_factor == ref.load_factor and s.reports == ref.reports
+            and all(np.array_equal(a["stress"], b["stress"]) and a["eqps"] == b["eqps"]
+                    and a["plastic"] == b["plastic"]
+                    for a, b in zip(s.evaluator.save_state(), ref.evaluator.save_state())))
+
+
+def test_bit_flipped_checkpoint_is_refused_or_harmless(checkpoint, tmp_path):
+    """One bit flipped at each of 60 places spread over the file (metadata, attributes,
+    arrays, point states): the restore either refuses the file naming it (checksummed
+    metadata, Fletcher-32 checksums of the arrays) and leaves the solver untouched, or
+    gives the very same state (a flip in unused bytes). Never a silently wrong state."""
+    ref, data = checkpoint
     path = tmp_path / "flipped.h5"
-    path.write_bytes(bytes(b))
-    s = _plastic_solver()
-    with pytest.raises(ValueError, match=rf"checkpoint '{re.escape(str(path))}' is damaged"):
-        s.restore(path)
-    _assert_untouched(s)
+    refused = 0
+    for position in np.linspace(0, len(data) - 1, 60).astype(int):
+        b = bytearray(data)
+        b[position] ^= 1 << (int(position) % 8)
+        path.write_bytes(bytes(b))
+        s = _plastic_solver()
+        try:
+            s.restore(path)
+        except CheckpointError as error:
+            assert str(path) in str(error), position
+            _assert_untouched(s)
+            refused += 1
+            continue
+        assert _same_state(s, ref), position
+    assert refused >= 10
 
 
 @pytest.mark.parametrize("content, match", [
     (b"", r"is empty \(0 bytes\), not an HDF5 file"),
-    (b"step,load\n1,0.5\n" * 50, r"is not an HDF5 file \(no HDF5 signature; 800 bytes\)"),
+    (b"step,load\n1,0.5\n" * 50, r"is corrupted or not a multigrain checkpoint: not a valid HDF5 file"),
 ], ids=["empty", "csv"])
 def test_checkpoint_that_is_not_hdf5_is_named(tmp_path, content, match):
     path = tmp_path / "state.h5"
     path.write_bytes(content)
-    with pytest.raises(ValueError, match=rf"checkpoint '{re.escape(str(path))}' {match}"):
+    with pytest.raises(CheckpointError, match=rf"'{re.escape(str(path))}' {match}"):
         _plastic_solver().restore(path)
 
 
-def _unsealed_copy(sealed: bytes, path, drop=()):
-    """The checkpoint as an older multigrain wrote it (no 512-byte seal), minus `drop`."""
-    src_path = str(path) + ".src"
-    with open(src_path, "wb") as fh:
-        fh.write(sealed)
-    with h5py.File(src_path, "r") as src, h5py.File(path, "w") as dst:
-        for k, v in src.attrs.items():
-            if k not in drop:
-                dst.attrs[k] = v
+class _Marker:
+    """Unpickling this creates the file `path`: a pickle that executes code."""
 
-        def copy(name, obj):
-            if isinstance(obj, h5py.Dataset) and name not in drop:
-                dst[name] = obj[()]
-        src.visititems(copy)
-    os.remove(src_path)
+    def __init__(self, path):
+        self.path = str(path)
+
+    def __reduce__(self):
+        return (open, (self.path, "w"))
 
 
-def test_unsealed_checkpoint_of_an_older_version_loads_with_a_warning(checkpoint, tmp_path):
-    """Legitimate input: the same state, bit for bit, and a warning that it is unverified."""
-    ref, data = checkpoint
+def test_pickle_checkpoint_of_an_older_version_is_refused_without_unpickling(tmp_path):
+    """A FEM checkpoint as older versions wrote it (HDF5 whose point states are a pickle,
+    behind a 512-byte user block) is refused, naming the file and the old format, and its
+    pickle is never loaded (loading it here would create a marker file)."""
+    import pickle
+    marker = tmp_path / "executed"
     path = tmp_path / "old.h5"
-    _unsealed_copy(data, path)
+    with h5py.File(path, "w", userblock_size=512) as f:
+        f.attrs["format"] = "multigrain-fem-checkpoint-1"
+        f.attrs["load_factor"] = 1.0
+        f["gauss/point_states"] = np.void(pickle.dumps([_Marker(marker)]))
     s = _plastic_solver()
-    with pytest.warns(UserWarning, match=rf"checkpoint '{re.escape(str(path))}' has no sha256 seal"):
+    with pytest.raises(CheckpointError, match=rf"checkpoint '{re.escape(str(path))}' is a FEM checkpoint "
+                                              rf"of an older multigrain \('multigrain-fem-checkpoint-1'\)"):
         s.restore(path)
-    np.testing.assert_array_equal(s.displacement_dofs, ref.displacement_dofs)
-    np.testing.assert_array_equal(s.stress, ref.stress)
-    assert s.load_factor == ref.load_factor
+    assert not marker.exists()
+    _assert_untouched(s)
 
 
-@pytest.mark.parametrize("drop, shown", [
-    ("gauss/stress", "dataset 'gauss/stress'"), ("gauss/point_states", "dataset 'gauss/point_states'"),
-    ("load_factor", "attribute 'load_factor'"),
-])
-def test_checkpoint_missing_a_dataset_names_it(checkpoint, tmp_path, drop, shown):
+@pytest.mark.parametrize("drop", ["gauss/stress", "gauss/point_states", "mesh", "load_factor", "reports"])
+def test_checkpoint_missing_an_item_names_it(checkpoint, tmp_path, drop):
     path = tmp_path / "partial.h5"
-    _unsealed_copy(checkpoint[1], path, drop=(drop,))
+    path.write_bytes(checkpoint[1])
+    with h5py.File(path, "r+") as f:
+        if drop in f.attrs:
+            del f.attrs[drop]
+        else:
+            del f[drop]
     s = _plastic_solver()
-    with pytest.warns(UserWarning, match="no sha256 seal"), pytest.raises(
-            ValueError, match=rf"checkpoint '{re.escape(str(path))}' is incomplete: it lacks {shown}"):
+    with pytest.raises(CheckpointError, match=rf"checkpoint '{re.escape(str(path))}' is incomplete: "
+                                              rf"it lacks '{drop}"):
+        s.restore(path)
+    _assert_untouched(s)
+
+
+def test_checkpoint_of_another_kind_is_refused(tmp_path):
+    from coupling.io import write_checkpoint
+    path = tmp_path / "scene.h5"
+    write_checkpoint(path, {"a": np.zeros(3)}, kind="dem.scene")
+    s = _plastic_solver()
+    with pytest.raises(CheckpointError, match=rf"'{re.escape(str(path))}' is a 'dem.scene' checkpoint, "
+                                              rf"not a 'fem.solver' one"):
         s.restore(path)
     _assert_untouched(s)
 
