@@ -238,6 +238,13 @@ def _remove_stale_builds(parent: str, base: str) -> None:
             shutil.rmtree(path, ignore_errors=True)
 
 
+def _float_or_nan(text: str) -> float:
+    try:
+        return float(text)
+    except ValueError:
+        return math.nan
+
+
 class OpenFOAMParticipant:
     """DPMFoam as a coupling participant (see the module docstring).
 
@@ -734,32 +741,76 @@ class OpenFOAMParticipant:
 
     # ---------------------------------------------------------------- state
     def save_state(self) -> dict:
-        """The exchange arrays, time and the files of the current time folder (picklable)."""
+        """The state to continue from, as a state tree (:mod:`coupling.io.checkpoint`).
+
+        Returns
+        -------
+        dict
+            ``time`` [s] and ``time_name`` (the current time folder), ``exchange``
+            (copies of the exchange arrays), ``files`` (every file of the current
+            time folder: ``names``, paths relative to it with ``/`` separators,
+            and ``data``, their bytes as ``uint8`` arrays), ``dropped``
+            (``(time, indices)`` per window) and ``clipped``
+            (``(time, cells, lowest fraction)`` per window).
+        """
         folder = os.path.join(self.case, self._time_name)
-        files = {}
-        for root, _, names in os.walk(folder):
-            for nm in names:
+        names, data = [], []
+        for root, dirs, files in os.walk(folder):
+            dirs.sort()
+            for nm in sorted(files):
                 path = os.path.join(root, nm)
                 with open(path, "rb") as f:
-                    files[os.path.relpath(path, folder)] = f.read()
-        return {"time": self.time, "time_name": self._time_name, "exchange": self.exchange.snapshot(),
-                "files": files, "dropped": list(self.dropped), "clipped": list(self.clipped)}
+                    data.append(np.frombuffer(f.read(), dtype=np.uint8).copy())
+                names.append(os.path.relpath(path, folder).replace(os.sep, "/"))
+        return {"time": float(self.time), "time_name": str(self._time_name),
+                "exchange": self.exchange.snapshot(), "files": {"names": names, "data": data},
+                "dropped": [(float(t), np.array(i)) for t, i in self.dropped],
+                "clipped": [(float(t), np.array(c), float(f)) for t, c, f in self.clipped]}
 
     def load_state(self, s: dict) -> None:
-        """Return to a :meth:`save_state`: later time folders are removed, the saved one is rewritten."""
-        if not isinstance(s, dict) or "time_name" not in s:
-            raise ValueError("not a state of an OpenFOAMParticipant")
+        """Return to a :meth:`save_state` (or the tree :func:`coupling.io.read_checkpoint`
+        gives back): later time folders are removed, the saved one is rewritten.
+
+        Raises
+        ------
+        ValueError
+            If `s` is not a state of an OpenFOAMParticipant (names the missing item),
+            or a saved file name is absolute or leaves the time folder (``..``);
+            nothing on disk is changed then.
+        """
+        if not isinstance(s, dict):
+            raise ValueError(f"not a state of an OpenFOAMParticipant: {type(s).__name__}")
+        missing = [k for k in ("time", "time_name", "exchange", "files", "dropped") if k not in s]
+        if missing:
+            raise ValueError(f"not a state of an OpenFOAMParticipant: it lacks {missing[0]!r}")
+        files = s["files"]
+        if not (isinstance(files, dict) and isinstance(files.get("names"), (list, tuple))
+                and isinstance(files.get("data"), (list, tuple))
+                and len(files["names"]) == len(files["data"])):
+            raise ValueError("state item 'files' of an OpenFOAMParticipant must hold the lists "
+                             "'names' and 'data' of one length")
+        time_name = s["time_name"]
+        if not isinstance(time_name, str) or "/" in time_name or os.sep in time_name \
+                or not math.isfinite(_float_or_nan(time_name)):
+            raise ValueError(f"state item 'time_name' must be an OpenFOAM time folder name, "
+                             f"got {time_name!r}")
+        for rel in files["names"]:
+            parts = str(rel).split("/")
+            if not isinstance(rel, str) or os.path.isabs(rel) or "\\" in rel or ".." in parts \
+                    or "" in parts:
+                raise ValueError(f"state file name {rel!r} must be a relative path inside the "
+                                 f"time folder")
         for t, name in time_folders(self.case):
             if t > s["time"] + 1e-15:
                 shutil.rmtree(os.path.join(self.case, name))
-        folder = os.path.join(self.case, s["time_name"])
-        if s["time_name"] != "0" and os.path.isdir(folder):
+        folder = os.path.join(self.case, time_name)
+        if time_name != "0" and os.path.isdir(folder):
             shutil.rmtree(folder)
-        for rel, data in s["files"].items():
-            path = os.path.join(folder, rel)
+        for rel, data in zip(files["names"], files["data"]):
+            path = os.path.join(folder, *rel.split("/"))
             os.makedirs(os.path.dirname(path), exist_ok=True)
-            write_bytes(path, data)
-        self.time, self._time_name = float(s["time"]), s["time_name"]
+            write_bytes(path, np.asarray(data, dtype=np.uint8).tobytes())
+        self.time, self._time_name = float(s["time"]), time_name
         self.exchange.restore(s["exchange"])
-        self.dropped = list(s["dropped"])
-        self.clipped = list(s.get("clipped", []))
+        self.dropped = [(float(t), np.array(i)) for t, i in s["dropped"]]
+        self.clipped = [(float(t), np.array(c), float(f)) for t, c, f in s.get("clipped", [])]
