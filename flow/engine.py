@@ -313,22 +313,24 @@ def _float_copy(value):
     return None if value is None else np.array(value, dtype=np.float64)
 
 
-def _check_state(s, position_field, n_particles) -> None:
+def _require(mapping, keys, what) -> None:
+    missing = [key for key in keys if key not in mapping]
+    if missing:
+        raise ValueError(f"{what} lacks {missing[0]!r}")
+
+
+def _check_state(s, n_particles) -> None:
     """Raise ValueError unless `s` has the layout of FlowParticipant.save_state."""
     if not isinstance(s, dict):
         raise ValueError(f"state must be a dict from FlowParticipant.save_state(), "
                          f"got {type(s).__name__}")
-    missing = [key for key in _STATE_KEYS if key not in s]
-    if missing:
-        raise ValueError(f"state from FlowParticipant.save_state() lacks {missing[0]!r}")
+    _require(s, _STATE_KEYS, "state from FlowParticipant.save_state()")
     tri = s["triangulation"]
     if tri is not None:
         if not isinstance(tri, dict):
             raise ValueError(f"state item 'triangulation' must be a dict of arrays or None, "
                              f"got {type(tri).__name__}")
-        absent = [name for name in _TRIANGULATION_ARRAYS if name not in tri]
-        if absent:
-            raise ValueError(f"state item 'triangulation' lacks {absent[0]!r}")
+        _require(tri, _TRIANGULATION_ARRAYS, "state item 'triangulation'")
         centers = np.asarray(tri["centers"])
         if centers.shape != (n_particles, 3):
             raise ValueError(f"state item 'triangulation/centers' has shape {centers.shape}, "
@@ -763,7 +765,7 @@ class FlowParticipant:
             If `s` is not a state of a :class:`FlowParticipant` (names the missing
             item), or its triangulation is not one of this participant's spheres.
         """
-        _check_state(s, self.exchange.fields["position"], self.exchange.count("particles"))
+        _check_state(s, self.exchange.count("particles"))
         self.exchange.restore(s["exchange"])
         self.face_pressure, self.face_flux = list(s["bc"][0]), list(s["bc"][1])
         self._box_changed = bool(s["box"])

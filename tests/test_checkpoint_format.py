@@ -187,7 +187,8 @@ def test_openfoam_state_is_a_tree_and_restores_bit_for_bit(tmp_path):
     of.step(0.002)
     tree = round_trip(of.save_state(), tmp_path, "openfoam.participant")
     assert all(isinstance(d, np.ndarray) and d.dtype == np.uint8 for d in tree["files"]["data"])
-    assert all("/" not in n or not n.startswith("/") for n in tree["files"]["names"])
+    names = tree["files"]["names"]
+    assert names and all(not n.startswith("/") and ".." not in n.split("/") for n in names)
     of.step(0.002)
     first = of.exchange.read("fluid_force")
     of.load_state(tree)
