@@ -159,6 +159,51 @@ def test_fem_checkpoint_is_plain_hdf5_and_restores_bit_for_bit(tmp_path, materia
     assert b.reports[:2] == reference.reports[:2]
 
 
+class NestedStateRVE:
+    """A micro model with the RVE interface whose state is a nested tree with a history
+    that grows per solve (as a DEM RVE's scene tree: groups, lists, counters)."""
+
+    def __init__(self):
+        self.point = _drucker_prager()
+        self.history = []
+
+    def solve(self, strain_increment, dt):
+        stress, tangent = self.point.update(strain_increment)
+        self.point.commit()
+        self.history.append(np.array(strain_increment, dtype=np.float64))
+        return stress, tangent
+
+    def save_state(self):
+        return {"point": self.point.save_state(),
+                "history": {"n": len(self.history), "increments": [h.copy() for h in self.history]}}
+
+    def load_state(self, state):
+        self.point.load_state(state["point"])
+        self.history = [np.array(h) for h in state["history"]["increments"]]
+
+
+def test_fem_checkpoint_of_rve_points_with_nested_states(tmp_path):
+    """RVE points (fem.rve.RVEPoint) whose states are nested trees: the checkpoint lists them
+    (layout "list"), and the restored run finishes identically."""
+    from fem.rve import RVEPoint
+
+    def make():
+        return _square_solver(lambda g, x: RVEPoint(NestedStateRVE(), dt=1.0))
+    reference = make()
+    reference.solve(1.0, n_steps=4)
+    a = make()
+    a.solve(0.5, n_steps=2)
+    a.checkpoint(tmp_path / "state.h5")
+    assert_plain_hdf5(tmp_path / "state.h5")
+    states = read_checkpoint(tmp_path / "state.h5")["gauss"]["point_states"]
+    assert states["layout"] == "list" and isinstance(states["items"][0]["history"]["increments"], list)
+    b = make()
+    b.restore(tmp_path / "state.h5")
+    b.solve(1.0, n_steps=2)
+    np.testing.assert_array_equal(b.displacement_dofs, reference.displacement_dofs)
+    np.testing.assert_array_equal(b.stress, reference.stress)
+
+
 def test_no_pickle_in_the_checkpoint_writers():
     """The checkpoint code of FEM, flow and OpenFOAM imports no pickle (Dask transport in
     fem/evaluator.py may: that is not a checkpoint)."""
