@@ -2,9 +2,12 @@
 
 Reference: the error contract of the project style guide (section *Errors*): a
 ``ValueError`` whose message names the offending item, raised before the
-participant changes (here: the flow participant, whose state trees come from
-checkpoint files, :mod:`coupling.io.checkpoint`).
+participant changes (the flow and OpenFOAM participants, whose state trees come
+from checkpoint files, :mod:`coupling.io.checkpoint`): a state never writes a
+file outside the OpenFOAM case's time folder.
 """
+import pathlib
+
 import numpy as np
 import pytest
 
@@ -52,3 +55,40 @@ def test_flow_load_state_refuses_a_foreign_state(flow_and_state, case):
         flow.load_state(edit(state))
     assert np.array_equal(flow.pressure, before[0]) and flow.network is before[1]
     assert flow.step_count == before[2]
+
+
+@pytest.fixture(scope="module")
+def openfoam_and_state(tmp_path_factory):
+    from coupling.openfoam import OpenFOAMParticipant, openfoam_available, openfoam_missing
+    if not openfoam_available():
+        pytest.skip(openfoam_missing())
+    case = tmp_path_factory.mktemp("of") / "case"
+    of = OpenFOAMParticipant(case, 2, box=((0, 0, 0), (0.02, 0.02, 0.02)), cells=(2, 2, 2),
+                             density=1.2, viscosity=1.8e-5)
+    return of, of.save_state()
+
+
+OPENFOAM_BAD = {
+    "parent folder": (lambda s: dict(s, files={"names": ["../escape"], "data": [np.zeros(1, np.uint8)]}),
+                      r"state file name '\.\./escape' must be a relative path inside the time folder"),
+    "absolute name": (lambda s: dict(s, files={"names": ["/tmp/escape"], "data": [np.zeros(1, np.uint8)]}),
+                      r"state file name '/tmp/escape' must be a relative path"),
+    "empty part": (lambda s: dict(s, files={"names": ["a//b"], "data": [np.zeros(1, np.uint8)]}),
+                   r"state file name 'a//b' must be a relative path"),
+    "lengths differ": (lambda s: dict(s, files={"names": ["a", "b"], "data": [np.zeros(1, np.uint8)]}),
+                       r"'files' .* must hold the lists 'names' and 'data' of one length"),
+    "time folder outside": (lambda s: dict(s, time_name="../0"),
+                            r"'time_name' must be an OpenFOAM time folder name, got '\.\./0'"),
+    "no exchange": (lambda s: _without(s, "exchange"), r"it lacks 'exchange'"),
+}
+
+
+@pytest.mark.parametrize("case", sorted(OPENFOAM_BAD))
+def test_openfoam_load_state_refuses_a_foreign_state(openfoam_and_state, case):
+    of, state = openfoam_and_state
+    edit, match = OPENFOAM_BAD[case]
+    folder = pathlib.Path(of.case).parent
+    before = sorted(str(p) for p in folder.rglob("*"))
+    with pytest.raises(ValueError, match=match):
+        of.load_state(edit(state))
+    assert sorted(str(p) for p in folder.rglob("*")) == before     # nothing written or removed

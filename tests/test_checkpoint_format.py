@@ -240,10 +240,6 @@ def test_openfoam_state_is_a_tree_and_restores_bit_for_bit(tmp_path):
     assert of.time == pytest.approx(0.002)
     of.step(0.002)
     assert np.array_equal(of.exchange.read("fluid_force"), first)
-    bad = dict(tree, files={"names": ["../escape"], "data": [np.zeros(1, np.uint8)]})
-    with pytest.raises(ValueError, match=r"'\.\./escape' must be a relative path inside"):
-        of.load_state(bad)
-    assert not (tmp_path / "escape").exists()
 
 
 # ---------------------------------------------------------------------------------- the file
