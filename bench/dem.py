@@ -132,7 +132,7 @@ DENSE_RADIUS_RANGE = (0.8e-3, 1.2e-3)   # [m], ratio 1:1.5
 DENSE_FRICTION = 0.1
 DENSE_DAMPING = 0.3
 DENSE_CLOUD_POROSITY = 0.7
-DENSE_STRESS = 1e4     # confining stress [Pa], sigma/E = 1e-3
+DENSE_PRESSURE = 1e4   # confining pressure [Pa], compression positive, p/E = 1e-3
 DENSE_INERTIAL_NUMBER = 1e-4   # axial strain rate of the timed steps
 PREP_TOLERANCE = 0.01
 PREP_UNBALANCED = 0.01
@@ -180,9 +180,10 @@ def settle_scene(n: int):
 
 
 def _prep_key(n: int) -> str:
+    # the key names are part of the cache file names: "stress" is the confining pressure
     params = dict(n=n, young=YOUNG, poisson=POISSON, density=DENSITY, r=DENSE_RADIUS_RANGE,
                   mu=DENSE_FRICTION, damping=DENSE_DAMPING, phi=DENSE_CLOUD_POROSITY,
-                  stress=DENSE_STRESS, tol=PREP_TOLERANCE, ub=PREP_UNBALANCED, seed=PREP_SEED, v=1)
+                  stress=DENSE_PRESSURE, tol=PREP_TOLERANCE, ub=PREP_UNBALANCED, seed=PREP_SEED, v=1)
     return hashlib.sha1(json.dumps(params, sort_keys=True).encode()).hexdigest()[:10]
 
 
@@ -191,7 +192,7 @@ def dense_cache_path(n: int) -> str:
 
 
 def prepare_dense(n: int) -> dict:
-    """Random loose cloud -> isotropic compression to DENSE_STRESS; saved to the cache."""
+    """Random loose cloud -> isotropic compression to DENSE_PRESSURE; saved to the cache."""
     import numpy as np
     from dem_core import Scene
     from dem_core.packing import random_cloud
@@ -207,7 +208,7 @@ def prepare_dense(n: int) -> dict:
     scene.add_spheres(centers, radii, dense)
     scene.add_box((0, 0, 0), (side,) * 3, wall)
     try:
-        summary = isotropic_compression(scene, DENSE_STRESS, tolerance=PREP_TOLERANCE,
+        summary = isotropic_compression(scene, DENSE_PRESSURE, tolerance=PREP_TOLERANCE,
                                         unbalanced=PREP_UNBALANCED, max_steps=400_000,
                                         progress=sys.stderr.isatty())
     except ConvergenceError as err:      # keep the state reached, but say so
@@ -238,7 +239,7 @@ def dense_scene(n: int):
     lo, hi = scene.box_bounds()
     radius = scene.particles.radius
     density = float(scene.particles.mass.sum() / (4.0 / 3.0 * math.pi * (radius ** 3).sum()))
-    rate = DENSE_INERTIAL_NUMBER / (2.0 * float(radius.mean()) * math.sqrt(density / DENSE_STRESS))
+    rate = DENSE_INERTIAL_NUMBER / (2.0 * float(radius.mean()) * math.sqrt(density / DENSE_PRESSURE))
     top = scene.boxes[0][5]
     scene.set_wall_velocity(top, (0.0, 0.0, -rate * float(hi[2] - lo[2])))
     return scene
@@ -253,7 +254,7 @@ def periodic_cache_path(n: int) -> str:
 
 
 def prepare_periodic(n: int) -> dict:
-    """Cached dense box packing -> periodic cell of the box size -> periodic compression to DENSE_STRESS."""
+    """Cached dense box packing -> periodic cell of the box size -> periodic compression to DENSE_PRESSURE."""
     import numpy as np
     from dem_core import Scene
     from dem_core.cell import PeriodicScene
@@ -268,7 +269,7 @@ def prepare_periodic(n: int) -> dict:
     scene = PeriodicScene(np.diag(hi - lo), damping=DENSE_DAMPING)
     scene.add_spheres(ps.position - lo, ps.radius, material)
     try:
-        summary = periodic_isotropic_compression(scene, DENSE_STRESS, tolerance=PREP_TOLERANCE,
+        summary = periodic_isotropic_compression(scene, DENSE_PRESSURE, tolerance=PREP_TOLERANCE,
                                                  unbalanced=PREP_UNBALANCED, max_steps=400_000)
     except ConvergenceError as err:
         summary = err.summary
@@ -289,11 +290,11 @@ def _axial_rate(scene) -> float:
 
     radius = scene.particles.radius
     density = float(scene.particles.mass.sum() / (4.0 / 3.0 * math.pi * (radius ** 3).sum()))
-    return DENSE_INERTIAL_NUMBER / (2.0 * float(radius.mean()) * math.sqrt(density / DENSE_STRESS))
+    return DENSE_INERTIAL_NUMBER / (2.0 * float(radius.mean()) * math.sqrt(density / DENSE_PRESSURE))
 
 
 def periodic_scene(n: int):
-    """Periodic packing: L_zz at the axial rate, sigma_xx = sigma_yy = -DENSE_STRESS servoed."""
+    """Periodic packing: L_zz at the axial rate, sigma_xx = sigma_yy = -DENSE_PRESSURE servoed."""
     import numpy as np
     from dem_core.cell import PeriodicScene
 
@@ -304,7 +305,7 @@ def periodic_scene(n: int):
     mask = np.zeros((3, 3), bool)
     mask[0, 0] = mask[1, 1] = True
     rate = _axial_rate(scene)
-    scene.set_stress_control(-DENSE_STRESS * np.eye(3), mask, gain=0.3, max_strain_rate=10 * rate)
+    scene.set_stress_control(-DENSE_PRESSURE * np.eye(3), mask, gain=0.3, max_strain_rate=10 * rate)
     lgrad = np.zeros((3, 3))
     lgrad[2, 2] = -rate
     scene.velocity_gradient = lgrad
@@ -318,8 +319,8 @@ def triaxial_cell(n: int):
     scene = dense_scene(n)
     scene.walls.velocity[:] = 0.0
     cell = TriaxialCell(scene, gain=0.5)
-    cell.set_stress(0, -DENSE_STRESS)
-    cell.set_stress(1, -DENSE_STRESS)
+    cell.set_stress(0, -DENSE_PRESSURE)
+    cell.set_stress(1, -DENSE_PRESSURE)
     cell.set_strain_rate(2, -_axial_rate(scene))
     return cell
 

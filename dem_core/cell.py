@@ -23,9 +23,9 @@ and strain rates are extension positive. Scalars *named pressure*
 (``pressure``, ``confining_pressure``, ``p``, ``q`` of soil mechanics) are
 compression positive: :math:`p = -\operatorname{tr}\sigma / 3`. A servo
 refuses a tensile normal target for a cohesionless assembly with a message
-that says so. (:func:`dem_core.preparation.isotropic_compression` and
-:func:`~dem_core.preparation.wall_stresses` predate this: their
-``target_stress`` is a wall *pressure*, compression positive.)
+that says so. The ``pressure`` of :func:`dem_core.preparation.isotropic_compression`
+and :func:`~dem_core.preparation.wall_pressures` are wall pressures, compression
+positive.
 
 API for Gauss-point RVEs (FEM×DEM)
 ----------------------------------

@@ -16,11 +16,16 @@ returns a summary ``dict`` of plain Python numbers and lists (JSON-ready).
 * Invalid arguments raise ``ValueError`` / ``TypeError`` naming the value,
   before any step is taken.
 
-Sign convention: the *wall stresses* here are **compression positive**
-(soil-mechanics sign; a ``target_stress`` of ``1e5`` Pa squeezes the sample),
-while :meth:`Scene.stress <dem_core.scene.Scene.stress>` (Love–Weber) is
-tension positive, so an isotropically compressed sample has
-``-trace(scene.stress()) / 3 ~ +target_stress``.
+Sign convention (the toolkit's): stresses are **tension positive**, pressures
+**compression positive**. :func:`wall_pressures` and the ``pressure`` of
+:func:`isotropic_compression` are pressures (a ``pressure`` of ``1e5`` Pa
+squeezes the sample), while :meth:`Scene.stress <dem_core.scene.Scene.stress>`
+(Love–Weber) is a stress, so an isotropically compressed sample has
+``-trace(scene.stress()) / 3 ~ +pressure``.
+
+Box walls: :meth:`Scene.add_box <dem_core.scene.Scene.add_box>` and
+:func:`box_walls` give the six wall ids as a :class:`~coupling.box.FaceList`,
+indexed by face name (``"x_lo"`` ... ``"z_hi"``) or position 0..5.
 
 Units: SI (m, s, N, Pa).
 """
@@ -31,15 +36,18 @@ import numbers
 
 import numpy as np
 
+from coupling.box import FACES, FaceList
+
 from . import _checks as chk
 
 __all__ = [
     "ConvergenceError",
     "DEFAULT_INERTIAL_NUMBER",
+    "box_walls",
     "gravity_deposition",
     "isotropic_compression",
     "kinetic_energy",
-    "wall_stresses",
+    "wall_pressures",
 ]
 
 #: inertial number that sets the default maximum strain rate of
@@ -86,8 +94,31 @@ def _time_step(scene, dt) -> float:
     return dt
 
 
-def _box_walls(scene, box) -> list[int]:
-    """Wall ids ``(x-, x+, y-, y+, z-, z+)`` of box ``box``, checked axis-aligned and inward."""
+def box_walls(scene, box: int = 0) -> FaceList:
+    """The six wall ids of box ``box``, by face name or position (``walls["z_hi"]``).
+
+    Parameters
+    ----------
+    scene : Scene
+    box : int
+        Index of the box (order of :meth:`Scene.add_box` calls).
+
+    Returns
+    -------
+    FaceList
+        Wall ids in face order ``x_lo, x_hi, y_lo, y_hi, z_lo, z_hi``
+        (:data:`coupling.box.FACES`), checked axis-aligned and inward.
+
+    Raises
+    ------
+    ValueError, TypeError
+        No box, a bad box index, or walls that are no longer the box's faces.
+    """
+    return _box_walls(scene, box)
+
+
+def _box_walls(scene, box) -> FaceList:
+    """Wall ids ``x_lo .. z_hi`` of box ``box``, checked axis-aligned and inward."""
     if not scene.boxes:
         raise ValueError("the scene has no box; isotropic compression moves the walls of a "
                          "box made with Scene.add_box")
@@ -100,9 +131,9 @@ def _box_walls(scene, box) -> list[int]:
         expected = np.zeros(3)
         expected[k // 2] = 1.0 if k % 2 == 0 else -1.0
         if not np.allclose(scene.walls.normal[w], expected, atol=1e-12):
-            raise ValueError(f"wall {w} of box {box} is not the axis-aligned inward face {k} "
+            raise ValueError(f"wall {w} of box {box} is not the axis-aligned inward face {FACES[k]} "
                              f"(normal {scene.walls.normal[w]})")
-    return ids
+    return FaceList(ids)
 
 
 def _progress_bar(progress: bool, total: int, desc: str):
@@ -127,8 +158,8 @@ def kinetic_energy(scene) -> float:
     return float(0.5 * (ps.mass @ v2 + ps.inertia @ w2))
 
 
-def wall_stresses(scene, box: int = 0) -> np.ndarray:
-    r"""Mean normal stress on each pair of opposite walls of a box [Pa], compression positive.
+def wall_pressures(scene, box: int = 0) -> np.ndarray:
+    r"""Mean normal pressure on each pair of opposite walls of a box [Pa], **compression positive**.
 
     Parameters
     ----------
@@ -139,7 +170,7 @@ def wall_stresses(scene, box: int = 0) -> np.ndarray:
     Returns
     -------
     ndarray, shape (3,)
-        :math:`\sigma_a` for the x, y and z axes.
+        :math:`p_a` for the x, y and z axes (minus the axis normal stresses).
 
     Notes
     -----
@@ -147,16 +178,16 @@ def wall_stresses(scene, box: int = 0) -> np.ndarray:
     (``scene.walls.force``, from the last step), :math:`n_w` its inward normal
     and :math:`A_a` the current area of a face normal to axis :math:`a`,
 
-    .. math:: \sigma_a = \frac{-F_{a^-}\cdot n_{a^-} - F_{a^+}\cdot n_{a^+}}{2 A_a}
+    .. math:: p_a = \frac{-F_{a^-}\cdot n_{a^-} - F_{a^+}\cdot n_{a^+}}{2 A_a}
 
     i.e. the mean of the two opposite faces (they differ by the weight of the
     sample under gravity, and transiently by inertia).
     """
-    return _axis_stresses(scene, _box_walls(scene, box), box)
+    return _axis_pressures(scene, _box_walls(scene, box), box)
 
 
-def _axis_stresses(scene, ids, box):
-    """:func:`wall_stresses` without the checks (``ids`` from :func:`_box_walls`)."""
+def _axis_pressures(scene, ids, box):
+    """:func:`wall_pressures` without the checks (``ids`` from :func:`_box_walls`)."""
     lo, hi = scene.box_bounds(box)
     span = hi - lo
     area = np.array([span[1] * span[2], span[0] * span[2], span[0] * span[1]])
@@ -339,32 +370,33 @@ def gravity_deposition(scene, *, max_steps, dt=None, unbalanced=0.01, kinetic=1e
 
 
 # --------------------------------------------------------------------------- compression
-def isotropic_compression(scene, target_stress, *, box=0, rate=None, tolerance=0.01,
+def isotropic_compression(scene, pressure, *, box=0, rate=None, tolerance=0.01,
                           unbalanced=0.01, max_steps, dt=None, gain=0.25, check_every=10,
                           progress=True) -> dict:
-    r"""Compress a box of spheres isotropically to ``target_stress`` with servo-controlled walls.
+    r"""Compress a box of spheres isotropically to ``pressure`` with servo-controlled walls.
 
     The six walls of box ``box`` move along their normals, one velocity per
     axis (both walls of a pair move symmetrically), set before every step from
-    the stress error on that axis, as the isotropic stage of YADE's
+    the pressure error on that axis, as the isotropic stage of YADE's
     ``TriaxialStressController`` [2]_.
 
     Parameters
     ----------
     scene : Scene
         A scene with spheres inside box ``box`` (made by :meth:`Scene.add_box`).
-        Gravity is allowed (then the axis stress is the mean of floor and
+        Gravity is allowed (then the axis pressure is the mean of floor and
         ceiling) but usually zero for isotropic states.
-    target_stress : float
-        Target normal stress on every axis [Pa], **compression positive**, > 0.
+    pressure : float
+        Target wall pressure on every axis [Pa], **compression positive**, > 0
+        (the axis normal stresses reach ``-pressure``).
     box : int
         Index of the box whose walls are servo-controlled.
     rate : float, optional
         Maximum strain rate of each axis [1/s], > 0: each wall moves at most at
         ``rate * L_a / 2`` [m/s]. Default from the inertial number (Notes).
     tolerance : float
-        Relative stress tolerance, in (0, 1): converged needs
-        :math:`|\sigma_a - \sigma^*| \le` ``tolerance`` :math:`\sigma^*` on all axes.
+        Relative pressure tolerance, in (0, 1): converged needs
+        :math:`|p_a - p^*| \le` ``tolerance`` :math:`p^*` on all axes.
     unbalanced : float
         Threshold of :meth:`Scene.unbalanced_force`, > 0.
     max_steps : int
@@ -374,7 +406,7 @@ def isotropic_compression(scene, target_stress, *, box=0, rate=None, tolerance=0
     gain : float
         Servo gain :math:`g` in (0, 1] (YADE's ``wall_damping``, default 0.25).
     check_every : int
-        While all stresses are within tolerance, the unbalanced force is
+        While all pressures are within tolerance, the unbalanced force is
         computed every ``check_every`` steps.
     progress : bool
         Show a progress bar.
@@ -383,8 +415,8 @@ def isotropic_compression(scene, target_stress, *, box=0, rate=None, tolerance=0
     -------
     dict
         ``converged`` (True), ``steps``, ``time`` [s], ``dt`` [s],
-        ``target_stress`` [Pa], ``stress`` (three axis stresses [Pa],
-        compression positive, :func:`wall_stresses`), ``mean_stress`` [Pa],
+        ``pressure`` [Pa] (the target), ``wall_pressures`` (three axis pressures
+        [Pa], compression positive, :func:`wall_pressures`), ``mean_pressure`` [Pa],
         ``max_relative_error``, ``unbalanced_force``, ``coordination_number``,
         ``porosity`` (of the final box), ``box_lo``, ``box_hi`` [m],
         ``max_wall_speed`` (three values [m/s]), ``n_particles``.
@@ -392,7 +424,7 @@ def isotropic_compression(scene, target_stress, *, box=0, rate=None, tolerance=0
     Raises
     ------
     ValueError, TypeError
-        ``target_stress <= 0``, no box / no spheres, bad tolerances or counts,
+        ``pressure <= 0``, no box / no spheres, bad tolerances or counts,
         ``dt`` above critical.
     ConvergenceError
         ``max_steps`` reached first (the walls are stopped, ``err.summary``
@@ -405,11 +437,11 @@ def isotropic_compression(scene, target_stress, *, box=0, rate=None, tolerance=0
 
     .. math::
         \dot u_a = \operatorname{clip}\Big(
-            g\,\frac{(\sigma^* - \sigma_a) A_a}{K_a\,\Delta t},\;
+            g\,\frac{(p^* - p_a) A_a}{K_a\,\Delta t},\;
             -\dot u_{max,a},\; \dot u_{max,a}\Big),
         \qquad K_a = \tfrac12 (K_{a^-} + K_{a^+}),
 
-    with :math:`\sigma_a` from :func:`wall_stresses`, :math:`A_a` the face
+    with :math:`p_a` from :func:`wall_pressures`, :math:`A_a` the face
     area and :math:`K_w = \sum_c F_n^c/\delta^c` the normal stiffness of the
     contacts touching wall :math:`w` (the contact stiffness :math:`k_n` for the
     linear law). :math:`\dot u_a > 0` moves both walls inwards. A wall
@@ -422,7 +454,7 @@ def isotropic_compression(scene, target_stress, *, box=0, rate=None, tolerance=0
     Speed limit: :math:`\dot u_{max,a} = \dot\varepsilon_{max} L_a / 2`. By
     default :math:`\dot\varepsilon_{max}` keeps the inertial number [3]_ [4]_
 
-    .. math:: I = \dot\varepsilon\, \bar d \sqrt{\rho / \sigma^*}
+    .. math:: I = \dot\varepsilon\, \bar d \sqrt{\rho / p^*}
 
     at :data:`DEFAULT_INERTIAL_NUMBER` (``1e-2``), with :math:`\bar d` the mean
     diameter and :math:`\rho` the mean grain density; the final approach is
@@ -432,8 +464,8 @@ def isotropic_compression(scene, target_stress, *, box=0, rate=None, tolerance=0
     (:math:`I < 10^{-3}` [4]_). Pass a smaller ``rate`` for a more
     quasi-static path.
 
-    Converged when every :math:`|\sigma_a - \sigma^*| \le` ``tolerance``
-    :math:`\sigma^*` and the unbalanced force is below ``unbalanced``; then
+    Converged when every :math:`|p_a - p^*| \le` ``tolerance``
+    :math:`p^*` and the unbalanced force is below ``unbalanced``; then
     all six walls are stopped (velocity 0). They are stopped too when
     ``max_steps`` is reached. The unbalanced force does not see *rattlers*
     (spheres without contacts carry no force, and local damping acts on
@@ -453,7 +485,7 @@ def isotropic_compression(scene, target_stress, *, box=0, rate=None, tolerance=0
        (2005). Rheophysics of dense granular materials: discrete simulation of
        plane shear flows. Phys. Rev. E 72, 021309.
     """
-    target = _positive("target_stress", target_stress, "Pa (compression positive)")
+    target = _positive("pressure", pressure, "Pa (compression positive)")
     ids = _box_walls(scene, box)
     _check_particles(scene)
     tolerance = _positive("tolerance", tolerance)
@@ -484,7 +516,7 @@ def isotropic_compression(scene, target_stress, *, box=0, rate=None, tolerance=0
     time0 = scene.time
     steps = 0
     converged = False
-    sigma = _axis_stresses(scene, ids, box)
+    sigma = _axis_pressures(scene, ids, box)
     ub = math.inf
     vmax_used = np.zeros(3)
     bar = _progress_bar(progress, max_steps, "isotropic compression")
@@ -507,11 +539,11 @@ def isotropic_compression(scene, target_stress, *, box=0, rate=None, tolerance=0
                 walls.velocity[ids[2 * a + 1]] = v[a] * walls.normal[ids[2 * a + 1]]
             scene.step(dt)
             steps += 1
-            sigma = _axis_stresses(scene, ids, box)
+            sigma = _axis_pressures(scene, ids, box)
             rel = np.abs(sigma - target) / target
             if bar is not None and steps % 100 == 0:
                 bar.update(100)
-                bar.set_postfix(stress=f"{sigma.mean() / target:.3f}", refresh=False)
+                bar.set_postfix(pressure=f"{sigma.mean() / target:.3f}", refresh=False)
             if rel.max() <= tolerance and steps % check_every == 0:
                 ub = scene.unbalanced_force()
                 if ub < unbalanced:
@@ -527,9 +559,9 @@ def isotropic_compression(scene, target_stress, *, box=0, rate=None, tolerance=0
     out.update(_summary_common(scene, steps, time0))
     out.update({
         "dt": dt,
-        "target_stress": target,
-        "stress": [float(s) for s in sigma],
-        "mean_stress": float(sigma.mean()),
+        "pressure": target,
+        "wall_pressures": [float(s) for s in sigma],
+        "mean_pressure": float(sigma.mean()),
         "max_relative_error": float(np.max(np.abs(sigma - target)) / target),
         "porosity": float(scene.porosity(lo, hi)),
         "box_lo": [float(x) for x in lo],
@@ -539,7 +571,7 @@ def isotropic_compression(scene, target_stress, *, box=0, rate=None, tolerance=0
     })
     if not converged:
         raise ConvergenceError(
-            f"isotropic compression did not converge in {max_steps} steps: axis stresses "
+            f"isotropic compression did not converge in {max_steps} steps: axis pressures "
             f"{np.array2string(sigma, precision=4)} Pa vs target {target:g} Pa (tolerance "
             f"{tolerance:g}), unbalanced force {out['unbalanced_force']:.3g} (threshold "
             f"{unbalanced:g}); raise max_steps, the scene damping or rate", out)

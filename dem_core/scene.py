@@ -42,6 +42,7 @@ from typing import Callable
 import numpy as np
 
 from coupling._jit import get_num_threads, set_num_threads
+from coupling.box import FaceList
 from coupling.exchange import Exchange
 from coupling.field import Field
 
@@ -436,8 +437,15 @@ class Scene(ExtensionsMixin):
         self._structure_changed()
         return self.walls.n - 1
 
-    def add_box(self, lo, hi, material: Material, group_mask=1) -> list[int]:
-        """Six inward-facing walls bounding ``[lo, hi]``; returns ids (x-, x+, y-, y+, z-, z+).
+    def add_box(self, lo, hi, material: Material, group_mask=1) -> FaceList:
+        """Six inward-facing walls bounding ``[lo, hi]``.
+
+        Returns
+        -------
+        FaceList
+            The six wall ids in face order ``x_lo, x_hi, y_lo, y_hi, z_lo, z_hi``
+            (:data:`coupling.box.FACES`), indexed by face name or position:
+            ``walls["z_hi"]`` is ``walls[5]``, the top wall.
 
         Raises
         ------
@@ -473,7 +481,7 @@ class Scene(ExtensionsMixin):
             ids.append(self.add_wall(lo, n, material, group_mask=mask))
             ids.append(self.add_wall(hi, -n, material, group_mask=mask))
         self.boxes.append(ids)
-        return ids
+        return FaceList(ids)
 
     def box_bounds(self, box: int = 0) -> tuple[np.ndarray, np.ndarray]:
         """Current ``(lo, hi)`` of box ``box`` (its walls may have moved)."""

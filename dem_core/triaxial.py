@@ -30,8 +30,10 @@ import os
 
 import numpy as np
 
+from coupling.box import axis_index
+
 from . import _checks as chk
-from .preparation import (ConvergenceError, _axis_stresses, _box_walls, _count, _positive,
+from .preparation import (ConvergenceError, _axis_pressures, _box_walls, _count, _positive,
                           _progress_bar, _time_step, _wall_stiffness, isotropic_compression)
 
 __all__ = ["TriaxialCell", "triaxial_test", "set_friction"]
@@ -109,14 +111,10 @@ class TriaxialCell:
         self.reset_reference()
 
     # ------------------------------------------------------------------ set-up
-    def _axis(self, axis) -> int:
-        if isinstance(axis, bool) or not isinstance(axis, (int, np.integer)) or not 0 <= axis <= 2:
-            raise ValueError(f"axis must be 0, 1 or 2, got {axis!r}")
-        return int(axis)
-
-    def set_stress(self, axis: int, stress: float) -> None:
-        """Servo axis ``axis`` to the normal stress ``stress`` [Pa], **tension positive** (< 0)."""
-        a = self._axis(axis)
+    def set_stress(self, axis, stress: float) -> None:
+        """Servo axis ``axis`` (``"x"``, ``"y"``, ``"z"`` or 0, 1, 2) to the normal stress
+        ``stress`` [Pa], **tension positive** (< 0)."""
+        a = axis_index(axis)
         stress = chk.real_scalar("stress", stress, finite=False)
         if not math.isfinite(stress) or stress >= 0.0:
             raise ValueError(
@@ -127,9 +125,10 @@ class TriaxialCell:
         self.value[a] = stress
         self._v_integral[a] = 0.0
 
-    def set_strain_rate(self, axis: int, rate: float) -> None:
-        """Move the walls of axis ``axis`` at the strain rate ``rate`` [1/s], extension positive."""
-        a = self._axis(axis)
+    def set_strain_rate(self, axis, rate: float) -> None:
+        """Move the walls of axis ``axis`` (``"x"``, ``"y"``, ``"z"`` or 0, 1, 2) at the strain rate
+        ``rate`` [1/s], extension positive."""
+        a = axis_index(axis)
         rate = chk.real_scalar("strain rate", rate, unit="1/s")
         self.mode[a] = "rate"
         self.value[a] = rate
@@ -145,8 +144,8 @@ class TriaxialCell:
         return hi - lo
 
     def stress(self) -> np.ndarray:
-        """Axis stresses [Pa], tension positive (minus :func:`~dem_core.preparation.wall_stresses`)."""
-        return -_axis_stresses(self.scene, self.ids, self.box)
+        """Axis stresses [Pa], tension positive (minus :func:`~dem_core.preparation.wall_pressures`)."""
+        return -_axis_pressures(self.scene, self.ids, self.box)
 
     def mean_stress(self, reset: bool = True) -> np.ndarray:
         """Mean of the axis stresses [Pa] (tension positive) seen by the servo updates since the last
@@ -295,7 +294,7 @@ def _write_outputs(prefix: str, columns: dict, summary: dict) -> dict:
     return paths
 
 
-def triaxial_test(scene, confining_pressure, *, box=0, axis=2, axial_strain=0.15, strain_rate=None,
+def triaxial_test(scene, confining_pressure, *, box=0, axis="z", axial_strain=0.15, strain_rate=None,
                   inertial_number=1e-3, friction=None, record_every=100, output=None,
                   consolidation_steps=200_000, max_steps=2_000_000, dt=None, gain=0.5,
                   tolerance=0.01, unbalanced=0.01, progress=False) -> dict:
@@ -308,8 +307,10 @@ def triaxial_test(scene, confining_pressure, *, box=0, axis=2, axial_strain=0.15
         Spheres in a box (:meth:`Scene.add_box`), no gravity.
     confining_pressure : float
         :math:`\sigma_3` [Pa], **compression positive**, > 0.
-    box, axis : int
-        Box index; loading axis (0, 1, 2).
+    box : int
+        Box index.
+    axis : {"x", "y", "z"} or int
+        Loading axis (or its index 0, 1, 2).
     axial_strain : float
         Final axial strain :math:`\varepsilon_a` (compression positive), in (0, 0.5].
     strain_rate : float, optional
@@ -367,7 +368,7 @@ def triaxial_test(scene, confining_pressure, *, box=0, axis=2, axial_strain=0.15
     if not (math.isfinite(sigma3) and sigma3 > 0.0):
         raise ValueError(f"confining_pressure must be finite and > 0 Pa (it is compression positive), "
                          f"got {confining_pressure!r}")
-    axis = chk.integer("axis", axis, lo=0, hi=2, expected="0, 1 or 2 (x, y or z)")
+    axis = axis_index(axis)
     axial_strain = _positive("axial_strain", axial_strain)
     if axial_strain > 0.5:
         raise ValueError(f"axial_strain must lie in (0, 0.5], got {axial_strain!r}")

@@ -37,7 +37,7 @@ RADIUS_RANGE = (0.8e-3, 1.2e-3)        # [m]
 CLOUD_POROSITY = 0.7                   # initial loose cloud [-]
 YOUNG, POISSON, DENSITY, FRICTION = 1e8, 0.3, 2600.0, 0.0   # frictionless: dense state
 DAMPING = 0.3                          # Cundall local damping [-]
-CONFINING_STRESS = 1e5                 # [Pa] (sigma / E = 1e-3: overlaps ~0.1 % of d)
+CONFINING_PRESSURE = 1e5               # [Pa], compression positive (p / E = 1e-3: overlaps ~0.1 % of d)
 MAX_STEPS = 3_000 if SMOKE else 60_000
 VISCOSITY = 1e-3                       # water [Pa s]
 CARMAN = 180.0                         # Kozeny–Carman constant [-]
@@ -55,13 +55,13 @@ def dense_packing():
     scene.add_spheres(centers, radii, grain)
     scene.add_box((0, 0, 0), (side,) * 3, grain)
     try:
-        summary = isotropic_compression(scene, CONFINING_STRESS, max_steps=MAX_STEPS,
+        summary = isotropic_compression(scene, CONFINING_PRESSURE, max_steps=MAX_STEPS,
                                         tolerance=0.05, unbalanced=0.05, progress=not SMOKE)
     except RuntimeError as error:      # ConvergenceError: smoke runs stop early on purpose
         if not SMOKE:
             raise
         summary = error.summary
-    print(f"{scene.particles.n} spheres compressed to {summary['mean_stress']:.3g} Pa "
+    print(f"{scene.particles.n} spheres compressed to {summary['mean_pressure']:.3g} Pa "
           f"in {summary['steps']} steps (converged: {summary['converged']})")
     return (scene.particles.position.copy(), scene.particles.radius.copy(),
             np.asarray(summary["box_lo"], dtype=float), np.asarray(summary["box_hi"], dtype=float))

@@ -23,10 +23,6 @@ import numbers
 
 import numpy as np
 
-#: axis names and their indices
-AXES = ("x", "y", "z")
-
-
 def _describe(value) -> str:
     return f"{value!r} ({type(value).__name__})"
 
@@ -121,21 +117,3 @@ def index_array(values, name) -> np.ndarray:
         raise TypeError(f"{name} must be integer indices, got dtype {arr.dtype} "
                         f"(first value {first!r})")
     return np.ascontiguousarray(arr, dtype=np.int64)
-
-
-def axis_index(axis, name="axis") -> int:
-    """Index 0, 1, 2 of an axis given as ``"x"``, ``"y"``, ``"z"`` or an integer 0..2.
-
-    Floats (``1.7``, ``1.0``), bools and other strings are refused, with the
-    valid values in the message.
-    """
-    valid = "'x', 'y', 'z' or an integer 0, 1, 2"
-    if isinstance(axis, str):
-        if axis not in AXES:
-            raise ValueError(f"{name} must be {valid}, got {axis!r}")
-        return AXES.index(axis)
-    if isinstance(axis, (bool, np.bool_)) or not isinstance(axis, numbers.Integral):
-        raise TypeError(f"{name} must be {valid}, got {_describe(axis)}")
-    if not 0 <= int(axis) <= 2:
-        raise ValueError(f"{name} must be {valid}, got {axis!r}")
-    return int(axis)

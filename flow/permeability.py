@@ -6,7 +6,9 @@ import warnings
 
 import numpy as np
 
-from ._checks import axis_index, real_number
+from coupling.box import FACES, axis_index
+
+from ._checks import real_number
 from .conductance import _check_viscosity
 from .network import PoreNetwork
 from .solver import StokesSolver
@@ -98,11 +100,12 @@ def permeability(centers, radii, lo, hi, axis="y", viscosity=1e-3, pressure_drop
             notes.append(message)
         check_percolation(network, a)
     solver = StokesSolver(network)
-    solver.set_face_pressure(2 * a, pressure_drop)
-    solver.set_face_pressure(2 * a + 1, 0.0)
+    inlet, outlet = FACES[2 * a], FACES[2 * a + 1]
+    solver.set_face_pressure(inlet, pressure_drop)
+    solver.set_face_pressure(outlet, 0.0)
     solver.solve()
     fluxes = solver.face_fluxes()
-    q = fluxes[("x_lo", "y_lo", "z_lo")[a]]
+    q = fluxes[inlet]
     span = hi - lo
     area = float(np.prod(np.delete(span, a)))
     k = q * viscosity * span[a] / (area * pressure_drop)

@@ -65,31 +65,12 @@ import numpy as np
 from scipy.spatial import ConvexHull
 
 from coupling._jit import JIT_GIL, njit
+from coupling.box import FACE_NORMALS, FACES, face_index  # noqa: F401  (flow's face names)
 
 from ._checks import real_array, real_number
 
-#: wall (face) names in the order of the fictitious vertices ``n + f``
-FACES = ("x_lo", "x_hi", "y_lo", "y_hi", "z_lo", "z_hi")
-#: outward unit normal of every face, shape (6, 3)
-FACE_NORMALS = np.array([[-1, 0, 0], [1, 0, 0], [0, -1, 0], [0, 1, 0], [0, 0, -1], [0, 0, 1]],
-                        dtype=np.float64)
 #: local vertex indices of the facet opposite vertex k of a tetrahedron
 FACET_VERTICES = np.array([[1, 2, 3], [0, 2, 3], [0, 1, 3], [0, 1, 2]], dtype=np.int64)
-
-
-def face_index(face) -> int:
-    """Index 0..5 of a face given as a name like ``"y_lo"`` (:data:`FACES`) or an
-    integer 0..5; floats, bools and other names raise with the valid values listed."""
-    valid = f"one of {FACES} or an integer 0..5"
-    if isinstance(face, str):
-        if face not in FACES:
-            raise ValueError(f"face must be {valid}, got {face!r}")
-        return FACES.index(face)
-    if isinstance(face, (bool, np.bool_)) or not isinstance(face, numbers.Integral):
-        raise TypeError(f"face must be {valid}, got {face!r} ({type(face).__name__})")
-    if not 0 <= int(face) < 6:
-        raise ValueError(f"face must be {valid}, got {face!r}")
-    return int(face)
 
 
 def face_plane_offsets(lo, hi) -> np.ndarray:

@@ -70,6 +70,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from coupling.box import AXES
+
 from .network import open_components
 from .triangulation import FACES
 
@@ -112,7 +114,7 @@ def check_percolation(network, axis):
     """``ValueError`` unless open throats join the two faces of ``axis`` (0, 1, 2)."""
     lo_face, hi_face = 2 * axis, 2 * axis + 1
     low, high = network.boundary[:, lo_face], network.boundary[:, hi_face]
-    name = "xyz"[axis]
+    name = AXES[axis]
     if not low.any() or not high.any():
         missing = FACES[lo_face] if not low.any() else FACES[hi_face]
         raise ValueError(f"no pore touches face {missing}: no flow along {name}")
@@ -146,7 +148,7 @@ def wide_share_message(share, axis):
     """Message for a share :math:`s` of wide-throat flow, or None; and whether to refuse."""
     if share <= WIDE_SHARE_WARN:
         return None, False
-    text = (f"{100 * share:.3g} % of the flow along {'xyz'[axis]} crosses throats wider than "
+    text = (f"{100 * share:.3g} % of the flow along {AXES[axis]} crosses throats wider than "
             f"their spheres (hydraulic radius above the smallest sphere radius)")
     if share > WIDE_SHARE_MAX:
         return (text + f", more than {100 * WIDE_SHARE_MAX:.3g} %: the result would be the "

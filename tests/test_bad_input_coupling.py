@@ -210,11 +210,13 @@ SETTERS = [("set_face_temperature", (300.0,)), ("set_face_flux", (1.0,)), ("set_
 
 
 @pytest.mark.parametrize("setter, args", SETTERS, ids=[s for s, _ in SETTERS])
-@pytest.mark.parametrize("face", ["xlo", "X_LO", "top", 6, -1, True, 1.0, None])
-def test_thermal_unknown_face_is_refused_and_the_faces_listed(setter, args, face):
+@pytest.mark.parametrize("face, error", [("xlo", ValueError), ("X_LO", ValueError),
+                                         ("top", ValueError), (6, ValueError), (-1, ValueError),
+                                         (True, TypeError), (1.0, TypeError), (None, TypeError)])
+def test_thermal_unknown_face_is_refused_and_the_faces_listed(setter, args, face, error):
     th = participant()
-    with pytest.raises(ValueError, match=rf"face must be one of {FACES} or an index 0\.\.5, "
-                                         rf"got {shown(face)}"):
+    with pytest.raises(error, match=rf"face must be one of \({FACES}\) or an integer 0\.\.5, "
+                                    rf"got {shown(face)}"):
         getattr(th, setter)(face, *args)
 
 

@@ -80,7 +80,7 @@ def test_complex_numbers_are_refused_not_truncated(call, message):
     (lambda: boxed().set_wall_velocity(0.5, [0, 0, 1]), r"wall must be an integer, got 0.5"),
     (lambda: boxed().box_bounds(0.5), r"box must be an integer, got 0.5"),
     (lambda: pair().run(2.5, progress=False), r"n_steps must be an integer, got 2.5"),
-    (lambda: triaxial_test(Scene(), 1e4, axis=1.7), r"axis must be an integer, got 1.7"),
+    (lambda: triaxial_test(Scene(), 1e4, axis=1.7), r"axis must be 'x', 'y', 'z' or an integer 0, 1, 2, got 1.7"),
 ])
 def test_fractional_integers_are_refused_not_truncated(call, message):
     """``int(1.9)`` is 1: mask 1, sphere 0, wall 0, axis y would be used silently."""

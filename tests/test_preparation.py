@@ -23,7 +23,7 @@ from dem_core.preparation import (
     ConvergenceError,
     gravity_deposition,
     isotropic_compression,
-    wall_stresses,
+    wall_pressures,
 )
 
 R0 = 1e-3                 # mean radius [m]
@@ -55,9 +55,10 @@ def compressed():
 def test_isotropic_compression_reaches_target_on_all_axes(compressed):
     scene, summary = compressed
     assert summary["converged"]
-    sigma = wall_stresses(scene)
+    sigma = wall_pressures(scene)
     np.testing.assert_allclose(sigma, TARGET, rtol=0.01)   # the requested tolerance
-    np.testing.assert_allclose(summary["stress"], sigma)
+    np.testing.assert_allclose(summary["wall_pressures"], sigma)
+    assert summary["pressure"] == TARGET and summary["mean_pressure"] == pytest.approx(sigma.mean())
     assert summary["unbalanced_force"] < 0.01
     assert scene.unbalanced_force() < 0.01
     assert np.all(scene.walls.velocity == 0.0)             # walls stopped at the end
@@ -92,7 +93,7 @@ def test_love_weber_equals_boundary_stress_in_equilibrium(compressed):
     np.testing.assert_allclose(np.diag(love_weber), np.diag(boundary), rtol=0.01)
 
     # wall stress times the centre-to-centre lever arm fraction, per axis
-    sigma_wall = wall_stresses(scene)
+    sigma_wall = wall_pressures(scene)
     nrm = ws.normal[cs.wall_index]
     dist = np.einsum("ij,ij->i", ps.position[cs.wall_particle] - ws.point[cs.wall_index], nrm)
     fn = np.einsum("ij,ij->i", cs.wall_force, nrm)
@@ -159,10 +160,10 @@ def test_gravity_deposition_max_steps_raises():
 
 
 @pytest.mark.parametrize("kwargs, exc, match", [
-    (dict(target_stress=0.0), ValueError, "target_stress must be finite and > 0"),
-    (dict(target_stress=-1e5), ValueError, "compression positive"),
-    (dict(target_stress=float("nan")), ValueError, "target_stress"),
-    (dict(target_stress="1e5"), TypeError, "target_stress must be a real number"),
+    (dict(pressure=0.0), ValueError, "pressure must be finite and > 0"),
+    (dict(pressure=-1e5), ValueError, "compression positive"),
+    (dict(pressure=float("nan")), ValueError, "pressure"),
+    (dict(pressure="1e5"), TypeError, "pressure must be a real number"),
     (dict(box=1), ValueError, "no box 1"),
     (dict(tolerance=0.0), ValueError, "tolerance"),
     (dict(tolerance=1.5), ValueError, "tolerance is relative"),
@@ -175,11 +176,10 @@ def test_gravity_deposition_max_steps_raises():
 ], ids=lambda v: v.replace(" ", "-")[:32] if isinstance(v, str) else ("" if isinstance(v, type) else None))
 def test_isotropic_compression_bad_input(kwargs, exc, match):
     scene = loose_box_scene(n=50)
-    args = dict(target_stress=TARGET, max_steps=100, progress=False)
+    args = dict(pressure=TARGET, max_steps=100, progress=False)
     args.update(kwargs)
-    target = args.pop("target_stress")
     with pytest.raises(exc, match=match):
-        isotropic_compression(scene, target, **args)
+        isotropic_compression(scene, **args)
     assert scene.step_count == 0           # validated before any step
 
 

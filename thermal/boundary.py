@@ -2,7 +2,8 @@
 
 Contract
 --------
-Each box face ``"x_lo"`` ... ``"z_hi"`` (or index 0..5) holds at most one of an
+Each box face ``"x_lo"`` ... ``"z_hi"`` (or index 0..5, read by
+:func:`coupling.box.face_index`) holds at most one of an
 imposed temperature [K] (on the particles touching it and its boundary pores) or an
 imposed heat flux density [W/m²] into the box; independently, the temperature [K] of
 the fluid entering through it. Fixed particles [K] override the faces.
@@ -13,20 +14,9 @@ from __future__ import annotations
 
 import numpy as np
 
-from flow.triangulation import FACES
+from coupling.box import face_index
 
 __all__ = ["face_index", "impose"]
-
-
-def face_index(face):
-    """Face index 0..5 of a name ``"x_lo"`` ... ``"z_hi"`` or an int index (not a bool)."""
-    if isinstance(face, str) and face in FACES:
-        return FACES.index(face)
-    if isinstance(face, (int, np.integer)) and not isinstance(face, (bool, np.bool_)) \
-            and 0 <= face < 6:
-        return int(face)
-    raise ValueError(f"face must be one of {', '.join(map(repr, FACES))} or an index 0..5, "
-                     f"got {face!r}")
 
 
 def impose(n_particles, r, touch, lo, hi, face_temperature, face_flux, inlet_temperature,

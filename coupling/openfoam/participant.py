@@ -106,6 +106,7 @@ import warnings
 import numpy as np
 from scipy.spatial import cKDTree
 
+from ..box import axis_index
 from ..exchange import Exchange
 from ..field import Field
 from ..io.atomic import write_bytes
@@ -262,8 +263,8 @@ class OpenFOAMParticipant:
     inlet_pressure : float, optional
         Template: dynamic inlet pressure [Pa] above the outlet's; given, the
         inlet is pressure-driven instead of velocity-driven.
-    flow_axis : int
-        Template: axis along which the fluid flows (0, 1, 2).
+    flow_axis : {"x", "y", "z"} or int
+        Template: axis along which the fluid flows (or its index 0, 1, 2).
     side_walls : {"slip", "noSlip"}
         Template: walls parallel to the flow.
     drag : {"ergun_wen_yu", "wen_yu", "di_felice"}
@@ -331,7 +332,7 @@ class OpenFOAMParticipant:
     """
 
     def __init__(self, case, n_particles, box=None, cells=None, density=1.2, viscosity=1.8e-5,
-                 inlet_velocity=(0.0, 0.0, 0.0), inlet_pressure=None, flow_axis=2, side_walls="slip",
+                 inlet_velocity=(0.0, 0.0, 0.0), inlet_pressure=None, flow_axis="z", side_walls="slip",
                  drag="ergun_wen_yu", gravity=(0.0, 0.0, -9.81), cfd_dt=1e-3, timeout=600.0,
                  write_format="ascii", keep_times=2, reference_pressure=101325.0, reference_point=None,
                  phase="air", alpha_min=0.3, two_way=True, solver="DPMFoam", project_dir=None,
@@ -346,11 +347,7 @@ class OpenFOAMParticipant:
             raise ValueError(f"unknown drag law {drag!r}; use one of {drag_laws.LAWS}")
         _choice("write_format", write_format, ("ascii", "binary"))
         _choice("side_walls", side_walls, ("slip", "noSlip"))
-        if isinstance(flow_axis, bool) or not isinstance(flow_axis, (int, np.integer)):
-            raise TypeError(f"flow_axis must be 0, 1 or 2 (an int), got {flow_axis!r}")
-        if flow_axis not in (0, 1, 2):
-            raise ValueError(f"flow_axis must be 0, 1 or 2, got {flow_axis!r}")
-        flow_axis = int(flow_axis)
+        flow_axis = axis_index(flow_axis, "flow_axis")
         keep_times = _integer("keep_times", keep_times, 1)
         density = _positive("density", density, "kg/m^3")
         viscosity = _positive("viscosity", viscosity, "Pa s")
