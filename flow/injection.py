@@ -88,10 +88,10 @@ class Injection:
 
     def __init__(self, network: PoreNetwork, inlet_face, inlet_pressure, outlet_face=None):
         self.network = network
-        self.inlet_face = face_index(inlet_face)
+        self.inlet_face = face_index(inlet_face, "inlet_face")
         inlet_pressure = real_number(inlet_pressure, "inlet_pressure", "Pa", nonnegative=True)
         self.inlet_pressure = inlet_pressure
-        self.outlet_face = None if outlet_face is None else face_index(outlet_face)
+        self.outlet_face = None if outlet_face is None else face_index(outlet_face, "outlet_face")
         if self.outlet_face == self.inlet_face:
             raise ValueError(f"outlet_face must differ from inlet_face {FACES[self.inlet_face]}")
         self.inlet = network.boundary[:, self.inlet_face].copy()
