@@ -57,7 +57,7 @@ def main():
     print(f"settled: {summary['converged']} after {summary['steps']} steps")
 
     weight = -scene.particles.mass.sum() * scene.gravity[2]
-    bottom = scene.walls.force[box[4], 2]
+    bottom = scene.walls.force[box["z_lo"], 2]
     top = scene.particles.position[:, 2].max()
     sub_lo = lo + np.array([2, 2, 2]) * RADIUS_RANGE[1]
     sub_hi = np.array([hi[0], hi[1], top]) - np.array([2, 2, 4]) * RADIUS_RANGE[1]
