@@ -71,22 +71,8 @@ def axis_index(axis, name: str = "axis") -> int:
 
 
 def face_index(face, name: str = "face") -> int:
-    """Index 0..5 of a box face given as ``"x_lo"`` ... ``"z_hi"`` or an integer 0..5.
-
-    Parameters
-    ----------
-    face : str or int
-        Face name (:data:`FACES`) or index.
-    name : str
-        Parameter name shown in the message.
-
-    Raises
-    ------
-    TypeError
-        Not a string or an integer (floats such as ``1.0`` and bools included).
-    ValueError
-        Another name or an integer out of 0..5.
-    """
+    """Index 0..5 of a box face given as ``"x_lo"`` ... ``"z_hi"`` (:data:`FACES`) or an
+    integer 0..5; errors as :func:`axis_index` (``name`` is the parameter in the message)."""
     return _index(face, FACES, name, _FACES_VALID)
 
 

@@ -95,25 +95,10 @@ def _time_step(scene, dt) -> float:
 
 
 def box_walls(scene, box: int = 0) -> FaceList:
-    """The six wall ids of box ``box``, by face name or position (``walls["z_hi"]``).
-
-    Parameters
-    ----------
-    scene : Scene
-    box : int
-        Index of the box (order of :meth:`Scene.add_box` calls).
-
-    Returns
-    -------
-    FaceList
-        Wall ids in face order ``x_lo, x_hi, y_lo, y_hi, z_lo, z_hi``
-        (:data:`coupling.box.FACES`), checked axis-aligned and inward.
-
-    Raises
-    ------
-    ValueError, TypeError
-        No box, a bad box index, or walls that are no longer the box's faces.
-    """
+    """The six wall ids of box ``box`` (order of :meth:`Scene.add_box` calls) as a
+    :class:`~coupling.box.FaceList`: by face name or position, ``walls["z_hi"]`` is
+    ``walls[5]``; checked axis-aligned and inward (``ValueError``/``TypeError`` for no
+    box, a bad index or walls that are no longer the box's faces)."""
     return _box_walls(scene, box)
 
 

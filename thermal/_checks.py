@@ -1,20 +1,65 @@
-"""Input checks of the thermal package's constructors and setters (ValueError naming
-the value; the number checks themselves are :func:`thermal.conductance.as_real`,
-:func:`~thermal.conductance.real_scalar` and :func:`~thermal.conductance.check_positive`)."""
+"""Input checks of the thermal package's constructors and setters.
+
+The number checks are :mod:`coupling.checks` (shared by every package), in
+its terse style: a refused value is shown by its ``repr`` and type name and
+the unit in brackets (``temperature must be a real number [K], got '300'
+(str)``). What is thermal's own: one value per particle, the positive and
+fractional parameters of the participant.
+"""
 
 from __future__ import annotations
 
-import numpy as np
+from coupling import checks
+from coupling.checks import broadcast, option  # noqa: F401  (used by the participant)
 
-from .conductance import check_positive, real_scalar
 
+def as_real(name, value, unit=""):
+    """``value`` as a float64 array of real numbers (:func:`coupling.checks.as_float_array`).
 
-def broadcast(name, arr, n):
-    """``arr`` broadcast to a new float64 array of shape (n,)."""
+    Raises
+    ------
+    TypeError
+        ``value`` holds something else than real numbers (strings, bytes,
+        booleans, complex numbers, ``None``); the message names ``name`` and
+        the first offending element.
+    """
     try:
-        return np.ascontiguousarray(np.broadcast_to(arr, (n,)), dtype=np.float64).copy()
-    except ValueError:
-        raise ValueError(f"{name} must be a scalar or have shape ({n},), got {arr.shape}") from None
+        return checks.as_float_array(value)
+    except checks.NotReal as bad:
+        if bad.kind == "ragged":
+            raise TypeError(f"{name} must be real numbers, got {value!r}") from None
+        where = f" [{unit}]" if unit else ""
+        raise TypeError(f"{name} must be a real number{where}, got "
+                        f"{checks.describe(bad.element, terse=True)}") from None
+
+
+def real_scalar(name, value, unit=""):
+    """One finite real number (:func:`as_real`, a single value) as a float.
+
+    Raises
+    ------
+    TypeError
+        Not a real number (see :func:`as_real`).
+    ValueError
+        Not a single value, or not finite; the message names ``name``.
+    """
+    arr = as_real(name, value, unit)
+    if arr.shape != ():
+        raise ValueError(f"{name} must be a single number, got shape {arr.shape}")
+    return checks.real_scalar(name, float(arr), terse=True)
+
+
+def check_positive(name, value, unit, *, allow_zero=False):
+    """``value`` as a float64 array, all finite and > 0 (>= 0 with ``allow_zero``).
+
+    Raises
+    ------
+    TypeError
+        ``value`` is not real numbers (see :func:`as_real`).
+    ValueError
+        A value is not finite or not positive; the message names ``name``.
+    """
+    return checks.positive_array(name, as_real(name, value, unit), unit, allow_zero=allow_zero)
 
 
 def per_particle(name, value, n, unit, allow_zero=False):
@@ -29,13 +74,6 @@ def positive_scalar(name, value, unit, allow_zero=False):
         where = f" {unit}" if unit else ""
         raise ValueError(f"{name} must be {'>=' if allow_zero else '>'} 0{where}, got {x!r}")
     return x
-
-
-def option(name, value, choices):
-    """``value`` if it is one of the strings ``choices``, else ValueError naming them."""
-    if not isinstance(value, str) or value not in choices:
-        raise ValueError(f"{name} must be one of {', '.join(map(repr, choices))}, got {value!r}")
-    return value
 
 
 def fraction(name, value, lo_open, hi_closed):

@@ -38,102 +38,14 @@ References
 
 from __future__ import annotations
 
-import math
-import numbers
-
 import numpy as np
+
+from ._checks import as_real, check_positive, real_scalar  # noqa: F401  (thermal's number checks)
 
 #: contact conductance models of :func:`contact_conductance`
 CONTACT_MODELS = ("pipe", "batchelor_obrien")
 #: contact radius models of :func:`contact_radius`
 RADIUS_MODELS = ("intersection", "hertz")
-
-
-def _refused(value):
-    """Why ``value`` (one element) is not a real number, or None if it is one."""
-    if isinstance(value, (bool, np.bool_)):
-        return f"{value!r} (bool)"
-    if isinstance(value, (complex, np.complexfloating)):
-        return f"{value!r} (complex: its imaginary part would be dropped)"
-    if isinstance(value, (str, bytes, np.str_, np.bytes_)):
-        return f"{value!r} ({type(value).__name__})"
-    if not isinstance(value, numbers.Real):
-        return f"{value!r} ({type(value).__name__})"
-    return None
-
-
-def as_real(name, value, unit=""):
-    """``value`` as a float64 array of real numbers.
-
-    Refuses what NumPy would convert silently: strings (numeric or not) and
-    bytes, booleans, complex numbers (NumPy drops the imaginary part) and
-    ``None`` (NumPy makes it NaN).
-
-    Raises
-    ------
-    TypeError
-        ``value`` holds something else than real numbers; the message names
-        ``name`` and the first offending element.
-    """
-    try:
-        arr = np.asarray(value)
-    except (TypeError, ValueError):          # ragged nesting
-        raise TypeError(f"{name} must be real numbers, got {value!r}") from None
-    kind = arr.dtype.kind
-    if kind in "iuf":
-        return arr.astype(np.float64, copy=False)
-    if kind == "O":
-        flat = arr.ravel()
-        bad = next((why for why in map(_refused, flat) if why is not None), None)
-    else:
-        bad = _refused(arr.ravel()[0].item()) if arr.size else None
-        if bad is None and arr.size:         # datetime, void ...: not a number
-            bad = f"{arr.ravel()[0]!r} ({arr.dtype})"
-    if bad is None:
-        return arr.astype(np.float64)
-    where = f" [{unit}]" if unit else ""
-    raise TypeError(f"{name} must be a real number{where}, got {bad}")
-
-
-def real_scalar(name, value, unit=""):
-    """One finite real number (:func:`as_real`) as a float.
-
-    Raises
-    ------
-    TypeError
-        Not a real number (see :func:`as_real`).
-    ValueError
-        Not a single value, or not finite; the message names ``name``.
-    """
-    arr = as_real(name, value, unit)
-    if arr.shape != ():
-        raise ValueError(f"{name} must be a single number, got shape {arr.shape}")
-    x = float(arr)
-    if not math.isfinite(x):
-        raise ValueError(f"{name} must be finite, got {x!r}")
-    return x
-
-
-def check_positive(name, value, unit, *, allow_zero=False):
-    """``value`` as a float64 array, all finite and > 0 (>= 0 with ``allow_zero``).
-
-    Raises
-    ------
-    TypeError
-        ``value`` is not real numbers (strings, booleans, complex numbers and
-        ``None`` are refused, see :func:`as_real`).
-    ValueError
-        A value is not finite or not positive; the message names ``name``.
-    """
-    arr = as_real(name, value, unit)
-    if arr.size and not np.all(np.isfinite(arr)):
-        raise ValueError(f"{name} must be finite, got {float(arr[~np.isfinite(arr)].ravel()[0])!r}")
-    bad = arr < 0.0 if allow_zero else arr <= 0.0
-    if arr.size and np.any(bad):
-        rel = ">= 0" if allow_zero else "> 0"
-        where = f" {unit}" if unit else ""
-        raise ValueError(f"{name} must be {rel}{where}, got {float(arr[bad].ravel()[0])!r}")
-    return arr
 
 
 def contact_radius(overlap, radius_i, radius_j, model="intersection"):

@@ -4,8 +4,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from ._checks import positive_scalar
-from .conductance import real_scalar
+from ._checks import positive_scalar, real_scalar
 
 __all__ = ["Fluid"]
 
