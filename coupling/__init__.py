@@ -14,8 +14,9 @@ by default; a mapping should conserve the sums of extensive fields such as
 forces and heat rates and interpolate intensive ones such as pressure and
 temperature). The manager also schedules HDF5 time series, VTK output and
 checkpoints, and times each participant. :mod:`coupling.io` is the shared I/O
-of all packages (the one atomic file writer). This package imports no physics
-package.
+of all packages (the one atomic file writer), :mod:`coupling.box` their names of
+axes and box faces, :mod:`coupling.checks` their argument checks. This package
+imports no physics package.
 
 An OpenFOAM participant (:mod:`coupling.openfoam`) is one more
 participant behind the same interface: DPMFoam restarted once per window by

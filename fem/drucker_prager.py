@@ -64,7 +64,7 @@ class DruckerPragerPoint(MaterialPoint):
     substeps : int, optional
         Number of equal sub-increments per update (>= 1). Exact tangent either way.
     initial_stress : array_like, shape (6,), optional
-        Committed stress at the start [Pa]; must be admissible (f <= 0).
+        Committed stress at the start [Pa], tension positive; must be admissible (f <= 0).
     """
 
     def __init__(self, young, poisson, cohesion, friction_angle, dilatancy_angle=None,

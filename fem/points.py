@@ -207,7 +207,8 @@ class LinearElasticPoint(MaterialPoint):
     poisson : float
         Poisson's ratio [-].
     initial_stress : array_like, shape (6,), optional
-        Stress of the committed state at the start [Pa] (e.g. a confining stress).
+        Stress of the committed state at the start [Pa], tension positive (e.g. a
+        confining stress: negative normal components).
     """
 
     def __init__(self, young: float, poisson: float, initial_stress=None):
