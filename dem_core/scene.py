@@ -42,7 +42,7 @@ from typing import Callable
 import numpy as np
 
 from coupling._jit import get_num_threads, set_num_threads
-from coupling.box import FaceList
+from coupling.box import AXES as _AXES, FACES as _FACES, FaceList
 from coupling.exchange import Exchange
 from coupling.field import Field
 
@@ -94,10 +94,6 @@ _ENERGY_KEYS = ("kinetic", "gravitational", "elastic_normal", "elastic_shear",
                 "dissipated_damping", "dissipated_friction", "dissipated_viscous",
                 "work_external", "work_walls", "work_constraints")
 
-
-#: names of the six faces of a box, in the order of :meth:`Scene.add_box`'s wall ids
-_FACES = ("x-", "x+", "y-", "y+", "z-", "z+")
-_AXES = "xyz"
 
 #: a write through the exchange may scale a radius by at most this factor, up or down: a
 #: larger jump is a unit mistake or a different sphere (the mass is kept, so the density
@@ -469,7 +465,7 @@ class Scene(ExtensionsMixin):
             if out.size:
                 k = int(sel[out[0]])
                 a = int(np.argmax(below[out[0]] | above[out[0]]))
-                face = f"{_AXES[a]}-" if below[out[0], a] else f"{_AXES[a]}+"
+                face = _FACES[2 * a] if below[out[0], a] else _FACES[2 * a + 1]
                 raise ValueError(f"sphere {k} (centre {_fmt3(ps.position[k])} m) is outside the box "
                                  f"[{_fmt3(lo)}, {_fmt3(hi)}] m, behind its {face} wall; spheres touch the "
                                  f"walls of a box from the inside only")
