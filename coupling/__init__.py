@@ -17,8 +17,10 @@ are summed. The manager also schedules HDF5 time series (appended in place,
 :mod:`coupling.io.timeseries`), VTK output and checkpoints (one HDF5 state tree
 of the manager and every participant, :mod:`coupling.io.checkpoint`, no
 pickle), and times each participant. :mod:`coupling.io` is the shared I/O of
-all packages (the one atomic file writer, the checkpoint format, the time
-series). This package imports no physics package.
+all packages (the one atomic file writer, the PVD series, the checkpoint format,
+the time series), :mod:`coupling.box` their names of axes and box faces,
+:mod:`coupling.checks` their argument checks. This package imports no physics
+package.
 
 An OpenFOAM participant (:mod:`coupling.openfoam`) is one more
 participant behind the same interface: DPMFoam restarted once per window by
