@@ -125,10 +125,14 @@ class Participant(Protocol):
       (``math.inf`` for none: one step per window).
     - ``step(dt)``: advance by ``dt`` [s], ``0 < dt <= max_dt()``; inputs are
       the values last written into ``exchange``.
-    - ``save_state()``: any time between steps; returns an object that does
-      not share mutable data with the solver (a later ``step`` must not change
-      it), picklable if the manager is to checkpoint it.
-    - ``load_state(s)``: ``s`` from ``save_state()`` of this participant; may
+    - ``save_state()``: any time between steps; returns a *state tree*
+      (:mod:`coupling.io.checkpoint`: nested dicts of arrays, scalars, strings
+      and lists, no objects) that does not share mutable data with the solver
+      (a later ``step`` must not change it); the manager's checkpoint stores it
+      in HDF5.
+    - ``load_state(s)``: ``s`` from ``save_state()`` of this participant, or
+      read back from a checkpoint (lists as lists, NumPy scalars as Python
+      scalars); may
       be called several times with the same ``s`` (implicit iterations), after
       which ``step`` continues bit for bit as from the saved state.
 
@@ -145,6 +149,6 @@ class Participant(Protocol):
 
     def step(self, dt: float) -> None: ...
 
-    def save_state(self) -> object: ...
+    def save_state(self) -> dict: ...
 
-    def load_state(self, s: object) -> None: ...
+    def load_state(self, s: dict) -> None: ...

@@ -257,10 +257,10 @@ def test_set_box_retriangulates_and_manager_checkpoint_vtk(tmp_path):
     m, scene, flow, hi = build()
     m.write_vtk(tmp_path / "vtk", every=2)
     m.run(n_windows=2, progress=False)
-    m.checkpoint(tmp_path / "coupled.pkl")
+    m.checkpoint(tmp_path / "coupled.h5")
     m.run(n_windows=3, progress=False)
     m2, scene2, flow2, _ = build()
-    m2.restore(tmp_path / "coupled.pkl")
+    m2.restore(tmp_path / "coupled.h5")
     m2.run(n_windows=3, progress=False)
     for k, v in scene.particles.arrays().items():
         assert np.array_equal(v, scene2.particles.arrays()[k]), k
