@@ -49,8 +49,9 @@ API for Gauss-point RVEs (FEM×DEM)
   shear strains), :meth:`PeriodicScene.probe_stress` (affine probe without
   relaxation) and :func:`finite_difference_tangent`.
 * :meth:`PeriodicScene.save_state` / :meth:`PeriodicScene.load_state` include
-  the cell, the image shifts and the servo; :meth:`PeriodicScene.save` /
-  :meth:`PeriodicScene.load` write/read HDF5 (bit-for-bit restarts).
+  the cell, the image shifts and the servo (entries of ``PeriodicScene._STATE``);
+  :meth:`PeriodicScene.save` / :meth:`PeriodicScene.load` write/read them as
+  HDF5 checkpoints of kind ``"dem.periodic_scene"`` (bit-for-bit restarts).
 
 Units: SI (m, s, N, Pa).
 """
@@ -66,7 +67,7 @@ from coupling._jit import get_num_threads, set_num_threads
 from .kernels import neighbors
 from .kernels import periodic as pk
 from .scene import NonFiniteStateError, Scene
-from .state import ContactState
+from .state import ContactState, StateEntry, check_finite
 
 __all__ = ["Cell", "PeriodicScene", "check_cell_matrix", "finite_difference_tangent", "VOIGT"]
 
@@ -134,6 +135,10 @@ class Cell:
         ``L`` [1/s], :math:`\dot H = L H`.
     """
 
+    #: the arrays of a cell, ``{name: (dtype, shape of a row)}`` (an ``"arrays"`` state entry)
+    STATE_ARRAYS = {"hsize": (np.float64, (3,)), "reference": (np.float64, (3,)),
+                    "velocity_gradient": (np.float64, (3,))}
+
     def __init__(self, hsize):
         self.hsize = check_cell_matrix(hsize, "cell matrix H")
         self.reference = self.hsize.copy()
@@ -194,7 +199,16 @@ class PeriodicScene(Scene):
     (checked at each list rebuild): a sphere must not touch its own image.
     """
 
-    _STATE_ATTRS = Scene._STATE_ATTRS + ("cell", "pair_shift", "_h_ref_inv", "_control")
+    #: the state of a :class:`Scene`, and the cell, the image shift of each candidate pair,
+    #: ``H^-1`` at the last list rebuild and the stress servo
+    _STATE = Scene._STATE + (
+        StateEntry("cell", "arrays", Cell),
+        StateEntry("pair_shift", "array", dtype=np.int32, shape=(None, 3)),
+        StateEntry("_h_ref_inv", "array", dtype=np.float64, shape=(3, 3)),
+        StateEntry("_control", "record"),
+    )
+    _NOT_STATE = {**Scene._NOT_STATE, "_pbufs": "scratch buffers of the periodic stepper"}
+    CHECKPOINT_KIND = "dem.periodic_scene"
 
     def __init__(self, cell, damping=0.0, verlet_distance=None, gravity=(0.0, 0.0, 0.0)):
         super().__init__(gravity=gravity, damping=damping, verlet_distance=verlet_distance,
@@ -632,77 +646,63 @@ class PeriodicScene(Scene):
         return self.stress(), self.tangent(voigt=True)
 
     # ---------------------------------------------------------------- persistence
-    def _extend_checkpoint(self, groups: dict, attrs: dict) -> None:
-        ctl = self._control
-        groups["cell"] = {"hsize": self.cell.hsize, "reference": self.cell.reference,
-                          "velocity_gradient": self.cell.velocity_gradient, "pair_shift": self.pair_shift,
-                          "h_ref_inv": self._h_ref_inv, "control_mask": ctl["mask"],
-                          "control_target": ctl["target"]}
-        attrs["periodic"] = 1
-        attrs["control_gain"] = ctl["gain"]
-        attrs["control_max_rate"] = ctl["max_rate"]
+    @classmethod
+    def _empty(cls) -> "PeriodicScene":
+        return cls(np.eye(3))
 
     @classmethod
-    def load(cls, path) -> "PeriodicScene":
-        """Restore a periodic scene written by :meth:`save` (before or after its first step).
+    def _check_kind(cls, where: str, kind: str | None, tree: dict) -> None:
+        from coupling.io.checkpoint import CheckpointError
 
-        Raises
-        ------
-        FileNotFoundError
-            If `path` does not exist.
-        dem_core.io.CheckpointError
-            A ``ValueError`` naming the file, for everything :meth:`Scene.load`
-            refuses, and if the file is not of a periodic scene or a cell item
-            is missing, of the wrong shape or invalid (a singular or inverted
-            cell, non-finite velocity gradient or servo target, a servo gain
-            outside (0, 1]).
-        """
-        import os
+        if kind == Scene.CHECKPOINT_KIND or (kind is None and "particles" in tree and "cell" not in tree):
+            raise CheckpointError(f"{where} is a DEM checkpoint but not of a periodic scene (no cell)")
+        if kind is None and "cell" in tree:
+            return
+        super()._check_kind(where, kind, tree)
 
-        from .io.hdf5 import CheckpointError, check_finite, load_checkpoint
+    def _check_state(self, v: dict, where: str) -> None:
+        """:meth:`Scene._check_state`, and the cell, image shifts and servo: a singular or
+        inverted cell, non-finite velocity gradient or servo target, a servo gain outside
+        (0, 1] are refused."""
+        from coupling.io.checkpoint import CheckpointError
 
-        path = os.fspath(path)
-        groups, attrs = load_checkpoint(path)
-        base = Scene._restore(path, groups, attrs, periodic_ok=True)  # the common items
-        if "cell" not in groups:
-            raise CheckpointError(f"{path!r} is a DEM checkpoint but not of a periodic scene (no 'cell' group)")
-        g = groups["cell"]
-        for key, shape in (("hsize", (3, 3)), ("reference", (3, 3)), ("velocity_gradient", (3, 3)),
-                           ("h_ref_inv", (3, 3)), ("control_mask", (3, 3)), ("control_target", (3, 3))):
-            if key not in g or g[key].shape != shape:
-                raise CheckpointError(f"{path!r}: dataset cell/{key} is missing or not of shape {shape}")
-            check_finite(path, f"cell/{key}", g[key], "row")
-        shift = g.get("pair_shift")
-        if shift is None or shift.shape != (base.contacts.pair_i.size, 3) or shift.dtype != np.int32:
-            raise CheckpointError(f"{path!r}: dataset cell/pair_shift must be int32 of shape "
-                                  f"({base.contacts.pair_i.size}, 3)")
-        gain = attrs.get("control_gain", 0.3)
-        max_rate = attrs.get("control_max_rate", 0.0)
-        if isinstance(gain, bool) or not isinstance(gain, (int, float)) or not 0.0 < gain <= 1.0:
-            raise CheckpointError(f"{path!r}: attribute control_gain must lie in (0, 1], got {gain!r}")
-        if isinstance(max_rate, bool) or not isinstance(max_rate, (int, float)) \
-                or not math.isfinite(max_rate) or max_rate < 0.0:
-            raise CheckpointError(f"{path!r}: attribute control_max_rate must be finite and >= 0 1/s, "
-                                  f"got {max_rate!r}")
-        s = cls.__new__(cls)
-        s.__dict__.update(base.__dict__)
-        s.cell = Cell.__new__(Cell)
+        super()._check_state(v, where)
+        cell = v["cell"]
+        for name in Cell.STATE_ARRAYS:
+            value = getattr(cell, name)
+            if value.shape != (3, 3):
+                raise CheckpointError(f"{where}: cell/{name} has shape {value.shape}, expected (3, 3)")
+            check_finite(where, f"cell/{name}", value, "row")
         try:
-            s.cell.hsize = check_cell_matrix(g["hsize"], f"{path!r}: cell/hsize")
-            s.cell.reference = check_cell_matrix(g["reference"], f"{path!r}: cell/reference")
+            check_cell_matrix(cell.hsize, f"{where}: cell/hsize")
+            check_cell_matrix(cell.reference, f"{where}: cell/reference")
         except (TypeError, ValueError) as error:
             raise CheckpointError(str(error)) from error
-        s.cell.velocity_gradient = np.ascontiguousarray(g["velocity_gradient"], dtype=np.float64)
-        s.pair_shift = np.ascontiguousarray(shift)
-        s._h_ref_inv = np.ascontiguousarray(g["h_ref_inv"], dtype=np.float64)
-        s._control = dict(mask=np.ascontiguousarray(g["control_mask"], dtype=np.uint8),
-                          target=np.ascontiguousarray(g["control_target"], dtype=np.float64),
-                          gain=float(gain), max_rate=float(max_rate))
-        s._pbufs = None
-        return s
+        check_finite(where, "h_ref_inv", v["_h_ref_inv"], "row")
+        n_p = v["contacts"].pair_i.shape[0]
+        if v["pair_shift"].shape[0] != n_p:
+            raise CheckpointError(f"{where}: pair_shift has {v['pair_shift'].shape[0]} rows, expected {n_p}")
+        ctl = v["_control"]
+        for name, dtype in (("mask", np.uint8), ("target", np.float64)):
+            value = ctl.get(name)
+            if not isinstance(value, np.ndarray) or value.shape != (3, 3) or value.dtype != dtype:
+                raise CheckpointError(f"{where}: control/{name} must be a {np.dtype(dtype)} array of "
+                                      f"shape (3, 3), got {value!r}")
+        check_finite(where, "control/target", ctl["target"], "row")
+        gain, max_rate = ctl.get("gain"), ctl.get("max_rate")
+        if isinstance(gain, bool) or not isinstance(gain, (int, float)) or not 0.0 < gain <= 1.0:
+            raise CheckpointError(f"{where}: control/gain must lie in (0, 1], got {gain!r}")
+        if isinstance(max_rate, bool) or not isinstance(max_rate, (int, float)) \
+                or not math.isfinite(max_rate) or max_rate < 0.0:
+            raise CheckpointError(f"{where}: control/max_rate must be finite and >= 0 1/s, "
+                                  f"got {max_rate!r}")
+        extra = sorted(set(ctl) - {"mask", "target", "gain", "max_rate"})
+        if extra:
+            raise CheckpointError(f"{where}: unknown state item control/{extra[0]}")
+        ctl["gain"], ctl["max_rate"] = float(gain), float(max_rate)
 
-    def load_state(self, state: dict) -> None:
-        super().load_state(state)
+    def _restore(self, tree: dict, where: str) -> None:
+        super()._restore(tree, where)
         self._pbufs = None
 
     def __getstate__(self):

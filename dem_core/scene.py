@@ -49,13 +49,16 @@ from . import _checks as chk
 from . import materials as mat
 from .kernels import forces, neighbors, stepper
 from .materials import Material
-from .scene_extensions import EXTENSION_STATE_ATTRS, ExtensionsMixin
-from .state import DOF_NAMES, ContactState, ParticleState, WallState
+from .scene_extensions import EXTENSION_STATE, ExtensionsMixin
+from .state import (DOF_NAMES, ContactState, ParticleState, StateEntry, WallState, check_finite,
+                    check_positive, decode_state, encode_state)
 
-#: ``scene_format_version`` that :meth:`Scene.save` writes
-FORMAT_VERSION = 1
-#: ``scene_format_version`` values :meth:`Scene.load` reads
-SUPPORTED_FORMAT_VERSIONS = (1,)
+#: ``scene_format_version`` of the state trees of :meth:`Scene.save_state` (and so of
+#: :meth:`Scene.save`)
+FORMAT_VERSION = 2
+#: ``scene_format_version`` values :meth:`Scene.load` reads (1: the layout of root attributes
+#: and groups of multigrain before state trees)
+SUPPORTED_FORMAT_VERSIONS = (1, 2)
 
 _PARTICLE_FIELDS = [
     Field("position", "particles", (3,), "m", False, "rw"),
@@ -137,49 +140,65 @@ class NonFiniteStateError(FloatingPointError):
     """
 
 
-#: units of the per-particle arrays a checkpoint must hold > 0
+#: units of the per-particle arrays a state must hold > 0
 _POSITIVE_PARTICLE_ARRAYS = {"radius": "m", "mass": "kg", "inertia": "kg m^2", "temperature": "K"}
 
 
-def _check_loaded_values(path: str, s: "Scene", scene_group: dict, attrs: dict) -> None:
-    """Refuse a restored state that no run could have produced (see :meth:`Scene.load`)."""
-    from .io.hdf5 import CheckpointError, check_finite, check_positive
+def _from_version_1(tree: dict, where: str) -> dict:
+    """The state tree of a ``scene_format_version`` 1 checkpoint (root attributes and the
+    groups ``particles``, ``walls``, ``contacts``, ``scene``, ``cell``, ...) in today's layout."""
+    from coupling.io.checkpoint import CheckpointError
 
-    for group, state, item in (("particles", s.particles, "particle"), ("walls", s.walls, "wall"),
-                               ("contacts", s.contacts, "candidate")):
-        for name, values in state.arrays().items():
-            if group == "particles" and name in _POSITIVE_PARTICLE_ARRAYS:
-                check_positive(path, f"{group}/{name}", values, _POSITIVE_PARTICLE_ARRAYS[name], item)
-            else:
-                check_finite(path, f"{group}/{name}", values, item)
-    for group, state, item in (("particles", s.particles, "particle"), ("walls", s.walls, "wall")):
-        if state.group_mask.size and state.group_mask.min() == 0:
-            k = int(np.argmin(state.group_mask))
-            raise CheckpointError(f"{path!r}: {group}/group_mask of {item} {k} must be a positive "
-                                  f"32-bit mask, got 0")
-    if s.particles.n and int(s.particles.blocked.max()) > 63:
-        k = int(np.argmax(s.particles.blocked))
-        raise CheckpointError(f"{path!r}: particles/blocked of particle {k} must be a DOF mask "
-                              f"0..63, got {int(s.particles.blocked[k])}")
-    if s.walls.n:
-        length = np.linalg.norm(s.walls.normal, axis=1)
-        bad = np.abs(length - 1.0) > 1e-9
-        if bad.any():
-            k = int(np.argmax(bad))
-            raise CheckpointError(f"{path!r}: walls/normal of wall {k} must be a unit vector, "
-                                  f"got {s.walls.normal[k].tolist()!r}")
-    for key in ("reference", "wall_reference"):
-        check_finite(path, f"scene/{key}", scene_group[key], "row")
-    for key in ("time", "dt", "verlet_distance"):
-        value = attrs[key]
-        if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value) \
-                or (key == "time" and value < 0) or (key != "time" and value <= 0 and value != -1):
-            rule = ">= 0 s" if key == "time" else "> 0 (or -1: not set)"
-            raise CheckpointError(f"{path!r}: attribute {key} must be finite and {rule}, got {value!r}")
-    for key in ("step_count", "rebuild_count"):
-        value = attrs[key]
-        if isinstance(value, bool) or not isinstance(value, int) or value < 0:
-            raise CheckpointError(f"{path!r}: attribute {key} must be an int >= 0, got {value!r}")
+    old = dict(tree)
+    out = {key: old.pop(key) for key in ("particles", "walls", "contacts", "bonds", "clumps", "facets")
+           if key in old}
+    scene = old.pop("scene", {})
+    if not isinstance(scene, dict):
+        raise CheckpointError(f"{where}: scene must be a group, got {scene!r}")
+    out.update(scene)
+    for key in ("materials", "boxes", "energy"):
+        if key not in old:
+            raise CheckpointError(f"{where}: attribute {key!r} is missing")
+        try:
+            out[key] = json.loads(old.pop(key))
+        except (TypeError, ValueError) as error:
+            raise CheckpointError(f"{where}: attribute materials, boxes or energy is not valid JSON: "
+                                  f"{error}") from error
+    if isinstance(out["boxes"], list) and all(isinstance(b, list) and len(b) == 6 for b in out["boxes"]):
+        out["boxes"] = np.array(out["boxes"], dtype=np.int64).reshape(-1, 6)
+    for key in ("time", "step_count", "damping", "rebuild_count", "parallel_threshold"):
+        if key in old:
+            out[key] = old.pop(key)
+    for key in ("verlet_distance", "dt"):           # -1: not set
+        if key in old:
+            value = old.pop(key)
+            out[key] = None if value == -1 else value
+    for key in ("track_energy", "need_rebuild"):    # stored as 0 / 1
+        if key in old:
+            value = old.pop(key)
+            out[key] = bool(value) if isinstance(value, int) else value
+    out.setdefault("parallel_threshold", 2000)
+    cell = old.pop("cell", None)
+    if cell is not None:
+        if not isinstance(cell, dict):
+            raise CheckpointError(f"{where}: cell must be a group, got {cell!r}")
+        cell = dict(cell)
+        for key in ("pair_shift", "h_ref_inv"):
+            if key in cell:
+                out[key] = cell.pop(key)
+        control = {"gain": old.pop("control_gain", 0.3), "max_rate": old.pop("control_max_rate", 0.0)}
+        for key in ("mask", "target"):
+            if f"control_{key}" in cell:
+                control[key] = cell.pop(f"control_{key}")
+        out["control"] = control
+        out["cell"] = cell
+    for key in ("threads", "periodic", "scene_format_version"):
+        old.pop(key, None)
+    if old:
+        raise CheckpointError(f"{where}: unknown item {sorted(old)[0]!r} in a scene_format_version 1 "
+                              f"checkpoint")
+    out["scene_format_version"] = FORMAT_VERSION
+    return out
 
 
 class Scene(ExtensionsMixin):
@@ -1171,42 +1190,111 @@ class Scene(ExtensionsMixin):
         self._write_extensions_vtk(folder, pvd, k)  # facets, bonds
         return os.path.join(folder, name)
 
-    def save(self, path: str) -> None:
-        """Checkpoint everything needed to continue into an HDF5 file (atomic write)."""
-        from .io.hdf5 import save_checkpoint
+    # ------------------------------------------------------------------ state
+    #: the state of a scene, declared once: every attribute a step reads or a run accumulates
+    #: (see :class:`~dem_core.state.StateEntry`); it drives :meth:`save_state`,
+    #: :meth:`load_state`, :meth:`save` and :meth:`load`
+    _STATE = (
+        StateEntry("particles", "arrays", ParticleState),
+        StateEntry("walls", "arrays", WallState),
+        StateEntry("contacts", "arrays", ContactState),
+        *EXTENSION_STATE,
+        StateEntry("materials", "materials"),
+        StateEntry("boxes", "rows", shape=(None, 6)),
+        StateEntry("gravity", "array", dtype=np.float64, shape=(3,)),
+        StateEntry("damping", "float"),
+        StateEntry("verlet_distance", "float?"),
+        StateEntry("track_energy", "bool"),
+        StateEntry("time", "float"),
+        StateEntry("step_count", "int"),
+        StateEntry("dt", "float?"),
+        StateEntry("rebuild_count", "int"),
+        StateEntry("parallel_threshold", "int"),
+        StateEntry("_energy", "numbers"),
+        StateEntry("_need_rebuild", "bool"),
+        StateEntry("_reference", "array", dtype=np.float64, shape=(None, 3)),
+        StateEntry("_wall_reference", "array", dtype=np.float64, shape=(None, 3)),
+        StateEntry("_pair_start", "array", dtype=np.int64, shape=(None,)),
+        StateEntry("_wall_start", "array", dtype=np.int64, shape=(None,)),
+    )
+    #: attributes that are not state, and why (tests/test_scene_state.py checks that every
+    #: attribute of a scene is in :attr:`_STATE` or here)
+    _NOT_STATE = {
+        "exchange": "the coupling interface over this scene, made by __init__",
+        "name": "the participant name, not state",
+        "_callbacks": "functions; load_state keeps the scene's own",
+        "_table": "derived: materials.pair_table(materials)",
+        "_critical_dt": "derived, cached: critical_dt()",
+        "_bufs": "scratch and per-thread accumulators (energy folded first), restart from zero",
+        "_external_dirty": "derived, cached: whether external forces are non-zero",
+        "_external_nonzero": "derived, cached: whether external forces are non-zero",
+        "_vtk_series": "output files; write_vtk resumes its .pvd after a load",
+        "_touching_cache": "derived, cached: touching pairs of the current state",
+        "_write_snapshot": "exchange writes since the last step; a restored state has none",
+        "_writes": "count of exchange writes, a cache key",
+    }
+    #: ``kind`` of the checkpoint files :meth:`save` writes
+    CHECKPOINT_KIND = "dem.scene"
 
+    def save_state(self) -> dict:
+        """The state of the scene as a state tree (:mod:`coupling.io.checkpoint`).
+
+        Returns
+        -------
+        dict
+            ``{key: value}`` for every entry of ``_STATE`` (the particle, wall,
+            contact, bond, clump and facet arrays, the materials as their
+            parameter dicts, boxes, clock, dt, energy accumulators, folded from
+            the per-thread buffers first, and the candidate-list references and
+            row starts), plus ``scene_format_version``
+            (:data:`FORMAT_VERSION`): arrays, scalars, None, dicts and lists
+            only, sharing no array with the scene. Callbacks, VTK series and
+            scratch buffers are not included (``_NOT_STATE``).
+
+        Notes
+        -----
+        :meth:`load_state` of this tree (or of what
+        :func:`coupling.io.checkpoint.read_checkpoint` gives back after
+        :meth:`save`), then the same steps, reproduce the run bit for bit (same
+        thread count).
+        """
         self._fold_energy()
-        groups = {
-            "particles": self.particles.arrays(),
-            "walls": self.walls.arrays(),
-            "contacts": self.contacts.arrays(),
-            "scene": {"gravity": self.gravity, "reference": self._reference,
-                      "wall_reference": self._wall_reference, "pair_start": self._pair_start,
-                      "wall_start": self._wall_start},
-            **self._extension_groups(),
-        }
-        attrs = {
-            "time": self.time, "step_count": self.step_count, "damping": self.damping,
-            "verlet_distance": -1.0 if self.verlet_distance is None else self.verlet_distance,
-            "track_energy": int(self.track_energy), "need_rebuild": int(self._need_rebuild),
-            "rebuild_count": self.rebuild_count, "dt": -1.0 if self.dt is None else self.dt,
-            "materials": json.dumps([m.to_dict() for m in self.materials]),
-            "boxes": json.dumps(self.boxes), "energy": json.dumps(self._energy),
-            "threads": get_num_threads(), "scene_format_version": FORMAT_VERSION,
-            "parallel_threshold": self.parallel_threshold,
-        }
-        self._extend_checkpoint(groups, attrs)
-        save_checkpoint(os.fspath(path), groups, attrs)
+        tree = encode_state(self._STATE, self)
+        tree["scene_format_version"] = FORMAT_VERSION
+        return tree
 
-    def _extend_checkpoint(self, groups: dict, attrs: dict) -> None:
-        """Hook for subclasses: add groups/attributes to a checkpoint before it is written."""
+    def load_state(self, state: dict) -> None:
+        """Restore a state tree of :meth:`save_state` (which may be loaded again later).
+
+        The tree is checked as :meth:`load` checks a file; nothing is changed
+        when it is refused. Per-thread buffers restart from zero (as after
+        :meth:`load`) and the next :meth:`write_vtk` resumes its ``.pvd``
+        series, dropping frames after the restored time. Callbacks are kept.
+
+        Raises
+        ------
+        dem_core.io.CheckpointError
+            A ``ValueError`` naming the item, as :meth:`load`.
+        """
+        self._restore(state, f"{type(self).__name__}.load_state")
+
+    def save(self, path: str) -> None:
+        """Write :meth:`save_state` to the HDF5 checkpoint `path` (atomically).
+
+        The file is :func:`coupling.io.checkpoint.write_checkpoint` of the state
+        tree, of kind :attr:`CHECKPOINT_KIND`, readable with h5py alone.
+        """
+        from coupling.io.checkpoint import write_checkpoint
+
+        write_checkpoint(os.fspath(path), self.save_state(), kind=self.CHECKPOINT_KIND)
 
     @classmethod
-    def load(cls, path: str, _periodic_ok: bool = False) -> "Scene":
+    def load(cls, path: str) -> "Scene":
         """Restore a scene written by :meth:`save` (callbacks are not stored).
 
         Every state :meth:`save` writes is read back, before or after the first
         step, and the restored scene continues bit for bit (same thread count).
+        Files of ``scene_format_version`` 1 are read too.
 
         Raises
         ------
@@ -1214,7 +1302,9 @@ class Scene(ExtensionsMixin):
             If `path` does not exist.
         dem_core.io.CheckpointError
             A ``ValueError`` naming the file: if it is corrupted or truncated
-            (the HDF5 error is chained), not a multigrain DEM checkpoint, of a
+            (the HDF5 error is chained), not a multigrain DEM checkpoint (of
+            this class: a periodic scene is loaded with
+            :meth:`dem_core.cell.PeriodicScene.load`), of a
             ``scene_format_version`` other than :data:`SUPPORTED_FORMAT_VERSIONS`,
             or if an item is missing, has the wrong dtype or shape, or holds an
             invalid value: non-finite positions, velocities, forces or wall
@@ -1222,146 +1312,141 @@ class Scene(ExtensionsMixin):
             indices out of range. The message names the item and, for
             per-particle arrays, the first bad particle and its value.
         """
-        from .io.hdf5 import load_checkpoint
+        from coupling.io.checkpoint import checkpoint_kind, read_checkpoint
 
         path = os.fspath(path)
-        groups, attrs = load_checkpoint(path)
-        return cls._restore(path, groups, attrs, _periodic_ok)
+        tree = read_checkpoint(path)
+        cls._check_kind(repr(path), checkpoint_kind(path), tree)
+        scene = cls._empty()
+        scene._restore(tree, repr(path))
+        return scene
 
     @classmethod
-    def _restore(cls, path: str, groups: dict, attrs: dict, periodic_ok: bool = False) -> "Scene":
-        """A scene from the groups and attributes of a checkpoint (see :meth:`load`)."""
-        from dataclasses import fields as dc_fields
+    def _empty(cls) -> "Scene":
+        """A scene whose state :meth:`_restore` replaces."""
+        return cls()
 
-        from .io.hdf5 import CheckpointError
+    @classmethod
+    def _check_kind(cls, where: str, kind: str | None, tree: dict) -> None:
+        """Refuse a checkpoint of another kind (``kind`` None: a version-1 file)."""
+        from coupling.io.checkpoint import CheckpointError
 
-        need = {"particles", "walls", "contacts", "scene"}
-        if not need <= set(groups) or "materials" not in attrs:
-            raise CheckpointError(f"{path!r} is a multigrain checkpoint but not of a DEM scene")
+        if kind is None:
+            if "particles" not in tree or "materials" not in tree:
+                raise CheckpointError(f"{where} is a multigrain checkpoint but not of a DEM scene")
+            kind = "dem.periodic_scene" if tree.get("periodic") else cls.CHECKPOINT_KIND
+        if kind == "dem.periodic_scene" and kind != cls.CHECKPOINT_KIND:
+            raise CheckpointError(f"{where} holds a periodic scene; load it with "
+                                  "dem_core.cell.PeriodicScene.load")
+        if kind != cls.CHECKPOINT_KIND:
+            raise CheckpointError(f"{where} is a {kind!r} checkpoint, not of a DEM scene "
+                                  f"({cls.CHECKPOINT_KIND!r})")
+
+    def _restore(self, tree: dict, where: str) -> None:
+        """Set the state of the state tree `tree` (named `where` in messages), checked first."""
+        from coupling.io.checkpoint import CheckpointError
+
+        if not isinstance(tree, dict):
+            raise CheckpointError(f"{where}: a state must be a dict from save_state(), got "
+                                  f"{type(tree).__name__}")
         supported = ", ".join(map(str, SUPPORTED_FORMAT_VERSIONS))
-        if "scene_format_version" not in attrs:
-            raise CheckpointError(f"{path!r} has no scene_format_version attribute; this multigrain "
+        if "scene_format_version" not in tree:
+            raise CheckpointError(f"{where} has no scene_format_version item; this multigrain "
                                   f"reads scene_format_version {supported}")
-        version = attrs["scene_format_version"]
+        version = tree["scene_format_version"]
         if isinstance(version, bool) or not isinstance(version, int) or version not in SUPPORTED_FORMAT_VERSIONS:
             newer = isinstance(version, int) and not isinstance(version, bool) and version > FORMAT_VERSION
             raise CheckpointError(
-                f"{path!r} has scene_format_version {version!r}; this multigrain reads "
+                f"{where} has scene_format_version {version!r}; this multigrain reads "
                 f"scene_format_version {supported}"
                 + ("; it was written by a newer multigrain: upgrade multigrain" if newer else ""))
-        if attrs.get("periodic") and not periodic_ok:
-            raise CheckpointError(f"{path!r} holds a periodic scene; load it with "
-                                  "dem_core.cell.PeriodicScene.load")
-        for key in ("time", "step_count", "damping", "verlet_distance", "track_energy", "need_rebuild",
-                    "rebuild_count", "dt", "boxes", "energy"):
-            if key not in attrs:
-                raise CheckpointError(f"{path!r}: attribute {key!r} is missing")
+        if version == 1:
+            tree = _from_version_1(tree, where)
+        tree = {key: value for key, value in tree.items() if key != "scene_format_version"}
+        values = decode_state(self._STATE, tree, where)
+        self._check_state(values, where)
+        for attr, value in values.items():
+            setattr(self, attr, value)
+        self._table = mat.pair_table(self.materials)
+        self._critical_dt = None
+        self._bufs = None  # scratch and per-thread accumulators restart from zero
+        self._external_dirty = True
+        for key in ("_vtk_series", "_touching_cache", "_write_snapshot"):
+            self.__dict__.pop(key, None)  # the next write_vtk resumes its .pvd, dropping later frames
 
-        def checked(group: str, cls_, counts: dict[str, int]):
-            values = {}
-            template = cls_()
-            for f in dc_fields(cls_):
-                if f.name not in groups[group]:
-                    raise CheckpointError(f"{path!r}: dataset {group}/{f.name} is missing")
-                arr = np.ascontiguousarray(groups[group][f.name])
-                ref = getattr(template, f.name)
-                if arr.dtype != ref.dtype or arr.shape[1:] != ref.shape[1:]:
-                    raise CheckpointError(
-                        f"{path!r}: dataset {group}/{f.name} has dtype {arr.dtype} shape "
-                        f"{arr.shape}, expected {ref.dtype} (n{', ' if ref.ndim > 1 else ''}"
-                        f"{', '.join(map(str, ref.shape[1:]))})")
-                values[f.name] = arr
-            for name, arr in values.items():
-                n = counts.get(name, counts.get("*"))
-                if n is not None and arr.shape[0] != n and not (name.endswith("rolling") and arr.shape[0] == 0):
-                    raise CheckpointError(f"{path!r}: dataset {group}/{name} has {arr.shape[0]} rows, "
-                                          f"expected {n}")
-            return cls_(**values)
+    def _check_state(self, v: dict, where: str) -> None:
+        """Refuse decoded state values `v` that no run could have produced (see :meth:`load`)."""
+        from coupling.io.checkpoint import CheckpointError
 
-        n = groups["particles"].get("position", np.zeros((0, 3))).shape[0]
-        m = groups["walls"].get("point", np.zeros((0, 3))).shape[0]
-        sc = groups["scene"]
-        if "gravity" not in sc:
-            raise CheckpointError(f"{path!r}: dataset scene/gravity is missing")
-        gravity = np.asarray(sc["gravity"])
-        if gravity.shape != (3,) or gravity.dtype.kind != "f" or not np.all(np.isfinite(gravity)):
-            raise CheckpointError(f"{path!r}: dataset scene/gravity must be 3 finite numbers, "
-                                  f"got {gravity.tolist()!r}")
-        damping = attrs["damping"]
-        if isinstance(damping, bool) or not isinstance(damping, (int, float)) or not 0.0 <= damping < 1.0:
-            raise CheckpointError(f"{path!r}: attribute damping must lie in [0, 1), got {damping!r}")
-        s = cls(gravity=gravity, damping=float(damping))
-        s.particles = checked("particles", ParticleState, {"*": n})
-        s.walls = checked("walls", WallState, {"*": m})
-        cg = groups["contacts"]
-        n_p = cg.get("pair_i", np.zeros(0)).shape[0]
-        n_w = cg.get("wall_particle", np.zeros(0)).shape[0]
-        s.contacts = checked("contacts", ContactState, {
-            "pair_i": n_p, "pair_j": n_p, "shear": n_p, "rolling": n_p, "pair_force": n_p,
-            "wall_particle": n_w, "wall_index": n_w, "wall_shear": n_w, "wall_rolling": n_w, "wall_force": n_w})
-        need_rebuild = bool(int(attrs["need_rebuild"]))
-        for key, rows in (("reference", n), ("wall_reference", m), ("pair_start", None), ("wall_start", None)):
-            if key not in sc:
-                raise CheckpointError(f"{path!r}: dataset scene/{key} is missing")
-            if rows is None:
-                continue
-            # the references of the last list rebuild; unused (and of any length) until the next
-            # rebuild when one is due, e.g. in a scene saved before its first step
-            shape = sc[key].shape
-            if len(shape) != 2 or shape[1] != 3 or (not need_rebuild and shape[0] != rows):
-                expected = "(k, 3)" if need_rebuild else f"({rows}, 3)"
-                raise CheckpointError(f"{path!r}: dataset scene/{key} has shape {shape}, expected {expected}")
-        try:
-            stored = {key: json.loads(attrs[key]) for key in ("materials", "boxes", "energy")}
-        except (TypeError, ValueError) as error:
-            raise CheckpointError(f"{path!r}: attribute materials, boxes or energy is not valid JSON: "
-                                  f"{error}") from error
-        boxes = stored["boxes"]
-        if not isinstance(boxes, list) or not all(
-                isinstance(b, list) and len(b) == 6
-                and all(isinstance(w, int) and not isinstance(w, bool) and 0 <= w < m for w in b)
-                for b in boxes):
-            raise CheckpointError(f"{path!r}: attribute boxes must list 6 wall ids in 0..{m - 1} per box, "
-                                  f"got {boxes!r}")
-        energy = stored["energy"]
-        if not isinstance(energy, dict) or not set(energy) <= set(_ENERGY_KEYS) or not all(
-                isinstance(v, (int, float)) and not isinstance(v, bool) for v in energy.values()):
-            raise CheckpointError(f"{path!r}: attribute energy must map energy terms to numbers, "
-                                  f"got {energy!r}")
-        if not isinstance(stored["materials"], list):
-            raise CheckpointError(f"{path!r}: attribute materials must be a list, got {stored['materials']!r}")
-        n_materials = len(stored["materials"])
-        for group, ids in (("particles", s.particles.material), ("walls", s.walls.material)):
+        ps, ws, cs = v["particles"], v["walls"], v["contacts"]
+        n, m = ps.position.shape[0], ws.point.shape[0]
+        n_p, n_w = cs.pair_i.shape[0], cs.wall_particle.shape[0]
+        rows = {"particles": (ps, {"*": n}), "walls": (ws, {"*": m}),
+                "contacts": (cs, {"pair_i": n_p, "pair_j": n_p, "shear": n_p, "rolling": n_p,
+                                  "pair_force": n_p, "wall_particle": n_w, "wall_index": n_w,
+                                  "wall_shear": n_w, "wall_rolling": n_w, "wall_force": n_w})}
+        for key, (state, counts) in rows.items():
+            for name, arr in state.arrays().items():
+                k = counts.get(name, counts.get("*"))
+                if arr.shape[0] != k and not (name.endswith("rolling") and arr.shape[0] == 0):
+                    raise CheckpointError(f"{where}: {key}/{name} has {arr.shape[0]} rows, expected {k}")
+        if not np.all(np.isfinite(v["gravity"])):
+            raise CheckpointError(f"{where}: gravity must be 3 finite numbers, got {v['gravity'].tolist()!r}")
+        if not 0.0 <= v["damping"] < 1.0:
+            raise CheckpointError(f"{where}: damping must lie in [0, 1), got {v['damping']!r}")
+        boxes = v["boxes"]
+        if not all(0 <= w < m for b in boxes for w in b):
+            raise CheckpointError(f"{where}: boxes must list 6 wall ids in 0..{m - 1} per box, got {boxes!r}")
+        if not set(v["_energy"]) <= set(_ENERGY_KEYS):
+            raise CheckpointError(f"{where}: energy must map energy terms {_ENERGY_KEYS} to numbers, "
+                                  f"got {v['_energy']!r}")
+        n_materials = len(v["materials"])
+        for key, ids in (("particles", ps.material), ("walls", ws.material)):
             if ids.size and (ids.max() >= n_materials or ids.min() < 0):
-                raise CheckpointError(f"{path!r}: {group} material ids do not match the stored materials")
-        if (n_p and (s.contacts.pair_j.max() >= n or s.contacts.pair_i.min() < 0)) or \
-                (n_w and (s.contacts.wall_index.max() >= m or s.contacts.wall_particle.max() >= n)):
-            raise CheckpointError(f"{path!r}: contact indices out of range")
-        _check_loaded_values(path, s, sc, attrs)
-        vd = float(attrs["verlet_distance"])
-        s.verlet_distance = None if vd < 0 else vd
-        s.track_energy = bool(int(attrs["track_energy"]))
-        try:
-            s.materials = [Material(**d) for d in stored["materials"]]
-        except (TypeError, ValueError) as error:
-            raise CheckpointError(f"{path!r}: stored materials are invalid: {error}") from error
-        s._table = mat.pair_table(s.materials)
-        s._load_extensions(groups, path)
-        s._reference = np.ascontiguousarray(sc["reference"])
-        s._wall_reference = np.ascontiguousarray(sc["wall_reference"])
-        s._pair_start = np.ascontiguousarray(sc["pair_start"], dtype=np.int64)
-        s._wall_start = np.ascontiguousarray(sc["wall_start"], dtype=np.int64)
-        s.time = float(attrs["time"])
-        s.step_count = int(attrs["step_count"])
-        s.rebuild_count = int(attrs["rebuild_count"])
-        dt = float(attrs["dt"])
-        s.dt = None if dt < 0 else dt
-        s.boxes = boxes
-        s._energy.update(energy)
-        s._need_rebuild = need_rebuild or s._reference.shape != (n, 3) or s._wall_reference.shape != (m, 3)
-        if "parallel_threshold" in attrs:
-            s.parallel_threshold = int(attrs["parallel_threshold"])
-        return s
+                raise CheckpointError(f"{where}: {key} material ids do not match the stored materials")
+        if (n_p and (cs.pair_j.max() >= n or cs.pair_i.min() < 0)) or \
+                (n_w and (cs.wall_index.max() >= m or cs.wall_particle.max() >= n
+                          or cs.wall_index.min() < 0 or cs.wall_particle.min() < 0)):
+            raise CheckpointError(f"{where}: contact indices out of range")
+        for key, state, item in (("particles", ps, "particle"), ("walls", ws, "wall"),
+                                 ("contacts", cs, "candidate")):
+            for name, values in state.arrays().items():
+                if key == "particles" and name in _POSITIVE_PARTICLE_ARRAYS:
+                    check_positive(where, f"{key}/{name}", values, _POSITIVE_PARTICLE_ARRAYS[name], item)
+                else:
+                    check_finite(where, f"{key}/{name}", values, item)
+        for key, state, item in (("particles", ps, "particle"), ("walls", ws, "wall")):
+            if state.group_mask.size and state.group_mask.min() == 0:
+                k = int(np.argmin(state.group_mask))
+                raise CheckpointError(f"{where}: {key}/group_mask of {item} {k} must be a positive "
+                                      f"32-bit mask, got 0")
+        if n and int(ps.blocked.max()) > 63:
+            k = int(np.argmax(ps.blocked))
+            raise CheckpointError(f"{where}: particles/blocked of particle {k} must be a DOF mask "
+                                  f"0..63, got {int(ps.blocked[k])}")
+        if m:
+            bad = np.abs(np.linalg.norm(ws.normal, axis=1) - 1.0) > 1e-9
+            if bad.any():
+                k = int(np.argmax(bad))
+                raise CheckpointError(f"{where}: walls/normal of wall {k} must be a unit vector, "
+                                      f"got {ws.normal[k].tolist()!r}")
+        # the references of the last list rebuild; unused (and of any length) until the next
+        # rebuild when one is due, e.g. in a scene saved before its first step
+        for attr, k in (("_reference", n), ("_wall_reference", m)):
+            check_finite(where, attr[1:], v[attr], "row")
+            if not v["_need_rebuild"] and v[attr].shape[0] != k:
+                raise CheckpointError(f"{where}: {attr[1:]} has shape {v[attr].shape}, expected ({k}, 3)")
+        for attr in ("time", "dt", "verlet_distance"):
+            value = v[attr]
+            if value is None and attr != "time":
+                continue
+            if not math.isfinite(value) or (attr == "time" and value < 0) or (attr != "time" and value <= 0):
+                rule = ">= 0 s" if attr == "time" else f"> 0 {'s' if attr == 'dt' else 'm'} (or None: not set)"
+                raise CheckpointError(f"{where}: {attr} must be finite and {rule}, got {value!r}")
+        for attr in ("step_count", "rebuild_count", "parallel_threshold"):
+            if v[attr] < 0:
+                raise CheckpointError(f"{where}: {attr} must be an int >= 0, got {v[attr]!r}")
+        self._check_extension_state(v, where)
 
     def __repr__(self) -> str:
         return (f"Scene(n_particles={self.particles.n}, n_walls={self.walls.n}, "
@@ -1370,13 +1455,6 @@ class Scene(ExtensionsMixin):
     # ------------------------------------------------------- coupling participant
     #: participant name seen by :class:`coupling.manager.CouplingManager` (set per scene to couple several)
     name = "dem"
-
-    #: attributes copied by :meth:`save_state`: the SoA dataclasses, clock, energy
-    #: accumulators, candidate-list references and everything a step reads
-    _STATE_ATTRS = ("particles", "walls", "contacts", "materials", "boxes", "gravity", "damping",
-                    "verlet_distance", "track_energy", "time", "step_count", "dt", "rebuild_count",
-                    "_table", "_pair_start", "_wall_start", "_reference", "_wall_reference",
-                    "_need_rebuild", "_critical_dt", "_energy", "parallel_threshold") + EXTENSION_STATE_ATTRS
 
     def max_dt(self) -> float:
         """Largest step [s] a coupling manager may take: :meth:`_default_dt`
@@ -1387,52 +1465,3 @@ class Scene(ExtensionsMixin):
         """``n_steps`` steps of ``dt`` [s] in one call, as many :meth:`step` calls
         (callbacks included) would do; for a coupling manager's fixed sub-steps."""
         self.run(n_steps, dt, progress=False)
-
-    def save_state(self) -> dict:
-        """In-memory snapshot for implicit coupling iterations and coupled checkpoints.
-
-        Returns
-        -------
-        dict
-            ``copy.deepcopy`` of the particle, wall and contact state dataclasses,
-            the materials and boxes, time, step count, dt, the energy accumulators
-            (folded from the per-thread buffers first, as :meth:`save` does), the
-            candidate-list references and row starts, and the flags a step reads
-            (see ``_STATE_ATTRS``). Shares no array with the scene and pickles.
-            Callbacks, VTK series and scratch buffers are not included.
-
-        Notes
-        -----
-        :meth:`load_state` of this snapshot, then the same steps, reproduce the
-        run bit for bit (same thread count), as :meth:`save` / :meth:`load` do.
-        """
-        import copy
-
-        self._fold_energy()
-        return copy.deepcopy({key: getattr(self, key) for key in self._STATE_ATTRS})
-
-    def load_state(self, state: dict) -> None:
-        """Restore a snapshot of :meth:`save_state` (which may be loaded again later).
-
-        Per-thread buffers restart from zero (as after :meth:`load`) and the next
-        :meth:`write_vtk` resumes its ``.pvd`` series, dropping frames after the
-        restored time. Callbacks are kept.
-
-        Raises
-        ------
-        ValueError
-            If ``state`` is not a dict from :meth:`save_state` (names the missing key).
-        """
-        import copy
-
-        if not isinstance(state, dict):
-            raise ValueError(f"state must be a dict from Scene.save_state(), got {type(state).__name__}")
-        missing = [key for key in self._STATE_ATTRS if key not in state]
-        if missing:
-            raise ValueError(f"state from Scene.save_state() lacks {missing[0]!r}")
-        for key, value in copy.deepcopy(state).items():
-            if key in self._STATE_ATTRS:
-                setattr(self, key, value)
-        self._bufs = None  # scratch and per-thread accumulators restart from zero, as after load()
-        self._external_dirty = True
-        self.__dict__.pop("_vtk_series", None)  # the next write_vtk resumes its .pvd, dropping later frames

@@ -16,8 +16,10 @@ each stored as a SoA dataclass next to the particle, wall and contact states:
 A scene that has none of them steps exactly as before (the fused
 :func:`~dem_core.kernels.stepper.advance` and its linear fast path); one that
 has any steps with :func:`~dem_core.kernels.stepper_extended.advance_extended`.
-All three are saved in checkpoints (:meth:`Scene.save` / :meth:`Scene.load`,
-:meth:`Scene.save_state`), so restarts continue bit for bit, and written by
+All three are entries of the scene's declared state (``EXTENSION_STATE``, in
+``Scene._STATE``): :meth:`Scene.save_state` / :meth:`Scene.save` store them and
+:meth:`Scene.load_state` / :meth:`Scene.load` check and restore them, so restarts
+continue bit for bit, and written by
 :meth:`Scene.write_vtk` (``facets.pvd``, ``bonds.pvd``).
 
 Energy tracking (``track_energy=True``) includes the elastic energy of bonds
@@ -46,10 +48,14 @@ from .clumps import ClumpState, mass_properties, quaternion_from_matrix, rotatio
 from .facets import FacetState, mesh_triangles, read_surface_mesh
 from .kernels import facets as kfacets
 from .kernels import neighbors, stepper_extended
+from .state import StateEntry, check_finite, check_positive
 
-#: state attributes added to ``Scene._STATE_ATTRS`` (copied by save_state)
-EXTENSION_STATE_ATTRS = ("bonds", "clumps", "facets")
-#: arrays of a checkpoint that may hold non-finite values: breakage time and place of intact
+#: entries of ``Scene._STATE`` (optional: files written before bonds, clumps and facets existed
+#: have none)
+EXTENSION_STATE = (StateEntry("bonds", "arrays", BondState, optional=True),
+                   StateEntry("clumps", "arrays", ClumpState, optional=True),
+                   StateEntry("facets", "arrays", FacetState, optional=True))
+#: arrays of a state that may hold non-finite values: breakage time and place of intact
 #: bonds (NaN) and the strengths of unbreakable bonds (inf)
 _NOT_FINITE_OK = {("bonds", name) for name in ("break_time", "break_position", "fn_max", "fs_max",
                                                "mb_max", "mt_max")}
@@ -574,50 +580,48 @@ class ExtensionsMixin:
             self._fold_energy()
 
     # ------------------------------------------------------------- output/io
-    def _extension_groups(self) -> dict:
-        return {"bonds": self.bonds.arrays(), "clumps": self.clumps.arrays(), "facets": self.facets.arrays()}
+    def _check_extension_state(self, v: dict, where: str) -> None:
+        """Refuse decoded bonds, clumps and facets (in the state values `v` of
+        :meth:`Scene._check_state`) with indices out of range or invalid values."""
+        from coupling.io.checkpoint import CheckpointError
 
-    def _load_extensions(self, groups: dict, path: str) -> None:
-        """Restore bonds, clumps and facets of a checkpoint (absent groups: none)."""
-        from dataclasses import fields as dc_fields
-
-        from .io.hdf5 import CheckpointError, check_finite, check_positive
-
-        for group, cls_ in (("bonds", BondState), ("clumps", ClumpState), ("facets", FacetState)):
-            if group not in groups:
-                setattr(self, group, cls_())
-                continue
-            template = cls_()
-            values = {}
-            for f in dc_fields(cls_):
-                if f.name not in groups[group]:
-                    raise CheckpointError(f"{path!r}: dataset {group}/{f.name} is missing")
-                arr = np.ascontiguousarray(groups[group][f.name])
-                ref = getattr(template, f.name)
-                if arr.dtype != ref.dtype or arr.shape[1:] != ref.shape[1:]:
-                    raise CheckpointError(f"{path!r}: dataset {group}/{f.name} has dtype {arr.dtype} shape "
-                                          f"{arr.shape}, expected {ref.dtype} (n, "
-                                          f"{', '.join(map(str, ref.shape[1:]))})")
-                values[f.name] = arr
-            setattr(self, group, cls_(**values))
-        n = self.particles.n
-        bs, cs, fs = self.bonds, self.clumps, self.facets
+        n = v["particles"].n
+        bs, cs, fs = v["bonds"], v["clumps"], v["facets"]
+        for key, state, counts in (
+                ("bonds", bs, {"*": bs.n}),
+                ("clumps", cs, {"member_start": cs.n + 1, "members": cs.members.shape[0],
+                                "member_offset": cs.members.shape[0],
+                                "member_orientation": cs.members.shape[0], "*": cs.n}),
+                ("facets", fs, {"vertices": fs.vertices.shape[0], "vertex_local": fs.vertices.shape[0],
+                                "vertex_mesh": fs.vertices.shape[0],
+                                "vertex_reference": fs.vertices.shape[0],
+                                **dict.fromkeys(("triangles", "facet_mesh", "material", "group_mask", "force"),
+                                                fs.n),
+                                **{k: fs.n_meshes for k in ("mesh_center", "mesh_velocity",
+                                                           "mesh_angular_velocity", "mesh_orientation",
+                                                           "mesh_force", "mesh_torque")},
+                                "*": fs.particle.shape[0]})):
+            for name, arr in state.arrays().items():
+                k = counts.get(name, counts["*"])
+                if arr.shape[0] != k and not (name == "rolling" and arr.shape[0] == 0):
+                    raise CheckpointError(f"{where}: {key}/{name} has {arr.shape[0]} rows, expected {k}")
         if (bs.n and (bs.bond_j.max() >= n or bs.bond_i.min() < 0)) or \
-                (cs.members.size and cs.members.max() >= n) or cs.member_start.shape != (cs.n + 1,) or \
-                (fs.triangles.size and fs.triangles.max() >= fs.vertices.shape[0]) or \
+                (cs.members.size and (cs.members.max() >= n or cs.members.min() < 0)) or \
+                cs.member_start.shape != (cs.n + 1,) or \
+                (fs.triangles.size and (fs.triangles.max() >= fs.vertices.shape[0] or fs.triangles.min() < 0)) or \
                 (fs.particle.size and (fs.particle.max() >= n or fs.index.max() >= fs.n)):
-            raise CheckpointError(f"{path!r}: bond, clump or facet indices out of range")
-        if fs.material.size and (fs.material.min() < 0 or fs.material.max() >= len(self.materials)):
-            raise CheckpointError(f"{path!r}: facets material ids do not match the stored materials")
-        for group, state, item in (("bonds", bs, "bond"), ("clumps", cs, "row"), ("facets", fs, "row")):
+            raise CheckpointError(f"{where}: bond, clump or facet indices out of range")
+        if fs.material.size and (fs.material.min() < 0 or fs.material.max() >= len(v["materials"])):
+            raise CheckpointError(f"{where}: facets material ids do not match the stored materials")
+        for key, state, item in (("bonds", bs, "bond"), ("clumps", cs, "row"), ("facets", fs, "row")):
             for name, values in state.arrays().items():
-                if (group, name) in _NOT_FINITE_OK:
+                if (key, name) in _NOT_FINITE_OK:
                     continue
-                if group == "clumps" and name in ("mass", "inertia"):
-                    check_positive(path, f"{group}/{name}", values, "kg" if name == "mass" else "kg m^2",
+                if key == "clumps" and name in ("mass", "inertia"):
+                    check_positive(where, f"{key}/{name}", values, "kg" if name == "mass" else "kg m^2",
                                    "clump")
                 else:
-                    check_finite(path, f"{group}/{name}", values, item)
+                    check_finite(where, f"{key}/{name}", values, item)
 
     def _write_extensions_vtk(self, folder: str, pvd: dict, k: int) -> None:
         import os

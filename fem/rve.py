@@ -39,7 +39,8 @@ import), after Guo & Zhao (2014) [1]_:
   contact-based tangent (:meth:`PeriodicScene.tangent`: the affine, unrelaxed
   stiffness, an upper bound) or the finite-difference one
   (:func:`dem_core.cell.finite_difference_tangent`), selectable;
-* ``save_state``/``load_state``: the scene's (cell, image shifts, contacts);
+* ``save_state``/``load_state``: the scene's state tree
+  (:meth:`PeriodicScene.save_state`: spheres, contacts, cell, image shifts, servo);
 * ``measures``: void ratio, coordination number, mean particle rotation,
   fabric anisotropy;
 * failure (non-finite stress, an increment the cell refuses, a cell too thin
@@ -293,10 +294,12 @@ class DEMRVE:
             raise PointFailure("DEM RVE returned a non-finite stress or tangent (the packing exploded)")
         return stress, np.asarray(tangent, dtype=float)
 
-    def save_state(self):
+    def save_state(self) -> dict:
+        """The state tree of the scene (:meth:`dem_core.cell.PeriodicScene.save_state`)."""
         return self.scene.save_state()
 
-    def load_state(self, state) -> None:
+    def load_state(self, state: dict) -> None:
+        """Restore a tree of :meth:`save_state` (:meth:`dem_core.cell.PeriodicScene.load_state`)."""
         self.scene.load_state(state)
 
     def measures(self) -> dict[str, float]:

@@ -31,8 +31,8 @@ import pytest
 from coupling.io import atomic_write, remove_stale_temporaries, stale_temporary, write_text
 from dem_core import BondParameters, Material, NonFiniteStateError, Scene
 from dem_core.cell import PeriodicScene
-from dem_core.io import (CheckpointError, PVDSeries, load_checkpoint, save_checkpoint,
-                         write_contacts_vtu, write_facets_vtu, write_particles_vtu, write_walls_vtu)
+from coupling.io.checkpoint import read_checkpoint, write_checkpoint
+from dem_core.io import (CheckpointError, PVDSeries, write_contacts_vtu, write_facets_vtu, write_particles_vtu, write_walls_vtu)
 
 pytestmark = pytest.mark.bad_input
 
@@ -81,6 +81,7 @@ def good_files(tmp_path_factory):
     """Valid checkpoints (after some steps) of a box scene, a periodic scene and one with extensions."""
     folder = tmp_path_factory.mktemp("good")
     box = box_scene()
+    box.dt = 0.5 * box.critical_dt()
     box.run(30, progress=False)
     box.save(folder / "box.h5")
     per = PeriodicScene([0.006, 0.006, 0.006], damping=0.1)
@@ -126,6 +127,12 @@ def del_attr(name):
     return edit
 
 
+def set_group_attr(group, name, value):
+    def edit(f):
+        f[group].attrs[name] = value
+    return edit
+
+
 VALUE_CASES = [
     # (file, edit, regex of the message)
     ("box.h5", set_item("particles/position", (3, 0), np.nan),
@@ -158,28 +165,34 @@ VALUE_CASES = [
      r"walls/velocity of wall 5 must be finite, got \[.*inf\]"),
     ("box.h5", set_item("contacts/shear", (0, 0), np.nan),
      r"contacts/shear of candidate 0 must be finite, got \[nan"),
-    ("box.h5", set_item("scene/gravity", 2, np.nan),
-     r"scene/gravity must be 3 finite numbers, got \[0\.0, 0\.0, nan\]"),
-    ("box.h5", set_attr("time", np.nan), r"attribute time must be finite and >= 0 s, got nan"),
-    ("box.h5", set_attr("dt", -0.5), r"attribute dt must be finite and > 0 .*, got -0\.5"),
-    ("box.h5", set_attr("damping", 1.5), r"attribute damping must lie in \[0, 1\), got 1\.5"),
-    ("box.h5", set_attr("step_count", -3), r"attribute step_count must be an int >= 0, got -3"),
+    ("box.h5", set_item("gravity", 2, np.nan),
+     r"gravity must be 3 finite numbers, got \[0\.0, 0\.0, nan\]"),
+    ("box.h5", set_attr("time", np.nan), r"time must be finite and >= 0 s, got nan"),
+    ("box.h5", set_attr("dt", -0.5), r"dt must be finite and > 0 s \(or None: not set\), got -0\.5"),
+    ("box.h5", set_attr("dt", "0.1"), r"dt must be a number, got '0\.1'"),
+    ("box.h5", set_attr("damping", 1.5), r"damping must lie in \[0, 1\), got 1\.5"),
+    ("box.h5", set_attr("step_count", -3), r"step_count must be an int >= 0, got -3"),
+    ("box.h5", set_attr("step_count", 2.5), r"step_count must be an int, got 2\.5"),
     ("box.h5", set_attr("scene_format_version", 99),
-     r"scene_format_version 99; this multigrain reads scene_format_version 1; it was written by "
+     r"scene_format_version 99; this multigrain reads scene_format_version 1, 2; it was written by "
      r"a newer multigrain: upgrade"),
     ("box.h5", set_attr("scene_format_version", 0),
-     r"scene_format_version 0; this multigrain reads scene_format_version 1$"),
+     r"scene_format_version 0; this multigrain reads scene_format_version 1, 2$"),
     ("box.h5", set_attr("scene_format_version", 1.5), r"scene_format_version 1\.5; this multigrain reads"),
     ("box.h5", set_attr("scene_format_version", "1"), r"scene_format_version '1'; this multigrain reads"),
-    ("box.h5", del_attr("scene_format_version"), r"has no scene_format_version attribute"),
-    ("box.h5", set_attr("boxes", "[[0, 1, 2, 3, 4, 9]]"),
-     r"attribute boxes must list 6 wall ids in 0\.\.5 per box, got \[\[0, 1, 2, 3, 4, 9\]\]"),
-    ("box.h5", set_attr("energy", "{\"kinetic\": 1"), r"attribute materials, boxes or energy is not valid JSON"),
+    ("box.h5", del_attr("scene_format_version"), r"has no scene_format_version item"),
+    ("box.h5", set_item("boxes", (0, 5), 9),
+     r"boxes must list 6 wall ids in 0\.\.5 per box, got \[\[0, 1, 2, 3, 4, 9\]\]"),
+    ("box.h5", set_group_attr("energy", "kinetic", "a lot"),
+     r"energy must map names to numbers, got \{.*'kinetic': 'a lot'"),
+    ("box.h5", set_group_attr("energy", "heat", 1.0), r"energy must map energy terms .* got \{.*'heat': 1\.0"),
+    ("box.h5", set_attr("extra", 1.0), r"unknown state item 'extra'"),
+    ("box.h5", set_group_attr("materials/0", "young", -1.0), r"stored materials are invalid: .*young"),
     ("periodic.h5", set_item("cell/hsize", (0, 0), np.nan), r"cell/hsize of row 0 must be finite, got \[nan"),
     ("periodic.h5", set_item("cell/velocity_gradient", (2, 2), np.inf),
      r"cell/velocity_gradient of row 2 must be finite, got \[.*inf\]"),
     ("periodic.h5", set_item("cell/hsize", (0, 0), -0.006), r"cell/hsize is inverted \(det = "),
-    ("periodic.h5", set_attr("control_gain", 2.0), r"attribute control_gain must lie in \(0, 1\], got 2\.0"),
+    ("periodic.h5", set_group_attr("control", "gain", 2.0), r"control/gain must lie in \(0, 1\], got 2\.0"),
     ("periodic.h5", set_item("particles/radius", 1, -1e-3),
      r"particles/radius of particle 1 must be finite and > 0 m, got -0\.001"),
     ("extensions.h5", set_item("bonds/rest", 0, np.nan), r"bonds/rest of bond 0 must be finite, got nan"),
@@ -229,22 +242,36 @@ def test_every_bit_flip_is_refused_or_harmless(good_files, tmp_path):
     refuses the file naming it (checksummed metadata and attributes, Fletcher-32 checksums of
     the arrays). Never a raw h5py error and never silently different data."""
     data = (good_files / "box.h5").read_bytes()
-    reference = load_checkpoint(good_files / "box.h5")
+    reference = read_checkpoint(good_files / "box.h5")
     path = tmp_path / "flipped.h5"
     refused = 0
     for position in np.linspace(0, len(data) - 1, 400).astype(int):
         path.write_bytes(flipped(data, int(position), int(position) % 8))
         try:
-            groups, attrs = load_checkpoint(path)
+            tree = read_checkpoint(path)
         except CheckpointError as error:
             assert "flipped.h5" in str(error)
             refused += 1
             continue
-        assert attrs == reference[1], position
-        for group, arrays in reference[0].items():
-            for name, array in arrays.items():
-                assert np.array_equal(groups[group][name], array), (position, group, name)
+        assert_same_tree(tree, reference, position)
     assert refused >= 80
+
+
+def assert_same_tree(a, b, where=""):
+    """`a` and `b` hold the same items and values (arrays bit for bit)."""
+    assert type(a) is type(b), where
+    if isinstance(a, dict):
+        assert a.keys() == b.keys(), where
+        for key in a:
+            assert_same_tree(a[key], b[key], f"{where}/{key}")
+    elif isinstance(a, (list, tuple)):
+        assert len(a) == len(b), where
+        for k, (x, y) in enumerate(zip(a, b)):
+            assert_same_tree(x, y, f"{where}/{k}")
+    elif isinstance(a, np.ndarray):
+        assert a.dtype == b.dtype and a.shape == b.shape and a.tobytes() == b.tobytes(), where
+    else:
+        assert a == b or (a != a and b != b), where
 
 
 def test_bit_flipped_checkpoint_chains_the_hdf5_error(good_files, tmp_path):
@@ -273,7 +300,7 @@ def test_bit_flip_in_a_file_without_checksums_is_refused(tmp_path):
     assert signature > 0
     path.write_bytes(data[:signature] + b"XXXX" + data[signature + 4:])
     with pytest.raises(CheckpointError, match=r"old\.h5' is corrupted or not a multigrain checkpoint") as info:
-        load_checkpoint(path)
+        read_checkpoint(path)
     assert isinstance(info.value.__cause__, (RuntimeError, OSError))
 
 
@@ -285,10 +312,10 @@ import os, sys
 import numpy as np
 kind, folder, n = sys.argv[1], sys.argv[2], int(sys.argv[3])
 if kind == "hdf5":
-    from dem_core.io.hdf5 import save_checkpoint
+    from coupling.io.checkpoint import write_checkpoint
     path = os.path.join(folder, "target.h5")
     def write(k):
-        save_checkpoint(path, {"data": {"values": np.full(n, float(k))}}, {"version": k})
+        write_checkpoint(path, {"data": {"values": np.full(n, float(k))}, "version": k}, kind="test")
 else:
     from dem_core.io.vtk import write_particles_vtu
     path = os.path.join(folder, "target.vtu")
@@ -307,9 +334,9 @@ TARGETS = {"hdf5": "target.h5", "vtk": "target.vtu"}
 def read_version(kind, path):
     """Version of a complete target file (the same value everywhere), or fail."""
     if kind == "hdf5":
-        groups, attrs = load_checkpoint(path)
-        values = groups["data"]["values"]
-        version = attrs["version"]
+        tree = read_checkpoint(path, kind="test")
+        values = tree["data"]["values"]
+        version = tree["version"]
     else:
         mesh = meshio.read(path)
         values = mesh.point_data["version"]
@@ -364,7 +391,7 @@ def test_killed_writer_leaves_previous_file_and_next_write_removes_its_temporary
         assert read_version(kind, target) >= complete_versions
         before = target.read_bytes()
     assert all(stale_temporary(name) for name in left)
-    save_checkpoint(folder / "next.h5", {"g": {"a": np.zeros(3)}})    # any write in the folder
+    write_checkpoint(folder / "next.h5", {"g": {"a": np.zeros(3)}}, kind="test")    # any write in the folder
     assert not [name for name in os.listdir(folder) if ".tmp-" in name]
     if target.exists():
         assert target.read_bytes() == before
@@ -433,7 +460,7 @@ def _network_series(folder):
 
 
 WRITERS = {
-    "save_checkpoint": lambda folder: save_checkpoint(folder / "target", {"g": {"a": np.ones(2)}}),
+    "write_checkpoint": lambda folder: write_checkpoint(folder / "target", {"g": {"a": np.ones(2)}}, kind="test"),
     "Scene.save": lambda folder: _scene_one_sphere().save(folder / "target"),
     "write_particles_vtu": lambda folder: write_particles_vtu(folder / "target", np.zeros((1, 3)), np.ones(1)),
     "PVDSeries.add": lambda folder: PVDSeries(folder / "target").add(0.0, "x.vtu"),

@@ -7,7 +7,7 @@ time, step count and every energy term): the checkpoint stores every array
 exactly and the restarted run executes the same floating-point operations in
 the same order (same thread count). No tolerance is allowed.
 
-File contract (``dem_core/io/hdf5.py``): the file is replaced atomically
+File contract (``coupling/io/checkpoint.py``): the file is replaced atomically
 (nothing named ``*.tmp-*`` is left behind) and a truncated, corrupted or
 foreign file is refused with a ``ValueError`` naming the file.
 """
@@ -19,7 +19,7 @@ import pytest
 
 from dem_core import BondParameters, Material, Scene
 from dem_core.cell import PeriodicScene
-from dem_core.io import save_checkpoint
+from coupling.io.checkpoint import write_checkpoint
 from dem_core.packing import random_cloud
 
 N_BEFORE = 2000
@@ -188,12 +188,13 @@ def test_foreign_hdf5_file_is_refused(tmp_path):
 def test_checkpoint_of_something_else_is_refused(tmp_path):
     """A valid multigrain checkpoint that is not a DEM scene (e.g. of another solver)."""
     path = tmp_path / "flow.h5"
-    save_checkpoint(path, {"pores": {"pressure": np.zeros(4)}}, {"time": 0.0})
+    write_checkpoint(path, {"pores": {"pressure": np.zeros(4)}, "time": 0.0}, kind="flow")
     with pytest.raises(ValueError, match=r"flow.h5.* not of a DEM scene"):
         Scene.load(path)
 
 
-@pytest.mark.parametrize("missing", ["particles/mass", "contacts/shear", "walls/point", "scene/gravity"])
+@pytest.mark.parametrize("missing", ["particles/mass", "contacts/shear", "walls/point", "gravity",
+                                     "energy"])
 def test_checkpoint_missing_a_dataset_is_refused(tmp_path, checkpoint_bytes, missing):
     path = tmp_path / "partial.h5"
     path.write_bytes(checkpoint_bytes)
@@ -203,7 +204,7 @@ def test_checkpoint_missing_a_dataset_is_refused(tmp_path, checkpoint_bytes, mis
         Scene.load(path)
 
 
-@pytest.mark.parametrize("missing", ["damping", "time", "energy"])
+@pytest.mark.parametrize("missing", ["damping", "time", "step_count"])
 def test_checkpoint_missing_an_attribute_is_refused(tmp_path, checkpoint_bytes, missing):
     path = tmp_path / "partial.h5"
     path.write_bytes(checkpoint_bytes)

@@ -93,10 +93,25 @@ def test_another_kind_and_damaged_files_are_refused(tmp_path):
         write_checkpoint(path, {"kind": 1}, kind="k")
 
 
+def _write_version_one(path, groups, attrs, json_attrs):
+    """A file in the layout of format version 1: groups of arrays, root attributes, the
+    names of the JSON-encoded ones in the root attribute ``json_attrs``."""
+    import json
+    with h5py.File(path, "w") as f:
+        f.attrs["format"] = "multigrain-checkpoint"
+        f.attrs["format_version"] = 1
+        f.attrs["json_attrs"] = np.bytes_(json.dumps(sorted(json_attrs)).encode())
+        for name, value in attrs.items():
+            f.attrs[name] = np.bytes_(json.dumps(value).encode()) if name in json_attrs else value
+        for group, arrays in groups.items():
+            for name, array in arrays.items():
+                f[f"{group}/{name}"] = array
+
+
 def test_version_one_files_read_as_trees(tmp_path):
-    from dem_core.io.hdf5 import save_checkpoint
     path = tmp_path / "v1.h5"
-    save_checkpoint(path, {"particles": {"radius": np.ones(3)}}, {"time": 1.5, "meta": {"a": [1]}})
+    _write_version_one(path, {"particles": {"radius": np.ones(3)}}, {"time": 1.5, "meta": {"a": [1]}},
+                       {"meta"})
     tree = read_checkpoint(path)
     assert tree["time"] == 1.5 and tree["meta"] == {"a": [1]}
     assert np.array_equal(tree["particles"]["radius"], np.ones(3))

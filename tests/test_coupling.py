@@ -519,7 +519,8 @@ def test_scene_implicit_window_repeat_restores_exactly():
     scene.run(25, progress=False)
     for k, v in scene.particles.arrays().items():
         assert np.array_equal(v, first[k]), k
-    pickle.dumps(state)  # picklable, so a coupled checkpoint can hold it
+    from coupling.io.checkpoint import check_tree
+    check_tree(state)  # a state tree, so a coupled checkpoint can hold it
 
 
 def test_scene_coupled_checkpoint_vtk_and_timing(tmp_path, capsys, caplog):

@@ -26,9 +26,10 @@ attribute of its group; strings are fixed-length UTF-8, and the names of the
 ``None`` items are listed in the group attribute ``__none__``. The root
 carries ``format = "multigrain-checkpoint"``, ``format_version``
 (:data:`FORMAT_VERSION`) and ``kind`` (who wrote it, e.g. ``"dem.scene"``,
-``"coupling.manager"``). Files use the HDF5 1.8 format, whose metadata carry
-checksums: a bit flipped on disk makes the file unreadable instead of silently
-wrong. Checkpoints of format version 1 (root groups of arrays and root
+``"coupling.manager"``). Files use the HDF5 1.10 format, whose metadata carry
+checksums, the chunk indexes of the arrays included (the B-trees of the 1.8
+format have none: a flipped bit in a chunk's offset reads that chunk as zeros):
+a bit flipped on disk makes the file unreadable instead of silently wrong. Checkpoints of format version 1 (root groups of arrays and root
 attributes, some JSON-encoded) are read as the tree they describe.
 
 :func:`write_checkpoint` writes through :func:`coupling.io.atomic.atomic_write`
@@ -210,7 +211,7 @@ def _read_items(group: h5py.Group) -> Any:
         elif isinstance(item, h5py.Dataset):
             out[name] = np.array(item[...], copy=True)
         else:
-            raise CheckpointError(f"unexpected HDF5 object {item.name!r}")
+            raise CheckpointError(f"unexpected HDF5 object {group.name.rstrip('/')}/{name}")
     if kind is None:
         return out
     if kind not in ("list", "tuple"):
@@ -261,7 +262,7 @@ def write_checkpoint(path: str | os.PathLike, tree: Mapping[str, Any], *, kind: 
     if reserved:
         raise ValueError(f"state tree keys {reserved} are reserved at the root of a checkpoint")
     with atomic_write(path, fsync=True) as tmp:
-        with h5py.File(tmp, "w", libver=("v108", "v108")) as f:
+        with h5py.File(tmp, "w", libver=("v110", "v110")) as f:
             f.attrs["format"] = FORMAT     # a plain string for other readers; if damaged: refused
             f.attrs["format_version"] = FORMAT_VERSION
             f.attrs["kind"] = _fixed_string(kind)
@@ -311,7 +312,11 @@ def read_checkpoint(path: str | os.PathLike, kind: str | None = None) -> dict[st
     try:
         with h5py.File(path, "r") as f:
             _check_format(path, f.attrs, kind)
-            tree = _read_items(f)
+            try:
+                tree = _read_items(f)
+            except CheckpointError as error:
+                raise CheckpointError(f"{path!r} is corrupted or not a multigrain checkpoint: "
+                                      f"{error}") from error
     except CheckpointError:
         raise
     except _HDF5_ERRORS as error:

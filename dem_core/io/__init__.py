@@ -11,11 +11,14 @@ temporary files of killed writers are removed by the next write in the folder.
 
 - :mod:`dem_core.io.vtk`: VTU files of particles, walls and contacts, and
   ``.pvd`` time series, for ParaView.
-- :mod:`dem_core.io.hdf5`: HDF5 checkpoints of named groups of arrays
-  (:class:`~dem_core.io.hdf5.CheckpointError` for files that cannot be
-  restored).
+
+Checkpoints are state trees in the one format of :mod:`coupling.io.checkpoint`
+(:meth:`dem_core.Scene.save` / :meth:`dem_core.Scene.load`);
+:class:`CheckpointError` (from there) is what a file that cannot be restored
+raises.
 """
-from .hdf5 import CheckpointError, load_checkpoint, save_checkpoint
+from coupling.io.checkpoint import CheckpointError
+
 from .vtk import (
     PVDSeries,
     plane_box_polygon,
@@ -29,9 +32,7 @@ from .vtk import (
 __all__ = [
     "CheckpointError",
     "PVDSeries",
-    "load_checkpoint",
     "plane_box_polygon",
-    "save_checkpoint",
     "wall_polygon",
     "write_contacts_vtu",
     "write_facets_vtu",

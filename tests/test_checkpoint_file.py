@@ -1,11 +1,13 @@
-"""Tests of the HDF5 checkpoints (:mod:`dem_core.io.hdf5`)."""
+"""Checkpoint files of state trees (:mod:`coupling.io.checkpoint`): exact arrays, the
+format attributes, damaged and foreign files refused naming the file, atomic replacement."""
 import os
 
 import h5py
 import numpy as np
 import pytest
 
-from dem_core.io import hdf5, load_checkpoint, save_checkpoint
+from coupling.io import checkpoint
+from coupling.io.checkpoint import read_checkpoint, write_checkpoint
 from dem_core.state import ContactState, ParticleState, WallState
 
 
@@ -25,6 +27,19 @@ def _state_groups(n=5, seed=0):
     particles.append(**values)
     return {"particles": particles.arrays(), "walls": WallState().arrays(),
             "contacts": ContactState().arrays()}
+
+
+def save_checkpoint(path, groups, attrs=None):
+    """A tree of the groups of arrays `groups` and the scalars and lists `attrs`."""
+    write_checkpoint(path, {**groups, **(attrs or {})}, kind="test")
+
+
+def load_checkpoint(path):
+    """``(groups, attrs)``: the dicts of arrays of the tree, and the other items."""
+    tree = read_checkpoint(path, kind="test")
+    groups = {k: v for k, v in tree.items()
+              if isinstance(v, dict) and all(isinstance(a, np.ndarray) for a in v.values())}
+    return groups, {k: v for k, v in tree.items() if k not in groups}
 
 
 def _assert_identical(groups, loaded):
@@ -49,7 +64,7 @@ def test_round_trip_keeps_dtype_shape_and_bits(tmp_path):
         "tiny": np.array([np.nextafter(0.0, 1.0), -0.0, np.inf]),
     }
     attrs = {"time": 1.25e-3, "step": 42, "name": "column", "restart": True,
-             "params": {"gravity": [0.0, 0.0, -9.81], "law": "hertz_mindlin"},
+             "params": [0.0, 0.0, -9.81, "hertz_mindlin"],
              "numpy_int": np.int64(7), "numpy_float": np.float64(0.1)}
     path = tmp_path / "checkpoint.h5"
     save_checkpoint(path, groups, attrs)
@@ -68,7 +83,8 @@ def test_root_format_attributes(tmp_path):
     save_checkpoint(path, {"g": {"a": np.ones(2)}}, {})
     with h5py.File(path, "r") as f:
         assert f.attrs["format"] == "multigrain-checkpoint"
-        assert f.attrs["format_version"] == 1
+        assert f.attrs["format_version"] == checkpoint.FORMAT_VERSION
+        assert f.attrs["kind"] == b"test"
 
 
 def test_loaded_arrays_are_copies(tmp_path):
@@ -111,7 +127,7 @@ def test_newer_format_version_is_rejected(tmp_path):
     path = tmp_path / "future.h5"
     save_checkpoint(path, {"g": {"a": np.ones(1)}})
     with h5py.File(path, "a") as f:
-        f.attrs["format_version"] = hdf5.FORMAT_VERSION + 1
+        f.attrs["format_version"] = checkpoint.FORMAT_VERSION + 1
     with pytest.raises(ValueError, match="future.h5.*newer"):
         load_checkpoint(path)
 
