@@ -18,6 +18,7 @@ scenes apply to a restored state.
 """
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass, field, fields
 
 import numpy as np
@@ -205,6 +206,8 @@ class StateEntry:
     optional : bool
         An ``"arrays"`` entry missing from a tree is the empty object
         (``cls()``): items that files written before them lack.
+    key : str
+        Key in the state tree: `attr` without leading underscores.
     """
 
     attr: str
@@ -214,16 +217,16 @@ class StateEntry:
     shape: tuple | None = None
     optional: bool = False
 
+    key: str = field(init=False)
+
     def __post_init__(self):
         if self.kind not in STATE_KINDS:
             raise ValueError(f"state entry {self.attr!r}: unknown kind {self.kind!r}; "
                              f"choose one of {sorted(STATE_KINDS)}")
-
-    @property
-    def key(self) -> str:
-        return self.attr.lstrip("_")
+        object.__setattr__(self, "key", self.attr.lstrip("_"))
 
 
+@functools.lru_cache(maxsize=None)
 def _array_specs(cls) -> dict[str, tuple[np.dtype, tuple]]:
     """``{name: (dtype, trailing shape)}`` of the arrays of an ``"arrays"`` class."""
     if hasattr(cls, "STATE_ARRAYS"):
@@ -234,8 +237,7 @@ def _array_specs(cls) -> dict[str, tuple[np.dtype, tuple]]:
 
 
 def _array_names(obj) -> tuple[str, ...]:
-    cls = type(obj)
-    return tuple(cls.STATE_ARRAYS) if hasattr(cls, "STATE_ARRAYS") else tuple(f.name for f in fields(cls))
+    return tuple(_array_specs(type(obj)))
 
 
 def encode_state(entries, owner) -> dict:
