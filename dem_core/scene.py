@@ -1309,7 +1309,9 @@ class Scene(ExtensionsMixin):
             or if an item is missing, has the wrong dtype or shape, or holds an
             invalid value: non-finite positions, velocities, forces or wall
             data, radii, masses, inertias or temperatures that are not > 0,
-            indices out of range. The message names the item and, for
+            indices out of range; for a periodic scene also a singular or
+            inverted cell, a non-finite velocity gradient or servo target, a
+            servo gain outside (0, 1]. The message names the item and, for
             per-particle arrays, the first bad particle and its value.
         """
         from coupling.io.checkpoint import checkpoint_kind, read_checkpoint
