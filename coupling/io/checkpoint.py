@@ -26,11 +26,11 @@ attribute of its group; strings are fixed-length UTF-8, and the names of the
 ``None`` items are listed in the group attribute ``__none__``. The root
 carries ``format = "multigrain-checkpoint"``, ``format_version``
 (:data:`FORMAT_VERSION`) and ``kind`` (who wrote it, e.g. ``"dem.scene"``,
-``"coupling.manager"``). Files use the HDF5 1.10 file format, whose metadata,
-including the index that locates each array's chunks, carry checksums: a bit
-flipped on disk makes the file unreadable instead of silently wrong (in the
-1.8 format the chunk index has no checksum, and a flip there can make an
-array read back as zeros). Checkpoints of format version 1 (root groups of arrays and root
+``"coupling.manager"``). Files use the HDF5 1.10 format, whose metadata carry
+checksums, the chunk indexes of the arrays included (the B-trees of the 1.8
+format have none: a flipped bit in a chunk's offset reads that chunk as zeros):
+a bit flipped on disk makes the file unreadable instead of silently wrong.
+Checkpoints of format version 1 (root groups of arrays and root
 attributes, some JSON-encoded) are read as the tree they describe.
 
 :func:`write_checkpoint` writes through :func:`coupling.io.atomic.atomic_write`
@@ -215,7 +215,7 @@ def _read_items(group: h5py.Group) -> Any:
             raise CheckpointError(f"HDF5 group {group.name!r}: item {name!r} cannot be opened "
                                   f"(a dangling link)")
         else:
-            raise CheckpointError(f"unexpected HDF5 object {item.name!r}")
+            raise CheckpointError(f"unexpected HDF5 object {group.name.rstrip('/')}/{name}")
     if kind is None:
         return out
     if kind not in ("list", "tuple"):
