@@ -12,26 +12,15 @@ import numpy as np
 import pytest
 
 from coupling import CouplingManager, Exchange, Field
+from participants import StoredParticipant
 
 pytestmark = pytest.mark.bad_input
 
 
-class Source:
+class Source(StoredParticipant):
     def __init__(self, name, unit="N", shape=(3,), extensive=True, n=1):
         self.name = name
         self.exchange = Exchange([Field("out", "items", shape, unit, extensive, "r")], {"items": n})
-
-    def max_dt(self):
-        return math.inf
-
-    def step(self, dt):
-        pass
-
-    def save_state(self):
-        return self.exchange.snapshot()
-
-    def load_state(self, state):
-        self.exchange.restore(state)
 
 
 class Target(Source):

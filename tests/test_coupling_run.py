@@ -13,6 +13,7 @@ import numpy as np
 import pytest
 
 from coupling import CouplingManager, Exchange, Field
+from participants import StoredParticipant
 from dem_core.cell import PeriodicScene
 from dem_core.scene import Scene
 from flow.injection import Injection
@@ -67,24 +68,12 @@ def test_scene_run_to_t_end_and_callback():
     assert a.step_count == 26
 
 
-class Constant:
+class Constant(StoredParticipant):
     def __init__(self, name, value):
         self.name = name
         self.exchange = Exchange([Field("out", "points", (), "K", False, "r"),
                                   Field("in", "points", (), "K", False, "w")], {"points": 1},
                                  {"out": value})
-
-    def max_dt(self):
-        return math.inf
-
-    def step(self, dt):
-        pass
-
-    def save_state(self):
-        return self.exchange.snapshot()
-
-    def load_state(self, state):
-        self.exchange.restore(state)
 
 
 def test_manager_run_logs_timing_and_prints_nothing(caplog, capsys):

@@ -14,13 +14,14 @@ import numpy as np
 import pytest
 
 from coupling import CouplingManager, Exchange, Field
+from participants import StoredParticipant
 
 F = np.array([[1.0e-3, -2.0e-3, 0.5e-3],
               [0.25e-3, 1.5e-3, -1.0e-3],
               [-0.5e-3, 0.125e-3, 2.0e-3]])          # f1, f2, f3 [N]
 
 
-class ConstantForce:
+class ConstantForce(StoredParticipant):
     """A participant publishing one constant force [N] on one item (readable field ``force``)."""
 
     def __init__(self, name, force, unit="N", shape=(3,)):
@@ -28,20 +29,8 @@ class ConstantForce:
         self.exchange = Exchange([Field("force", "particles", shape, unit, True, "r")],
                                  {"particles": 1}, {"force": force})
 
-    def max_dt(self):
-        return math.inf
 
-    def step(self, dt):
-        pass
-
-    def save_state(self):
-        return self.exchange.snapshot()
-
-    def load_state(self, state):
-        self.exchange.restore(state)
-
-
-class Spring:
+class Spring(StoredParticipant):
     """Vertical force k (z0 - z) [N] on one sphere, from the DEM position it is sent."""
 
     def __init__(self, name, stiffness, z0, extra=(0.0, 0.0, 0.0)):
@@ -59,17 +48,8 @@ class Spring:
         f[0, 2] = self.stiffness * (self.z0 - z)
         self.exchange.set("force", f + self.extra)
 
-    def max_dt(self):
-        return math.inf
-
     def step(self, dt):
         self._update()
-
-    def save_state(self):
-        return self.exchange.snapshot()
-
-    def load_state(self, state):
-        self.exchange.restore(state)
 
 
 def sphere_scene(velocity=(0.01, 0.0, -0.02)):
@@ -160,7 +140,7 @@ class CountingExchange(Exchange):
         return super().read(name)
 
 
-class Sink:
+class Sink(StoredParticipant):
     """Receives a force; records the value it holds at every step."""
 
     name = "sink"
@@ -168,9 +148,6 @@ class Sink:
     def __init__(self):
         self.exchange = Exchange([Field("force", "particles", (3,), "N", True, "w")], {"particles": 1})
         self.seen = []
-
-    def max_dt(self):
-        return math.inf
 
     def step(self, dt):
         self.seen.append(self.exchange.array("force")[0].copy())
@@ -250,24 +227,12 @@ class Versioned:
         self.exchange.restore(state["x"])
 
 
-class Receiver:
+class Receiver(StoredParticipant):
     def __init__(self, name):
         self.name = name
         self.exchange = Exchange([Field("value", "items", (), "m", False, "rw"),
                                   Field("version", "network", (), "", False, "rw", np.int64)],
                                  {"items": 2, "network": 1})
-
-    def max_dt(self):
-        return math.inf
-
-    def step(self, dt):
-        pass
-
-    def save_state(self):
-        return self.exchange.snapshot()
-
-    def load_state(self, state):
-        self.exchange.restore(state)
 
 
 def test_integer_targets_of_an_implicit_window_are_exact_and_not_relaxed():
