@@ -7,7 +7,6 @@ come in that order; exactly one of the count and ``t_end`` is given.
 """
 import inspect
 import logging
-import math
 
 import numpy as np
 import pytest
