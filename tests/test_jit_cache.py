@@ -212,3 +212,61 @@ def test_editing_a_law_recompiles_the_kernel_taking_it(tmp_path):
     edited = _law_run(tmp_path, ["square"])
     assert edited["results"]["square"] == [2.0, 5.0, 10.0, 17.0]
     assert edited["apply"]["misses"] == 1 and edited["apply"]["hits"] == 0
+
+
+THERMAL_MODEL = """
+import numpy as np
+from coupling._jit import JIT_VECTOR, njit
+from thermal import models
+
+@njit(**JIT_VECTOR)
+def doubled_pipe(ks, a2, d, ri, rj):
+    return 2.0 * ks * np.pi * a2 / d
+
+models.register(models.ConductanceModel("doubled_pipe", doubled_pipe))
+"""
+
+THERMAL_RUN = STATS + """
+import json
+import numpy as np
+import thermal_model
+from thermal import kernels, models
+
+radius = np.full(4, 1e-3)
+pi, pj = np.array([0, 2], PAIR_DTYPE), np.array([1, 3], PAIR_DTYPE)
+overlap = np.array([2e-5, -1e-5])
+conductivity, temperature = np.ones(4), np.array([300.0, 310.0, 300.0, 310.0])
+intersection = models.get_radius("intersection").radius_squared
+results = {}
+for name in ("pipe", "doubled_pipe"):
+    rate, diagonal, g = np.zeros(4), np.zeros(4), np.empty(2)
+    kernels.call(kernels.contact_rates, temperature, pi, pj, overlap, np.zeros(0), radius,
+                 conductivity, -1.0, models.get(name).conductance, intersection, rate, diagonal)
+    kernels.call(kernels.contact_conductances, pi, pj, overlap, radius, conductivity,
+                 models.get(name).conductance, intersection, g)
+    results[name] = [rate.tolist(), g.tolist()]
+print(json.dumps({"results": results, "rates": stats(kernels.contact_rates),
+                  "conductances": stats(kernels.contact_conductances)}))
+"""
+
+
+def test_second_process_loads_thermal_kernels_taking_conductance_models(tmp_path):
+    """The contact kernels of ``thermal`` with a built-in model and with one defined in
+    another file: compiled by the first process, loaded by the second; a third process
+    with other argument types compiles them again around the models (their inner
+    helpers are compiled into them, not loaded on their own)."""
+    (tmp_path / "thermal_model.py").write_text(textwrap.dedent(THERMAL_MODEL))
+
+    def run(dtype):
+        return _run(THERMAL_RUN.replace("PAIR_DTYPE", dtype), tmp_path, extra_path=[tmp_path])
+
+    first, second, third = run("np.int64"), run("np.int64"), run("np.int32")
+    assert first["results"] == second["results"] == third["results"]
+    pipe, doubled = first["results"]["pipe"], first["results"]["doubled_pipe"]
+    assert pipe[1][0] > 0.0 and pipe[1][1] == 0.0
+    assert doubled[1][0] == 2.0 * pipe[1][0]
+    assert pipe[0][0] == 10.0 * pipe[1][0]                  # G (T_1 - T_0)
+    for kernel in ("rates", "conductances"):
+        assert first[kernel] == {"hits": 0, "misses": 2, "overloads": 2}
+        assert second[kernel] == {"hits": 2, "misses": 0, "overloads": 2}
+        assert third[kernel] == {"hits": 0, "misses": 2, "overloads": 2}

@@ -17,7 +17,7 @@ from scipy.special import i0e
 
 from flow import PoreNetwork, StokesSolver, TransientSolver
 from thermal import Fluid, ThermalParticipant, contact_conductance, contact_radius, gap_conductance
-from thermal import kernels
+from thermal import kernels, models
 
 R = 1e-3
 SOLID = dict(density=2500.0, heat_capacity=800.0, conductivity=1.0)
@@ -300,10 +300,11 @@ def test_kernel_conductance_matches_reference_and_gap_limit():
     pi, pj = np.arange(n), np.arange(n, 2 * n)
     ov = rng.uniform(0, 1e-4, n)
     k = rng.uniform(0.5, 3, 2 * n)
-    for m, model in enumerate(("pipe", "batchelor_obrien")):
-        for q, rmodel in enumerate(("intersection", "hertz")):
+    for model in ("pipe", "batchelor_obrien"):
+        for rmodel in ("intersection", "hertz"):
             out = np.empty(n)
-            kernels.contact_conductances(pi, pj, ov, rad, k, m, q, out)
+            kernels.contact_conductances(pi, pj, ov, rad, k, models.get(model).conductance,
+                                         models.get_radius(rmodel).radius_squared, out)
             a = contact_radius(ov, rad[pi], rad[pj], rmodel)
             ref = contact_conductance(a, rad[pi] + rad[pj] - ov, k[pi], k[pj], model)
             assert np.allclose(out, ref, rtol=1e-12)
@@ -548,14 +549,16 @@ def test_step_kernels_match_reference_sums_with_one_and_two_threads(threads):
         k = rng.uniform(0.5, 3.0, n)
         temp = rng.uniform(290.0, 310.0, n)
         g = np.empty(m)
-        kernels.contact_conductances(pi, pj, ov, rad, k, 0, 0, g)
+        pipe, intersection = models.get("pipe").conductance, \
+            models.get_radius("intersection").radius_squared
+        kernels.contact_conductances(pi, pj, ov, rad, k, pipe, intersection, g)
         h = g * (temp[pj] - temp[pi])
         ref_rate = np.bincount(pi, h, n) - np.bincount(pj, h, n)
         ref_diag = np.bincount(pi, g, n) + np.bincount(pj, g, n)
         scale = np.abs(h).max()
         for chunks in (1, 2, 3):
             rate, diag = np.zeros(n), np.zeros(n)
-            args = (temp, pi, pj, ov, np.zeros(0), rad, k, -1.0, 0, 0, rate, diag)
+            args = (temp, pi, pj, ov, np.zeros(0), rad, k, -1.0, pipe, intersection, rate, diag)
             if chunks == 1:
                 kernels.contact_rates(*args)
             else:

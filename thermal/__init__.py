@@ -13,8 +13,9 @@ thermal volume source of the pore fluid [m³/s] are exposed through an
 
 Modules
 -------
-``conductance``  contact (Caulk et al. 2020), gap, particle--fluid (Wakao &
+``conductance``  contact (by a model of ``models``), gap, particle--fluid (Wakao &
                  Kaguei 1982) and pore--pore conductances
+``models``       contact conductance and contact radius models, registered by name
 ``kernels``      Numba heat-rate and update kernels
 ``fluid``        :class:`Fluid`, the pore fluid properties
 ``contacts``     contact detection, contact conductances, particles touching faces

@@ -10,12 +10,14 @@ about the DEM, the coupling manager or time stepping (:mod:`thermal.participant`
 Models
 ------
 * :func:`contact_radius` -- radius of the contact disc of two overlapping
-  spheres, from the overlap of the contact law (exact sphere--sphere
-  intersection, or the Hertzian :math:`a = \sqrt{R^* \delta}`).
-* :func:`contact_conductance` -- conduction through the solid contact, the
-  "thermal pipe" of Caulk et al. (2020) [1]_ (cross-section :math:`\pi a^2`
-  over the centre distance), or Batchelor & O'Brien's (1977) [2]_
-  :math:`2 k_s a` for a conductive contact disc between half-spaces.
+  spheres, from the overlap of the contact law, by a radius model of
+  :mod:`thermal.models` (exact sphere--sphere intersection, or the Hertzian
+  :math:`a = \sqrt{R^* \delta}`).
+* :func:`contact_conductance` -- conduction through the solid contact, by a
+  model of :mod:`thermal.models`: the "thermal pipe" of Caulk et al.
+  (2020) [1]_ (cross-section :math:`\pi a^2` over the centre distance),
+  Batchelor & O'Brien's (1977) [2]_ :math:`2 k_s a` for a conductive contact
+  disc between half-spaces, or a registered one.
 * :func:`gap_conductance` -- optional near-contact conduction through the
   fluid gap between two close spheres (local parallel-flux integral; its
   :math:`h \to 0` limit is Batchelor & O'Brien's :math:`\pi k_f R \ln(R/h)`).
@@ -43,10 +45,7 @@ import numbers
 
 import numpy as np
 
-#: contact conductance models of :func:`contact_conductance`
-CONTACT_MODELS = ("pipe", "batchelor_obrien")
-#: contact radius models of :func:`contact_radius`
-RADIUS_MODELS = ("intersection", "hertz")
+from . import kernels, models
 
 
 def _refused(value):
@@ -136,47 +135,55 @@ def check_positive(name, value, unit, *, allow_zero=False):
     return arr
 
 
+def _columns(*arrays):
+    """The float64 arrays broadcast together, as contiguous 1-d columns, and their shape."""
+    arrays = np.broadcast_arrays(*(np.asarray(x, dtype=np.float64) for x in arrays))
+    shape = arrays[0].shape
+    return [np.ascontiguousarray(x).reshape(-1) for x in arrays], shape
+
+
 def contact_radius(overlap, radius_i, radius_j, model="intersection"):
     r"""Radius :math:`a` [m] of the contact disc of two overlapping spheres.
 
     Parameters
     ----------
     overlap : ndarray, shape (n,)
-        :math:`\delta = r_i + r_j - d` [m] (negative values give 0).
+        :math:`\delta = r_i + r_j - d` [m] (values <= 0 give 0).
     radius_i, radius_j : ndarray, shape (n,)
         Sphere radii [m].
-    model : {"intersection", "hertz"}
-        ``"intersection"``: the circle where the two sphere surfaces meet
-        (Kern & Bland 1948, used by Caulk et al. [1]_),
+    model : str
+        A contact radius model of :mod:`thermal.models` (:func:`thermal.models.radius_names`):
+        ``"intersection"`` (default): the circle where the two sphere surfaces meet
+        (Kern & Bland 1948, used by Caulk et al. [1]_,
+        :mod:`thermal.models.sphere_intersection`),
 
         .. math:: a = \frac{1}{2d}\sqrt{(-d + r_i - r_j)(-d - r_i + r_j)
                   (-d + r_i + r_j)(d + r_i + r_j)},
 
-        :math:`a^2 \approx 2 R^* \delta` for small :math:`\delta`;
-        ``"hertz"``: :math:`a = \sqrt{R^*\delta}`,
-        :math:`R^* = r_i r_j/(r_i + r_j)` (Johnson 1985, elastic spheres).
+        :math:`a^2 \approx 2 R^* \delta` for small :math:`\delta` (a sphere inside the
+        other: :math:`a = \min(r_i, r_j)`); ``"hertz"``: :math:`a = \sqrt{R^*\delta}`,
+        :math:`R^* = r_i r_j/(r_i + r_j)` (Johnson 1985, elastic spheres,
+        :mod:`thermal.models.hertz_1882`).
 
     Returns
     -------
     ndarray, shape (n,)
         :math:`a` [m], 0 where :math:`\delta \le 0`.
+
+    Raises
+    ------
+    ValueError
+        Unknown ``model`` (the message lists the registered ones).
     """
-    delta = np.maximum(np.asarray(overlap, dtype=np.float64), 0.0)
-    ri = np.asarray(radius_i, dtype=np.float64)
-    rj = np.asarray(radius_j, dtype=np.float64)
-    if model == "hertz":
-        return np.sqrt(ri * rj / (ri + rj) * delta)
-    if model != "intersection":
-        raise ValueError(f"contact radius model must be one of {RADIUS_MODELS}, got {model!r}")
-    d = np.maximum(ri + rj - delta, 1e-300)
-    prod = (-d + ri - rj) * (-d - ri + rj) * (-d + ri + rj) * (d + ri + rj)
-    # a sphere inside the other (d < |ri - rj|): the disc of the smaller one
-    a = np.sqrt(np.maximum(prod, 0.0)) / (2.0 * d)
-    inside = d <= np.abs(ri - rj)
-    return np.where(inside, np.minimum(ri, rj), np.where(delta > 0.0, a, 0.0))
+    radius_model = models.get_radius(model)
+    (delta, ri, rj), shape = _columns(overlap, radius_i, radius_j)
+    a2 = np.empty(delta.shape[0])
+    kernels.call(kernels.contact_radii_squared, radius_model.radius_squared, delta, ri, rj, a2)
+    return np.sqrt(a2).reshape(shape)
 
 
-def contact_conductance(contact_radius_, distance, conductivity_i, conductivity_j, model="pipe"):
+def contact_conductance(contact_radius_, distance, conductivity_i, conductivity_j, model="pipe",
+                        radius_i=None, radius_j=None):
     r"""Conductance of solid contacts [W/K].
 
     Parameters
@@ -188,29 +195,40 @@ def contact_conductance(contact_radius_, distance, conductivity_i, conductivity_
     conductivity_i, conductivity_j : ndarray, shape (n,)
         Solid conductivities :math:`k_i, k_j` [W/(m K)]; in series,
         :math:`k_s = 2 k_i k_j / (k_i + k_j)`.
-    model : {"pipe", "batchelor_obrien"}
-        ``"pipe"`` (Caulk et al. 2020 [1]_, the default): a cylinder of the
-        contact cross-section between the two centres,
+    model : str
+        A contact conductance model of :mod:`thermal.models` (:func:`thermal.models.names`):
+        ``"pipe"`` (Caulk et al. 2020 [1]_, the default,
+        :mod:`thermal.models.caulk_2020`): a cylinder of the contact cross-section
+        between the two centres,
 
         .. math:: G = \frac{k_s\, \pi a^2}{d};
 
         ``"batchelor_obrien"``: two half-spaces touching on a disc of radius
-        :math:`a` ([2]_, valid for :math:`a \ll r`), :math:`G = 2 k_s a`.
+        :math:`a` ([2]_, valid for :math:`a \ll r`, :mod:`thermal.models.batchelor_obrien_1977`),
+        :math:`G = 2 k_s a`.
+    radius_i, radius_j : ndarray, shape (n,), optional
+        Sphere radii [m], for models that use them (the two above do not); default
+        :math:`d/2` each.
 
     Returns
     -------
     ndarray, shape (n,)
         :math:`G` [W/K].
+
+    Raises
+    ------
+    ValueError
+        Unknown ``model`` (the message lists the registered ones).
     """
+    conductance = models.get(model).conductance
     a = np.asarray(contact_radius_, dtype=np.float64)
-    ki = np.asarray(conductivity_i, dtype=np.float64)
-    kj = np.asarray(conductivity_j, dtype=np.float64)
-    ks = np.where(ki + kj > 0.0, 2.0 * ki * kj / np.maximum(ki + kj, 1e-300), 0.0)
-    if model == "pipe":
-        return ks * np.pi * a * a / np.asarray(distance, dtype=np.float64)
-    if model == "batchelor_obrien":
-        return 2.0 * ks * a
-    raise ValueError(f"contact model must be one of {CONTACT_MODELS}, got {model!r}")
+    d = np.asarray(distance, dtype=np.float64)
+    ri = 0.5 * d if radius_i is None else radius_i
+    rj = 0.5 * d if radius_j is None else radius_j
+    (a, d, ki, kj, ri, rj), shape = _columns(a, d, conductivity_i, conductivity_j, ri, rj)
+    out = np.empty(a.shape[0])
+    kernels.call(kernels.model_conductances, conductance, a * a, d, ki, kj, ri, rj, out)
+    return out.reshape(shape)
 
 
 def gap_conductance(gap, radius_i, radius_j, fluid_conductivity, *, min_gap_ratio=1e-3):

@@ -4,9 +4,9 @@ particles touching the box faces (pure functions, arrays in and out).
 Contract
 --------
 A contact link is a pair of particle indices with an overlap [m] (negative: a gap);
-its conductance [W/K] is :func:`thermal.kernels.contact_conductances` of the chosen
-contact and contact-radius models, plus gap conduction through the fluid for near
-pairs when asked.
+its conductance [W/K] is :func:`thermal.kernels.contact_conductances` of the contact
+conductance and contact radius models named (:mod:`thermal.models`), plus gap
+conduction through the fluid for near pairs when asked.
 """
 
 from __future__ import annotations
@@ -14,8 +14,8 @@ from __future__ import annotations
 import numpy as np
 from scipy.spatial import cKDTree
 
-from . import kernels
-from .conductance import CONTACT_MODELS, RADIUS_MODELS, gap_conductance
+from . import kernels, models
+from .conductance import gap_conductance
 
 
 def detect_contacts(x, r, gap_reach, candidates):
@@ -66,15 +66,16 @@ def contact_conductances(pi, pj, overlap, r, conductivity, contact_model, radius
                          gap_reach=None, fluid_conductivity=0.0):
     """Conductance [W/K] of each contact link ``(pi, pj)`` with ``overlap`` [m].
 
-    ``contact_model`` and ``radius_model`` name entries of
-    :data:`thermal.conductance.CONTACT_MODELS` and ``RADIUS_MODELS``; with
+    ``contact_model`` and ``radius_model`` name a contact conductance model and a
+    contact radius model of :mod:`thermal.models` (ValueError listing the registered
+    names if unknown); with
     ``gap_reach``, the pairs whose gap is below ``gap_reach`` times the smaller radius
     conduct through the fluid (:func:`thermal.conductance.gap_conductance`).
     """
     g = np.empty(pi.shape[0])
-    kernels.contact_conductances(pi, pj, overlap, r, conductivity,
-                                 CONTACT_MODELS.index(contact_model),
-                                 RADIUS_MODELS.index(radius_model), g)
+    kernels.call(kernels.contact_conductances, pi, pj, overlap, r, conductivity,
+                 models.get(contact_model).conductance,
+                 models.get_radius(radius_model).radius_squared, g)
     if gap_reach is not None and pi.shape[0]:
         ri, rj = r[pi], r[pj]
         gap = -overlap

@@ -11,44 +11,109 @@ upwind); a node with an external inflow :math:`e > 0` [m³/s] receives
 (:mod:`thermal.participant`) does.
 """
 import numpy as np
-from coupling._jit import JIT, JIT_PARALLEL, JIT_VECTOR, njit, prange
+from numba import typeof
+from numba.core.registry import CPUDispatcher
 
-PIPE = 0
-BATCHELOR_OBRIEN = 1
-INTERSECTION = 0
-HERTZ = 1
+from coupling._jit import JIT, JIT_PARALLEL, JIT_VECTOR, kernel, njit, prange
+
+try:    # Numba's fingerprint of an argument's type (private, as in coupling._jit)
+    from numba._dispatcher import compute_fingerprint as _fingerprint
+except ImportError:   # pragma: no cover - only with an incompatible Numba
+    _fingerprint = None
+
+_ENTRY_POINTS = {}
 
 
-@njit(**JIT)
+def call(dispatcher, *args):
+    """``dispatcher(*args)`` for a kernel taking compiled functions (the models).
+
+    Numba types every argument of every call; a compiled function costs about
+    20 µs to type (``numba.typeof``), more than a whole contact pass of a small
+    packing. Here the compiled overload is looked up by the function objects and
+    the type fingerprints of the other arguments (under a microsecond), resolved
+    through the dispatcher on the first call of each combination. Arguments
+    without a fingerprint fall back to the plain call.
+    """
+    try:
+        key = (dispatcher, *[a if type(a) is CPUDispatcher else _fingerprint(a) for a in args])
+    except (NotImplementedError, TypeError, ValueError):
+        return dispatcher(*args)
+    entry = _ENTRY_POINTS.get(key)
+    if entry is None:
+        out = dispatcher(*args)
+        overload = dispatcher.overloads.get(tuple(typeof(a) for a in args))
+        if overload is not None:       # else Numba converted an argument: no shortcut
+            _ENTRY_POINTS[key] = overload.entry_point
+        return out
+    return entry(*args)
+
+
+# -- contact conductances -------------------------------------------------------------------
+# ``model`` and ``radius_model`` are the compiled functions of a contact conductance model
+# and a contact radius model (:mod:`thermal.models`): ``model(ks, a2, d, ri, rj)`` [W/K] and
+# ``radius_model(ri, rj, delta, d)`` [m^2]. Every contact conductance of the package is
+# :func:`pair_conductance` of them.
+#
+# The helpers that take the models and are called only from other kernels are not cached
+# on their own (``_INNER``): they are compiled into the cached kernels that call them. A
+# cached overload with function arguments, loaded in a new process, can be called from
+# Python but not from a kernel compiled in that process (Numba registers it for lowering
+# under the function types of the process that saved it).
+_INNER = dict(JIT_VECTOR, cache=False)
+
+
+@njit(**JIT_VECTOR)
+def series_conductivity(ki, kj):
+    """:math:`k_s = 2 k_i k_j / (k_i + k_j)` [W/(m K)] of two solids in series (0 if both
+    are 0), the mixing rule of every contact conductance model."""
+    return 2.0 * ki * kj / (ki + kj) if ki + kj > 0.0 else 0.0
+
+
+@njit(**_INNER)
+def pair_conductance(model, radius_model, ri, rj, delta, ks):
+    """Conductance [W/K] of the contact of two spheres of radii ``ri``, ``rj`` [m] with
+    overlap ``delta`` [m] and series conductivity ``ks`` [W/(m K)]: ``model`` of the
+    contact radius of ``radius_model`` at the centre distance ``d = ri + rj - delta``;
+    0 if ``delta <= 0`` (evaluated and selected away: branch-free)."""
+    d = ri + rj - delta
+    g = model(ks, radius_model(ri, rj, delta, d), d, ri, rj)
+    return g if delta > 0.0 else 0.0
+
+
+@kernel(error_model="numpy")
 def contact_conductances(pair_i, pair_j, overlap, radius, conductivity, model, radius_model, out):
-    """Fill ``out`` with the contact conductances [W/K] of
-    :func:`thermal.conductance.contact_conductance` for each pair (contact radius
-    from :func:`thermal.conductance.contact_radius`); ``model``: 0 pipe, 1
-    Batchelor--O'Brien; ``radius_model``: 0 intersection, 1 Hertz."""
+    """Fill ``out`` with the conductance [W/K] (:func:`pair_conductance`) of each pair
+    ``(pair_i[c], pair_j[c])`` of ``overlap[c]`` [m] (``radius`` [m], ``conductivity``
+    [W/(m K)] per particle)."""
     for c in range(pair_i.shape[0]):
         i = pair_i[c]
         j = pair_j[c]
-        ri = radius[i]
-        rj = radius[j]
+        ks = series_conductivity(conductivity[i], conductivity[j])
+        out[c] = pair_conductance(model, radius_model, radius[i], radius[j], overlap[c], ks)
+
+
+@kernel(error_model="numpy")
+def model_conductances(model, radius_squared, distance, conductivity_i, conductivity_j,
+                       radius_i, radius_j, out):
+    """``out[c] = model(ks, radius_squared[c], distance[c], radius_i[c], radius_j[c])``
+    [W/K], ``ks`` the :func:`series_conductivity` of ``conductivity_i[c]`` and
+    ``conductivity_j[c]`` (the NumPy function :func:`thermal.conductance.contact_conductance`)."""
+    for c in range(out.shape[0]):
+        ks = series_conductivity(conductivity_i[c], conductivity_j[c])
+        out[c] = model(ks, radius_squared[c], distance[c], radius_i[c], radius_j[c])
+
+
+@kernel(error_model="numpy")
+def contact_radii_squared(radius_model, overlap, radius_i, radius_j, out):
+    """``out[c]`` = :math:`a^2` [m²] of ``radius_model`` for the overlap ``overlap[c]`` [m]
+    of spheres of radii ``radius_i[c]``, ``radius_j[c]`` [m]; 0 where the overlap is
+    <= 0 (the NumPy function :func:`thermal.conductance.contact_radius`)."""
+    for c in range(out.shape[0]):
+        ri = radius_i[c]
+        rj = radius_j[c]
         delta = overlap[c]
-        if delta <= 0.0:
-            out[c] = 0.0
-            continue
-        d = ri + rj - delta
-        if radius_model == HERTZ:
-            a = np.sqrt(ri * rj / (ri + rj) * delta)
-        elif d <= abs(ri - rj):
-            a = min(ri, rj)
-        else:
-            prod = (-d + ri - rj) * (-d - ri + rj) * (-d + ri + rj) * (d + ri + rj)
-            a = np.sqrt(max(prod, 0.0)) / (2.0 * d)
-        ki = conductivity[i]
-        kj = conductivity[j]
-        ks = 2.0 * ki * kj / (ki + kj) if ki + kj > 0.0 else 0.0
-        if model == PIPE:
-            out[c] = ks * np.pi * a * a / max(d, 1e-300)
-        else:
-            out[c] = 2.0 * ks * a
+        a2 = radius_model(ri, rj, delta, ri + rj - delta)
+        out[c] = a2 if delta > 0.0 else 0.0
 
 
 @njit(**JIT)
@@ -182,16 +247,13 @@ def network_rates(temperature, fixed, ptr, col, weight, diag_static, base, diag_
     totals[3] += out
 
 
-@njit(**JIT_VECTOR)
-def _contact_chunk(c0, c1, temperature, pair_i, pair_j, overlap, given, radius,
-                   conductivity, k_uniform, model, radius_model, rate, diagonal):
+@njit(**_INNER)
+def _chunk(c0, c1, temperature, pair_i, pair_j, overlap, given, radius, conductivity,
+           k_uniform, model, radius_model, rate, diagonal):
     """Conduction of contacts ``c0:c1`` added to ``rate`` and ``diagonal``; the
-    conductance is ``given[c]`` if ``given`` is not empty, else that of
-    :func:`contact_conductances` (``k_uniform >= 0``: the conductivity of every
-    particle), computed branch-free (the pipe model with the intersection radius as
-    :math:`k_s \\pi\\, a^2 / d = k_s \\pi\\, P / (4 d^3)`, :math:`P` the product under the root
-    of :func:`thermal.conductance.contact_radius`; equal to round-off). The sums into
-    ``pair_i`` (sorted contacts repeat it) stay in registers."""
+    conductance is ``given[c]`` if ``given`` is not empty, else the
+    :func:`pair_conductance` of the models (``k_uniform >= 0``: the conductivity of every
+    particle). The sums into ``pair_i`` (sorted contacts repeat it) stay in registers."""
     cur = -1
     acc_r = 0.0
     acc_d = 0.0
@@ -209,31 +271,9 @@ def _contact_chunk(c0, c1, temperature, pair_i, pair_j, overlap, given, radius,
         if use_given:
             g = given[c]
         else:
-            delta = overlap[c]
-            ri = radius[i]
-            rj = radius[j]
-            if k_uniform >= 0.0:
-                ks = k_uniform
-            else:
-                ki = conductivity[i]
-                kj = conductivity[j]
-                ks = 2.0 * ki * kj / (ki + kj) if ki + kj > 0.0 else 0.0
-            d = ri + rj - delta
-            rmin = min(ri, rj)
-            inner = d <= abs(ri - rj)
-            if radius_model == HERTZ:
-                a2 = ri * rj / (ri + rj) * delta
-                g = ks * np.pi * a2 / max(d, 1e-300) if model == PIPE else 2.0 * ks * np.sqrt(a2)
-            else:
-                prod = max((-d + ri - rj) * (-d - ri + rj) * (-d + ri + rj) * (d + ri + rj), 0.0)
-                if model == PIPE:
-                    g_in = ks * np.pi * rmin * rmin / max(d, 1e-300)
-                    g_out = ks * np.pi * prod / (4.0 * d * d * d)
-                else:
-                    g_in = 2.0 * ks * rmin
-                    g_out = ks * np.sqrt(prod) / d
-                g = g_in if inner else g_out
-            g = g if delta > 0.0 else 0.0
+            ks = k_uniform if k_uniform >= 0.0 else \
+                series_conductivity(conductivity[i], conductivity[j])
+            g = pair_conductance(model, radius_model, radius[i], radius[j], overlap[c], ks)
         h = g * (temperature[j] - temperature[i])
         acc_r += h
         acc_d += g
@@ -244,72 +284,18 @@ def _contact_chunk(c0, c1, temperature, pair_i, pair_j, overlap, given, radius,
         diagonal[cur] += acc_d
 
 
-@njit(**JIT_VECTOR)
-def _pipe_chunk(c0, c1, temperature, pair_i, pair_j, overlap, radius, conductivity,
-                k_uniform, rate, diagonal):
-    """:func:`_contact_chunk` for the default model (pipe, intersection radius, conductances
-    computed): the same values, a shorter loop."""
-    cur = -1
-    acc_r = 0.0
-    acc_d = 0.0
-    for c in range(c0, c1):
-        i = pair_i[c]
-        if i != cur:
-            if cur >= 0:
-                rate[cur] += acc_r
-                diagonal[cur] += acc_d
-            cur = i
-            acc_r = 0.0
-            acc_d = 0.0
-        j = pair_j[c]
-        delta = overlap[c]
-        ri = radius[i]
-        rj = radius[j]
-        if k_uniform >= 0.0:
-            ks = k_uniform
-        else:
-            ki = conductivity[i]
-            kj = conductivity[j]
-            ks = 2.0 * ki * kj / (ki + kj) if ki + kj > 0.0 else 0.0
-        d = ri + rj - delta
-        if d > abs(ri - rj):
-            prod = max((-d + ri - rj) * (-d - ri + rj) * (-d + ri + rj) * (d + ri + rj), 0.0)
-            g = ks * np.pi * prod / (4.0 * d * d * d)
-        else:
-            rmin = min(ri, rj)
-            g = ks * np.pi * rmin * rmin / max(d, 1e-300)
-        g = g if delta > 0.0 else 0.0
-        h = g * (temperature[j] - temperature[i])
-        acc_r += h
-        acc_d += g
-        rate[j] -= h
-        diagonal[j] += g
-    if cur >= 0:
-        rate[cur] += acc_r
-        diagonal[cur] += acc_d
-
-
-@njit(**JIT)
-def _chunk(c0, c1, temperature, pair_i, pair_j, overlap, given, radius, conductivity,
-           k_uniform, model, radius_model, rate, diagonal):
-    if given.shape[0] == 0 and model == PIPE and radius_model == INTERSECTION:
-        _pipe_chunk(c0, c1, temperature, pair_i, pair_j, overlap, radius, conductivity,
-                    k_uniform, rate, diagonal)
-    else:
-        _contact_chunk(c0, c1, temperature, pair_i, pair_j, overlap, given, radius,
-                       conductivity, k_uniform, model, radius_model, rate, diagonal)
-
-
-@njit(**JIT)
+@kernel()
 def contact_rates(temperature, pair_i, pair_j, overlap, given, radius, conductivity, k_uniform,
                   model, radius_model, rate, diagonal):
-    """Contact conduction added to ``rate`` and ``diagonal`` in one pass (see
-    :func:`_contact_chunk`)."""
+    """Contact conduction added to ``rate`` [W] and ``diagonal`` [W/K] in one pass: the
+    conductances ``given`` [W/K], or (empty ``given``) those of the conductance model
+    ``model`` with the contact radius model ``radius_model`` (:func:`pair_conductance`;
+    ``k_uniform >= 0``: the conductivity of every particle [W/(m K)])."""
     _chunk(0, pair_i.shape[0], temperature, pair_i, pair_j, overlap, given, radius,
            conductivity, k_uniform, model, radius_model, rate, diagonal)
 
 
-@njit(**JIT_PARALLEL)
+@kernel(parallel=True)
 def contact_rates_parallel(temperature, pair_i, pair_j, overlap, given, radius, conductivity,
                            k_uniform, model, radius_model, rate, diagonal, buffer_rate,
                            buffer_diag):

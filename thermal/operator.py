@@ -17,9 +17,9 @@ from __future__ import annotations
 import numpy as np
 from numba import get_num_threads
 
-from . import kernels
+from . import kernels, models
 from .boundary import impose
-from .conductance import CONTACT_MODELS, RADIUS_MODELS, particle_fluid_conductance
+from .conductance import particle_fluid_conductance
 from .stiff import stiff_blocks, stiff_set
 
 __all__ = ["assemble", "pattern", "rates", "static_operator"]
@@ -189,13 +189,14 @@ def rates(op, particle_t, pore_t, pi, pj, overlap, given, r, conductivity, conta
         rate[:] = op["base"]
         diag[:] = op["diag_static"]
     args = (temp, pi, pj, overlap, given, r, conductivity, op["k_uniform"],
-            CONTACT_MODELS.index(contact_model), RADIUS_MODELS.index(radius_model), rate, diag)
+            models.get(contact_model).conductance,
+            models.get_radius(radius_model).radius_squared, rate, diag)
     n = r.shape[0]
     chunks = get_num_threads() if pi.shape[0] >= 20_000 else 1
     if chunks > 1:
         if op.get("buffers") is None or op["buffers"][0].shape[0] != chunks:
             op["buffers"] = (np.empty((chunks, n)), np.empty((chunks, n)))
-        kernels.contact_rates_parallel(*args, *op["buffers"])
+        kernels.call(kernels.contact_rates_parallel, *args, *op["buffers"])
     else:
-        kernels.contact_rates(*args)
+        kernels.call(kernels.contact_rates, *args)
     return temp, rate, diag, totals, stored

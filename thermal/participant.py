@@ -108,11 +108,10 @@ from coupling.exchange import Exchange
 from coupling.field import Field
 from flow.triangulation import FACES
 
-from . import kernels
+from . import kernels, models
 from ._checks import broadcast, fraction, option, per_particle, positive_scalar
 from .boundary import face_index
-from .conductance import (CONTACT_MODELS, RADIUS_MODELS, as_real, check_positive, real_scalar,
-                          wakao_kaguei_nusselt)
+from .conductance import as_real, check_positive, real_scalar, wakao_kaguei_nusselt
 from .contacts import contact_conductances, detect_contacts, touching_faces
 from .energy import ENERGY_TERMS, energy_balance, energy_scalars
 from .fluid import Fluid
@@ -191,10 +190,13 @@ class ThermalParticipant:
         ``contact_overlap`` is then refused); ``"exchange"``: the pairs and
         overlaps written into the exchange (from the DEM's ``contacts``),
         both before the first :meth:`step` (empty arrays when nothing touches).
-    contact_model : {"pipe", "batchelor_obrien"}
-        :func:`thermal.conductance.contact_conductance`.
-    contact_radius : {"intersection", "hertz"}
-        :func:`thermal.conductance.contact_radius`.
+    contact_model : str
+        A contact conductance model of :mod:`thermal.models`: ``"pipe"``,
+        ``"batchelor_obrien"`` or a registered one
+        (:func:`thermal.conductance.contact_conductance`).
+    contact_radius : str
+        A contact radius model of :mod:`thermal.models`: ``"intersection"``,
+        ``"hertz"`` or a registered one (:func:`thermal.conductance.contact_radius`).
     gap_conduction : float or None
         If given (needs ``fluid``), pairs whose gap is below ``gap_conduction``
         times the smaller radius conduct through the fluid
@@ -268,8 +270,8 @@ class ThermalParticipant:
             else positive_scalar("reference_temperature", reference_temperature, "K")
         self.reference_temperature = t0
         option("contacts", contacts, ("detect", "exchange"))
-        option("contact_model", contact_model, CONTACT_MODELS)
-        option("contact_radius", contact_radius, RADIUS_MODELS)
+        option("contact_model", contact_model, models.names())
+        option("contact_radius", contact_radius, models.radius_names())
         option("scheme", scheme, ("explicit", "implicit"))
         safety = fraction("safety", safety, lo_open=True, hi_closed=True)
         if fluid is not None and not isinstance(fluid, Fluid):

@@ -1,0 +1,114 @@
+r"""Contact conductance and contact radius models of the heat network, by name.
+
+Contract
+--------
+One model, one file: a model module holds its ``@njit`` function, its
+equation and its reference, and a ``MODEL`` record (:mod:`thermal.models.base`
+says what the functions take and return). The contact loops of
+:mod:`thermal.kernels` take the compiled functions of the models named by
+:class:`thermal.ThermalParticipant` (``contact_model``, ``contact_radius``);
+the NumPy functions :func:`thermal.contact_conductance` and
+:func:`thermal.contact_radius` call the same functions.
+
+Registered here:
+
+======================  ==================================================  ================================
+name                    model                                               module
+======================  ==================================================  ================================
+``"pipe"``              :math:`G = k_s \pi a^2 / d` (Caulk et al. 2020)     :mod:`.caulk_2020`
+``"batchelor_obrien"``  :math:`G = 2 k_s a` (Batchelor & O'Brien 1977)      :mod:`.batchelor_obrien_1977`
+``"intersection"``      radius: circle where the sphere surfaces meet       :mod:`.sphere_intersection`
+``"hertz"``             radius: :math:`a^2 = R^*\delta` (Hertz 1882)        :mod:`.hertz_1882`
+======================  ==================================================  ================================
+
+A new conductance model is a :class:`ConductanceModel` passed to
+:func:`register` (a radius model: :class:`RadiusModel` and
+:func:`register_radius`), after which its name is accepted wherever a model
+is named. Example, in a user's file::
+
+    import numpy as np
+    from coupling._jit import JIT_VECTOR, njit
+    from thermal import models
+
+    @njit(**JIT_VECTOR)
+    def bridge(ks, a2, d, ri, rj):          # a pipe as long as the two radii
+        return ks * np.pi * a2 / (ri + rj)
+
+    models.register(models.ConductanceModel("bridge", bridge, "my notes"))
+"""
+
+from __future__ import annotations
+
+from . import batchelor_obrien_1977, caulk_2020, hertz_1882, sphere_intersection
+from .base import ConductanceModel, RadiusModel, Registry
+
+__all__ = ["ConductanceModel", "RadiusModel", "get", "get_radius", "names", "radius_names",
+           "register", "register_radius", "unregister", "unregister_radius"]
+
+_CONDUCTANCE = Registry("contact conductance model", ConductanceModel)
+_RADIUS = Registry("contact radius model", RadiusModel)
+
+
+def register(model: ConductanceModel) -> ConductanceModel:
+    """Register a contact conductance model under ``model.name`` (returns it).
+
+    Raises
+    ------
+    TypeError
+        ``model`` is not a :class:`ConductanceModel`.
+    ValueError
+        Another model has that name.
+    """
+    return _CONDUCTANCE.register(model)
+
+
+def get(name: str) -> ConductanceModel:
+    """The contact conductance model named ``name``.
+
+    Raises
+    ------
+    ValueError
+        Unknown name; the message lists the registered names.
+    """
+    return _CONDUCTANCE.get(name)
+
+
+def names() -> tuple:
+    """Names of the registered contact conductance models."""
+    return _CONDUCTANCE.names()
+
+
+def unregister(name: str) -> ConductanceModel:
+    """Remove the contact conductance model named ``name`` (returns it); ValueError
+    listing the registered names if unknown."""
+    return _CONDUCTANCE.unregister(name)
+
+
+def register_radius(model: RadiusModel) -> RadiusModel:
+    """Register a contact radius model under ``model.name`` (returns it); errors as
+    :func:`register`."""
+    return _RADIUS.register(model)
+
+
+def get_radius(name: str) -> RadiusModel:
+    """The contact radius model named ``name``; ValueError listing the registered
+    names if unknown."""
+    return _RADIUS.get(name)
+
+
+def unregister_radius(name: str) -> RadiusModel:
+    """Remove the contact radius model named ``name`` (returns it); ValueError listing
+    the registered names if unknown."""
+    return _RADIUS.unregister(name)
+
+
+def radius_names() -> tuple:
+    """Names of the registered contact radius models."""
+    return _RADIUS.names()
+
+
+for _module in (caulk_2020, batchelor_obrien_1977):
+    register(_module.MODEL)
+for _module in (sphere_intersection, hertz_1882):
+    register_radius(_module.MODEL)
+del _module
