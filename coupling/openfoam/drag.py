@@ -1,7 +1,15 @@
-r"""Fluid–particle drag correlations of the OpenFOAM participant (pure NumPy).
+r"""Fluid–particle drag laws of the OpenFOAM participant (pure NumPy), by name.
 
 Contract
 --------
+A drag law is a :class:`DragLaw`: a name, a coefficient function
+``coefficient(epsilon, re, diameter, viscosity)`` (NumPy arrays in, one value
+per particle out) and the OpenFOAM cloud force model that makes the fluid feel
+the same drag. :func:`register` adds one (:func:`unregister` removes it), :func:`get`
+and :func:`names` find them; :class:`~coupling.openfoam.OpenFOAMParticipant` (``drag=``) and
+:func:`drag_coefficient` take the name. Registered here: ``"ergun_wen_yu"``,
+``"wen_yu"``, ``"di_felice"``.
+
 Every law returns the drag coefficient :math:`K_i` [kg/s] of each particle,
 so that the drag on particle :math:`i` is
 :math:`\mathbf F_i = K_i\,(\mathbf u_f - \mathbf v_i)` with :math:`\mathbf u_f`
@@ -31,11 +39,109 @@ References
 """
 from __future__ import annotations
 
+from dataclasses import dataclass
+from typing import Callable
+
 import numpy as np
 
-#: drag law name -> OpenFOAM particle force model that acts on the fluid
-OPENFOAM_MODEL = {"ergun_wen_yu": "ErgunWenYuDrag", "wen_yu": "WenYuDrag", "di_felice": "WenYuDrag"}
-LAWS = tuple(OPENFOAM_MODEL)
+__all__ = ["DragLaw", "di_felice", "drag_coefficient", "ergun_minimum_fluidisation_velocity",
+           "ergun_pressure_gradient", "ergun_wen_yu", "get", "names", "register",
+           "schiller_naumann_cd_re", "terminal_velocity", "unregister", "wen_yu"]
+
+
+@dataclass(frozen=True)
+class DragLaw:
+    r"""A drag law (see the module docstring).
+
+    Attributes
+    ----------
+    name : str
+        The name it is selected by.
+    coefficient : callable
+        ``coefficient(epsilon, re, diameter, viscosity) -> K`` [kg/s]: fluid
+        fraction :math:`\varepsilon` of each particle's cell, particle Reynolds
+        number :math:`Re = \rho |\mathbf u_f - \mathbf v| d/\mu` (interstitial
+        slip), diameter :math:`d` [m] and fluid viscosity :math:`\mu` [Pa s].
+    openfoam_model : str
+        OpenFOAM's particle force model written into the template case
+        (``ErgunWenYuDrag``, ``WenYuDrag``...): the drag the fluid feels.
+    openfoam_same : bool
+        Whether ``openfoam_model`` is this very law. Only then the participant
+        corrects the particles' drag so that it sums to the momentum OpenFOAM
+        took from each cell; otherwise the fluid feels ``openfoam_model`` and the
+        particles feel this law.
+    reference : str
+        The source of the law.
+    """
+    name: str
+    coefficient: Callable
+    openfoam_model: str
+    openfoam_same: bool = False
+    reference: str = ""
+
+    def __post_init__(self):
+        if not isinstance(self.name, str) or not self.name:
+            raise TypeError(f"drag law name must be a non-empty str, got {self.name!r}")
+        if not callable(self.coefficient):
+            raise TypeError(f"drag law {self.name!r}: coefficient must be callable, got "
+                            f"{type(self.coefficient).__name__}")
+        if not isinstance(self.openfoam_model, str) or not self.openfoam_model.isidentifier():
+            raise ValueError(f"drag law {self.name!r}: openfoam_model must be the name of an "
+                             f"OpenFOAM particle force model, got {self.openfoam_model!r}")
+
+
+_LAWS: dict[str, DragLaw] = {}
+
+
+def register(law: DragLaw) -> DragLaw:
+    """Register ``law`` under ``law.name`` (returns it); registering the same law
+    again does nothing.
+
+    Raises
+    ------
+    TypeError
+        ``law`` is not a :class:`DragLaw`.
+    ValueError
+        Another law is registered under that name.
+    """
+    if not isinstance(law, DragLaw):
+        raise TypeError(f"a drag law must be a coupling.openfoam.drag.DragLaw, got "
+                        f"{type(law).__name__}")
+    known = _LAWS.get(law.name)
+    if known is not None and known is not law:
+        raise ValueError(f"a drag law named {law.name!r} is already registered; choose another name")
+    _LAWS[law.name] = law
+    return law
+
+
+def get(name: str) -> DragLaw:
+    """The drag law registered under ``name``.
+
+    Raises
+    ------
+    TypeError
+        ``name`` is not a str.
+    ValueError
+        No law of that name; the message lists the registered names.
+    """
+    if not isinstance(name, str):
+        raise TypeError(f"drag must be a drag law name, one of {names()}, got {name!r}")
+    law = _LAWS.get(name)
+    if law is None:
+        raise ValueError(f"unknown drag law {name!r}; use one of {names()}")
+    return law
+
+
+def unregister(name: str) -> DragLaw:
+    """Remove the drag law registered under ``name`` and return it; errors as :func:`get`."""
+    law = get(name)
+    del _LAWS[name]
+    return law
+
+
+def names() -> tuple:
+    """Names of the registered drag laws, in the order registered."""
+    return tuple(_LAWS)
 
 
 def schiller_naumann_cd_re(re):
@@ -101,15 +207,22 @@ def di_felice(epsilon, re, diameter, viscosity):
     return np.pi / 8.0 * cd * re_s * viscosity * d * eps ** (1.0 - chi)
 
 
-_LAW_FUNCTIONS = {"ergun_wen_yu": ergun_wen_yu, "wen_yu": wen_yu, "di_felice": di_felice}
+for _law in (DragLaw("ergun_wen_yu", ergun_wen_yu, "ErgunWenYuDrag", True,
+                     "Gidaspow (1994); Ergun (1952); Wen & Yu (1966)"),
+             DragLaw("wen_yu", wen_yu, "WenYuDrag", True, "Wen & Yu (1966)"),
+             DragLaw("di_felice", di_felice, "WenYuDrag", False, "Di Felice (1994)")):
+    register(_law)
+del _law
 
 
 def drag_coefficient(law: str, epsilon, slip_speed, diameter, density: float, viscosity: float):
-    """Drag coefficient :math:`K_i` [kg/s] of law ``law`` (see the module docstring).
+    """Drag coefficient :math:`K_i` [kg/s] of the law named ``law`` (see the module docstring).
 
     Parameters
     ----------
-    law : {"ergun_wen_yu", "wen_yu", "di_felice"}
+    law : str
+        A registered drag law (:func:`names`): ``"ergun_wen_yu"``, ``"wen_yu"``,
+        ``"di_felice"`` or one added by :func:`register`.
     epsilon : (n,) array_like
         Fluid fraction of each particle's cell, in (0, 1].
     slip_speed : (n,) array_like
@@ -122,12 +235,11 @@ def drag_coefficient(law: str, epsilon, slip_speed, diameter, density: float, vi
     Raises
     ------
     ValueError
-        Unknown ``law``.
+        Unknown ``law`` (the message lists the registered ones).
     """
-    if law not in _LAW_FUNCTIONS:
-        raise ValueError(f"unknown drag law {law!r}; use one of {LAWS}")
+    coefficient = get(law).coefficient
     re = density * np.asarray(slip_speed, dtype=np.float64) * np.asarray(diameter, dtype=np.float64) / viscosity
-    return _LAW_FUNCTIONS[law](epsilon, re, diameter, viscosity)
+    return coefficient(epsilon, re, diameter, viscosity)
 
 
 def ergun_pressure_gradient(superficial_velocity, epsilon, diameter, density, viscosity):

@@ -266,8 +266,9 @@ class OpenFOAMParticipant:
         Template: axis along which the fluid flows (0, 1, 2).
     side_walls : {"slip", "noSlip"}
         Template: walls parallel to the flow.
-    drag : {"ergun_wen_yu", "wen_yu", "di_felice"}
-        Drag law (:mod:`coupling.openfoam.drag`).
+    drag : str
+        Drag law (:mod:`coupling.openfoam.drag`): ``"ergun_wen_yu"``, ``"wen_yu"``,
+        ``"di_felice"`` or a registered one.
     gravity : (3,) array_like
         [m/s^2]; used for the buoyancy and the hydrostatic pressure.
     cfd_dt : float
@@ -340,10 +341,7 @@ class OpenFOAMParticipant:
         if not isinstance(case, (str, os.PathLike)):
             raise TypeError(f"case must be a folder path (str or os.PathLike), got {case!r}")
         n_particles = _integer("n_particles", n_particles, 0)
-        if not isinstance(drag, str):
-            raise TypeError(f"drag must be a drag law name, one of {drag_laws.LAWS}, got {drag!r}")
-        if drag not in drag_laws.LAWS:
-            raise ValueError(f"unknown drag law {drag!r}; use one of {drag_laws.LAWS}")
+        drag_law = drag_laws.get(drag)  # TypeError/ValueError listing the registered laws
         _choice("write_format", write_format, ("ascii", "binary"))
         _choice("side_walls", side_walls, ("slip", "noSlip"))
         if isinstance(flow_axis, bool) or not isinstance(flow_axis, (int, np.integer)):
@@ -421,7 +419,7 @@ class OpenFOAMParticipant:
                                       viscosity=self.viscosity, inlet_velocity=inlet_velocity,
                                       inlet_pressure=None if inlet_pressure is None else inlet_pressure / self.density,
                                       flow_axis=flow_axis, side_walls=side_walls, write_format=write_format,
-                                      alpha_min=alpha_min, drag_model=drag_laws.OPENFOAM_MODEL[drag],
+                                      alpha_min=alpha_min, drag_model=drag_law.openfoam_model,
                                       two_way=two_way)
             self.alpha_min = alpha_min
             if reference_point is None:
@@ -687,7 +685,7 @@ class OpenFOAMParticipant:
                                            self.density, self.viscosity)
             f = k[:, None] * slip
             trans_path = os.path.join(folder, "kinematicCloud:UTrans")
-            if self.two_way and self.drag != "di_felice" and os.path.exists(trans_path):
+            if self.two_way and drag_laws.get(self.drag).openfoam_same and os.path.exists(trans_path):
                 trans = np.asarray(foam.FoamFile(trans_path)["value"], float)
                 f_cell = -np.broadcast_to(trans, (nc, 3)) / delta  # force of the fluid on the particles
                 k_sum = np.bincount(cell, weights=k, minlength=nc)
