@@ -10,12 +10,12 @@ pytestmark = pytest.mark.bad_input
 
 
 @njit
-def _pipe_again(ks, a2, d, ri, rj):
-    return ks * a2 / d
+def _pipe_again(ks, a2, d, inv_d, ri, rj):
+    return ks * a2 * inv_d
 
 
-def _plain(ks, a2, d, ri, rj):
-    return ks * a2 / d
+def _plain(ks, a2, d, inv_d, ri, rj):
+    return ks * a2 * inv_d
 
 
 @pytest.mark.parametrize("call, error, message", [

@@ -220,8 +220,8 @@ from coupling._jit import JIT_VECTOR, njit
 from thermal import models
 
 @njit(**JIT_VECTOR)
-def doubled_pipe(ks, a2, d, ri, rj):
-    return 2.0 * ks * np.pi * a2 / d
+def doubled_pipe(ks, a2, d, inv_d, ri, rj):
+    return 2.0 * ks * np.pi * a2 * inv_d
 
 models.register(models.ConductanceModel("doubled_pipe", doubled_pipe))
 """
@@ -240,8 +240,8 @@ intersection = models.get_radius("intersection").radius_squared
 results = {}
 for name in ("pipe", "doubled_pipe"):
     rate, diagonal, g = np.zeros(4), np.zeros(4), np.empty(2)
-    kernels.call(kernels.contact_rates, temperature, pi, pj, overlap, np.zeros(0), radius,
-                 conductivity, -1.0, models.get(name).conductance, intersection, rate, diagonal)
+    kernels.call(kernels.contact_rates, temperature, pi, pj, overlap, None, radius,
+                 conductivity, None, models.get(name).conductance, intersection, rate, diagonal)
     kernels.call(kernels.contact_conductances, pi, pj, overlap, radius, conductivity,
                  models.get(name).conductance, intersection, g)
     results[name] = [rate.tolist(), g.tolist()]

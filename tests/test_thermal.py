@@ -558,7 +558,7 @@ def test_step_kernels_match_reference_sums_with_one_and_two_threads(threads):
         scale = np.abs(h).max()
         for chunks in (1, 2, 3):
             rate, diag = np.zeros(n), np.zeros(n)
-            args = (temp, pi, pj, ov, np.zeros(0), rad, k, -1.0, pipe, intersection, rate, diag)
+            args = (temp, pi, pj, ov, None, rad, k, None, pipe, intersection, rate, diag)
             if chunks == 1:
                 kernels.contact_rates(*args)
             else:

@@ -19,7 +19,7 @@ SOLID = dict(density=2500.0, heat_capacity=800.0)
 
 
 @njit(**JIT_VECTOR)
-def bridge_conductance(ks, a2, d, ri, rj):
+def bridge_conductance(ks, a2, d, inv_d, ri, rj):
     """A pipe of the contact cross-section as long as the two radii (not the centre
     distance): :math:`G = k_s \\pi a^2 / (r_i + r_j)`."""
     return ks * np.pi * a2 / (ri + rj)
@@ -78,7 +78,7 @@ def test_kernel_loop_equals_numpy_function(model, radius_model, uniform):
     assert ref[0] == ref[1] == 0.0 and np.all(ref[2:] > 0.0)
     for chunks in (1, 2):
         rate, diag = np.zeros(n), np.zeros(n)
-        args = (temp, pi, pj, ov, np.zeros(0), rad, k, 1.7 if uniform else -1.0, fn, radius_fn,
+        args = (temp, pi, pj, ov, None, rad, k, 1.7 if uniform else None, fn, radius_fn,
                 rate, diag)
         if chunks == 1:
             kernels.call(kernels.contact_rates, *args)

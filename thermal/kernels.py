@@ -50,9 +50,9 @@ def call(dispatcher, *args):
 
 # -- contact conductances -------------------------------------------------------------------
 # ``model`` and ``radius_model`` are the compiled functions of a contact conductance model
-# and a contact radius model (:mod:`thermal.models`): ``model(ks, a2, d, ri, rj)`` [W/K] and
-# ``radius_model(ri, rj, delta, d)`` [m^2]. Every contact conductance of the package is
-# :func:`pair_conductance` of them.
+# and a contact radius model (:mod:`thermal.models`): ``model(ks, a2, d, inv_d, ri, rj)``
+# [W/K] and ``radius_model(ri, rj, delta, d, inv_d)`` [m^2]. Every contact conductance of
+# the package is :func:`pair_conductance` of them.
 #
 # The helpers that take the models and are called only from other kernels are not cached
 # on their own (``_INNER``): they are compiled into the cached kernels that call them. A
@@ -73,10 +73,12 @@ def series_conductivity(ki, kj):
 def pair_conductance(model, radius_model, ri, rj, delta, ks):
     """Conductance [W/K] of the contact of two spheres of radii ``ri``, ``rj`` [m] with
     overlap ``delta`` [m] and series conductivity ``ks`` [W/(m K)]: ``model`` of the
-    contact radius of ``radius_model`` at the centre distance ``d = ri + rj - delta``;
-    0 if ``delta <= 0`` (evaluated and selected away: branch-free)."""
+    contact radius of ``radius_model`` at the centre distance ``d = ri + rj - delta``
+    (and ``inv_d = 1/d``, ``d`` clamped at 1e-300 m: one division per contact); 0 if
+    ``delta <= 0`` (evaluated and selected away: branch-free)."""
     d = ri + rj - delta
-    g = model(ks, radius_model(ri, rj, delta, d), d, ri, rj)
+    inv_d = 1.0 / max(d, 1e-300)
+    g = model(ks, radius_model(ri, rj, delta, d, inv_d), d, inv_d, ri, rj)
     return g if delta > 0.0 else 0.0
 
 
@@ -95,12 +97,14 @@ def contact_conductances(pair_i, pair_j, overlap, radius, conductivity, model, r
 @kernel(error_model="numpy")
 def model_conductances(model, radius_squared, distance, conductivity_i, conductivity_j,
                        radius_i, radius_j, out):
-    """``out[c] = model(ks, radius_squared[c], distance[c], radius_i[c], radius_j[c])``
-    [W/K], ``ks`` the :func:`series_conductivity` of ``conductivity_i[c]`` and
-    ``conductivity_j[c]`` (the NumPy function :func:`thermal.conductance.contact_conductance`)."""
+    """``out[c] = model(ks, radius_squared[c], d, 1/d, radius_i[c], radius_j[c])`` [W/K],
+    ``d = distance[c]`` (clamped at 1e-300 m in ``1/d``), ``ks`` the
+    :func:`series_conductivity` of ``conductivity_i[c]`` and ``conductivity_j[c]`` (the
+    NumPy function :func:`thermal.conductance.contact_conductance`)."""
     for c in range(out.shape[0]):
         ks = series_conductivity(conductivity_i[c], conductivity_j[c])
-        out[c] = model(ks, radius_squared[c], distance[c], radius_i[c], radius_j[c])
+        d = distance[c]
+        out[c] = model(ks, radius_squared[c], d, 1.0 / max(d, 1e-300), radius_i[c], radius_j[c])
 
 
 @kernel(error_model="numpy")
@@ -112,7 +116,8 @@ def contact_radii_squared(radius_model, overlap, radius_i, radius_j, out):
         ri = radius_i[c]
         rj = radius_j[c]
         delta = overlap[c]
-        a2 = radius_model(ri, rj, delta, ri + rj - delta)
+        d = ri + rj - delta
+        a2 = radius_model(ri, rj, delta, d, 1.0 / max(d, 1e-300))
         out[c] = a2 if delta > 0.0 else 0.0
 
 
@@ -251,13 +256,14 @@ def network_rates(temperature, fixed, ptr, col, weight, diag_static, base, diag_
 def _chunk(c0, c1, temperature, pair_i, pair_j, overlap, given, radius, conductivity,
            k_uniform, model, radius_model, rate, diagonal):
     """Conduction of contacts ``c0:c1`` added to ``rate`` and ``diagonal``; the
-    conductance is ``given[c]`` if ``given`` is not empty, else the
-    :func:`pair_conductance` of the models (``k_uniform >= 0``: the conductivity of every
-    particle). The sums into ``pair_i`` (sorted contacts repeat it) stay in registers."""
+    conductance is ``given[c]``, or with ``given=None`` the :func:`pair_conductance` of the
+    models (``k_uniform``: the conductivity of every particle, or None: the
+    :func:`series_conductivity` of the pair's). The ``is None`` tests are decided when
+    Numba compiles (one loop per combination). The sums into ``pair_i`` (sorted contacts
+    repeat it) stay in registers."""
     cur = -1
     acc_r = 0.0
     acc_d = 0.0
-    use_given = given.shape[0] > 0
     for c in range(c0, c1):
         i = pair_i[c]
         if i != cur:
@@ -268,11 +274,13 @@ def _chunk(c0, c1, temperature, pair_i, pair_j, overlap, given, radius, conducti
             acc_r = 0.0
             acc_d = 0.0
         j = pair_j[c]
-        if use_given:
+        if given is not None:
             g = given[c]
         else:
-            ks = k_uniform if k_uniform >= 0.0 else \
-                series_conductivity(conductivity[i], conductivity[j])
+            if k_uniform is None:
+                ks = series_conductivity(conductivity[i], conductivity[j])
+            else:
+                ks = k_uniform
             g = pair_conductance(model, radius_model, radius[i], radius[j], overlap[c], ks)
         h = g * (temperature[j] - temperature[i])
         acc_r += h
@@ -288,9 +296,10 @@ def _chunk(c0, c1, temperature, pair_i, pair_j, overlap, given, radius, conducti
 def contact_rates(temperature, pair_i, pair_j, overlap, given, radius, conductivity, k_uniform,
                   model, radius_model, rate, diagonal):
     """Contact conduction added to ``rate`` [W] and ``diagonal`` [W/K] in one pass: the
-    conductances ``given`` [W/K], or (empty ``given``) those of the conductance model
+    conductances ``given`` [W/K], or (``given=None``) those of the conductance model
     ``model`` with the contact radius model ``radius_model`` (:func:`pair_conductance`;
-    ``k_uniform >= 0``: the conductivity of every particle [W/(m K)])."""
+    ``k_uniform``: the conductivity of every particle [W/(m K)], or None: per particle,
+    ``conductivity``)."""
     _chunk(0, pair_i.shape[0], temperature, pair_i, pair_j, overlap, given, radius,
            conductivity, k_uniform, model, radius_model, rate, diagonal)
 

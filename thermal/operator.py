@@ -76,7 +76,7 @@ def assemble(*, r, capacity_particles, heat_source, reference_temperature, touch
     rho_c = 0.0 if fluid is None else fluid.density * fluid.heat_capacity
     op.update(static_operator(op, rho_c, nd, n, scheme, stiff_pores))
     k = conductivity
-    op["k_uniform"] = float(k[0]) if k.size and np.all(k == k[0]) else -1.0
+    op["k_uniform"] = float(k[0]) if k.size and np.all(k == k[0]) else None
     return op
 
 
@@ -188,8 +188,8 @@ def rates(op, particle_t, pore_t, pi, pj, overlap, given, r, conductivity, conta
     else:                            # no network: the constant part only
         rate[:] = op["base"]
         diag[:] = op["diag_static"]
-    args = (temp, pi, pj, overlap, given, r, conductivity, op["k_uniform"],
-            models.get(contact_model).conductance,
+    args = (temp, pi, pj, overlap, given if given.shape[0] else None, r, conductivity,
+            op["k_uniform"], models.get(contact_model).conductance,
             models.get_radius(radius_model).radius_squared, rate, diag)
     n = r.shape[0]
     chunks = get_num_threads() if pi.shape[0] >= 20_000 else 1

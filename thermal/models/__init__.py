@@ -31,7 +31,7 @@ is named. Example, in a user's file::
     from thermal import models
 
     @njit(**JIT_VECTOR)
-    def bridge(ks, a2, d, ri, rj):          # a pipe as long as the two radii
+    def bridge(ks, a2, d, inv_d, ri, rj):   # a pipe as long as the two radii
         return ks * np.pi * a2 / (ri + rj)
 
     models.register(models.ConductanceModel("bridge", bridge, "my notes"))

@@ -5,17 +5,21 @@ Contract
 --------
 A *contact radius model* (:class:`RadiusModel`) gives the squared radius
 :math:`a^2` [m²] of the contact disc of two overlapping spheres through one
-compiled function ``radius_squared(r_i, r_j, delta, d)``: radii
-:math:`r_i, r_j` [m], overlap :math:`\delta = r_i + r_j - d > 0` [m] and centre
-distance :math:`d` [m] in, :math:`a^2` out.
+compiled function ``radius_squared(r_i, r_j, delta, d, inv_d)``: radii
+:math:`r_i, r_j` [m], overlap :math:`\delta = r_i + r_j - d > 0` [m], centre
+distance :math:`d` [m] and its inverse ``inv_d`` [1/m] in, :math:`a^2` out.
 
 A *contact conductance model* (:class:`ConductanceModel`) gives the
 conductance :math:`G` [W/K] of one solid contact through one compiled function
-``conductance(k_s, a2, d, r_i, r_j)``: the series conductivity
+``conductance(k_s, a2, d, inv_d, r_i, r_j)``: the series conductivity
 :math:`k_s = 2 k_i k_j/(k_i + k_j)` [W/(m K)] of the two solids (the mixing
 rule shared by every model, :func:`thermal.kernels.series_conductivity`), the
 squared contact radius ``a2`` [m²] of the radius model, the centre distance
-:math:`d` [m] and the radii [m] in, :math:`G` out.
+:math:`d` [m], its inverse and the radii [m] in, :math:`G` out.
+
+``inv_d`` is :math:`1/d` (:math:`d` clamped at 1e-300 m), computed once per contact:
+multiply by it rather than divide by :math:`d` (a division costs as much as the rest
+of a contact in the loops).
 
 Both functions are ``@njit`` functions of floats (compile them with
 :data:`coupling._jit.JIT_VECTOR`: they are inlined in the contact loops of
@@ -53,7 +57,7 @@ class ConductanceModel:
     name : str
         The name it is selected by (``ThermalParticipant(contact_model=name)``).
     conductance : numba dispatcher
-        ``conductance(k_s, a2, d, r_i, r_j) -> G`` [W/K].
+        ``conductance(k_s, a2, d, inv_d, r_i, r_j) -> G`` [W/K].
     reference : str
         The source of the model.
     """
@@ -74,7 +78,7 @@ class RadiusModel:
     name : str
         The name it is selected by (``ThermalParticipant(contact_radius=name)``).
     radius_squared : numba dispatcher
-        ``radius_squared(r_i, r_j, delta, d) -> a2`` [m²].
+        ``radius_squared(r_i, r_j, delta, d, inv_d) -> a2`` [m²].
     reference : str
         The source of the model.
     """

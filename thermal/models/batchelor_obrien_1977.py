@@ -21,7 +21,7 @@ from .base import ConductanceModel
 
 
 @njit(**JIT_VECTOR)
-def conductance(ks, a2, d, ri, rj):
+def conductance(ks, a2, d, inv_d, ri, rj):
     """:math:`2 k_s a` [W/K], :math:`a = \\sqrt{a^2}` (see the module docstring)."""
     return 2.0 * ks * np.sqrt(a2)
 

@@ -6,7 +6,8 @@ two solids:
 
 .. math:: G = \frac{k_s\, \pi a^2}{d}
 
-(:math:`d` is clamped below at 1e-300 m, for a sphere centred inside the other).
+(:math:`1/d` from the loops, with :math:`d` clamped below at 1e-300 m, for a sphere
+centred inside the other).
 
 References
 ----------
@@ -23,9 +24,9 @@ from .base import ConductanceModel
 
 
 @njit(**JIT_VECTOR)
-def conductance(ks, a2, d, ri, rj):
+def conductance(ks, a2, d, inv_d, ri, rj):
     """:math:`k_s \\pi a^2 / d` [W/K] (see the module docstring)."""
-    return ks * np.pi * a2 / max(d, 1e-300)
+    return ks * np.pi * a2 * inv_d
 
 
 MODEL = ConductanceModel("pipe", conductance,

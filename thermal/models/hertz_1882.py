@@ -19,7 +19,7 @@ from .base import RadiusModel
 
 
 @njit(**JIT_VECTOR)
-def radius_squared(ri, rj, delta, d):
+def radius_squared(ri, rj, delta, d, inv_d):
     """:math:`a^2 = R^* \\delta` [m²] (see the module docstring)."""
     return ri * rj / (ri + rj) * delta
 

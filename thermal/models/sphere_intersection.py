@@ -26,12 +26,13 @@ from .base import RadiusModel
 
 
 @njit(**JIT_VECTOR)
-def radius_squared(ri, rj, delta, d):
-    """:math:`a^2` [m²] of the intersection circle (see the module docstring);
-    branch-free, so that the contact loops stay vectorisable."""
-    prod = max((-d + ri - rj) * (-d - ri + rj) * (-d + ri + rj) * (d + ri + rj), 0.0)
+def radius_squared(ri, rj, delta, d, inv_d):
+    """:math:`a^2` [m²] of the intersection circle (see the module docstring)."""
+    if d > abs(ri - rj):
+        prod = max((-d + ri - rj) * (-d - ri + rj) * (-d + ri + rj) * (d + ri + rj), 0.0)
+        return 0.25 * prod * inv_d * inv_d
     rmin = min(ri, rj)
-    return rmin * rmin if d <= abs(ri - rj) else prod / (4.0 * d * d)
+    return rmin * rmin
 
 
 MODEL = RadiusModel("intersection", radius_squared,
