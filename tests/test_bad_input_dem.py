@@ -80,7 +80,7 @@ def test_complex_numbers_are_refused_not_truncated(call, message):
     (lambda: boxed().set_wall_velocity(0.5, [0, 0, 1]), r"wall must be an integer, got 0.5"),
     (lambda: boxed().box_bounds(0.5), r"box must be an integer, got 0.5"),
     (lambda: pair().run(2.5, progress=False), r"n_steps must be an integer, got 2.5"),
-    (lambda: triaxial_test(Scene(), 1e4, axis=1.7), r"axis must be an integer, got 1.7"),
+    (lambda: triaxial_test(Scene(), 1e4, axis=1.7), r"axis must be 'x', 'y', 'z' or an integer 0, 1, 2, got 1.7"),
 ])
 def test_fractional_integers_are_refused_not_truncated(call, message):
     """``int(1.9)`` is 1: mask 1, sphere 0, wall 0, axis y would be used silently."""
@@ -230,9 +230,9 @@ def test_damping_as_numpy_float32_is_accepted():
     (lambda s: (s.add_spheres([[0, 0, -0.01]], R, steel()), s.add_wall([0, 0, 0], [0, 0, 1], steel())),
      r"sphere 0 \(centre \[0, 0, -0.01\] m\) is behind the new wall 0 "),
     (lambda s: (s.add_box(*BOX, steel()), s.add_spheres([[0.005, 0.005, 0.02]], R, steel())),
-     r"sphere 0 \(centre \[0.005, 0.005, 0.02\] m\) is outside box 0: behind its z\+ wall 5"),
+     r"sphere 0 \(centre \[0.005, 0.005, 0.02\] m\) is outside box 0: behind its z_hi wall 5"),
     (lambda s: (s.add_spheres([[0.005, -0.003, 0.005]], R, steel()), s.add_box(*BOX, steel())),
-     r"sphere 0 \(centre \[0.005, -0.003, 0.005\] m\) is outside the box .* behind its y- wall"),
+     r"sphere 0 \(centre \[0.005, -0.003, 0.005\] m\) is outside the box .* behind its y_lo wall"),
     (lambda s: (s.add_box(*BOX, steel()), s.add_spheres([[0.005] * 3], 0.006, steel())),
      r"sphere 0 \(radius 0.006 m\) does not fit in box 0: its diameter 0.012 m exceeds the box size 0.01 m"),
     (lambda s: (s.add_spheres([[0.005] * 3], 0.006, steel()), s.add_box(*BOX, steel())),

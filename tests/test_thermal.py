@@ -17,7 +17,7 @@ from scipy.special import i0e
 
 from flow import PoreNetwork, StokesSolver, TransientSolver
 from thermal import Fluid, ThermalParticipant, contact_conductance, contact_radius, gap_conductance
-from thermal import kernels
+from thermal import kernels, models
 
 R = 1e-3
 SOLID = dict(density=2500.0, heat_capacity=800.0, conductivity=1.0)
@@ -187,7 +187,7 @@ def test_undrained_heating_pore_pressure_rise():
     n_steps, dt = 20, 0.01
     for _ in range(n_steps):                 # uniform heating: sources proportional to capacity
         th.exchange.write("heat_source", th.capacity_particles * dtemp / (n_steps * dt))
-        th.exchange.write("pore_heat_source", th._net["capacity"] * dtemp / (n_steps * dt))
+        th.exchange.write("pore_heat_source", th.pore_heat_capacity() * dtemp / (n_steps * dt))
         th.step(dt)
         flow.step(dt, source=th.exchange.read("fluid_volume_source"))
     assert np.allclose(th.temperature, 302.0, rtol=1e-9)
@@ -300,10 +300,11 @@ def test_kernel_conductance_matches_reference_and_gap_limit():
     pi, pj = np.arange(n), np.arange(n, 2 * n)
     ov = rng.uniform(0, 1e-4, n)
     k = rng.uniform(0.5, 3, 2 * n)
-    for m, model in enumerate(("pipe", "batchelor_obrien")):
-        for q, rmodel in enumerate(("intersection", "hertz")):
+    for model in ("pipe", "batchelor_obrien"):
+        for rmodel in ("intersection", "hertz"):
             out = np.empty(n)
-            kernels.contact_conductances(pi, pj, ov, rad, k, m, q, out)
+            kernels.contact_conductances(pi, pj, ov, rad, k, models.get(model).conductance,
+                                         models.get_radius(rmodel).radius_squared, out)
             a = contact_radius(ov, rad[pi], rad[pj], rmodel)
             ref = contact_conductance(a, rad[pi] + rad[pj] - ov, k[pi], k[pj], model)
             assert np.allclose(out, ref, rtol=1e-12)
@@ -428,20 +429,25 @@ def test_balance_holds_when_particles_reach_a_fixed_temperature_face():
 
 
 def test_undrained_heating_through_the_coupling_manager():
+    """The same undrained heating as above with a transient FlowParticipant, the network,
+    pressure and the thermal volume travelling only through the manager's routes
+    (:func:`thermal.routes_with_flow`)."""
     from coupling import CouplingManager
     from flow import FlowParticipant
+    from thermal import routes_with_flow
     c, r, lo, hi, net, _, _ = saturated_column()
     kf, alpha, dtemp, w, n_heat = 2.2e9, 1e-5, 2.0, 0.01, 5
     flow = FlowParticipant(c, r, lo, hi, bulk_modulus=kf)          # sealed, transient
     fluid = Fluid(expansion=2.1e-4)
     th = ThermalParticipant(c, r, lo, hi, temperature=300.0, fluid=fluid, expansion=alpha,
-                            flow=flow, scheme="implicit", **SOLID)
-    m = CouplingManager([flow, th], [], window=w)
+                            scheme="implicit", **SOLID)
+    m = CouplingManager([flow, th], routes_with_flow(), window=w)
     m.run(n_windows=1, progress=False)                             # builds the network
+    assert th.network_version == flow.network_version == 1
     for k in range(n_heat + 1):                                    # flow lags one window
         on = k < n_heat
         th.exchange.write("heat_source", th.capacity_particles * dtemp / (n_heat * w) * on)
-        th.exchange.write("pore_heat_source", th._net["capacity"] * dtemp / (n_heat * w) * on)
+        th.exchange.write("pore_heat_source", th.pore_heat_capacity() * dtemp / (n_heat * w) * on)
         m.run(n_windows=1, progress=False)
     assert flow.n_triangulations == 1
     # (the small pressure-driven flows between pores mix the fluid a little)
@@ -449,6 +455,7 @@ def test_undrained_heating_through_the_coupling_manager():
     n = flow.network.porosity()
     expected = kf * dtemp * (fluid.expansion + 3 * alpha * (1 - n) / n)
     assert flow.solver.mean_pressure() == pytest.approx(expected, rel=0.01)
+    assert np.array_equal(th.pressure, flow.pressure)              # flow ran first
 
 
 def test_implicit_iterative_solve_matches_the_direct_one():
@@ -548,14 +555,16 @@ def test_step_kernels_match_reference_sums_with_one_and_two_threads(threads):
         k = rng.uniform(0.5, 3.0, n)
         temp = rng.uniform(290.0, 310.0, n)
         g = np.empty(m)
-        kernels.contact_conductances(pi, pj, ov, rad, k, 0, 0, g)
+        pipe, intersection = models.get("pipe").conductance, \
+            models.get_radius("intersection").radius_squared
+        kernels.contact_conductances(pi, pj, ov, rad, k, pipe, intersection, g)
         h = g * (temp[pj] - temp[pi])
         ref_rate = np.bincount(pi, h, n) - np.bincount(pj, h, n)
         ref_diag = np.bincount(pi, g, n) + np.bincount(pj, g, n)
         scale = np.abs(h).max()
         for chunks in (1, 2, 3):
             rate, diag = np.zeros(n), np.zeros(n)
-            args = (temp, pi, pj, ov, np.zeros(0), rad, k, -1.0, 0, 0, rate, diag)
+            args = (temp, pi, pj, ov, None, rad, k, None, pipe, intersection, rate, diag)
             if chunks == 1:
                 kernels.contact_rates(*args)
             else:

@@ -106,6 +106,7 @@ import warnings
 import numpy as np
 from scipy.spatial import cKDTree
 
+from ..box import axis_index
 from ..exchange import Exchange
 from ..field import Field
 from ..io.atomic import write_bytes
@@ -238,6 +239,13 @@ def _remove_stale_builds(parent: str, base: str) -> None:
             shutil.rmtree(path, ignore_errors=True)
 
 
+def _float_or_nan(text: str) -> float:
+    try:
+        return float(text)
+    except ValueError:
+        return math.nan
+
+
 class OpenFOAMParticipant:
     """DPMFoam as a coupling participant (see the module docstring).
 
@@ -262,12 +270,13 @@ class OpenFOAMParticipant:
     inlet_pressure : float, optional
         Template: dynamic inlet pressure [Pa] above the outlet's; given, the
         inlet is pressure-driven instead of velocity-driven.
-    flow_axis : int
-        Template: axis along which the fluid flows (0, 1, 2).
+    flow_axis : {"x", "y", "z"} or int
+        Template: axis along which the fluid flows (or its index 0, 1, 2).
     side_walls : {"slip", "noSlip"}
         Template: walls parallel to the flow.
-    drag : {"ergun_wen_yu", "wen_yu", "di_felice"}
-        Drag law (:mod:`coupling.openfoam.drag`).
+    drag : str
+        Drag law (:mod:`coupling.openfoam.drag`): ``"ergun_wen_yu"``, ``"wen_yu"``,
+        ``"di_felice"`` or a registered one.
     gravity : (3,) array_like
         [m/s^2]; used for the buoyancy and the hydrostatic pressure.
     cfd_dt : float
@@ -331,7 +340,7 @@ class OpenFOAMParticipant:
     """
 
     def __init__(self, case, n_particles, box=None, cells=None, density=1.2, viscosity=1.8e-5,
-                 inlet_velocity=(0.0, 0.0, 0.0), inlet_pressure=None, flow_axis=2, side_walls="slip",
+                 inlet_velocity=(0.0, 0.0, 0.0), inlet_pressure=None, flow_axis="z", side_walls="slip",
                  drag="ergun_wen_yu", gravity=(0.0, 0.0, -9.81), cfd_dt=1e-3, timeout=600.0,
                  write_format="ascii", keep_times=2, reference_pressure=101325.0, reference_point=None,
                  phase="air", alpha_min=0.3, two_way=True, solver="DPMFoam", project_dir=None,
@@ -340,17 +349,10 @@ class OpenFOAMParticipant:
         if not isinstance(case, (str, os.PathLike)):
             raise TypeError(f"case must be a folder path (str or os.PathLike), got {case!r}")
         n_particles = _integer("n_particles", n_particles, 0)
-        if not isinstance(drag, str):
-            raise TypeError(f"drag must be a drag law name, one of {drag_laws.LAWS}, got {drag!r}")
-        if drag not in drag_laws.LAWS:
-            raise ValueError(f"unknown drag law {drag!r}; use one of {drag_laws.LAWS}")
+        drag_law = drag_laws.get(drag)  # TypeError/ValueError listing the registered laws
         _choice("write_format", write_format, ("ascii", "binary"))
         _choice("side_walls", side_walls, ("slip", "noSlip"))
-        if isinstance(flow_axis, bool) or not isinstance(flow_axis, (int, np.integer)):
-            raise TypeError(f"flow_axis must be 0, 1 or 2 (an int), got {flow_axis!r}")
-        if flow_axis not in (0, 1, 2):
-            raise ValueError(f"flow_axis must be 0, 1 or 2, got {flow_axis!r}")
-        flow_axis = int(flow_axis)
+        flow_axis = axis_index(flow_axis, "flow_axis")
         keep_times = _integer("keep_times", keep_times, 1)
         density = _positive("density", density, "kg/m^3")
         viscosity = _positive("viscosity", viscosity, "Pa s")
@@ -421,7 +423,7 @@ class OpenFOAMParticipant:
                                       viscosity=self.viscosity, inlet_velocity=inlet_velocity,
                                       inlet_pressure=None if inlet_pressure is None else inlet_pressure / self.density,
                                       flow_axis=flow_axis, side_walls=side_walls, write_format=write_format,
-                                      alpha_min=alpha_min, drag_model=drag_laws.OPENFOAM_MODEL[drag],
+                                      alpha_min=alpha_min, drag_model=drag_law.openfoam_model,
                                       two_way=two_way)
             self.alpha_min = alpha_min
             if reference_point is None:
@@ -687,7 +689,7 @@ class OpenFOAMParticipant:
                                            self.density, self.viscosity)
             f = k[:, None] * slip
             trans_path = os.path.join(folder, "kinematicCloud:UTrans")
-            if self.two_way and self.drag != "di_felice" and os.path.exists(trans_path):
+            if self.two_way and drag_laws.get(self.drag).openfoam_same and os.path.exists(trans_path):
                 trans = np.asarray(foam.FoamFile(trans_path)["value"], float)
                 f_cell = -np.broadcast_to(trans, (nc, 3)) / delta  # force of the fluid on the particles
                 k_sum = np.bincount(cell, weights=k, minlength=nc)
@@ -734,32 +736,76 @@ class OpenFOAMParticipant:
 
     # ---------------------------------------------------------------- state
     def save_state(self) -> dict:
-        """The exchange arrays, time and the files of the current time folder (picklable)."""
+        """The state to continue from, as a state tree (:mod:`coupling.io.checkpoint`).
+
+        Returns
+        -------
+        dict
+            ``time`` [s] and ``time_name`` (the current time folder), ``exchange``
+            (copies of the exchange arrays), ``files`` (every file of the current
+            time folder: ``names``, paths relative to it with ``/`` separators,
+            and ``data``, their bytes as ``uint8`` arrays), ``dropped``
+            (``(time, indices)`` per window) and ``clipped``
+            (``(time, cells, lowest fraction)`` per window).
+        """
         folder = os.path.join(self.case, self._time_name)
-        files = {}
-        for root, _, names in os.walk(folder):
-            for nm in names:
+        names, data = [], []
+        for root, dirs, files in os.walk(folder):
+            dirs.sort()
+            for nm in sorted(files):
                 path = os.path.join(root, nm)
                 with open(path, "rb") as f:
-                    files[os.path.relpath(path, folder)] = f.read()
-        return {"time": self.time, "time_name": self._time_name, "exchange": self.exchange.snapshot(),
-                "files": files, "dropped": list(self.dropped), "clipped": list(self.clipped)}
+                    data.append(np.frombuffer(f.read(), dtype=np.uint8).copy())
+                names.append(os.path.relpath(path, folder).replace(os.sep, "/"))
+        return {"time": float(self.time), "time_name": str(self._time_name),
+                "exchange": self.exchange.snapshot(), "files": {"names": names, "data": data},
+                "dropped": [(float(t), np.array(i)) for t, i in self.dropped],
+                "clipped": [(float(t), np.array(c), float(f)) for t, c, f in self.clipped]}
 
     def load_state(self, s: dict) -> None:
-        """Return to a :meth:`save_state`: later time folders are removed, the saved one is rewritten."""
-        if not isinstance(s, dict) or "time_name" not in s:
-            raise ValueError("not a state of an OpenFOAMParticipant")
+        """Return to a :meth:`save_state` (or the tree :func:`coupling.io.read_checkpoint`
+        gives back): later time folders are removed, the saved one is rewritten.
+
+        Raises
+        ------
+        ValueError
+            If `s` is not a state of an OpenFOAMParticipant (names the missing item),
+            or a saved file name is absolute or leaves the time folder (``..``);
+            nothing on disk is changed then.
+        """
+        if not isinstance(s, dict):
+            raise ValueError(f"not a state of an OpenFOAMParticipant: {type(s).__name__}")
+        missing = [k for k in ("time", "time_name", "exchange", "files", "dropped") if k not in s]
+        if missing:
+            raise ValueError(f"not a state of an OpenFOAMParticipant: it lacks {missing[0]!r}")
+        files = s["files"]
+        if not (isinstance(files, dict) and isinstance(files.get("names"), (list, tuple))
+                and isinstance(files.get("data"), (list, tuple))
+                and len(files["names"]) == len(files["data"])):
+            raise ValueError("state item 'files' of an OpenFOAMParticipant must hold the lists "
+                             "'names' and 'data' of one length")
+        time_name = s["time_name"]
+        if not isinstance(time_name, str) or "/" in time_name or os.sep in time_name \
+                or not math.isfinite(_float_or_nan(time_name)):
+            raise ValueError(f"state item 'time_name' must be an OpenFOAM time folder name, "
+                             f"got {time_name!r}")
+        for rel in files["names"]:
+            parts = str(rel).split("/")
+            if not isinstance(rel, str) or os.path.isabs(rel) or "\\" in rel or ".." in parts \
+                    or "" in parts:
+                raise ValueError(f"state file name {rel!r} must be a relative path inside the "
+                                 f"time folder")
         for t, name in time_folders(self.case):
             if t > s["time"] + 1e-15:
                 shutil.rmtree(os.path.join(self.case, name))
-        folder = os.path.join(self.case, s["time_name"])
-        if s["time_name"] != "0" and os.path.isdir(folder):
+        folder = os.path.join(self.case, time_name)
+        if time_name != "0" and os.path.isdir(folder):
             shutil.rmtree(folder)
-        for rel, data in s["files"].items():
-            path = os.path.join(folder, rel)
+        for rel, data in zip(files["names"], files["data"]):
+            path = os.path.join(folder, *rel.split("/"))
             os.makedirs(os.path.dirname(path), exist_ok=True)
-            write_bytes(path, data)
-        self.time, self._time_name = float(s["time"]), s["time_name"]
+            write_bytes(path, np.asarray(data, dtype=np.uint8).tobytes())
+        self.time, self._time_name = float(s["time"]), time_name
         self.exchange.restore(s["exchange"])
-        self.dropped = list(s["dropped"])
-        self.clipped = list(s.get("clipped", []))
+        self.dropped = [(float(t), np.array(i)) for t, i in s["dropped"]]
+        self.clipped = [(float(t), np.array(c), float(f)) for t, c, f in s.get("clipped", [])]
