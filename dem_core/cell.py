@@ -63,7 +63,8 @@ import numpy as np
 
 from . import _checks as chk
 from . import materials as mat
-from coupling._jit import get_num_threads, set_num_threads
+from coupling._jit import get_num_threads
+from .kernels import containers as ct
 from .kernels import neighbors
 from .kernels import periodic as pk
 from .scene import NonFiniteStateError, Scene
@@ -73,7 +74,6 @@ __all__ = ["Cell", "PeriodicScene", "check_cell_matrix", "finite_difference_tang
 
 #: Voigt order of the (6, 6) tangent: index pairs of xx, yy, zz, yz, xz, xy
 VOIGT = ((0, 0), (1, 1), (2, 2), (1, 2), (0, 2), (0, 1))
-#: a cell matrix with a condition number above this is refused as (nearly) singular
 MAX_CONDITION = 1e8
 
 
@@ -373,53 +373,34 @@ class PeriodicScene(Scene):
             self._pbufs = pb
         return pb
 
-    def _advance(self, n_steps: int, dt: float) -> None:
-        ps = self.particles
+    def _advance_without_spheres(self, n_steps: int, dt: float) -> None:
+        """Steps of a cell without spheres: the cell deforms with ``L``."""
         cell = self.cell
-        if ps.n == 0:
-            a = np.zeros((3, 3))
-            for _ in range(n_steps):
-                pk.cayley_increment(cell.velocity_gradient, dt, a)
-                cell.hsize[:] = a @ cell.hsize
-                self.time += dt
-                self.step_count += 1
-            return
-        use_rolling = bool(np.any(self._table[..., mat.C_ROLL_K] > 0))
-        predict = self._has_dashpots()
-        fast_linear = self._fast_linear(use_rolling, predict)
-        global_threads = get_num_threads()
-        threads = self.threads()
-        if threads != global_threads:
-            set_num_threads(threads)
-        ctl = self._control
-        try:
-            done = 0
-            while done < n_steps:
-                if self._need_rebuild or (use_rolling and self.contacts.rolling.shape[0] != self.contacts.pair_i.shape[0]):
-                    self.rebuild()
-                b = self._buffers()
-                pb = self._periodic_buffers()
-                cs = self.contacts
-                clock = np.array([self.time, float(self.step_count)])
-                k, again = pk.advance_periodic(
-                    n_steps - done, dt, ps.position, ps.velocity, ps.angular_velocity, ps.orientation,
-                    ps.force, ps.torque, ps.external_force, ps.external_torque, ps.prescribed_velocity,
-                    ps.radius, ps.mass, ps.inertia, ps.material, ps.blocked, self._table,
-                    cs.pair_i, cs.pair_j, self.pair_shift, cs.shear, cs.rolling, cs.pair_force,
-                    use_rolling, self.gravity, self.damping, self._reference, self._h_ref_inv,
-                    self.verlet_distance, float(ps.radius.max()), self._has_external(), predict,
-                    b["f"], b["t"], b["ei"], b["disp"], clock, fast_linear, b["scratch"], b["selected"],
-                    pb["acc"], cell.hsize, cell.velocity_gradient, ctl["mask"], ctl["target"],
-                    ctl["gain"], ctl["max_rate"], pb["sums"])
-                self.time = float(clock[0])
-                self.step_count = int(clock[1])
-                done += k
-                if again:
-                    self._need_rebuild = True
-        finally:
-            if threads != global_threads:
-                set_num_threads(global_threads)
-        if float(np.linalg.det(cell.hsize)) <= 0.0:
+        a = np.zeros((3, 3))
+        for _ in range(n_steps):
+            pk.cayley_increment(cell.velocity_gradient, dt, a)
+            cell.hsize[:] = a @ cell.hsize
+            self.time += dt
+            self.step_count += 1
+
+    def _advance_kernel(self, laws, n_steps: int, dt: float, clock, use_rolling: bool, predict: bool,
+                        fast: bool) -> tuple[int, bool, int]:
+        """One call of :func:`~dem_core.kernels.periodic.advance_periodic` (no bonds break)."""
+        k, again = self._resolved(pk.advance_periodic, ("n_steps", "cell", "settings"))(
+            laws, int(n_steps), self._bodies(), self._pairs(), self._cell(self.cell.velocity_gradient),
+            self._settings(dt, clock, use_rolling, predict, fast), self._work(self._buffers()))
+        return k, again, 0
+
+    def _cell(self, vel_grad) -> ct.Cell:
+        ctl, pb = self._control, self._periodic_buffers()
+        return ct.Cell(self.pair_shift, self.cell.hsize, self._h_ref_inv, vel_grad, ctl["mask"], ctl["target"],
+                       float(ctl["gain"]), float(ctl["max_rate"]), float(self.particles.radius.max()),
+                       pb["acc"], pb["sums"])
+
+    def _after_advance(self) -> None:
+        """End of :meth:`Scene._advance`: the cell must not have collapsed."""
+        super()._after_advance()
+        if float(np.linalg.det(self.cell.hsize)) <= 0.0:
             raise ValueError("the periodic cell collapsed (det H <= 0); the velocity gradient or the "
                              "strain increment is far too large")
 
@@ -494,41 +475,23 @@ class PeriodicScene(Scene):
         return float(1.0 - np.sum(4.0 / 3.0 * np.pi * self.particles.radius ** 3) / self.volume)
 
     def _contact_stiffness(self, touch):
-        """Normal and tangential tangent stiffness [N/m] of the touching contacts (per law)."""
+        """Normal and tangential tangent stiffness [N/m] of the touching contacts (the laws' ``stiffness``)."""
         ps, cs = self.particles, self.contacts
         i, j = cs.pair_i[touch], cs.pair_j[touch]
         l = self.branch_vectors()[touch]
         d = np.linalg.norm(l, axis=1)
         ri, rj = ps.radius[i], ps.radius[j]
         delta = ri + rj - d
-        p = self._table[ps.material[i], ps.material[j]]
-        law = p[:, mat.C_LAW].astype(int)
         kn = np.zeros(d.size)
         ks = np.zeros(d.size)
-        lin = law == mat.LAWS["linear"]
-        if lin.any():
-            e1, e2 = p[lin, 2] * ri[lin], p[lin, 3] * rj[lin]
-            kn[lin] = 2 * e1 * e2 / (e1 + e2)
-            a1, a2 = p[lin, 4] * ri[lin], p[lin, 5] * rj[lin]
-            with np.errstate(invalid="ignore", divide="ignore"):
-                ks[lin] = np.where(a1 + a2 > 0, 2 * a1 * a2 / (a1 + a2), 0.0)
-        hz = law == mat.LAWS["hertz_mindlin"]
-        if hz.any():
-            sq = np.sqrt(ri[hz] * rj[hz] / (ri[hz] + rj[hz]) * delta[hz])
-            kn[hz] = 2.0 * p[hz, 2] * sq
-            ks[hz] = 8.0 * p[hz, 3] * sq
-        ve = law == mat.LAWS["viscoelastic"]
-        if ve.any():
-            m_eff = ps.mass[i[ve]] * ps.mass[j[ve]] / (ps.mass[i[ve]] + ps.mass[j[ve]])
-            tc = p[ve, 2]
-            with np.errstate(invalid="ignore", divide="ignore"):
-                ln_n, ln_t = np.log(p[ve, 3]), np.log(p[ve, 4])
-                kn[ve] = np.where(tc > 0, m_eff * (np.pi ** 2 + ln_n ** 2) / tc ** 2, p[ve, 5])
-                ks[ve] = np.where(tc > 0, 2 / 7 * m_eff * (np.pi ** 2 + ln_t ** 2) / tc ** 2, p[ve, 7])
+        fn = np.zeros(d.size)
+        _, laws = mat.scene_laws(self.materials)
+        self._resolved(pk.contact_stiffness, ("pair_i", "pair_j", "delta", "kn", "ks", "fel"))(
+            laws, self._table, ps.material, ps.radius, ps.mass, i, j, delta, kn, ks, fn)
+        mu = self._table[ps.material[i], ps.material[j], mat.C_MU]
         # sliding contacts (spring at the Coulomb limit) carry no tangential stiffness
         fs = np.linalg.norm(cs.shear[touch], axis=1)
-        fn = kn * delta if not hz.any() else np.where(hz, 2.0 / 3.0 * kn * delta, kn * delta)
-        sliding = fs >= p[:, mat.C_MU] * fn * (1.0 - 1e-9)
+        sliding = fs >= mu * fn * (1.0 - 1e-9)
         ks = np.where(sliding & (fs > 0), 0.0, ks)
         return l, d, kn, ks
 
@@ -592,16 +555,16 @@ class PeriodicScene(Scene):
             ps.velocity[:] = 0.0
             ps.angular_velocity[:] = 0.0
             use_rolling = bool(np.any(self._table[..., mat.C_ROLL_K] > 0))
-            table = _elastic_table(self._table)
+            used, laws = mat.scene_laws(self.materials)
+            table = _elastic_table(self._table, used)
             b = self._buffers()
             pb = self._periodic_buffers()
             cs = self.contacts
-            linear = bool(np.all(table[..., mat.C_LAW] == mat.LAWS["linear"])) and not use_rolling
-            pk.force_pass(ps.position, ps.velocity, ps.angular_velocity, ps.radius, ps.mass, ps.material,
-                          table, cs.pair_i, cs.pair_j, self.pair_shift, self.cell.hsize, g / dt,
-                          cs.shear, cs.rolling, cs.pair_force, use_rolling, dt, b["f"], b["t"], False,
-                          ps.force, ps.torque, ps.inertia, ps.blocked, self.gravity,
-                          linear, b["scratch"], b["selected"], pb["acc"], pb["sums"])
+            fast = len(used) == 1 and used[0].block and not use_rolling
+            clock = np.array([self.time, float(self.step_count)])
+            self._resolved(pk.force_pass, ("pairs", "cell", "settings"))(
+                laws, self._bodies(), self._pairs(table), self._cell(g / float(dt)),
+                self._settings(dt, clock, use_rolling, False, fast), self._work(b))
             return pb["sums"][:9].reshape(3, 3) / self.volume
         finally:
             self.load_state(state)
@@ -725,17 +688,14 @@ class PeriodicScene(Scene):
                 f"time={self.time:.6g} s, step={self.step_count})")
 
 
-def _elastic_table(table: np.ndarray) -> np.ndarray:
-    """Copy of a pair table with the dashpots removed (Hertz damping 0, viscoelastic restitution 1 / c = 0)."""
+def _elastic_table(table: np.ndarray, used) -> np.ndarray:
+    """Copy of a pair table with the dashpots removed (``ContactLaw.elastic`` of each pair's law)."""
     t = table.copy()
-    hz = t[..., mat.C_LAW] == mat.LAWS["hertz_mindlin"]
-    t[hz, 4] = 0.0
-    ve = t[..., mat.C_LAW] == mat.LAWS["viscoelastic"]
-    with_tc = ve & (t[..., 2] > 0)
-    t[with_tc, 3] = 1.0
-    t[with_tc, 4] = 1.0
-    t[ve & ~with_tc, 6] = 0.0
-    t[ve & ~with_tc, 8] = 0.0
+    for a in range(t.shape[0]):
+        for b in range(t.shape[1]):
+            slot = int(t[a, b, mat.C_SLOT])
+            if slot >= 0:
+                t[a, b] = used[slot].elastic(t[a, b])
     return t
 
 
