@@ -280,7 +280,7 @@ _TRIANGULATION_ARRAYS = tuple(f.name for f in dataclasses.fields(Triangulation))
 #: what FlowParticipant.save_state holds
 _STATE_KEYS = ("exchange", "network_version", "volume_seen", "volume_seen_version", "volume_source",
                "triangulation", "pressure", "reference_position", "reference_radius",
-               "reference_box", "counters", "bc", "box")
+               "reference_box", "counters", "bc", "box", "factor")
 
 
 def _triangulation_tree(tri: Triangulation) -> dict:
@@ -335,6 +335,11 @@ def _check_state(s, n_particles) -> None:
         if centers.shape != (n_particles, 3):
             raise ValueError(f"state item 'triangulation/centers' has shape {centers.shape}, "
                              f"expected ({n_particles}, 3) for this participant's spheres")
+    factor = s["factor"]
+    if factor is not None and (not isinstance(factor, dict) or "key" not in factor
+                               or "solves" not in factor or not isinstance(factor["key"], dict)):
+        raise ValueError(f"state item 'factor' must be None or a dict with 'key' and "
+                         f"'solves', got {factor!r}")
     if len(s["counters"]) != 5 or len(s["bc"]) != 2:
         raise ValueError(f"state items 'counters' (5 numbers) and 'bc' (2 lists) malformed: "
                          f"{s['counters']!r}, {s['bc']!r}")
@@ -733,7 +738,10 @@ class FlowParticipant:
             ``volume_source`` [m³/s], ``counters`` (time [s], step count,
             triangulations, solves, steps since the last triangulation), ``bc``
             (imposed face pressures [Pa] and fluxes [m³/s], None where not imposed)
-            and ``box`` (a :meth:`set_box` pending).
+            ``box`` (a :meth:`set_box` pending) and ``factor`` (the solver's
+            current factor and its solve count, :meth:`flow.solver.FactorRecord.factor_state`:
+            the count decides when the threaded re-solve takes over, whose rounding
+            differs; None before the first step).
         """
         copy = (lambda a: None if a is None else np.array(a, dtype=np.float64))
         return dict(exchange=self.exchange.snapshot(),
@@ -751,13 +759,16 @@ class FlowParticipant:
                               int(self.n_solves), int(self._steps_since)),
                     bc=([_bc_value(v) for v in self.face_pressure],
                         [_bc_value(v) for v in self.face_flux]),
-                    box=bool(self._box_changed))
+                    box=bool(self._box_changed),
+                    factor=None if self.solver is None else self.solver.factor_state())
 
     def load_state(self, s: dict) -> None:
         """Restore :meth:`save_state` (or the tree :func:`coupling.io.read_checkpoint`
-        gives back). The current network (and its factor) is kept if its triangulation
-        is the saved one (same arrays), else the network is rebuilt from the saved
-        triangulation.
+        gives back). The current network is kept if its triangulation is the saved
+        one (same arrays), else the network is rebuilt from the saved triangulation;
+        its factor is kept if it is the saved one, else rebuilt from the same matrix
+        at the next step, and takes the saved solve count (so the switch to the
+        threaded re-solve happens at the same solve as in the uninterrupted run).
 
         Raises
         ------
@@ -782,6 +793,8 @@ class FlowParticipant:
         if self.solver is not None and (self.bulk_modulus is None or self.pressure is not None):
             # transient: the initial state; steady: the warm start of a CG solve
             self.solver.pressure = None if self.pressure is None else self.pressure.copy()
+        if self.solver is not None:
+            self.solver.resume_factor(s["factor"])
         self.network_version = int(s["network_version"])
         self._volume_seen = _float_copy(s["volume_seen"])
         self._volume_seen_version = int(s["volume_seen_version"])

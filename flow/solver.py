@@ -121,7 +121,9 @@ THREADED_SOLVE_MAX_NNZ = 40_000_000
 :func:`single_blas_thread`). With one Numba thread CHOLMOD's solve is used."""
 
 THREADED_SOLVE_AFTER = 16
-"""CHOLMOD solves of a METIS factor before :func:`factorize` builds its threaded copy.
+"""CHOLMOD solves of a METIS factor before :func:`factorize` builds its threaded copy
+(and, with several Numba threads, solves with it: from solve THREADED_SOLVE_AFTER + 1 on;
+the count is ``solve.state["solves"]``, saved and restored by :class:`FactorRecord`).
 The copy costs about 15 single-threaded solves (0.2 s for 6.7e6 entries) and saves
 20-25 % of each later one; building it only for a factor already used this often
 (ski rental) bounds the loss for a network that is soon re-triangulated."""
@@ -232,21 +234,26 @@ def factorize(matrix, position=None, backend=None, ordering="metis"):
             state = dict(solves=0, threaded=None)
 
             def solve_cholmod(b):
-                threaded = state["threaded"]
-                several = _numba_threads() > 1
-                if threaded is not None and several:
-                    return threaded(b)
+                # the choice depends on the solve count only (restored by
+                # FactorRecord.resume_factor), so a restored run switches at the same solve
+                if state["solves"] >= THREADED_SOLVE_AFTER and _numba_threads() > 1:
+                    threaded = state["threaded"]
+                    if threaded is None:
+                        lower = factor.L()
+                        threaded = False
+                        if lower.nnz <= THREADED_SOLVE_MAX_NNZ:
+                            from .trisolve import SupernodalSolve
+
+                            threaded = SupernodalSolve(lower, factor.P())
+                        state["threaded"] = threaded
+                    if threaded is not False:
+                        state["solves"] += 1
+                        return threaded(b)
                 with single_blas_thread():
                     x = factor(np.ascontiguousarray(b, dtype=np.float64))
                 state["solves"] += 1
-                if threaded is None and several and state["solves"] == THREADED_SOLVE_AFTER:
-                    lower = factor.L()
-                    if lower.nnz <= THREADED_SOLVE_MAX_NNZ:
-                        from .trisolve import SupernodalSolve
-
-                        state["threaded"] = SupernodalSolve(lower, factor.P())
                 return x
-            solve_cholmod.state = state              # solves so far, threaded copy (tests)
+            solve_cholmod.state = state      # solves so far, threaded copy (False: too large)
             return solve_cholmod
         matrix = sp.csr_matrix(matrix)
         perm = nested_dissection(matrix, position, leaf_size=128)
@@ -314,6 +321,57 @@ def solve_reduced(solve, a_uu, rhs, *, method="direct", x0=None, rtol=1e-12, max
     if info != 0:
         raise RuntimeError(f"conjugate gradients did not converge (info={info})")
     return x
+
+
+class FactorRecord:
+    """Which factor a solver holds and how often it was solved, as a state tree.
+
+    The solve count decides when a METIS factor of :func:`factorize` switches to its
+    threaded copy (whose rounding differs from CHOLMOD's solve), so a solver restored
+    from :meth:`factor_state` continues bit for bit only with the count restored.
+    Expects ``self._factor_key`` (None: no factor), ``self._factor`` (a solve of
+    :func:`factorize`, or None), :meth:`_key_tree` and :meth:`_key_of`, and calls
+    :meth:`_counted` on each factor it builds.
+    """
+
+    _resume = None
+
+    def factor_state(self):
+        """The current factor: ``key`` (``fixed`` mask of the reduced system, ``dt`` [s]
+        or None) and ``solves`` (solves with it so far); None before the first factor."""
+        if self._factor_key is None:
+            return None
+        counter = getattr(self._factor, "state", None)
+        return dict(key=self._key_tree(self._factor_key),
+                    solves=0 if counter is None else int(counter["solves"]))
+
+    def resume_factor(self, tree) -> None:
+        """Continue from :meth:`factor_state` `tree` of a solver of the same network.
+
+        A factor held for the saved key keeps its factorisation and takes the saved
+        solve count; otherwise it is dropped, and the next one built for the saved key
+        (the same matrix, hence the same factor) starts from the saved count.
+        """
+        if tree is None:
+            key, solves = None, 0
+        else:
+            key, solves = self._key_of(tree["key"]), int(tree["solves"])
+        if key is not None and key == self._factor_key:
+            counter = getattr(self._factor, "state", None)
+            if counter is not None:
+                counter["solves"] = solves
+            self._resume = None
+        else:
+            self._factor_key = None
+            self._factor = None
+            self._resume = None if key is None else (key, solves)
+
+    def _counted(self, key) -> None:
+        """Give the factor just built for `key` the count of :meth:`resume_factor`."""
+        resume, self._resume = self._resume, None
+        counter = getattr(self._factor, "state", None)
+        if resume is not None and resume[0] == key and counter is not None:
+            counter["solves"] = resume[1]
 
 
 class BoundaryConditions:
@@ -416,7 +474,7 @@ class BoundaryConditions:
         return source
 
 
-class StokesSolver(BoundaryConditions):
+class StokesSolver(FactorRecord, BoundaryConditions):
     """Steady pressure field of a :class:`~flow.network.PoreNetwork`.
 
     Parameters
@@ -508,6 +566,15 @@ class StokesSolver(BoundaryConditions):
         else:
             self._factor = None
         self._factor_key = key
+        self._counted(key)
+
+    @staticmethod
+    def _key_tree(key):
+        return dict(fixed=np.frombuffer(key, dtype=bool).copy(), dt=None)
+
+    @staticmethod
+    def _key_of(tree):
+        return np.asarray(tree["fixed"], dtype=bool).tobytes()
 
     def solve(self):
         """Solve for the pore pressures [Pa], shape (n_pores,); also stored as ``pressure``."""

@@ -46,7 +46,7 @@ from ._checks import real_array, real_number
 from .geometry import cell_volumes
 from .network import PoreNetwork
 from .sparse import ParallelCSR
-from .solver import BoundaryConditions, factorize, reduce_system, single_blas_thread
+from .solver import BoundaryConditions, FactorRecord, factorize, reduce_system, single_blas_thread
 from .triangulation import FACES
 
 #: relative residual above which :meth:`TransientSolver.step` refines the solution once
@@ -238,7 +238,7 @@ class VolumeRate:
         return rate
 
 
-class TransientSolver(BoundaryConditions):
+class TransientSolver(FactorRecord, BoundaryConditions):
     r"""Backward-Euler compressible pressure solver on a frozen pore network.
 
     Parameters
@@ -311,6 +311,15 @@ class TransientSolver(BoundaryConditions):
         self._factor = factorize(self._a_uu, centre[~fixed])
         self.n_factorizations += 1
         self._factor_key = key
+        self._counted(key)
+
+    @staticmethod
+    def _key_tree(key):
+        return dict(fixed=np.frombuffer(key[1], dtype=bool).copy(), dt=key[0])
+
+    @staticmethod
+    def _key_of(tree):
+        return (float(tree["dt"]), np.asarray(tree["fixed"], dtype=bool).tobytes())
 
     def step(self, dt, volume_rate=None, source=None):
         r"""Advance the pressures by one backward-Euler step of ``dt`` [s].

@@ -20,6 +20,7 @@ import numpy as np
 import pytest
 
 from coupling import CouplingManager
+from coupling.io import check_tree
 from dem_core import Material, Scene
 from dem_core.packing import random_cloud
 from flow import PoreNetwork, StokesSolver
@@ -333,3 +334,52 @@ def test_transient_participant_sealed_affine_compression():
         FlowParticipant(centers, radii, lo, hi, bulk_modulus=-1.0)
     with pytest.raises(ValueError, match="lo < hi"):
         flow.exchange.write("box_corner", np.stack([hi, lo]))
+
+
+@pytest.mark.parametrize("bulk_modulus", [2.2e9, None], ids=["transient", "steady"])
+def test_restored_participant_continues_bit_for_bit_on_two_threads(bulk_modulus, restore_threads):
+    """On two Numba threads a METIS factor (CHOLMOD) is re-solved by its threaded copy
+    from its ``THREADED_SOLVE_AFTER + 1``-th solve on, with a different rounding. A
+    participant saved after a few steps and loaded into a fresh one (its factor rebuilt
+    from the same matrix) continues bit for bit over more than ``THREADED_SOLVE_AFTER``
+    further steps: the state holds the solve count of the current factor."""
+    import numba
+
+    from flow.solver import THREADED_SOLVE_AFTER, cholmod_available
+
+    if numba.config.NUMBA_NUM_THREADS < 2:
+        pytest.skip("needs 2 Numba threads")
+    if not cholmod_available():
+        pytest.skip("needs CHOLMOD (scikit-sparse) for the METIS factor")
+    numba.set_num_threads(2)
+    centers, radii, lo, hi = cloud(n=400, width=8, seed=3)
+    x0 = 0.5 * (lo + hi)
+
+    def build():
+        flow = FlowParticipant(centers, radii, lo, hi, bulk_modulus=bulk_modulus,
+                               displacement_tolerance=math.inf)
+        flow.set_face_pressure("z_lo", 1e3)
+        flow.set_face_pressure("z_hi", 0.0)
+        flow.exchange.write("velocity", -1e-3 * (centers - x0))
+        return flow
+
+    def run(flow, n, dt=1e-6):
+        out = []
+        for k in range(n):
+            if bulk_modulus is None:                 # steady: a varying imposed pressure
+                flow.set_face_pressure("z_lo", 1e3 * (1.0 + 0.1 * k))
+            flow.step(dt)
+            out.append(flow.pressure.copy())
+        return out
+
+    flow = build()
+    run(flow, 4)
+    state = flow.save_state()
+    check_tree(state)
+    reference = run(flow, THREADED_SOLVE_AFTER + 6)
+    assert flow.solver._factor.state["threaded"] is not None   # the threaded copy was used
+    fresh = build()
+    fresh.load_state(state)
+    again = run(fresh, THREADED_SOLVE_AFTER + 6)
+    for k, (a, b) in enumerate(zip(again, reference)):
+        assert np.array_equal(a, b), f"step {k} after the restore"
