@@ -336,10 +336,18 @@ def _check_state(s, n_particles) -> None:
             raise ValueError(f"state item 'triangulation/centers' has shape {centers.shape}, "
                              f"expected ({n_particles}, 3) for this participant's spheres")
     factor = s["factor"]
-    if factor is not None and (not isinstance(factor, dict) or "key" not in factor
-                               or "solves" not in factor or not isinstance(factor["key"], dict)):
-        raise ValueError(f"state item 'factor' must be None or a dict with 'key' and "
-                         f"'solves', got {factor!r}")
+    if factor is not None:
+        if not isinstance(factor, dict):
+            raise ValueError(f"state item 'factor' must be a dict or None, "
+                             f"got {type(factor).__name__}")
+        _require(factor, ("key", "solves"), "state item 'factor'")
+        key, solves = factor["key"], factor["solves"]
+        if not isinstance(key, dict):
+            raise ValueError(f"state item 'factor/key' must be a dict, got {type(key).__name__}")
+        _require(key, ("fixed", "dt"), "state item 'factor/key'")
+        if isinstance(solves, (bool, np.bool_)) or not isinstance(solves, numbers.Integral) \
+                or solves < 0:
+            raise ValueError(f"state item 'factor/solves' must be an int >= 0, got {solves!r}")
     if len(s["counters"]) != 5 or len(s["bc"]) != 2:
         raise ValueError(f"state items 'counters' (5 numbers) and 'bc' (2 lists) malformed: "
                          f"{s['counters']!r}, {s['bc']!r}")

@@ -43,6 +43,13 @@ BAD = {
                                                            centers=np.zeros((39, 3)))),
                       r"'triangulation/centers' has shape \(39, 3\), expected \(40, 3\)"),
     "short counters": (lambda s: dict(s, counters=(0.0, 1)), r"'counters' .* malformed: \(0\.0, 1\)"),
+    "no factor": (lambda s: _without(s, "factor"), r"lacks 'factor'"),
+    "factor without solves": (lambda s: dict(s, factor=_without(s["factor"], "solves")),
+                              r"'factor' lacks 'solves'"),
+    "negative solves": (lambda s: dict(s, factor=dict(s["factor"], solves=-3)),
+                        r"'factor/solves' must be an int >= 0, got -3"),
+    "factor key not a dict": (lambda s: dict(s, factor=dict(s["factor"], key=7)),
+                              r"'factor/key' must be a dict, got int"),
 }
 
 

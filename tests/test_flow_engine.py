@@ -20,7 +20,7 @@ import numpy as np
 import pytest
 
 from coupling import CouplingManager
-from coupling.io import check_tree
+from coupling.io import check_tree, read_checkpoint, write_checkpoint
 from dem_core import Material, Scene
 from dem_core.packing import random_cloud
 from flow import PoreNetwork, StokesSolver
@@ -337,12 +337,15 @@ def test_transient_participant_sealed_affine_compression():
 
 
 @pytest.mark.parametrize("bulk_modulus", [2.2e9, None], ids=["transient", "steady"])
-def test_restored_participant_continues_bit_for_bit_on_two_threads(bulk_modulus, restore_threads):
+def test_restored_participant_continues_bit_for_bit_on_two_threads(bulk_modulus, restore_threads,
+                                                                   tmp_path):
     """On two Numba threads a METIS factor (CHOLMOD) is re-solved by its threaded copy
     from its ``THREADED_SOLVE_AFTER + 1``-th solve on, with a different rounding. A
-    participant saved after a few steps and loaded into a fresh one (its factor rebuilt
-    from the same matrix) continues bit for bit over more than ``THREADED_SOLVE_AFTER``
-    further steps: the state holds the solve count of the current factor."""
+    participant saved after a few steps continues bit for bit over more than
+    ``THREADED_SOLVE_AFTER`` further steps when the state (through an HDF5 checkpoint)
+    is loaded into a fresh one (its factor rebuilt from the same matrix), and when it
+    is loaded back into the same participant (factor kept, already past the switch):
+    the state holds the solve count of the current factor."""
     import numba
 
     from flow.solver import THREADED_SOLVE_AFTER, cholmod_available
@@ -378,8 +381,14 @@ def test_restored_participant_continues_bit_for_bit_on_two_threads(bulk_modulus,
     check_tree(state)
     reference = run(flow, THREADED_SOLVE_AFTER + 6)
     assert flow.solver._factor.state["threaded"] is not None   # the threaded copy was used
+    write_checkpoint(tmp_path / "flow.h5", state, kind="flow")
     fresh = build()
-    fresh.load_state(state)
+    fresh.load_state(read_checkpoint(tmp_path / "flow.h5", kind="flow"))
     again = run(fresh, THREADED_SOLVE_AFTER + 6)
     for k, (a, b) in enumerate(zip(again, reference)):
-        assert np.array_equal(a, b), f"step {k} after the restore"
+        assert np.array_equal(a, b), f"fresh participant, step {k} after the restore"
+    flow.load_state(state)
+    again = run(flow, THREADED_SOLVE_AFTER + 6)
+    assert flow.n_factorizations == 1                 # the same factor, kept
+    for k, (a, b) in enumerate(zip(again, reference)):
+        assert np.array_equal(a, b), f"same participant, step {k} after the restore"
