@@ -354,11 +354,16 @@ class _Timers:
         if stepper is not None and hasattr(stepper, "advance"):
             fn = stepper.advance
             self.stepper_fn = fn
+            try:     # call the compiled entry point, as the scene does (no per-call typing)
+                from dem_core.kernels.entry import ResolvedKernel
+                call = ResolvedKernel(fn, ("n_steps", "settings"))
+            except ImportError:
+                call = fn
 
             def advance(*args):
                 timers.stepper_args = args
                 t0 = time.perf_counter()
-                out = fn(*args)
+                out = call(*args)
                 timers.advance_s += time.perf_counter() - t0
                 return out
 
@@ -392,6 +397,11 @@ def _kernel_breakdown(timers: _Timers, repeats: int) -> dict | None:
     try:
         names = list(inspect.signature(timers.stepper_fn.py_func).parameters)
         given = dict(zip(names, timers.stepper_args))
+        for key, value in list(given.items()):   # typed containers: their items by name
+            if isinstance(value, tuple) and hasattr(value, "_fields"):
+                prefix = "wall_" if key == "walls" else ""
+                for field, item in zip(value._fields, value):
+                    given.setdefault(prefix + field, item)
         aliases = {
             "sphere_sphere_forces": {"ebuf": "ec"},
             "sphere_wall_forces": {"shear": "wall_shear", "rolling": "wall_rolling", "ebuf": "ec"},
@@ -403,7 +413,13 @@ def _kernel_breakdown(timers: _Timers, repeats: int) -> dict | None:
             fn = getattr(mod, name)
             params = list(inspect.signature(fn.py_func).parameters)
             alias = aliases[name]
-            calls[name] = (fn, [given[alias.get(p, p)] for p in params])
+            args = [given[alias.get(p, p)] for p in params]
+            try:     # the compiled entry point, without per-call typing of the law tuple
+                from dem_core.kernels.entry import ResolvedKernel
+                fn = ResolvedKernel(fn)
+            except ImportError:
+                pass
+            calls[name] = (fn, args)
     except (KeyError, AttributeError, ValueError, TypeError):
         return None
     saved = {k: v.copy() for k, v in given.items() if isinstance(v, np.ndarray)}
