@@ -38,9 +38,8 @@ import meshio
 import numpy as np
 from skfem.io.meshio import to_meshio
 
-from coupling.io.atomic import atomic_write
 from coupling.io.checkpoint import CheckpointError, read_checkpoint, write_checkpoint
-from coupling.io.pvd import PVDSeries
+from coupling.io.pvd import PVDSeries, write_vtu
 
 
 def _cell_average(solver, values: np.ndarray) -> np.ndarray:
@@ -51,8 +50,7 @@ def _cell_average(solver, values: np.ndarray) -> np.ndarray:
 
 
 def _write(path, mesh: meshio.Mesh) -> None:
-    with atomic_write(path) as tmp:
-        meshio.write(tmp, mesh, file_format="vtu", binary=True)
+    write_vtu(path, mesh)
 
 
 def write_vtk(solver, folder, time: float, restart: bool = False) -> tuple[str, str]:

@@ -55,8 +55,7 @@ import os
 import meshio
 import numpy as np
 
-from coupling.io.atomic import atomic_write
-from coupling.io.pvd import PVDSeries
+from coupling.io.pvd import PVDSeries, write_vtu
 
 from .triangulation import FACE_NORMALS, Triangulation, face_plane_offsets
 
@@ -218,8 +217,7 @@ def _wall_centroids(network, groups):
 
 
 def _replace_write(path, mesh):
-    with atomic_write(path) as tmp:
-        meshio.write(tmp, mesh, file_format="vtu", binary=True)
+    write_vtu(path, mesh)
 
 
 def write_network_vtu(path, network, pressure, flux=None, *, throats_path=None, pore_data=None):

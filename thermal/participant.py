@@ -997,8 +997,7 @@ class ThermalParticipant:
         """
         import meshio
 
-        from coupling.io.atomic import atomic_write
-        from coupling.io.pvd import PVDSeries
+        from coupling.io.pvd import PVDSeries, write_vtu
         folder = os.fspath(folder)
         os.makedirs(folder, exist_ok=True)
         key = os.path.abspath(folder)
@@ -1014,8 +1013,7 @@ class ThermalParticipant:
             name = pvd.frame_name(stem)
             path = os.path.join(folder, name)
             cells = [("vertex", np.arange(points.shape[0]).reshape(-1, 1))]
-            with atomic_write(path) as tmp:
-                meshio.write(tmp, meshio.Mesh(points, cells, point_data=data), file_format="vtu")
+            write_vtu(path, meshio.Mesh(points, cells, point_data=data))
             pvd.add(self.time, name)
             out.append(path)
 

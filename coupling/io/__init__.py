@@ -22,8 +22,8 @@ from .atomic import (atomic_write, check_folder, remove_stale_temporaries, stale
 
 from .checkpoint import (CheckpointError, check_tree, read_checkpoint, read_tree,
                          write_checkpoint, write_tree)
-from .pvd import PVDSeries
+from .pvd import PVDSeries, write_vtu
 
-__all__ = ["CheckpointError", "PVDSeries", "check_tree", "read_checkpoint", "read_tree", "write_checkpoint",
+__all__ = ["CheckpointError", "PVDSeries", "check_tree", "read_checkpoint", "read_tree", "write_checkpoint", "write_vtu",
            "write_tree", "atomic_write", "check_folder", "remove_stale_temporaries", "stale_temporary",
            "temporary_path", "write_bytes", "write_text"]

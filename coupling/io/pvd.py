@@ -29,6 +29,9 @@ follow on from the kept entries::
     write_network_vtu(os.path.join(folder, name), ...)
     series.add(time, name)
 
+The frames themselves are written with :func:`write_vtu` (binary VTU through
+meshio, atomically).
+
 This module imports nothing from multigrain but :mod:`coupling.io.atomic`.
 """
 from __future__ import annotations
@@ -39,7 +42,7 @@ import xml.etree.ElementTree as ET
 
 from .atomic import atomic_write, check_folder
 
-__all__ = ["PVDSeries"]
+__all__ = ["PVDSeries", "write_vtu"]
 
 
 class PVDSeries:
@@ -214,3 +217,23 @@ class PVDSeries:
         ET.indent(tree)
         with atomic_write(self.path) as tmp:
             tree.write(tmp, encoding="utf-8", xml_declaration=True)
+
+
+def write_vtu(path, mesh, *, compression=None) -> None:
+    """Write the :class:`meshio.Mesh` `mesh` as binary VTU to `path`, atomically
+    (:func:`coupling.io.atomic.atomic_write`: readers see the previous file or
+    the complete new one).
+
+    Parameters
+    ----------
+    path : str or os.PathLike
+        Output ``.vtu`` file; its folder must exist.
+    mesh : meshio.Mesh
+        The points, cells and data to write.
+    compression : {None, "zlib", "lzma"}, optional
+        Compression of the data arrays (meshio's; None: uncompressed).
+    """
+    import meshio
+
+    with atomic_write(path) as tmp:
+        meshio.write(tmp, mesh, file_format="vtu", binary=True, compression=compression)

@@ -40,8 +40,7 @@ from collections.abc import Mapping
 import meshio
 import numpy as np
 
-from coupling.io.atomic import atomic_write
-from coupling.io.pvd import PVDSeries  # noqa: F401  (re-exported: dem_core.io.PVDSeries)
+from coupling.io.pvd import PVDSeries, write_vtu  # noqa: F401  (PVDSeries re-exported: dem_core.io.PVDSeries)
 
 #: the 12 edges of a box whose corner ``c`` has coordinate ``hi[a]`` iff bit ``a`` of ``c`` is set
 _BOX_EDGES = tuple(
@@ -105,8 +104,7 @@ def _write_vtu(path, mesh: meshio.Mesh) -> None:
     arrays = [mesh.points, *(block.data for block in mesh.cells), *mesh.point_data.values(),
               *(block for blocks in mesh.cell_data.values() for block in blocks)]
     compression = "zlib" if all(np.size(a) for a in arrays) else None
-    with atomic_write(path) as tmp:
-        meshio.write(tmp, mesh, file_format="vtu", binary=True, compression=compression)
+    write_vtu(path, mesh, compression=compression)
 
 
 def write_particles_vtu(path: str | os.PathLike, position: np.ndarray, radius: np.ndarray,
