@@ -13,7 +13,9 @@ import sys
 
 import pytest
 
-EXAMPLES = sorted((pathlib.Path(__file__).parents[1] / "examples").glob("*.py"))
+_EXAMPLES_DIR = pathlib.Path(__file__).parents[1] / "examples"
+#: the examples, including those in sub-folders (``examples/yade/``: YADE's cases in our words)
+EXAMPLES = sorted(p for p in _EXAMPLES_DIR.rglob("*.py") if not p.name.startswith("_"))
 #: examples that print nothing to show when an optional program is missing (OpenFOAM)
 OPTIONAL = {"fluidised_bed"}
 
@@ -23,7 +25,8 @@ def announced_paths(stdout):
     return [p.rstrip(".") for p in re.findall(r"results/[^\s,;:()'\"]+", stdout)]
 
 
-@pytest.mark.parametrize("script", EXAMPLES, ids=[p.stem for p in EXAMPLES])
+@pytest.mark.parametrize("script", EXAMPLES,
+                         ids=[p.relative_to(_EXAMPLES_DIR).with_suffix("").as_posix() for p in EXAMPLES])
 def test_example_runs(script, tmp_path):
     root = str(pathlib.Path(__file__).parents[1])
     # the checkout under test, not whichever copy happens to be installed
