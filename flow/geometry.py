@@ -314,11 +314,12 @@ def _cell_kernel(position, radius, wall, offsets, normals, volume, solid, centre
 
 @njit(**JIT_GIL)
 def _facet_kernel(position, radius, wall, offsets, normals, apex_a, apex_b, with_apex,
-                  area_in, use_area_in, area, fluid, perimeter, hydraulic, volumetric, length):
+                  area_in, use_area_in, area, fluid, perimeter, hydraulic, volumetric, length,
+                  fluid_volume, solid_surface, wall_surface, edge_volume, edge_surface):
     """Throat cross-section, wetted perimeter and hydraulic radii of each facet
     (formulas of :func:`facet_geometry` and, if ``with_apex``, of
-    :func:`throat_hydraulic_radius`, with the facet area ``area_in`` if
-    ``use_area_in`` else the one computed here)."""
+    :func:`throat_hydraulic_radius` and :func:`throat_wall_surface`, with the
+    facet area ``area_in`` if ``use_area_in`` else the one computed here)."""
     p = np.empty((3, 3))
     r = np.empty(3)
     w = np.empty(3, dtype=np.int64)
@@ -411,6 +412,40 @@ def _facet_kernel(position, radius, wall, offsets, normals, apex_a, apex_b, with
                 chi += om * r[i] ** 2
         phi = max(phi, 0.0)
         volumetric[c] = phi / chi if chi > 0.0 else 0.0
+        fluid_volume[c] = phi
+        solid_surface[c] = chi
+        # the same over the tetrahedra (edge of the facet, power centre a, power centre b)
+        for d in range(3):
+            v[d] = apex_a[c, d] - apex_b[c, d]
+        phi = a * abs(_dot3(v, nu)) / 3.0
+        chi = 0.0
+        for i in range(3 - k):
+            for d in range(3):
+                v[d] = apex_a[c, d] - p[i, d]
+                t[d] = apex_b[c, d] - p[i, d]
+            for jj in range(1, 3):
+                _edge_to(p, w, normals, i, (i + jj) % 3, e)
+                om = _omega(e, v, t)
+                phi -= om * r[i] ** 3 / 3.0
+                chi += om * r[i] ** 2
+        edge_volume[c] = max(phi, 0.0)
+        edge_surface[c] = chi
+        # footprint of the throat region on its walls (the power centres lie on them)
+        for f in range(6):
+            wall_surface[c, f] = 0.0
+        if k == 1:
+            for d in range(3):
+                v[d] = apex_a[c, d] - apex_b[c, d]
+                e[d] = p[0, d] - p[1, d]
+            _cross3(v, e, t)
+            wall_surface[c, w[2]] = 0.5 * abs(_dot3(t, normals[w[2]]))
+        elif k == 2:
+            for d in range(3):
+                v[d] = apex_a[c, d] - apex_b[c, d]
+                e[d] = p[0, d] - apex_b[c, d]
+            _cross3(v, e, t)
+            wall_surface[c, w[1]] = 0.5 * abs(_dot3(t, normals[w[1]]))
+            wall_surface[c, w[2]] = 0.5 * abs(_dot3(t, normals[w[2]]))
 
 
 @njit(**JIT_GIL)
@@ -512,8 +547,11 @@ def power_centres(position, radius, wall, lo, hi):
 
 
 def _facets(pos, rad, wal, offsets, apex_a=None, apex_b=None, facet_area=None):
+    """area, fluid area, perimeter, hydraulic radius, volumetric hydraulic radius,
+    length, fluid volume, solid surface (n,), wall surface (n, 6), and the fluid
+    volume and solid surface of the edge region (n,) of facets."""
     n = pos.shape[0]
-    out = [np.zeros(n) for _ in range(6)]
+    out = [np.zeros(n) for _ in range(8)] + [np.zeros((n, 6)), np.zeros(n), np.zeros(n)]
     with_apex = apex_a is not None
     if with_apex:
         apex_a = np.ascontiguousarray(apex_a, dtype=np.float64).reshape(n, 3)
@@ -571,7 +609,7 @@ def facet_geometry(position, radius, wall, lo, hi):
     (``_facet_kernel``).
     """
     pos, rad, wal = _as_vertices(position, radius, wall, 3)
-    area, fluid, perimeter, hydraulic, _, _ = _facets(pos, rad, wal, face_plane_offsets(lo, hi))
+    area, fluid, perimeter, hydraulic = _facets(pos, rad, wal, face_plane_offsets(lo, hi))[:4]
     return area, fluid, perimeter, hydraulic
 
 
@@ -652,18 +690,41 @@ def pore_geometry(tri: Triangulation) -> dict:
         ``tri.facets``): ``facet_area``, ``fluid_area`` [m²], ``perimeter``,
         ``hydraulic_radius`` (:math:`A_f/\chi`), ``hydraulic_radius_volume``
         (:func:`throat_hydraulic_radius`), ``length`` [m] (distance between the power
-        centres of the two cells).
+        centres of the two cells), ``throat_fluid_volume`` :math:`\phi` [m³] and
+        ``throat_solid_surface`` :math:`\chi` [m²] of that hydraulic radius,
+        ``throat_wall_surface`` (n_facets, 6) [m²], the footprint of the throat
+        region on each wall (Notes), and ``n_wall_vertices`` (int, 0..2), the
+        number of fictitious vertices of each facet.
+
+    Notes
+    -----
+    The throat region of a facet with wall vertices touches its walls (the power
+    centres :math:`p_a, p_b` of the two cells lie on them). With one wall
+    :math:`f` and real vertices :math:`a, b` its footprint is the quadrilateral
+    :math:`(p_a, a', p_b, b')` in the wall plane (primes: projections onto it),
+    with two walls the triangle :math:`(p_a, p_b, a)` projected onto each:
+
+    .. math::
+        S_f = \tfrac12 |((p_a - p_b)\times(a - b))\cdot n_f|, \qquad
+        S_f = \tfrac12 |((p_a - p_b)\times(a - p_b))\cdot n_f| .
+
+    It is the wall surface a no-slip treatment adds to :math:`\chi`
+    (:func:`flow.conductance.wall_hydraulic_radius`).
     """
     offsets = face_plane_offsets(tri.lo, tri.hi)
     # inactive cells (four wall vertices) come out as zeros from the kernel
     volume, solid, centre, areas = _cells(*vertex_arrays(tri, tri.tetra), tri.lo, tri.hi)
     fpos, frad, fwall = vertex_arrays(tri, tri.facets)
     ca, cb = centre[tri.facet_cells[:, 0]], centre[tri.facet_cells[:, 1]]
-    farea, fluid, perimeter, hydraulic, volumetric, length = _facets(fpos, frad, fwall, offsets,
-                                                                     ca, cb)
+    (farea, fluid, perimeter, hydraulic, volumetric, length, fluid_volume, solid_surface,
+     wall_surface, edge_volume, edge_surface) = _facets(fpos, frad, fwall, offsets, ca, cb)
     return dict(volume=volume, solid_volume=solid, void_volume=volume - solid, centre=centre,
                 wall_area=areas, facet_area=farea, fluid_area=fluid, perimeter=perimeter,
-                hydraulic_radius=hydraulic, hydraulic_radius_volume=volumetric, length=length)
+                hydraulic_radius=hydraulic, hydraulic_radius_volume=volumetric, length=length,
+                throat_fluid_volume=fluid_volume, throat_solid_surface=solid_surface,
+                throat_wall_surface=wall_surface, throat_fluid_volume_edge=edge_volume,
+                throat_solid_surface_edge=edge_surface,
+                n_wall_vertices=(tri.facets >= tri.n_spheres).sum(axis=1).astype(np.int64))
 
 
 def _edge_vectors(position, wall, i, j):

@@ -21,10 +21,13 @@ from scipy.sparse.csgraph import connected_components
 
 from coupling._jit import JIT_GIL, njit
 
-from ._checks import index_array, real_array
-from .conductance import clamp_conductance, throat_conductance
+from ._checks import index_array, real_array, real_number
+from .conductance import (CLAMP_REFERENCES, CONDUCTANCE_MODELS, HYDRAULIC_RADII, WALL_THROATS,
+                          _check_viscosity,
+                          check_name, clamp_conductance, homogeneous_conductance,
+                          throat_conductance, wall_hydraulic_radius, yade_global_conductance)
 from .geometry import pore_geometry
-from .triangulation import FACES, Triangulation, regular_triangulation
+from .triangulation import FACES, Triangulation, face_index, regular_triangulation
 
 
 def laplacian(n_nodes, edges, weights):
@@ -142,7 +145,65 @@ def open_components(network):
 
 
 class PoreNetwork:
-    """Pores, throats and conductances of a frozen packing in a box.
+    r"""Pores, throats and conductances of a frozen packing in a box.
+
+    Parameters
+    ----------
+    triangulation : Triangulation
+    viscosity : float
+        :math:`\mu` [Pa s], > 0.
+    alpha : float
+        Shape factor of :func:`~flow.conductance.throat_conductance`.
+    permeability_factor : float
+        Multiplier of every conductance (YADE ``permeabilityFactor`` > 0), > 0.
+    min_ratio, max_ratio : float or None
+        Clamp the conductances to ``[min_ratio, max_ratio]`` times the
+        reference named by `clamp_reference`
+        (:func:`~flow.conductance.clamp_conductance`); default None: no
+        clamping on that side. YADE clamps by default (``clampKValues=True``,
+        ``minKdivKmean=1e-4``, ``maxKdivKmean=100``, relative to its
+        ``globalK``); pass ``min_ratio=1e-4, max_ratio=100,
+        clamp_reference="yade_global"`` to do the same.
+    clamp_reference : {"mean", "yade_global"}
+        ``"mean"`` (default): the mean of the unclamped conductances;
+        ``"yade_global"``: YADE's ``globalK``
+        (:func:`~flow.conductance.yade_global_conductance`; the mean
+        conductance in the ``"homogeneous"`` model, as YADE).
+    cap_at_mean : bool
+        After clamping, cap every conductance at the mean of the unclamped
+        ones (what YADE's ``meanKStat=True`` does besides reporting it, with
+        its ``K_opt_factor`` 0). Default False.
+    hydraulic_radius : {"volume", "voronoi_edge", "area"}
+        :math:`R_h` of the Poiseuille law (:data:`flow.conductance.HYDRAULIC_RADII`):
+        ``"volume"`` (default, :func:`~flow.geometry.throat_hydraulic_radius`:
+        fluid volume over sphere surface in the two pyramids from the facet to
+        the power centres), ``"voronoi_edge"`` (the same in the three
+        tetrahedra spanned by each facet edge and the two power centres,
+        YADE's throat region: it differs from ``"volume"`` where the segment
+        between the power centres does not cross the facet, a third of the
+        throats of a dense packing) or ``"area"`` (:math:`A_f/\chi` of the
+        facet section, wall segments counted in the perimeter; only with
+        ``wall_throats="symmetry"``). The first two take the wall treatment
+        `wall_throats`.
+    wall_throats : {"symmetry", "yade_slip", "no_slip"}
+        Treatment of the throats whose facet has wall vertices
+        (:func:`~flow.conductance.wall_hydraulic_radius`). Default
+        ``"symmetry"``: the walls are mirror planes, the permeability does not
+        depend on them. ``"yade_slip"``: YADE's default ``slipBoundary=True``;
+        ``"no_slip"``: YADE's ``slipBoundary=False``.
+    open_faces : iterable of faces
+        Faces (names ``"x_lo"`` .. ``"z_hi"`` or 0..5) that are open to a
+        fluid reservoir; ``"no_slip"`` counts no wall surface on them. Default
+        none. :func:`flow.permeability` passes the inlet and outlet.
+    conductance_model : {"poiseuille", "homogeneous"}
+        ``"poiseuille"`` (default): :func:`~flow.conductance.throat_conductance`;
+        ``"homogeneous"``: :func:`~flow.conductance.homogeneous_conductance`,
+        :math:`g = c A / L` (YADE's negative ``permeabilityFactor``).
+    conductivity : float or None
+        :math:`c = K/\mu` [m²/(Pa s)] of the ``"homogeneous"`` model (required
+        there, refused otherwise).
+    geometry : dict, optional
+        :func:`flow.geometry.pore_geometry` of `triangulation`, if computed.
 
     Attributes
     ----------
@@ -157,7 +218,7 @@ class PoreNetwork:
         :math:`g` [m³/(Pa s)] (:func:`flow.conductance.throat_conductance`).
     hydraulic_radius : ndarray, shape (n_throats,)
         The hydraulic radius :math:`R_h` [m] the conductance uses (volumetric or
-        area-based, option ``hydraulic_radius``).
+        area-based, option ``hydraulic_radius``, with the wall treatment).
     boundary : ndarray of bool, shape (n_pores, 6)
         Pores touching each wall (order :data:`flow.triangulation.FACES`).
     wall_area : ndarray, shape (n_pores, 6)
@@ -166,13 +227,41 @@ class PoreNetwork:
         Pore void volume [m³].
     viscosity : float
         [Pa s].
+    clamp_value : tuple of float
+        The conductances ``(floor, ceiling)`` [m³/(Pa s)] the clamping used
+        (``None`` for an open side).
     """
 
     def __init__(self, triangulation: Triangulation, viscosity=1e-3, *, alpha=0.5,
                  permeability_factor=1.0, min_ratio=None, max_ratio=None,
-                 hydraulic_radius="volume", geometry=None):
+                 hydraulic_radius="volume", geometry=None, wall_throats="symmetry",
+                 open_faces=(), conductance_model="poiseuille", conductivity=None,
+                 clamp_reference="mean", cap_at_mean=False):
         """Build from a triangulation; geometry is computed unless given."""
         tri = triangulation
+        check_name(hydraulic_radius, "hydraulic_radius", HYDRAULIC_RADII)
+        check_name(wall_throats, "wall_throats", WALL_THROATS)
+        check_name(conductance_model, "conductance_model", CONDUCTANCE_MODELS)
+        check_name(clamp_reference, "clamp_reference", CLAMP_REFERENCES)
+        if hydraulic_radius == "area" and wall_throats != "symmetry":
+            raise ValueError(f"wall_throats={wall_throats!r} needs hydraulic_radius='volume' "
+                             "(the area-based radius counts the walls in its perimeter)")
+        if isinstance(open_faces, (str, numbers.Integral)):
+            open_faces = (open_faces,)
+        open_faces = tuple(sorted({face_index(f) for f in open_faces}))
+        if not isinstance(cap_at_mean, (bool, np.bool_)):
+            raise TypeError(f"cap_at_mean must be True or False, got {cap_at_mean!r}")
+        if conductance_model == "homogeneous":
+            if conductivity is None:
+                raise ValueError("conductance_model='homogeneous' needs conductivity "
+                                 "[m²/(Pa s)], got None")
+            conductivity = real_number(conductivity, "conductivity", "m²/(Pa s)", positive=True)
+        elif conductivity is not None:
+            raise ValueError(f"conductivity={conductivity!r} is only used with "
+                             "conductance_model='homogeneous'")
+        viscosity = _check_viscosity(viscosity)
+        permeability_factor = real_number(permeability_factor, "permeability_factor",
+                                          positive=True)
         self.triangulation = tri
         self.geometry = pore_geometry(tri) if geometry is None else geometry
         self.cells = np.flatnonzero(tri.active)
@@ -180,17 +269,45 @@ class PoreNetwork:
         pore_of_cell[self.cells] = np.arange(self.cells.size)
         self.throats = pore_of_cell[tri.facet_cells]
         g = self.geometry
-        if hydraulic_radius not in ("volume", "area"):
-            raise ValueError("hydraulic_radius must be 'volume' or 'area', "
-                             f"got {hydraulic_radius!r}")
-        rh = g["hydraulic_radius_volume" if hydraulic_radius == "volume" else "hydraulic_radius"]
-        cond = throat_conductance(g["fluid_area"], rh, g["length"], viscosity,
-                                  alpha=alpha, permeability_factor=permeability_factor)
+        suffix = "_edge" if hydraulic_radius == "voronoi_edge" else ""
+        phi, chi = g["throat_fluid_volume" + suffix], g["throat_solid_surface" + suffix]
+        if hydraulic_radius == "area":
+            rh = g["hydraulic_radius"]
+        elif wall_throats == "symmetry" and hydraulic_radius == "volume":
+            rh = g["hydraulic_radius_volume"]
+        else:
+            rh = wall_hydraulic_radius(phi, chi, g["throat_wall_surface"], g["n_wall_vertices"],
+                                       wall_throats, open_faces=open_faces)
+        if conductance_model == "homogeneous":
+            cond = permeability_factor * homogeneous_conductance(g["facet_area"], g["length"],
+                                                                 conductivity)
+        else:
+            cond = throat_conductance(g["fluid_area"], rh, g["length"], viscosity,
+                                      alpha=alpha, permeability_factor=permeability_factor)
+        mean = float(cond.mean()) if cond.size else 0.0
+        self.clamp_value = (None, None)
         if min_ratio is not None or max_ratio is not None:
-            cond = clamp_conductance(cond, min_ratio=min_ratio, max_ratio=max_ratio)
+            reference = None
+            if clamp_reference == "yade_global" and conductance_model == "poiseuille":
+                if wall_throats == "no_slip":
+                    walls = g["throat_wall_surface"].copy()
+                    walls[:, list(open_faces)] = 0.0
+                    chi = chi + walls.sum(axis=1)
+                reference = yade_global_conductance(g["length"], phi, chi,
+                                                    viscosity,
+                                                    permeability_factor=permeability_factor)
+            cond = clamp_conductance(cond, min_ratio=min_ratio, max_ratio=max_ratio,
+                                     reference=reference)
+            ref = mean if reference is None else reference
+            self.clamp_value = (None if min_ratio is None else float(min_ratio) * ref,
+                                None if max_ratio is None else float(max_ratio) * ref)
+        if cap_at_mean:
+            cond = np.minimum(cond, mean)
         self.viscosity = float(viscosity)
         self.conductance = cond
         self.hydraulic_radius = rh
+        self.wall_throats = wall_throats
+        self.open_faces = open_faces
         self.boundary = tri.boundary[self.cells]
         self.wall_area = g["wall_area"][self.cells]
         self.void_volume = g["void_volume"][self.cells]

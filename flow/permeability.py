@@ -12,13 +12,13 @@ from ._checks import real_number
 from .conductance import _check_viscosity
 from .network import PoreNetwork
 from .solver import StokesSolver
-from .triangulation import regular_triangulation, validate_packing
+from .triangulation import box_gap_message, flow_box, regular_triangulation, validate_packing
 from .validity import (PackingWarning, check_percolation, porosity_message, wide_flow_share,
                        wide_share_message)
 
 
 def permeability(centers, radii, lo, hi, axis="y", viscosity=1e-3, pressure_drop=1.0, *,
-                 full_output=False, check=True, **network_options):
+                 full_output=False, check=True, box_at_spheres=False, **network_options):
     r"""Darcy permeability of a packing along one axis [m²].
 
     Parameters
@@ -50,16 +50,25 @@ def permeability(centers, radii, lo, hi, axis="y", viscosity=1e-3, pressure_drop
         (:class:`~flow.validity.PackingWarning`) from porosity 0.5 or a
         quarter of the flow in such throats. ``False`` skips these checks
         (not the validation of the arguments).
+    box_at_spheres : bool or iterable of faces
+        Faces of the flow box placed at the sphere extents instead of the walls
+        (:func:`~flow.triangulation.flow_box`; YADE ``boundaryUseMaxMin``,
+        whose default is all faces). Default False: the flow box is the wall
+        box ``[lo, hi]``.
     **network_options
-        Passed to :class:`~flow.network.PoreNetwork` (``alpha``,
-        ``permeability_factor``, ``min_ratio``, ``max_ratio``).
+        Passed to :class:`~flow.network.PoreNetwork`: ``alpha``,
+        ``permeability_factor``, ``min_ratio``, ``max_ratio``,
+        ``clamp_reference``, ``cap_at_mean``, ``hydraulic_radius``,
+        ``wall_throats`` (default ``"symmetry"``), ``conductance_model``,
+        ``conductivity``; ``open_faces`` defaults to the inlet and outlet
+        faces here.
 
     Returns
     -------
     float
         :math:`k = Q \mu L / (A \Delta p)` [m²], with :math:`Q` the flux
-        through the ``lo`` face, :math:`L` the box length along `axis` and
-        :math:`A` its cross-section.
+        through the ``lo`` face, :math:`L` the length of the flow box along
+        `axis` and :math:`A` its cross-section.
 
     Raises
     ------
@@ -74,7 +83,11 @@ def permeability(centers, radii, lo, hi, axis="y", viscosity=1e-3, pressure_drop
     -----
     PackingWarning
         With `check`: porosity above 0.5, or a quarter of the flow crossing
-        throats wider than their spheres.
+        throats wider than their spheres; a face of the flow box farther from
+        the sphere extents than
+        :data:`~flow.triangulation.WIDE_GAP_RATIO` mean radii
+        (:func:`~flow.triangulation.box_gap_message`, which names the faces
+        and gaps).
 
     References
     ----------
@@ -88,10 +101,17 @@ def permeability(centers, radii, lo, hi, axis="y", viscosity=1e-3, pressure_drop
     if not isinstance(check, (bool, np.bool_)):
         raise TypeError(f"check must be True or False, got {check!r}")
     centers, radii, lo, hi = validate_packing(centers, radii, lo, hi)
+    lo, hi = flow_box(centers, radii, lo, hi, box_at_spheres)
+    inlet, outlet = FACES[2 * a], FACES[2 * a + 1]
+    network_options.setdefault("open_faces", (inlet, outlet))
     network = PoreNetwork(regular_triangulation(centers, radii, lo, hi), viscosity,
                           **network_options)
     porosity = network.porosity()
     notes = []
+    if check:
+        gap_note = box_gap_message(centers, radii, lo, hi)
+        if gap_note:
+            notes.append(gap_note)
     if check:
         message, refuse = porosity_message(porosity)
         if refuse:
@@ -100,7 +120,6 @@ def permeability(centers, radii, lo, hi, axis="y", viscosity=1e-3, pressure_drop
             notes.append(message)
         check_percolation(network, a)
     solver = StokesSolver(network)
-    inlet, outlet = FACES[2 * a], FACES[2 * a + 1]
     solver.set_face_pressure(inlet, pressure_drop)
     solver.set_face_pressure(outlet, 0.0)
     solver.solve()
