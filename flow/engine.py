@@ -144,7 +144,8 @@ from .network import PoreNetwork
 from .solver import StokesSolver
 from .sparse import ParallelCSR
 from .transient import TransientSolver, VolumeRate
-from .triangulation import FACES, Triangulation, face_index, regular_triangulation, validate_packing
+from .triangulation import (FACES, Triangulation, box_gap_message, face_index, faces_at_spheres,
+                            flow_box, regular_triangulation, validate_packing)
 from .validity import PackingWarning, porosity_message
 
 __all__ = ["FlowParticipant", "flow_exchange"]
@@ -377,9 +378,16 @@ class FlowParticipant:
     bulk_modulus : float or None
         Fluid bulk modulus :math:`K_f` [Pa] for the transient (compressible) mode;
         None (default): quasi-static incompressible solves.
+    box_at_spheres : bool or iterable of faces
+        Faces of the flow domain placed at the sphere extents instead of
+        ``[lo, hi]`` at every triangulation (:func:`flow.triangulation.flow_box`,
+        YADE ``boundaryUseMaxMin``); default False.
     **network_options
-        Passed to :class:`~flow.network.PoreNetwork` (``alpha``,
-        ``permeability_factor``, ``min_ratio``, ``max_ratio``).
+        Passed to :class:`~flow.network.PoreNetwork`: ``alpha``,
+        ``permeability_factor``, ``min_ratio``, ``max_ratio``,
+        ``clamp_reference``, ``cap_at_mean``, ``hydraulic_radius``,
+        ``wall_throats``, ``open_faces``, ``conductance_model``,
+        ``conductivity``.
 
     Attributes
     ----------
@@ -404,11 +412,14 @@ class FlowParticipant:
         Once per participant, when a triangulated packing has a porosity above
         0.5, outside the dense packings the PFV model is meant for
         (:mod:`flow.validity`; :func:`flow.permeability` refuses above 0.8, a
-        coupled run only warns).
+        coupled run only warns); once, when the flow box leaves gaps wider than
+        :data:`flow.triangulation.WIDE_GAP_RATIO` mean radii to the spheres
+        (:func:`flow.triangulation.box_gap_message`, naming faces and gaps).
     """
 
     def __init__(self, centers, radii, lo, hi, viscosity=1e-3, *, retriangulate_every=None,
-                 displacement_tolerance=None, name="flow", bulk_modulus=None, **network_options):
+                 displacement_tolerance=None, name="flow", bulk_modulus=None, box_at_spheres=False,
+                 **network_options):
         centers, radii, lo, hi = validate_packing(centers, radii, lo, hi)
         viscosity = _check_viscosity(viscosity)
         if retriangulate_every is not None:
@@ -432,6 +443,9 @@ class FlowParticipant:
         self.retriangulate_every = retriangulate_every
         self.displacement_tolerance = displacement_tolerance
         self.network_options = dict(network_options)
+        faces_at_spheres(box_at_spheres)                # checked here, applied per triangulation
+        self.box_at_spheres = box_at_spheres
+        self._gap_warned = False
         self.network = None
         self.network_version = 0
         self._network_revision = 0
@@ -549,8 +563,15 @@ class FlowParticipant:
         """Triangulate the current positions and radii; carry the pressure over."""
         x = self.exchange.read("position")
         r = self.exchange.read("radius")
-        tri = regular_triangulation(x, r, self.lo, self.hi)
+        lo, hi = flow_box(x, r, self.lo, self.hi, self.box_at_spheres)
+        tri = regular_triangulation(x, r, lo, hi)
         network = PoreNetwork(tri, self.viscosity, **self.network_options)
+        if not self._gap_warned:
+            message = box_gap_message(x, r, lo, hi)
+            if message is not None:
+                self._gap_warned = True
+                warnings.warn(f"{self.name}: at step {self.step_count}, {message}",
+                              PackingWarning, stacklevel=3)
         if not self._porosity_warned:               # once per participant, not per step
             message = porosity_message(network.porosity())[0]
             if message is not None:

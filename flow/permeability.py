@@ -17,6 +17,19 @@ from .validity import (PackingWarning, check_percolation, porosity_message, wide
                        wide_share_message)
 
 
+#: options of :func:`permeability`, :class:`~flow.network.PoreNetwork` and
+#: :class:`~flow.engine.FlowParticipant` that reproduce YADE 2023's ``FlowEngine``
+#: defaults (``boundaryUseMaxMin=[True]*6``, ``slipBoundary=True``,
+#: ``clampKValues=True`` with ``minKdivKmean=1e-4``, ``maxKdivKmean=100``
+#: relative to ``globalK``, YADE's throat region): ``permeability(...,
+#: **YADE_FLOWENGINE)`` gives YADE's permeability within 3e-5 on the packings of
+#: ``tests/data/yade/permeability_walls``. ``box_at_spheres`` is not a
+#: :class:`~flow.network.PoreNetwork` option (drop it there).
+YADE_FLOWENGINE = dict(box_at_spheres=True, hydraulic_radius="voronoi_edge",
+                       wall_throats="yade_slip", min_ratio=1e-4, max_ratio=100.0,
+                       clamp_reference="yade_global")
+
+
 def permeability(centers, radii, lo, hi, axis="y", viscosity=1e-3, pressure_drop=1.0, *,
                  full_output=False, check=True, box_at_spheres=False, **network_options):
     r"""Darcy permeability of a packing along one axis [m²].

@@ -197,7 +197,7 @@ def validate_packing(centers, radii, lo, hi):
 
 #: a gap between a face of the flow box and the sphere extents wider than this many
 #: mean radii is "wide" (:func:`box_gap_message`)
-WIDE_GAP_RATIO = 0.05
+WIDE_GAP_RATIO = 0.01
 
 
 def sphere_extent_box(centers, radii):
@@ -270,14 +270,18 @@ def flow_box(centers, radii, lo, hi, box_at_spheres=False):
 
 
 def box_gap_message(centers, radii, lo, hi, ratio=WIDE_GAP_RATIO):
-    """A warning text naming the faces of ``[lo, hi]`` that leave wide gaps, or None.
+    r"""A warning text naming the faces of ``[lo, hi]`` that leave wide gaps, or None.
 
     A gap is wide when the distance between a face and the sphere extents exceeds
-    ``ratio`` mean radii (:data:`WIDE_GAP_RATIO`, 0.05): the throats along such a
-    face are channels free of spheres, and their conductance, computed as for
-    throats between spheres, overestimates the flux (on the 300-sphere packing of
-    ``tests/data/yade/permeability_walls``, gaps of 0.05 mean radii on every face
-    raise the permeability by about 3 %, gaps of 0.5 radii by a factor 4-8).
+    ``ratio`` mean radii (:data:`WIDE_GAP_RATIO`, 0.01). The throats along such a
+    face are channels free of spheres whose conductance, computed as for throats
+    between spheres, grows quickly with the gap: on the 100- and 300-sphere
+    packings of ``tests/data/yade/permeability_walls`` the same gap on all six
+    faces raises the permeability (relative to the flow box at the sphere
+    extents) by 4 % at 0.01 mean radii, 11 % at 0.02, 35 % at 0.05, a factor
+    1.9 at 0.1 and 16-19 at 0.5, while the slab of fluid it adds would carry a
+    negligible Poiseuille flux (:math:`\propto` gap³). Spheres pressing into a
+    face (negative gap) are not reported.
     """
     gaps = box_gaps(centers, radii, lo, hi)
     mean_radius = float(np.mean(radii))
@@ -285,7 +289,7 @@ def box_gap_message(centers, radii, lo, hi, ratio=WIDE_GAP_RATIO):
     if not wide:
         return None
     listed = ", ".join(f"{FACES[f]} {gaps[f]:.3g} m" for f in wide)
-    return (f"the flow box leaves gaps wider than {ratio:g} mean radii ({mean_radius:.3g} m) "
+    return (f"the flow box leaves gaps wider than {ratio:g} mean radii (mean radius {mean_radius:.3g} m) "
             f"to the spheres at {listed}; the flux along these faces is overestimated: "
             "place the faces at the sphere extents (box_at_spheres) or move the walls")
 
