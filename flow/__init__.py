@@ -13,10 +13,11 @@ Modules
 -------
 ``triangulation``  regular triangulation of spheres with wall spheres (Qhull)
 ``geometry``       pore volumes, solid angles, throat areas, power centres
-``conductance``    throat conductance of Chareyre et al. (2012), clamping
+``conductance``    throat conductance of Chareyre et al. (2012), wall-throat treatments,
+                   homogeneous model, clamping (around the mean or YADE's globalK)
 ``network``        graph Laplacian; :class:`PoreNetwork` of a frozen packing
 ``solver``         steady pressure solve with a reused factorisation
-``permeability``   one-call Darcy permeability of a packing in a box
+``permeability``   one-call Darcy permeability of a packing in a box; ``YADE_FLOWENGINE``
 ``validity``       range of packings the model applies to (porosity, percolation,
                    wide throats); :class:`PackingWarning`
 ``transient``      compressible pore pressure (backward Euler), pore volume rates

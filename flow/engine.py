@@ -413,8 +413,9 @@ class FlowParticipant:
         0.5, outside the dense packings the PFV model is meant for
         (:mod:`flow.validity`; :func:`flow.permeability` refuses above 0.8, a
         coupled run only warns); once, when the flow box leaves gaps wider than
-        :data:`flow.triangulation.WIDE_GAP_RATIO` mean radii to the spheres
-        (:func:`flow.triangulation.box_gap_message`, naming faces and gaps).
+        :data:`flow.triangulation.WIDE_GAP_RATIO` mean radii to the spheres on a
+        no-flow face (:func:`flow.triangulation.box_gap_message`, naming faces
+        and gaps).
     """
 
     def __init__(self, centers, radii, lo, hi, viscosity=1e-3, *, retriangulate_every=None,
@@ -567,7 +568,8 @@ class FlowParticipant:
         tri = regular_triangulation(x, r, lo, hi)
         network = PoreNetwork(tri, self.viscosity, **self.network_options)
         if not self._gap_warned:
-            message = box_gap_message(x, r, lo, hi)
+            message = box_gap_message(x, r, lo, hi, faces=[  # the gaps along no-flow faces
+                f for f in range(6) if self.face_pressure[f] is None and self.face_flux[f] is None])
             if message is not None:
                 self._gap_warned = True
                 warnings.warn(f"{self.name}: at step {self.step_count}, {message}",

@@ -27,7 +27,8 @@ from .conductance import (CLAMP_REFERENCES, CONDUCTANCE_MODELS, HYDRAULIC_RADII,
                           check_name, clamp_conductance, homogeneous_conductance,
                           throat_conductance, wall_hydraulic_radius, yade_global_conductance)
 from .geometry import pore_geometry
-from .triangulation import FACES, Triangulation, face_index, regular_triangulation
+from .triangulation import (FACES, Triangulation, face_index, faces_at_spheres, flow_box,
+                            regular_triangulation, validate_packing)
 
 
 def laplacian(n_nodes, edges, weights):
@@ -155,7 +156,8 @@ class PoreNetwork:
     alpha : float
         Shape factor of :func:`~flow.conductance.throat_conductance`.
     permeability_factor : float
-        Multiplier of every conductance (YADE ``permeabilityFactor`` > 0), > 0.
+        Multiplier of every conductance, in either conductance model (YADE
+        ``permeabilityFactor`` > 0), > 0.
     min_ratio, max_ratio : float or None
         Clamp the conductances to ``[min_ratio, max_ratio]`` times the
         reference named by `clamp_reference`
@@ -180,8 +182,8 @@ class PoreNetwork:
         the power centres), ``"voronoi_edge"`` (the same in the three
         tetrahedra spanned by each facet edge and the two power centres,
         YADE's throat region: it differs from ``"volume"`` where the segment
-        between the power centres does not cross the facet, a third of the
-        throats of a dense packing) or ``"area"`` (:math:`A_f/\chi` of the
+        between the power centres does not cross the facet, about 30 % of the
+        interior throats of a dense packing) or ``"area"`` (:math:`A_f/\chi` of the
         facet section, wall segments counted in the perimeter; only with
         ``wall_throats="symmetry"``). The first two take the wall treatment
         `wall_throats`.
@@ -248,6 +250,11 @@ class PoreNetwork:
                              "(the area-based radius counts the walls in its perimeter)")
         if isinstance(open_faces, (str, numbers.Integral)):
             open_faces = (open_faces,)
+        try:
+            open_faces = list(open_faces)
+        except TypeError:
+            raise TypeError(f"open_faces must be an iterable of faces {', '.join(FACES)}, "
+                            f"got {open_faces!r}") from None
         open_faces = tuple(sorted({face_index(f) for f in open_faces}))
         if not isinstance(cap_at_mean, (bool, np.bool_)):
             raise TypeError(f"cap_at_mean must be True or False, got {cap_at_mean!r}")
@@ -318,10 +325,16 @@ class PoreNetwork:
         """Triangulate ``centers, radii`` [m] in the box ``[lo, hi]`` [m] and build the network.
 
         Keyword arguments go to :class:`PoreNetwork` (``alpha``,
-        ``permeability_factor``, ``min_ratio``, ``max_ratio``).
+        ``permeability_factor``, ``min_ratio``, ``max_ratio``, ``clamp_reference``,
+        ``cap_at_mean``, ``hydraulic_radius``, ``wall_throats``, ``open_faces``,
+        ``conductance_model``, ``conductivity``), except ``box_at_spheres``: the
+        faces placed at the sphere extents (:func:`flow.triangulation.flow_box`).
         """
-        from .conductance import _check_viscosity
         _check_viscosity(viscosity)
+        box_at_spheres = kwargs.pop("box_at_spheres", False)
+        if faces_at_spheres(box_at_spheres):
+            centers, radii, lo, hi = validate_packing(centers, radii, lo, hi)
+            lo, hi = flow_box(centers, radii, lo, hi, box_at_spheres)
         return cls(regular_triangulation(centers, radii, lo, hi), viscosity, **kwargs)
 
     @property

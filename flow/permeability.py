@@ -96,8 +96,8 @@ def permeability(centers, radii, lo, hi, axis="y", viscosity=1e-3, pressure_drop
     -----
     PackingWarning
         With `check`: porosity above 0.5, or a quarter of the flow crossing
-        throats wider than their spheres; a face of the flow box farther from
-        the sphere extents than
+        throats wider than their spheres; a face along the flow (not the inlet
+        or outlet) of the flow box farther from the sphere extents than
         :data:`~flow.triangulation.WIDE_GAP_RATIO` mean radii
         (:func:`~flow.triangulation.box_gap_message`, which names the faces
         and gaps).
@@ -122,10 +122,6 @@ def permeability(centers, radii, lo, hi, axis="y", viscosity=1e-3, pressure_drop
     porosity = network.porosity()
     notes = []
     if check:
-        gap_note = box_gap_message(centers, radii, lo, hi)
-        if gap_note:
-            notes.append(gap_note)
-    if check:
         message, refuse = porosity_message(porosity)
         if refuse:
             raise ValueError(message)
@@ -144,10 +140,15 @@ def permeability(centers, radii, lo, hi, axis="y", viscosity=1e-3, pressure_drop
     share = wide_flow_share(network, solver.throat_flux(), a)
     if check:
         message, refuse = wide_share_message(share, a)
+        gap_note = box_gap_message(centers, radii, lo, hi,
+                                   faces=[f for f in range(6) if f // 2 != a])
         if refuse:
-            raise ValueError(f"{message} (k = {k:.3g} m^2, porosity {porosity:.3g})")
+            raise ValueError(f"{message} (k = {k:.3g} m^2, porosity {porosity:.3g})"
+                             + (f"; {gap_note}" if gap_note else ""))
         if message:
             notes.append(message)
+        if gap_note:
+            notes.append(gap_note)
         if notes:
             warnings.warn("; ".join(notes), PackingWarning, stacklevel=2)
     if full_output:

@@ -251,13 +251,15 @@ def flow_box(centers, radii, lo, hi, box_at_spheres=False):
     Returns
     -------
     lo, hi : ndarray, shape (3,)
-        The face ``x_lo`` at :math:`\min_i(x_i - r_i)`, ``x_hi`` at
+        (``lo, hi`` unchanged if no face is chosen.) The face ``x_lo`` at :math:`\min_i(x_i - r_i)`, ``x_hi`` at
         :math:`\max_i(x_i + r_i)`, and so on for the chosen faces; the wall
         position for the others.
     """
+    faces = faces_at_spheres(box_at_spheres)
+    if not faces:
+        return lo, hi                       # as given (validated by the triangulation)
     lo = np.array(lo, dtype=np.float64).reshape(-1)
     hi = np.array(hi, dtype=np.float64).reshape(-1)
-    faces = faces_at_spheres(box_at_spheres)
     if faces:
         smin, smax = sphere_extent_box(centers, radii)
         for f in faces:
@@ -269,15 +271,21 @@ def flow_box(centers, radii, lo, hi, box_at_spheres=False):
     return lo, hi
 
 
-def box_gap_message(centers, radii, lo, hi, ratio=WIDE_GAP_RATIO):
+def box_gap_message(centers, radii, lo, hi, ratio=WIDE_GAP_RATIO, faces=range(6)):
     r"""A warning text naming the faces of ``[lo, hi]`` that leave wide gaps, or None.
+
+    Only ``faces`` (indices 0..5, default all) are checked: the gaps that matter
+    are those along the flow, i.e. on the no-flow faces (a gap on an inlet or
+    outlet face is a reservoir layer in series with the packing: 0.05 and 0.5
+    mean radii there change the permeability by -2 % and +5 %).
 
     A gap is wide when the distance between a face and the sphere extents exceeds
     ``ratio`` mean radii (:data:`WIDE_GAP_RATIO`, 0.01). The throats along such a
     face are channels free of spheres whose conductance, computed as for throats
     between spheres, grows quickly with the gap: on the 100- and 300-sphere
     packings of ``tests/data/yade/permeability_walls`` the same gap on all six
-    faces raises the permeability (relative to the flow box at the sphere
+    faces raises the permeability (almost all of it from the four faces along
+    the flow) (relative to the flow box at the sphere
     extents) by 4 % at 0.01 mean radii, 11 % at 0.02, 35 % at 0.05, a factor
     1.9 at 0.1 and 16-19 at 0.5, while the slab of fluid it adds would carry a
     negligible Poiseuille flux (:math:`\propto` gap³). Spheres pressing into a
@@ -285,7 +293,7 @@ def box_gap_message(centers, radii, lo, hi, ratio=WIDE_GAP_RATIO):
     """
     gaps = box_gaps(centers, radii, lo, hi)
     mean_radius = float(np.mean(radii))
-    wide = [f for f in range(6) if gaps[f] > ratio * mean_radius]
+    wide = [f for f in faces if gaps[f] > ratio * mean_radius]
     if not wide:
         return None
     listed = ", ".join(f"{FACES[f]} {gaps[f]:.3g} m" for f in wide)

@@ -66,6 +66,12 @@ def test_homogeneous_conductivity_must_be_positive_and_finite(tri, value, error)
         PoreNetwork(tri, conductance_model="homogeneous", conductivity=value)
 
 
+def test_open_faces_must_be_iterable(tri):
+    with pytest.raises(TypeError, match=r"open_faces must be an iterable of faces x_lo, .* "
+                                        r"got 1\.5"):
+        PoreNetwork(tri, wall_throats="no_slip", open_faces=1.5)
+
+
 def test_conductivity_without_the_homogeneous_model_is_refused(tri):
     with pytest.raises(ValueError, match=r"conductivity=1e-06 is only used with "
                                          r"conductance_model='homogeneous'"):

@@ -319,9 +319,10 @@ def test_flow_box_at_the_spheres_ignores_the_wall_gaps():
 
 
 def test_wide_gaps_warn_naming_face_and_gap():
-    """Gaps of 0.5 mm (0.4 mean radii) raise K about tenfold; the warning names each
-    face and its gap. The compacted packing itself (spheres pressing into the walls)
-    does not warn."""
+    """Gaps of 0.5 mm (0.4 mean radii) along the flow raise K many times; the warning
+    names each face and its gap. The compacted packing itself (spheres pressing into
+    the walls) does not warn, nor a gap on the outlet face (in series with the
+    packing, it changes K by a few per cent)."""
     c, r, lo, hi = load("N300")
     with warnings.catch_warnings():
         warnings.simplefilter("error", PackingWarning)
@@ -331,6 +332,11 @@ def test_wide_gaps_warn_naming_face_and_gap():
     with pytest.warns(PackingWarning, match=r"gaps wider than 0\.01 mean radii .* at z_hi 0\.000\d+ m"):
         k_gap = permeability(c, r, lo, hi2, viscosity=MU)
     assert k_gap > 2 * k
+    outlet = hi.copy()
+    outlet[1] += GAP                          # a reservoir layer in series: no warning
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", PackingWarning)
+        assert permeability(c, r, lo, outlet, viscosity=MU) == pytest.approx(k, rel=0.1)
     assert box_gaps(c, r, lo, hi2)[5] == pytest.approx(GAP + box_gaps(c, r, lo, hi)[5])
 
 
