@@ -251,23 +251,21 @@ def flow_box(centers, radii, lo, hi, box_at_spheres=False):
     Returns
     -------
     lo, hi : ndarray, shape (3,)
-        (``lo, hi`` unchanged if no face is chosen.) The face ``x_lo`` at :math:`\min_i(x_i - r_i)`, ``x_hi`` at
+        The face ``x_lo`` at :math:`\min_i(x_i - r_i)`, ``x_hi`` at
         :math:`\max_i(x_i + r_i)`, and so on for the chosen faces; the wall
-        position for the others.
+        position for the others (``lo, hi`` themselves if no face is chosen).
     """
     faces = faces_at_spheres(box_at_spheres)
     if not faces:
         return lo, hi                       # as given (validated by the triangulation)
     lo = np.array(lo, dtype=np.float64).reshape(-1)
     hi = np.array(hi, dtype=np.float64).reshape(-1)
-    if faces:
-        smin, smax = sphere_extent_box(centers, radii)
-        for f in faces:
-            a = f // 2
-            if f % 2 == 0:
-                lo[a] = smin[a]
-            else:
-                hi[a] = smax[a]
+    smin, smax = sphere_extent_box(centers, radii)
+    for f in faces:
+        if f % 2 == 0:
+            lo[f // 2] = smin[f // 2]
+        else:
+            hi[f // 2] = smax[f // 2]
     return lo, hi
 
 
@@ -297,7 +295,8 @@ def box_gap_message(centers, radii, lo, hi, ratio=WIDE_GAP_RATIO, faces=range(6)
     if not wide:
         return None
     listed = ", ".join(f"{FACES[f]} {gaps[f]:.3g} m" for f in wide)
-    return (f"the flow box leaves gaps wider than {ratio:g} mean radii (mean radius {mean_radius:.3g} m) "
+    return (f"the flow box leaves gaps wider than {ratio:g} mean radii "
+            f"(mean radius {mean_radius:.3g} m) "
             f"to the spheres at {listed}; the flux along these faces is overestimated: "
             "place the faces at the sphere extents (box_at_spheres) or move the walls")
 

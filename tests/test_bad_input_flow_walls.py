@@ -60,8 +60,8 @@ def test_open_faces_must_be_faces(tri, faces, error):
     (math.inf, ValueError), (True, TypeError), ("1e-6", TypeError),
 ])
 def test_homogeneous_conductivity_must_be_positive_and_finite(tri, value, error):
-    match = ("needs conductivity" if value is None
-             else rf"conductivity.*{re.escape(str(value)) if error is ValueError else shown(value)}")
+    shown_value = re.escape(str(value)) if error is ValueError else shown(value)
+    match = "needs conductivity" if value is None else rf"conductivity.*{shown_value}"
     with pytest.raises(error, match=match):
         PoreNetwork(tri, conductance_model="homogeneous", conductivity=value)
 

@@ -329,7 +329,8 @@ def test_wide_gaps_warn_naming_face_and_gap():
         k = permeability(c, r, lo, hi, viscosity=MU)
     hi2 = hi.copy()
     hi2[2] += GAP
-    with pytest.warns(PackingWarning, match=r"gaps wider than 0\.01 mean radii .* at z_hi 0\.000\d+ m"):
+    with pytest.warns(PackingWarning,
+                      match=r"gaps wider than 0\.01 mean radii .* at z_hi 0\.000\d+ m"):
         k_gap = permeability(c, r, lo, hi2, viscosity=MU)
     assert k_gap > 2 * k
     outlet = hi.copy()

@@ -35,7 +35,8 @@ from flow.triangulation import regular_triangulation
 
 SMOKE = os.environ.get("MULTIGRAIN_SMOKE") == "1"
 
-DATA = pathlib.Path(__file__).resolve().parents[2] / "tests" / "data" / "yade" / "permeability_walls"
+ROOT = pathlib.Path(__file__).resolve().parents[2]
+DATA = ROOT / "tests" / "data" / "yade" / "permeability_walls"
 PACKINGS = ["N100"] if SMOKE else ["N100", "N300", "N1000", "N300_gap0.5mm"]
 MIRRORED = ["N100"] if SMOKE else ["N100", "N300"]
 VISCOSITY = 1e-3                 # the YADE runs [Pa s]
