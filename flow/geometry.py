@@ -314,8 +314,8 @@ def _cell_kernel(position, radius, wall, offsets, normals, volume, solid, centre
 
 @njit(**JIT_GIL)
 def _facet_kernel(position, radius, wall, offsets, normals, apex_a, apex_b, with_apex,
-                  area_in, use_area_in, area, fluid, perimeter, hydraulic, volumetric, length,
-                  fluid_volume, solid_surface, wall_surface, edge_volume, edge_surface):
+                  area_in, use_area_in, with_edge, area, fluid, perimeter, hydraulic, volumetric,
+                  length, fluid_volume, solid_surface, wall_surface, edge_volume, edge_surface):
     """Throat cross-section, wetted perimeter and hydraulic radii of each facet
     (formulas of :func:`facet_geometry` and, if ``with_apex``, of
     :func:`throat_hydraulic_radius` and :func:`throat_wall_surface`, with the
@@ -414,22 +414,6 @@ def _facet_kernel(position, radius, wall, offsets, normals, apex_a, apex_b, with
         volumetric[c] = phi / chi if chi > 0.0 else 0.0
         fluid_volume[c] = phi
         solid_surface[c] = chi
-        # the same over the tetrahedra (edge of the facet, power centre a, power centre b)
-        for d in range(3):
-            v[d] = apex_a[c, d] - apex_b[c, d]
-        phi = a * abs(_dot3(v, nu)) / 3.0
-        chi = 0.0
-        for i in range(3 - k):
-            for d in range(3):
-                v[d] = apex_a[c, d] - p[i, d]
-                t[d] = apex_b[c, d] - p[i, d]
-            for jj in range(1, 3):
-                _edge_to(p, w, normals, i, (i + jj) % 3, e)
-                om = _omega(e, v, t)
-                phi -= om * r[i] ** 3 / 3.0
-                chi += om * r[i] ** 2
-        edge_volume[c] = max(phi, 0.0)
-        edge_surface[c] = chi
         # footprint of the throat region on its walls (the power centres lie on them)
         for f in range(6):
             wall_surface[c, f] = 0.0
@@ -446,6 +430,23 @@ def _facet_kernel(position, radius, wall, offsets, normals, apex_a, apex_b, with
             _cross3(v, e, t)
             wall_surface[c, w[1]] = 0.5 * abs(_dot3(t, normals[w[1]]))
             wall_surface[c, w[2]] = 0.5 * abs(_dot3(t, normals[w[2]]))
+        if with_edge:
+            # the same over the tetrahedra (edge of the facet, power centre a, power centre b)
+            for d in range(3):
+                v[d] = apex_a[c, d] - apex_b[c, d]
+            phi = a * abs(_dot3(v, nu)) / 3.0
+            chi = 0.0
+            for i in range(3 - k):
+                for d in range(3):
+                    v[d] = apex_a[c, d] - p[i, d]
+                    t[d] = apex_b[c, d] - p[i, d]
+                for jj in range(1, 3):
+                    _edge_to(p, w, normals, i, (i + jj) % 3, e)
+                    om = _omega(e, v, t)
+                    phi -= om * r[i] ** 3 / 3.0
+                    chi += om * r[i] ** 2
+            edge_volume[c] = max(phi, 0.0)
+            edge_surface[c] = chi
 
 
 @njit(**JIT_GIL)
@@ -546,7 +547,7 @@ def power_centres(position, radius, wall, lo, hi):
     return _cells(position, radius, wall, lo, hi)[2].reshape(np.shape(wall)[:-1] + (3,))
 
 
-def _facets(pos, rad, wal, offsets, apex_a=None, apex_b=None, facet_area=None):
+def _facets(pos, rad, wal, offsets, apex_a=None, apex_b=None, facet_area=None, with_edge=False):
     """area, fluid area, perimeter, hydraulic radius, volumetric hydraulic radius,
     length, fluid volume, solid surface (n,), wall surface (n, 6), and the fluid
     volume and solid surface of the edge region (n,) of facets."""
@@ -562,7 +563,7 @@ def _facets(pos, rad, wal, offsets, apex_a=None, apex_b=None, facet_area=None):
     area_in = (np.ascontiguousarray(facet_area, dtype=np.float64).reshape(n) if use_area_in
                else np.zeros(0))
     _facet_kernel(pos, rad, wal, offsets, FACE_NORMALS, apex_a, apex_b, with_apex, area_in,
-                  use_area_in, *out)
+                  use_area_in, with_edge, *out)
     return out
 
 
@@ -678,7 +679,7 @@ def vertex_arrays(tri: Triangulation, vertices):
             wall.reshape(vertices.shape))
 
 
-def pore_geometry(tri: Triangulation) -> dict:
+def pore_geometry(tri: Triangulation, *, edge_region=False) -> dict:
     r"""All pore and throat geometry of a triangulation, as a dict of arrays.
 
     Returns
@@ -694,7 +695,14 @@ def pore_geometry(tri: Triangulation) -> dict:
         ``throat_solid_surface`` :math:`\chi` [m²] of that hydraulic radius,
         ``throat_wall_surface`` (n_facets, 6) [m²], the footprint of the throat
         region on each wall (Notes), and ``n_wall_vertices`` (int, 0..2), the
-        number of fictitious vertices of each facet.
+        number of fictitious vertices of each facet. With `edge_region` also
+        ``throat_fluid_volume_edge`` and ``throat_solid_surface_edge``:
+        :math:`\phi` and :math:`\chi` over the three tetrahedra spanned by each
+        facet edge (a wall normal for a wall vertex) and the two power centres,
+        YADE's throat region (``hydraulic_radius="voronoi_edge"`` of
+        :class:`~flow.network.PoreNetwork`); their solid angles are those of the
+        cones from each sphere centre through the edge and the two power
+        centres.
 
     Notes
     -----
@@ -717,14 +725,16 @@ def pore_geometry(tri: Triangulation) -> dict:
     fpos, frad, fwall = vertex_arrays(tri, tri.facets)
     ca, cb = centre[tri.facet_cells[:, 0]], centre[tri.facet_cells[:, 1]]
     (farea, fluid, perimeter, hydraulic, volumetric, length, fluid_volume, solid_surface,
-     wall_surface, edge_volume, edge_surface) = _facets(fpos, frad, fwall, offsets, ca, cb)
+     wall_surface, edge_volume, edge_surface) = _facets(fpos, frad, fwall, offsets, ca, cb,
+                                                        with_edge=bool(edge_region))
     return dict(volume=volume, solid_volume=solid, void_volume=volume - solid, centre=centre,
                 wall_area=areas, facet_area=farea, fluid_area=fluid, perimeter=perimeter,
                 hydraulic_radius=hydraulic, hydraulic_radius_volume=volumetric, length=length,
                 throat_fluid_volume=fluid_volume, throat_solid_surface=solid_surface,
-                throat_wall_surface=wall_surface, throat_fluid_volume_edge=edge_volume,
-                throat_solid_surface_edge=edge_surface,
-                n_wall_vertices=(tri.facets >= tri.n_spheres).sum(axis=1).astype(np.int64))
+                throat_wall_surface=wall_surface,
+                n_wall_vertices=(tri.facets >= tri.n_spheres).sum(axis=1).astype(np.int64),
+                **(dict(throat_fluid_volume_edge=edge_volume, throat_solid_surface_edge=edge_surface)
+                   if edge_region else {}))
 
 
 def _edge_vectors(position, wall, i, j):

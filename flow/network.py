@@ -270,7 +270,10 @@ class PoreNetwork:
         permeability_factor = real_number(permeability_factor, "permeability_factor",
                                           positive=True)
         self.triangulation = tri
-        self.geometry = pore_geometry(tri) if geometry is None else geometry
+        edge = hydraulic_radius == "voronoi_edge"
+        if geometry is None or (edge and "throat_fluid_volume_edge" not in geometry):
+            geometry = pore_geometry(tri, edge_region=edge)
+        self.geometry = geometry
         self.cells = np.flatnonzero(tri.active)
         pore_of_cell = np.full(tri.n_cells, -1, dtype=np.int64)
         pore_of_cell[self.cells] = np.arange(self.cells.size)

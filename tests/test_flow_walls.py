@@ -219,7 +219,7 @@ def test_default_throat_region_differs_from_yade_only_where_the_power_segment_mi
     interior throats where it does agree to 1e-9."""
     c, r, lo, hi = load("N100")
     tri = regular_triangulation(c, r, lo, hi)
-    g = pore_geometry(tri)
+    g = pore_geometry(tri, edge_region=True)
     interior = np.flatnonzero(g["n_wall_vertices"] == 0)
     p = tri.centers[tri.facets[interior]]
     a, b = g["centre"][tri.facet_cells[interior, 0]], g["centre"][tri.facet_cells[interior, 1]]
@@ -241,7 +241,7 @@ def test_yade_global_conductance_is_the_clamp_reference_yade_used():
     from the same geometry within 1e-4, with slip (sphere surfaces) and without (the
     lateral wall surfaces added)."""
     c, r, lo, hi = load("N100")
-    g = pore_geometry(regular_triangulation(c, r, lo, hi))
+    g = pore_geometry(regular_triangulation(c, r, lo, hi), edge_region=True)
     observed = results()["N100"]["runs"]
     phi, chi = g["throat_fluid_volume_edge"], g["throat_solid_surface_edge"]
     walls = g["throat_wall_surface"][:, [0, 1, 4, 5]].sum(axis=1)
