@@ -195,6 +195,112 @@ def validate_packing(centers, radii, lo, hi):
     return centers, radii, lo, hi
 
 
+#: a gap between a face of the flow box and the sphere extents wider than this many
+#: mean radii is "wide" (:func:`box_gap_message`)
+WIDE_GAP_RATIO = 0.01
+
+
+def sphere_extent_box(centers, radii):
+    """Box spanned by the spheres, ``(min(c - r), max(c + r))`` per axis [m], two (3,) arrays."""
+    centers = np.asarray(centers, dtype=np.float64)
+    radii = np.asarray(radii, dtype=np.float64)
+    return (centers - radii[:, None]).min(axis=0), (centers + radii[:, None]).max(axis=0)
+
+
+def box_gaps(centers, radii, lo, hi) -> np.ndarray:
+    """Gap between each face of ``[lo, hi]`` and the sphere extents [m], shape (6,),
+    order :data:`FACES` (negative where spheres press into the face)."""
+    smin, smax = sphere_extent_box(centers, radii)
+    lo = np.asarray(lo, dtype=np.float64)
+    hi = np.asarray(hi, dtype=np.float64)
+    return np.stack([smin - lo, hi - smax], axis=1).reshape(6)
+
+
+def faces_at_spheres(box_at_spheres) -> tuple:
+    """The faces (indices 0..5) a ``box_at_spheres`` option moves to the sphere extents:
+    ``False``/``None``: none, ``True``: all six, else an iterable of face names or indices."""
+    if box_at_spheres is None or box_at_spheres is False or box_at_spheres is np.False_:
+        return ()
+    if box_at_spheres is True or box_at_spheres is np.True_:
+        return tuple(range(6))
+    if isinstance(box_at_spheres, (str, numbers.Integral)):
+        box_at_spheres = (box_at_spheres,)
+    try:
+        faces = list(box_at_spheres)
+    except TypeError:
+        raise TypeError("box_at_spheres must be True, False or an iterable of faces "
+                        f"{', '.join(FACES)}, got {box_at_spheres!r}") from None
+    return tuple(sorted({face_index(f) for f in faces}))
+
+
+def flow_box(centers, radii, lo, hi, box_at_spheres=False):
+    r"""Box of the flow domain: the walls, or the sphere extents on chosen faces [m].
+
+    Parameters
+    ----------
+    centers, radii : array_like, shapes (n, 3), (n,)
+        Spheres [m].
+    lo, hi : array_like, shape (3,)
+        Wall box [m].
+    box_at_spheres : bool or iterable of faces
+        Faces placed at the sphere extents instead of the walls (YADE's
+        ``boundaryUseMaxMin``, per face; its default is all six, ours none):
+        ``True`` all, ``False`` none, or names ``"x_lo"`` .. ``"z_hi"`` /
+        indices 0..5.
+
+    Returns
+    -------
+    lo, hi : ndarray, shape (3,)
+        The face ``x_lo`` at :math:`\min_i(x_i - r_i)`, ``x_hi`` at
+        :math:`\max_i(x_i + r_i)`, and so on for the chosen faces; the wall
+        position for the others (``lo, hi`` themselves if no face is chosen).
+    """
+    faces = faces_at_spheres(box_at_spheres)
+    if not faces:
+        return lo, hi                       # as given (validated by the triangulation)
+    lo = np.array(lo, dtype=np.float64).reshape(-1)
+    hi = np.array(hi, dtype=np.float64).reshape(-1)
+    smin, smax = sphere_extent_box(centers, radii)
+    for f in faces:
+        if f % 2 == 0:
+            lo[f // 2] = smin[f // 2]
+        else:
+            hi[f // 2] = smax[f // 2]
+    return lo, hi
+
+
+def box_gap_message(centers, radii, lo, hi, ratio=WIDE_GAP_RATIO, faces=range(6)):
+    r"""A warning text naming the faces of ``[lo, hi]`` that leave wide gaps, or None.
+
+    Only ``faces`` (indices 0..5, default all) are checked: the gaps that matter
+    are those along the flow, i.e. on the no-flow faces (a gap on an inlet or
+    outlet face is a reservoir layer in series with the packing: 0.05 and 0.5
+    mean radii there change the permeability by -2 % and +5 %).
+
+    A gap is wide when the distance between a face and the sphere extents exceeds
+    ``ratio`` mean radii (:data:`WIDE_GAP_RATIO`, 0.01). The throats along such a
+    face are channels free of spheres whose conductance, computed as for throats
+    between spheres, grows quickly with the gap: on the 100- and 300-sphere
+    packings of ``tests/data/yade/permeability_walls`` the same gap on all six
+    faces raises the permeability (almost all of it from the four faces along
+    the flow) (relative to the flow box at the sphere
+    extents) by 4 % at 0.01 mean radii, 11 % at 0.02, 35 % at 0.05, a factor
+    1.9 at 0.1 and 16-19 at 0.5, while the slab of fluid it adds would carry a
+    negligible Poiseuille flux (:math:`\propto` gap³). Spheres pressing into a
+    face (negative gap) are not reported.
+    """
+    gaps = box_gaps(centers, radii, lo, hi)
+    mean_radius = float(np.mean(radii))
+    wide = [f for f in faces if gaps[f] > ratio * mean_radius]
+    if not wide:
+        return None
+    listed = ", ".join(f"{FACES[f]} {gaps[f]:.3g} m" for f in wide)
+    return (f"the flow box leaves gaps wider than {ratio:g} mean radii "
+            f"(mean radius {mean_radius:.3g} m) "
+            f"to the spheres at {listed}; the flux along these faces is overestimated: "
+            "place the faces at the sphere extents (box_at_spheres) or move the walls")
+
+
 def regular_triangulation(centers, radii, lo, hi, *, wall_radius_factor=1e3) -> Triangulation:
     r"""Regular triangulation of spheres in the box ``[lo, hi]`` with wall spheres.
 
