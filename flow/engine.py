@@ -81,18 +81,47 @@ between the write and the step keeps the pending part (``added - seen``). A rate
 hand-over keyed on step counts cannot tell a repeated iteration from a new step. A
 write for another network version is ignored (nothing of it is pending); when this
 step re-triangulates, the pending volume of the old network goes to the new pore of
-nearest power centre (the total is kept). The quasi-static solve has no storage: the
-volume is booked as seen and has no effect.
+nearest power centre (the total is kept). The quasi-static mode takes it as a source
+like the transient one (with no storage it leaves through the drained faces at
+once); the steady mode has no volume source: the volume is booked as seen and has
+no effect.
 
 Modes
 -----
-*Quasi-static* (default, ``bulk_modulus=None``): an incompressible steady solve per
-step with the imposed boundary conditions (YADE's FlowEngine without the volume
-source). *Transient* (``bulk_modulus=K_f``): a backward-Euler step of
-:class:`~flow.transient.TransientSolver` per step, with the pore volume rates
-:math:`\dot V = \mathsf B\,\dot x` of the sphere and box velocities
-(:class:`~flow.transient.VolumeRate`, linearised once per triangulation), so a
-loaded saturated packing consolidates (Terzaghi; ``tests/test_flow_consolidation.py``).
+Chosen by ``mode`` (:data:`MODES`); without it, ``"steady"`` or, given a
+``bulk_modulus``, ``"transient"``.
+
+``"steady"`` (the default): an incompressible steady solve per step with the imposed
+boundary conditions only, :math:`\mathsf L p = s` (a frozen skeleton: the sphere
+velocities are not read; YADE's FlowEngine without the volume source).
+
+``"quasi_static"``: an incompressible solve per step with the pore-volume rate of the
+moving spheres and walls as the source (YADE's default FlowEngine consolidation,
+``fluidBulkModulus=0``),
+
+.. math:: \mathsf L\, p = s - \dot V, \qquad \dot V = \mathsf B\,\dot x + \mathsf B_{box}\dot x_{box}
+
+(a pore that shrinks pushes its fluid to its neighbours; the source is dropped on
+imposed-pressure pores, which drain to the outside, and on isolated pores, which get
+pressure 0). It is the :math:`K_f \to \infty` limit of the transient mode: the
+skeleton consolidates with :math:`c_v = k M / \mu` and no undrained settlement
+(``tests/test_flow_quasi_static.py``). A pressure must be imposed somewhere (a sealed
+incompressible packing cannot deform).
+
+``"transient"`` (``bulk_modulus=K_f``): a backward-Euler step of
+:class:`~flow.transient.TransientSolver` per step, with the same pore volume rates
+:math:`\dot V` of the sphere and box velocities (:class:`~flow.transient.VolumeRate`,
+linearised once per triangulation), so a loaded saturated packing consolidates with
+the storage of a compressible fluid (Terzaghi; ``tests/test_flow_consolidation.py``).
+
+Initial pressure (YADE's ``pZero``): ``initial_pressure`` (a float [Pa] or a callable
+of positions (m, 3) [m] giving (m,) pressures, evaluated at the pore barycentres) is
+the pressure of the pores of the first triangulation: the initial state of the
+transient mode; in the incompressible modes only the first guess of the CG path (the
+solve does not depend on it). Later networks take the carried-over pressure.
+
+Probes: :meth:`~FlowParticipant.pressure_at`, :meth:`~FlowParticipant.cell_barycentres`,
+:meth:`~FlowParticipant.slice_mean_pressure` (:mod:`flow.probes`).
 
 One step
 --------
@@ -104,7 +133,8 @@ One step
        or the box moved by more than displacement_tolerance (or set_box):
         triangulate, new PoreNetwork and solver (boundary conditions re-applied),
         carry the pressure over (below), x_ref = x; transient: new VolumeRate
-    quasi-static: solve the pressure (factor of the current network reused)
+    steady:       p = StokesSolver.solve()            (factor of the current network reused)
+    quasi_static: p = StokesSolver.solve(source=(added - seen) / dt - (B v + B_box v_box))
     transient:    p = TransientSolver.step(dt, B v + B_box v_box,
                                        source=(added - seen) / dt)  (factor reused)
     fluid_force = F p   (flow.forces.fluid_force_operator: frozen geometry)
@@ -141,6 +171,7 @@ from .conductance import _check_viscosity
 from .forces import fluid_force_operator
 from .geometry import pore_particle_links
 from .network import PoreNetwork
+from .probes import pore_values
 from .solver import StokesSolver
 from .sparse import ParallelCSR
 from .transient import TransientSolver, VolumeRate
@@ -305,6 +336,31 @@ def _same_triangulation(tri: Triangulation, tree) -> bool:
     return True
 
 
+#: what one step of a FlowParticipant solves, by ``mode`` name (module docstring)
+MODES = ("steady", "quasi_static", "transient")
+
+
+def _check_mode(mode, bulk_modulus) -> str:
+    """The mode of a participant: ``mode``, or from ``bulk_modulus`` when None."""
+    if mode is None:
+        return "steady" if bulk_modulus is None else "transient"
+    if not isinstance(mode, str) or mode not in MODES:
+        raise ValueError(f"mode must be one of {', '.join(map(repr, MODES))}, got {mode!r}")
+    if mode == "transient" and bulk_modulus is None:
+        raise ValueError("mode 'transient' needs the fluid bulk_modulus [Pa] > 0, got None")
+    if mode != "transient" and bulk_modulus is not None:
+        raise ValueError(f"bulk_modulus (got {bulk_modulus!r} Pa) is used by mode 'transient' "
+                         f"only; mode {mode!r} is incompressible")
+    return mode
+
+
+def _check_initial_pressure(value):
+    """None, a float [Pa] or a callable of positions (m, 3) [m] -> pressures (m,) [Pa]."""
+    if value is None or callable(value):
+        return value
+    return real_number(value, "initial_pressure", "Pa")
+
+
 def _bc_value(value):
     return None if value is None else float(value)
 
@@ -375,8 +431,17 @@ class FlowParticipant:
     name : str
         Participant name (default ``"flow"``).
     bulk_modulus : float or None
-        Fluid bulk modulus :math:`K_f` [Pa] for the transient (compressible) mode;
-        None (default): quasi-static incompressible solves.
+        Fluid bulk modulus :math:`K_f` [Pa] of the transient (compressible) mode;
+        None for the incompressible modes.
+    mode : {"steady", "quasi_static", "transient"} or None
+        What a step solves (module docstring, :data:`MODES`); None (default):
+        ``"transient"`` if ``bulk_modulus`` is given, else ``"steady"``.
+    initial_pressure : float or callable or None
+        Initial pore pressure [Pa] (YADE's ``pZero``): a float, or a callable mapping
+        positions (m, 3) [m] to (m,) pressures [Pa], evaluated at the pore
+        barycentres of the first triangulation; None (default): 0 in the transient
+        mode. Held in :meth:`save_state` (a callable as the string ``"callable"``: pass
+        the same callable to the participant that loads it).
     **network_options
         Passed to :class:`~flow.network.PoreNetwork` (``alpha``,
         ``permeability_factor``, ``min_ratio``, ``max_ratio``).
@@ -385,13 +450,15 @@ class FlowParticipant:
     ----------
     network : PoreNetwork or None
         The current (frozen) network; None before the first step.
+    mode : str
+        One of :data:`MODES`.
     solver : StokesSolver or TransientSolver or None
     pressure : ndarray or None
         Pore pressures [Pa] on ``network``.
     network_version : int
         1, 2, ... per installed network (0: none); the exchange's ``network_version``.
     volume_source : ndarray or None
-        Transient mode: an extra volume source per pore of ``network`` [m³/s]
+        Transient and quasi-static modes: an extra volume source per pore of ``network`` [m³/s]
         added to each step, set directly by a caller; ignored if its length is not
         ``n_pores`` (a new network). Coupled solvers (``thermal.routes_with_flow``)
         write ``fluid_volume_added`` instead (module docstring).
@@ -408,7 +475,8 @@ class FlowParticipant:
     """
 
     def __init__(self, centers, radii, lo, hi, viscosity=1e-3, *, retriangulate_every=None,
-                 displacement_tolerance=None, name="flow", bulk_modulus=None, **network_options):
+                 displacement_tolerance=None, name="flow", bulk_modulus=None, mode=None,
+                 initial_pressure=None, **network_options):
         centers, radii, lo, hi = validate_packing(centers, radii, lo, hi)
         viscosity = _check_viscosity(viscosity)
         if retriangulate_every is not None:
@@ -426,6 +494,8 @@ class FlowParticipant:
             bulk_modulus = real_number(bulk_modulus, "bulk_modulus", "Pa", positive=True)
         if not isinstance(name, str):
             raise TypeError(f"name must be a str, got {name!r}")
+        self.mode = _check_mode(mode, bulk_modulus)
+        self.initial_pressure = _check_initial_pressure(initial_pressure)
         self.bulk_modulus = bulk_modulus
         self.name = name
         self.viscosity = viscosity
@@ -580,11 +650,12 @@ class FlowParticipant:
             new_c = network.geometry["centre"][network.cells]
             self.pressure = carry_over_pressure(old_c, old_p, new_c)
         else:
-            self.pressure = None
-        if self.bulk_modulus is None:
+            self.pressure = pore_values(self.initial_pressure, network, "initial_pressure")
+        if self.mode != "transient":
             self.solver = StokesSolver(network, ordering="metis")   # re-solved every step
             self.solver.pressure = None if self.pressure is None else self.pressure.copy()
-            self._volume_rate = None
+            self._volume_rate = (VolumeRate(network.triangulation) if self.mode == "quasi_static"
+                                 else None)
         else:
             self.solver = TransientSolver(network, self.bulk_modulus, self.pressure)
             if self.pressure is None:
@@ -596,8 +667,9 @@ class FlowParticipant:
     def step(self, dt):
         """Re-triangulate if due, solve the pressure, update ``fluid_force``.
 
-        Preconditions: ``dt > 0`` [s] (unused by the steady solve); quasi-static
-        mode: a pressure is imposed on some face (else ``ValueError`` from the solver).
+        Preconditions: ``dt > 0`` [s] (unused by the steady solve); steady and
+        quasi-static modes: a pressure is imposed on some face (else ``ValueError``
+        from the solver); quasi-static: ``velocity`` (and ``box_velocity``) written.
         """
         dt = real_number(dt, "dt", "s", positive=True)
         added = self._take_fluid_volume()
@@ -606,7 +678,7 @@ class FlowParticipant:
             self.triangulate()
             if added is not None:
                 added = _move_extensive(added, before, self.network)
-        if self.bulk_modulus is None:
+        if self.mode == "steady":
             self.pressure = self.solver.solve().copy()
         else:
             vbox = self.exchange.array("box_velocity")
@@ -616,7 +688,11 @@ class FlowParticipant:
                 extra = None
             if added is not None:
                 extra = added / dt if extra is None else extra + added / dt
-            self.pressure = self.solver.step(dt, rate, source=extra).copy()
+            if self.mode == "transient":
+                self.pressure = self.solver.step(dt, rate, source=extra).copy()
+            else:                                   # quasi-static: L p = s - V' (+ extra)
+                self.pressure = self.solver.solve(
+                    source=-rate if extra is None else extra - rate).copy()
         self.n_solves += 1
         self._solution_revision += 1
         force = (self._force_operator @ self.pressure).reshape(-1, 3)
@@ -720,7 +796,7 @@ class FlowParticipant:
         """Flux into the box through each face [m³/s] of the last solve."""
         if self.solver is None or self.pressure is None or self.n_solves == 0:
             raise RuntimeError("call step() first")
-        if self.bulk_modulus is not None:
+        if self.mode == "transient":
             inflow = self.solver.boundary_inflow()
             out = {}
             for f, face in enumerate(FACES):
@@ -728,6 +804,35 @@ class FlowParticipant:
                 out[face] = float(inflow[on].sum())
             return out
         return self.solver.face_fluxes()
+
+    # -- probes (flow.probes) ---------------------------------------------------------------
+    def _probe_network(self):
+        if self.network is None or self.pressure is None:
+            raise RuntimeError(f"{self.name}: no pore network yet, call step() first")
+        return self.network
+
+    def pressure_at(self, point):
+        """Pressure [Pa] of the pore containing ``point`` ((3,) or (m, 3) [m]; YADE's
+        ``getPorePressure``); ValueError naming a point outside the flow box
+        (:func:`flow.probes.pressure_at`)."""
+        from .probes import pressure_at
+
+        return pressure_at(self._probe_network(), self.pressure, point)
+
+    def cell_barycentres(self) -> np.ndarray:
+        """Barycentres of all pores [m], shape (n_pores, 3) (YADE's ``getCellBarycenter``
+        of every cell; :func:`flow.probes.cell_barycentres`)."""
+        from .probes import cell_barycentres
+
+        return cell_barycentres(self._probe_network())
+
+    def slice_mean_pressure(self, axis, lo, hi) -> float:
+        """Void-volume-weighted mean pressure [Pa] of the pores whose barycentre lies in
+        ``lo <= x[axis] < hi`` [m] (``axis`` "x".."z" or 0..2;
+        :func:`flow.probes.slice_mean_pressure`, YADE's ``averageSlicePressure``)."""
+        from .probes import slice_mean_pressure
+
+        return slice_mean_pressure(self._probe_network(), self.pressure, axis, lo, hi)
 
     def save_state(self) -> dict:
         """The state to continue from, as a state tree (:mod:`coupling.io.checkpoint`).
@@ -749,7 +854,8 @@ class FlowParticipant:
             ``box`` (a :meth:`set_box` pending) and ``factor`` (the solver's
             current factor and its solve count, :meth:`flow.solver.FactorRecord.factor_state`:
             the count decides when the threaded re-solve takes over, whose rounding
-            differs; None before the first step).
+            differs; None before the first step), ``mode`` and ``initial_pressure``
+            ([Pa], None, or ``"callable"``).
         """
         copy = (lambda a: None if a is None else np.array(a, dtype=np.float64))
         return dict(exchange=self.exchange.snapshot(),
@@ -768,7 +874,10 @@ class FlowParticipant:
                     bc=([_bc_value(v) for v in self.face_pressure],
                         [_bc_value(v) for v in self.face_flux]),
                     box=bool(self._box_changed),
-                    factor=None if self.solver is None else self.solver.factor_state())
+                    factor=None if self.solver is None else self.solver.factor_state(),
+                    mode=self.mode,
+                    initial_pressure="callable" if callable(self.initial_pressure)
+                    else self.initial_pressure)
 
     def load_state(self, s: dict) -> None:
         """Restore :meth:`save_state` (or the tree :func:`coupling.io.read_checkpoint`
@@ -785,7 +894,9 @@ class FlowParticipant:
             item), or its triangulation is not one of this participant's spheres.
         """
         _check_state(s, self.exchange.count("particles"))
+        initial = self._restored_initial_pressure(s)
         self.exchange.restore(s["exchange"])
+        self.initial_pressure = initial
         self.face_pressure, self.face_flux = list(s["bc"][0]), list(s["bc"][1])
         self._box_changed = bool(s["box"])
         tri = s["triangulation"]
@@ -798,7 +909,7 @@ class FlowParticipant:
         else:
             self._apply_bc()
         self.pressure = None if s["pressure"] is None else np.array(s["pressure"], dtype=np.float64)
-        if self.solver is not None and (self.bulk_modulus is None or self.pressure is not None):
+        if self.solver is not None and (self.mode != "transient" or self.pressure is not None):
             # transient: the initial state; steady: the warm start of a CG solve
             self.solver.pressure = None if self.pressure is None else self.pressure.copy()
         if self.solver is not None:
@@ -816,6 +927,23 @@ class FlowParticipant:
         self.time = float(time)
         self.step_count, self.n_triangulations = int(step_count), int(n_triangulations)
         self.n_solves, self._steps_since = int(n_solves), int(steps_since)
+
+    def _restored_initial_pressure(self, s):
+        """The initial pressure of state `s` (a state without one keeps this participant's);
+        ValueError if `s` is of another mode, or was saved with a callable this
+        participant does not have."""
+        mode = s.get("mode", self.mode)
+        if mode != self.mode:
+            raise ValueError(f"state item 'mode' is {mode!r}, this participant's mode is "
+                             f"{self.mode!r}")
+        initial = s.get("initial_pressure", self.initial_pressure)
+        if isinstance(initial, str):
+            if initial != "callable" or not callable(self.initial_pressure):
+                raise ValueError(f"state item 'initial_pressure' is {initial!r}: the state was "
+                                 "saved with a callable initial pressure, pass the same callable "
+                                 "as initial_pressure to this participant")
+            return self.initial_pressure
+        return None if initial is None else float(initial)
 
     def write_vtk(self, folder):
         """Append the pore network with its pressure to the ``.pvd`` series in ``folder``

@@ -6,8 +6,14 @@ The pores of a :class:`~flow.network.PoreNetwork` are either *saturated*
 (full of the injected, incompressible fluid) or *dry* (the displaced phase,
 inviscid, at zero pressure). Each dry pore ``i`` holds a filled volume
 :math:`f_i \in [0, V_i)` [m³]; a saturated pore has :math:`f_i = V_i`.
-Initially the pores touching the inlet face are saturated (their content is
-the initial state, not counted as injected: ``filled_volume`` excludes it).
+Initially the pores touching the inlet face are saturated, and so are the pores of
+an optional initial saturated region (``initial_saturated``: a mask, or a callable of
+the pore barycentres, e.g. :func:`flow.probes.pores_in_box` for a box or a
+half-space); their content is the initial state, not counted as injected
+(``filled_volume`` excludes it). The front starts at the boundary of that set: the
+dry pores sharing an open throat with it. A saturated group that no open throat
+joins to the inlet, the outlet or a dry pore (sealed by closed throats) holds its
+fluid at pressure 0 and takes no part in the flow.
 One step of
 :meth:`Injection.step`:
 
@@ -52,9 +58,28 @@ import numpy as np
 import scipy.sparse as sp
 
 from ._checks import real_number
-from .network import PoreNetwork
+from .network import PoreNetwork, open_components
 from .solver import factorize, reduce_system
 from .triangulation import FACES, face_index
+
+
+def _initial_mask(initial, network) -> np.ndarray:
+    """The bool mask (n_pores,) of ``initial_saturated`` (None: no pore)."""
+    n = network.n_pores
+    if initial is None:
+        return np.zeros(n, dtype=bool)
+    label = "initial_saturated"
+    if callable(initial):
+        from .probes import cell_barycentres
+
+        initial = initial(cell_barycentres(network))
+        label = "initial_saturated(barycentres)"
+    mask = np.asarray(initial)
+    if mask.dtype != np.bool_:
+        raise TypeError(f"{label} must be a bool mask of the {n} pores, got dtype {mask.dtype}")
+    if mask.shape != (n,):
+        raise ValueError(f"{label} must have shape ({n},), got {mask.shape}")
+    return mask.copy()
 
 
 class Injection:
@@ -70,6 +95,12 @@ class Injection:
     outlet_face : str or int, optional
         Open face at pressure 0 where fluid leaves once the front reaches it;
         not ``inlet_face``. Default: no outlet (the box fills up).
+    initial_saturated : array_like of bool or callable, optional
+        Pores saturated at the start besides the inlet pores: a bool mask of shape
+        (n_pores,), or a callable mapping the pore barycentres (n_pores, 3) [m]
+        (:func:`flow.probes.cell_barycentres`) to such a mask, e.g.
+        ``lambda x: x[:, 2] < 0.004`` (a half-space); a box:
+        ``flow.probes.pores_in_box(network, lo, hi)``. Default: none.
 
     Attributes
     ----------
@@ -86,7 +117,8 @@ class Injection:
         :math:`Q_{in}` of the last step [m³/s].
     """
 
-    def __init__(self, network: PoreNetwork, inlet_face, inlet_pressure, outlet_face=None):
+    def __init__(self, network: PoreNetwork, inlet_face, inlet_pressure, outlet_face=None, *,
+                 initial_saturated=None):
         self.network = network
         self.inlet_face = face_index(inlet_face, "inlet_face")
         inlet_pressure = real_number(inlet_pressure, "inlet_pressure", "Pa", nonnegative=True)
@@ -108,7 +140,7 @@ class Injection:
              (np.concatenate(self._throats.T[::-1]), np.concatenate(self._throats.T))),
             shape=(n, n)).tocsr()
         self._lap = network.laplacian()
-        self.saturated = self.inlet.copy()
+        self.saturated = self.inlet | _initial_mask(initial_saturated, network)
         self.filled = np.where(self.saturated, network.void_volume, 0.0)
         self.pressure = np.zeros(n)
         self.injected_volume = 0.0
@@ -154,6 +186,12 @@ class Injection:
         throat to an unknown, so they do not enter the equations.
         """
         unknown = self.saturated & ~self.inlet & ~self.outlet
+        fixed = ~unknown
+        # a saturated group with no fixed pore through open throats holds p = 0
+        comp = open_components(self.network)
+        anchored = np.zeros(comp.max() + 1, dtype=bool)
+        anchored[comp[fixed]] = True
+        unknown &= anchored[comp]
         fixed = ~unknown
         values = np.where(self.inlet, self.inlet_pressure, 0.0)
         key = fixed.tobytes()

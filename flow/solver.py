@@ -520,6 +520,7 @@ class StokesSolver(FactorRecord, BoundaryConditions):
         self._a_uu = None
         self._a_uk = None
         self.isolated = None
+        self._volume_source_last = None
 
     # -- assembly ------------------------------------------------------------------------
     def _dirichlet(self):
@@ -576,14 +577,31 @@ class StokesSolver(FactorRecord, BoundaryConditions):
     def _key_of(tree):
         return np.asarray(tree["fixed"], dtype=bool).tobytes()
 
-    def solve(self):
-        """Solve for the pore pressures [Pa], shape (n_pores,); also stored as ``pressure``."""
+    def solve(self, source=None):
+        r"""Solve for the pore pressures [Pa], shape (n_pores,); also stored as ``pressure``.
+
+        Parameters
+        ----------
+        source : array_like, shape (n_pores,), optional
+            Volume source [m³/s] added to :math:`s_i` of the free pores (fluid
+            appearing in pore i), e.g. :math:`-\dot V_i` of a deforming packing
+            (the quasi-static consolidation of :class:`~flow.engine.FlowParticipant`);
+            ignored on imposed-pressure and isolated pores. Default 0.
+        """
         fixed, values = self._dirichlet()
+        extra = None
+        if source is not None:
+            extra = real_array(source, "source")
+            if extra.shape != (self.network.n_pores,):
+                raise ValueError(f"source must have shape ({self.network.n_pores},), "
+                                 f"got {extra.shape}")
         for f in range(6):
             if self.face_pressure[f] is not None and self.face_flux[f] is not None:
                 raise ValueError(f"face {FACES[f]} has both a pressure and a flux")
         self.factorize()
         source = self._source(fixed)
+        if extra is not None:
+            source = source + np.where(fixed, 0.0, extra)
         free = ~fixed
         rhs = source[free] - self._a_uk @ values[fixed]
         method = self._method(int(free.sum()))
@@ -595,14 +613,19 @@ class StokesSolver(FactorRecord, BoundaryConditions):
         self.pressure = p
         self._fixed = fixed
         self._source_last = source
+        self._volume_source_last = None if extra is None else np.where(fixed, 0.0, extra)
         return p
 
     # -- results ---------------------------------------------------------------------------
     def pore_inflow(self):
-        r"""Net inflow from outside the network into each pore [m³/s]: :math:`(\mathsf{L}p)_i`."""
+        r"""Net inflow from outside the network into each pore [m³/s]:
+        :math:`(\mathsf{L}p)_i`, minus the volume ``source`` of the last :meth:`solve`
+        (the fluid a pore's own volume change gives or takes is not an inflow)."""
         if self.pressure is None:
             raise RuntimeError("call solve() first")
-        return self.network.laplacian() @ self.pressure
+        inflow = self.network.laplacian() @ self.pressure
+        extra = self._volume_source_last
+        return inflow if extra is None else inflow - extra
 
     def external_inflow(self):
         r"""Fluid entering the network from outside, per pore [m³/s].

@@ -45,6 +45,7 @@ from coupling._jit import JIT, njit
 from ._checks import real_array, real_number
 from .geometry import cell_volumes
 from .network import PoreNetwork
+from .probes import pore_values
 from .sparse import ParallelCSR
 from .solver import BoundaryConditions, FactorRecord, factorize, reduce_system, single_blas_thread
 from .triangulation import FACES
@@ -246,8 +247,10 @@ class TransientSolver(FactorRecord, BoundaryConditions):
     network : PoreNetwork
     bulk_modulus : float
         Fluid bulk modulus :math:`K_f` [Pa], > 0 (water: 2.2e9).
-    pressure : array_like, shape (n_pores,), optional
-        Initial pore pressures [Pa] (default 0).
+    pressure : float or array_like or callable, optional
+        Initial pore pressures [Pa] (YADE's ``pZero``; default 0): one for all pores,
+        one per pore (n_pores,), or a callable of positions (m, 3) [m] evaluated at
+        the pore barycentres (:func:`flow.probes.pore_values`).
 
     Notes
     -----
@@ -269,14 +272,7 @@ class TransientSolver(FactorRecord, BoundaryConditions):
             bad = int(np.flatnonzero(self.storage <= 0.0)[0])
             raise ValueError(f"pore {bad} has void volume {network.void_volume[bad]:.3g} m^3 "
                              "<= 0; the storage matrix would be singular")
-        if pressure is None:
-            self.pressure = np.zeros(n)
-        else:
-            pressure = real_array(pressure, "pressure")
-            try:
-                self.pressure = np.array(np.broadcast_to(pressure, (n,)))
-            except ValueError:
-                raise ValueError(f"pressure must have shape ({n},), got {pressure.shape}") from None
+        self.pressure = np.zeros(n) if pressure is None else pore_values(pressure, network)
         self.time = 0.0
         self._init_boundary_conditions()
         self.n_factorizations = 0
