@@ -97,11 +97,12 @@ def _inverse_matrices(network):
 
 
 def _margin(inverse, matrix, rhs):
-    """Smallest coordinate of each point in each cell (-inf where the least-squares
-    coordinates do not reproduce the point: a flat cell)."""
-    coef = np.einsum("cij,cj->ci", inverse, rhs)
-    residual = np.abs(np.einsum("cij,cj->ci", matrix, coef) - rhs).max(axis=1)
-    return np.where(residual < 1e-9, coef.min(axis=1), -np.inf)
+    """Smallest generalised barycentric coordinate of points in cells (any leading shape:
+    ``inverse``, ``matrix`` (..., 4, 4), ``rhs`` (..., 4)); -inf where the least-squares
+    coordinates do not reproduce the point (a flat cell)."""
+    coef = np.einsum("...ij,...j->...i", inverse, rhs)
+    residual = np.abs(np.einsum("...ij,...j->...i", matrix, coef) - rhs).max(axis=-1)
+    return np.where(residual < 1e-9, coef.min(axis=-1), -np.inf)
 
 
 def pore_at(network, points) -> np.ndarray:
@@ -117,7 +118,7 @@ def pore_at(network, points) -> np.ndarray:
     -------
     int or ndarray of int64, shape (m,)
         Pore index; a point on a facet shared by two pores goes to the one it lies
-        deeper in (largest smallest coordinate), a point on no cell within
+        deeper in (largest smallest coordinate), a point in no cell within
         :data:`INSIDE_TOL` (the sagitta of the finite wall spheres near the box
         edges) to the cell it is closest to lying in.
 
@@ -140,19 +141,19 @@ def pore_at(network, points) -> np.ndarray:
         raise ValueError(f"point {tuple(float(v) for v in bad)} m lies outside the flow box "
                          f"lo={tuple(float(v) for v in tri.lo)}, "
                          f"hi={tuple(float(v) for v in tri.hi)}")
-    centre = cell_barycentres(network)
     k = min(CANDIDATES, network.n_pores)
-    near = cKDTree(centre).query(pts, k=k)[1].reshape(pts.shape[0], k)
+    near = cKDTree(cell_barycentres(network)).query(pts, k=k)[1].reshape(pts.shape[0], k)
+    rhs = np.column_stack([(pts - tri.lo) / scale, np.ones(pts.shape[0])])
     out = np.empty(pts.shape[0], dtype=np.int64)
-    rhs_all = np.column_stack([(pts - tri.lo) / scale, np.ones(pts.shape[0])])
-    for i in range(pts.shape[0]):
-        rhs = rhs_all[i]
-        cand = near[i]
-        margin = _margin(inverse[cand], matrix[cand], np.broadcast_to(rhs, (k, 4)))
-        if margin.max() < -INSIDE_TOL:           # not among the nearest: try every cell
-            cand = np.arange(network.n_pores)
-            margin = _margin(inverse, matrix, np.broadcast_to(rhs, (cand.size, 4)))
-        out[i] = cand[int(np.argmax(margin))]
+    for start in range(0, pts.shape[0], 4096):           # bounded memory
+        chunk = slice(start, start + 4096)
+        cand = near[chunk]
+        margin = _margin(inverse[cand], matrix[cand], rhs[chunk, None, :])
+        best = np.argmax(margin, axis=1)
+        out[chunk] = cand[np.arange(cand.shape[0]), best]
+        missed = np.flatnonzero(margin.max(axis=1) < -INSIDE_TOL)
+        for i in (missed + start).tolist():               # not among the nearest: every cell
+            out[i] = int(np.argmax(_margin(inverse, matrix, rhs[i])))
     return int(out[0]) if single else out
 
 

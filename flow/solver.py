@@ -613,14 +613,17 @@ class StokesSolver(FactorRecord, BoundaryConditions):
         self.pressure = p
         self._fixed = fixed
         self._source_last = source
-        self._volume_source_last = None if extra is None else np.where(fixed, 0.0, extra)
+        # the volume change of an imposed-pressure pore is fed from (drains to) the outside
+        self._volume_source_last = None if extra is None else np.where(self.isolated, 0.0, extra)
         return p
 
     # -- results ---------------------------------------------------------------------------
     def pore_inflow(self):
         r"""Net inflow from outside the network into each pore [m³/s]:
         :math:`(\mathsf{L}p)_i`, minus the volume ``source`` of the last :meth:`solve`
-        (the fluid a pore's own volume change gives or takes is not an inflow)."""
+        (0 on isolated pores): the fluid a free pore's own volume change gives or takes
+        is not an inflow, that of an imposed-pressure pore comes from (or goes to) the
+        outside, so the inflows sum to minus the total source."""
         if self.pressure is None:
             raise RuntimeError("call solve() first")
         inflow = self.network.laplacian() @ self.pressure
