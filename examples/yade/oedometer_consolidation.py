@@ -21,10 +21,13 @@ incompressible fluid and grains, so all the load goes to the fluid at first, B =
     U(T) = 1 - sum_m 2/M_m² exp(-M_m² T),     M_m = pi (2m + 1) / 2
     bottom excess pressure p(T) = dsigma sum_m 2/M_m sin(M_m) exp(-M_m² T)
 
-The viscosity is chosen so that T = 1 lasts ``CONSOLIDATION_STEPS`` DEM steps. Prints U
-and the bottom pressure (mean of the pores of the lowest tenth, ``slice_mean_pressure``,
-and YADE's ``getPorePressure`` at a point near the bottom) against Terzaghi at several T,
-with the error, and saves ``results/yade_oedometer/consolidation.png``.
+The drained pores (p = 0) reach a little below the top wall; as in YADE's script that
+layer is taken to drain at once and the rest, the wet height, to consolidate
+(:func:`prediction`). The viscosity is chosen so that T = 1 lasts ``CONSOLIDATION_STEPS``
+DEM steps. Prints U and the bottom pressure (the mean of the pores of the lowest tenth,
+``slice_mean_pressure``, and YADE's ``getPorePressure`` at a point 0.1 H above the bottom,
+``pressure_at``) against Terzaghi at several T, with the error, and saves
+``results/yade_oedometer/consolidation.png``.
 """
 import math
 import os
@@ -128,11 +131,27 @@ def terzaghi_degree(time_factor, n_terms=200):
     return 1.0 - (2.0 / m ** 2 * np.exp(-m ** 2 * t)).sum(axis=0)
 
 
-def terzaghi_bottom_pressure(time_factor, n_terms=200):
-    """Excess pressure at the undrained bottom / initial excess, Terzaghi's series."""
+def terzaghi_pressure(time_factor, depth_ratio=1.0, n_terms=200):
+    """Excess pressure / initial excess at depth z/H from the drained face (1: the undrained
+    bottom), Terzaghi's series."""
     t = np.atleast_1d(np.asarray(time_factor, dtype=np.float64))
     m = np.pi * (2 * np.arange(n_terms)[:, None] + 1) / 2
-    return (2.0 / m * np.sin(m) * np.exp(-m ** 2 * t)).sum(axis=0)
+    return (2.0 / m * np.sin(m * depth_ratio) * np.exp(-m ** 2 * t)).sum(axis=0)
+
+
+def prediction(res, time_factor):
+    """Terzaghi for the wet height: the drained pores (p = 0) reach ``drained_layer`` below
+    the top wall, so that layer (fraction f of the height) drains at once and the rest, of
+    height H (1 - f), consolidates (YADE's script does the same with a guessed f = 0.05).
+    Returns U, the bottom-slab pressure and the probe pressure / DSIGMA at ``time_factor``
+    (based on the full height H)."""
+    f = res["drained_layer"] / res["height"]
+    t = np.asarray(time_factor) / (1.0 - f) ** 2
+    u = f + (1.0 - f) * terzaghi_degree(t)
+    wet = res["height"] * (1.0 - f)
+    slab = terzaghi_pressure(t, (0.95 * res["height"] - res["drained_layer"]) / wet)
+    point = terzaghi_pressure(t, (0.9 * res["height"] - res["drained_layer"]) / wet)
+    return u, slab, point
 
 
 def corners(walls):
@@ -171,7 +190,11 @@ def consolidation(scene, modulus, k, height, t_end=T_END, steps_per_t=CONSOLIDAT
         slab[i] = flow.slice_mean_pressure("z", bottom, bottom + 0.1 * h)
         point[i] = flow.pressure_at(probe)
     scene._callbacks.remove((1, servo))
-    return dict(time_factor=np.arange(1, n + 1) / steps_per_t, settlement=settlement,
+    net = flow.network
+    drained = net.boundary[:, 5]
+    depth = scene.walls.point[TOP, 2] - flow.cell_barycentres()[drained, 2]
+    return dict(drained_layer=float(net.void_volume[drained] @ depth / net.void_volume[drained].sum()),
+                time_factor=np.arange(1, n + 1) / steps_per_t, settlement=settlement,
                 bottom_pressure=slab, probe_pressure=point, probe=probe,
                 drained=height * DSIGMA / modulus, viscosity=viscosity,
                 c_v=height ** 2 / t_c, manager=manager, flow=flow)
@@ -208,19 +231,21 @@ def main():
           f"{res['modulus'] / 1e6:.2f} MPa; mu = {res['viscosity']:.3g} Pa s, "
           f"c_v = {res['c_v']:.3e} m²/s")
     if SMOKE:
-        print("smoke run: Terzaghi check skipped (a 100-sphere packing and a few hundred steps "
-              "show that the coupling runs, not the consolidation law)")
-    print(f"{'T':>5} {'U':>7} {'U Terzaghi':>10} {'error':>7} {'p_bot/dsigma':>12} "
-          f"{'p_point/dsigma':>14} {'Terzaghi':>8}")
+        print("smoke run: a 100-sphere packing and a few hundred steps show that the coupling "
+              "runs; the errors below do not test the consolidation law")
+    print(f"drained layer: the p = 0 pores reach {res['drained_layer'] * 1e3:.3f} mm below the "
+          f"top wall ({100 * res['drained_layer'] / res['height']:.1f} % of the height)")
+    print(f"{'T':>5} {'U':>7} {'Terzaghi':>8} {'error':>7} {'p_slab':>7} {'Terzaghi':>8} {'error':>7} "
+          f"{'p_point':>7} {'Terzaghi':>8} {'error':>7}   (pressures / dsigma)")
     for target in (0.05, 0.1, 0.2, 0.3, 0.5, 0.7, 1.0, 1.5):
         if target > res["time_factor"][-1] + 1e-9:
             break
         i = at(res, target)
         t = res["time_factor"][i]
-        u = terzaghi_degree(t)[0]
-        print(f"{t:5.2f} {res['U'][i]:7.3f} {u:10.3f} {res['U'][i] - u:+7.3f} "
-              f"{res['bottom_pressure'][i] / DSIGMA:12.3f} {res['probe_pressure'][i] / DSIGMA:14.3f} "
-              f"{terzaghi_bottom_pressure(t)[0]:8.3f}")
+        u, slab, point = (v[0] for v in prediction(res, t))
+        ps, pp = res["bottom_pressure"][i] / DSIGMA, res["probe_pressure"][i] / DSIGMA
+        print(f"{t:5.2f} {res['U'][i]:7.3f} {u:8.3f} {res['U'][i] - u:+7.3f} {ps:7.3f} {slab:8.3f} "
+              f"{ps - slab:+7.3f} {pp:7.3f} {point:8.3f} {pp - point:+7.3f}")
     os.makedirs(OUT, exist_ok=True)
     import matplotlib
     matplotlib.use("Agg")
@@ -230,11 +255,12 @@ def main():
     tf = res["time_factor"]
     fig, ax = plt.subplots(1, 2, figsize=(10, 4))
     ax[0].plot(tf, res["U"], label="DEM–PFV quasi-static")
-    ax[0].plot(tf, terzaghi_degree(tf), "k--", label="Terzaghi")
+    u, slab, _ = prediction(res, tf)
+    ax[0].plot(tf, u, "k--", label="Terzaghi")
     ax[0].set(xlabel="time factor T = c_v t / H²", ylabel="degree of consolidation U")
     ax[1].plot(tf, res["bottom_pressure"] / DSIGMA, label="lowest tenth of the pores")
     ax[1].plot(tf, res["probe_pressure"] / DSIGMA, label="pore at the probe point")
-    ax[1].plot(tf, terzaghi_bottom_pressure(tf), "k--", label="Terzaghi")
+    ax[1].plot(tf, slab, "k--", label="Terzaghi (lowest tenth)")
     ax[1].set(xlabel="time factor T", ylabel="bottom excess pressure / Δσ")
     for a in ax:
         a.legend()
