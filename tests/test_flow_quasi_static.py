@@ -17,7 +17,8 @@ References
   system (:math:`\mathsf C = V/K_f \to 0`); at :math:`K_f` = 1e18 Pa the storage term is
   ~1e-9 of the conductance term, so the pressures agree to 1e-7 of their span.
 * Terzaghi (slow): the example ``examples/yade/oedometer_consolidation.py`` on YADE's
-  300-sphere packing, degree of consolidation against the series (its docstring).
+  300-sphere packing, degree of consolidation and bottom excess pressure against the
+  series for the wet height (its docstring).
 """
 import importlib.util
 import math
@@ -180,18 +181,21 @@ def load_example():
 def test_terzaghi_consolidation_of_the_yade_oedometer():
     """YADE's oedometer (examples/yade/oedometer_consolidation.py) on YADE's 300-sphere
     packing, 1500 DEM steps per unit time factor, to T = 1: the degree of consolidation
-    within 0.06 of Terzaghi's (with the drained layer, the example's ``prediction``) at
+    within 0.04 of Terzaghi's for the wet height (the example's ``prediction``) at
     T = 0.05 ... 1, and the excess pressure of the lowest tenth of the pores within
-    0.08 dsigma at T = 0.1 ... 1. Tolerances: a packing 8 grains high (the local
-    permeability and stiffness vary by several per cent along it), the load applied by a
-    servo over the first ~0.01 T, and the drained layer known to about a pore size."""
+    0.05 dsigma at T = 0.1 ... 1 (measured: 0.022 and 0.025). Tolerances: a packing 8
+    grains high (its local permeability and stiffness vary by several per cent along it),
+    the load applied by a servo over the first ~0.01 T (hence the pressure only from
+    T = 0.1), the drained layer known to a fraction of a pore, and DEM trajectories that
+    differ in their last digits between CPUs."""
     ex = load_example()
     res = ex.run(t_end=1.0, packing=ex.DATA / "packing_N300.txt", steps_per_t=1500,
                  dry_steps=1500)
     assert np.all(np.isfinite(res["U"])) and np.all(np.isfinite(res["bottom_pressure"]))
+    assert 0.0 < res["drained_layer"] < 0.1 * res["height"]
     for t in (0.05, 0.1, 0.2, 0.3, 0.5, 0.7, 1.0):
         i = ex.at(res, t)
         u, slab, _ = (v[0] for v in ex.prediction(res, res["time_factor"][i]))
-        assert abs(res["U"][i] - u) <= 0.06, (t, res["U"][i], u)
+        assert abs(res["U"][i] - u) <= 0.04, (t, res["U"][i], u)
         if t >= 0.1:
-            assert abs(res["bottom_pressure"][i] / ex.DSIGMA - slab) <= 0.08, (t, slab)
+            assert abs(res["bottom_pressure"][i] / ex.DSIGMA - slab) <= 0.05, (t, slab)
