@@ -21,6 +21,7 @@ Modules
                    wide throats); :class:`PackingWarning`
 ``transient``      compressible pore pressure (backward Euler), pore volume rates
 ``injection``      invasion of a dry packing with exact volume bookkeeping
+``probes``         pressure at a point, cell barycentres, slab and plane mean pressures
 ``forces``         fluid forces on the spheres (pressure + throat shear)
 ``engine``         :class:`FlowParticipant` for the coupling manager
 ``vtk``            the pore network as VTK for ParaView

@@ -121,7 +121,8 @@ transient mode; in the incompressible modes only the first guess of the CG path 
 solve does not depend on it). Later networks take the carried-over pressure.
 
 Probes: :meth:`~FlowParticipant.pressure_at`, :meth:`~FlowParticipant.cell_barycentres`,
-:meth:`~FlowParticipant.slice_mean_pressure` (:mod:`flow.probes`).
+:meth:`~FlowParticipant.slice_mean_pressure`, :meth:`~FlowParticipant.plane_mean_pressure`
+(:mod:`flow.probes`).
 
 One step
 --------
@@ -829,10 +830,19 @@ class FlowParticipant:
     def slice_mean_pressure(self, axis, lo, hi) -> float:
         """Void-volume-weighted mean pressure [Pa] of the pores whose barycentre lies in
         ``lo <= x[axis] < hi`` [m] (``axis`` "x".."z" or 0..2;
-        :func:`flow.probes.slice_mean_pressure`, YADE's ``averageSlicePressure``)."""
+        :func:`flow.probes.slice_mean_pressure`; YADE's ``averageSlicePressure`` samples a
+        plane instead: :meth:`plane_mean_pressure`)."""
         from .probes import slice_mean_pressure
 
         return slice_mean_pressure(self._probe_network(), self.pressure, axis, lo, hi)
+
+    def plane_mean_pressure(self, axis, position, n_points=31) -> float:
+        """Mean pressure [Pa] at an ``n_points`` x ``n_points`` grid of the plane
+        ``x[axis] = position`` [m] (YADE's ``averageSlicePressure`` exactly: 31 x 31
+        points; :func:`flow.probes.plane_mean_pressure`)."""
+        from .probes import plane_mean_pressure
+
+        return plane_mean_pressure(self._probe_network(), self.pressure, axis, position, n_points)
 
     def save_state(self) -> dict:
         """The state to continue from, as a state tree (:mod:`coupling.io.checkpoint`).

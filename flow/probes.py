@@ -42,8 +42,8 @@ from ._checks import real_array, real_number
 from .geometry import vertex_arrays
 from .triangulation import FACE_NORMALS, face_plane_offsets
 
-__all__ = ["cell_barycentres", "pore_at", "pore_values", "pressure_at", "pores_in_box",
-           "slab_pores", "slice_mean_pressure"]
+__all__ = ["cell_barycentres", "plane_mean_pressure", "pore_at", "pore_values", "pressure_at",
+           "pores_in_box", "slab_pores", "slice_mean_pressure"]
 
 #: generalised barycentric coordinates down to -INSIDE_TOL (of the box size) count as inside
 INSIDE_TOL = 1e-9
@@ -239,7 +239,7 @@ def slice_mean_pressure(network, pressure, axis, lo, hi) -> float:
 
     (:math:`b_i` the barycentre, :func:`slab_pores`; :math:`V_i` the void volume).
     YADE's ``averageSlicePressure(y)`` instead averages the pressures at a 31 x 31
-    grid of points of the plane (:func:`pressure_at` of such a grid gives it).
+    grid of points of the plane (:func:`plane_mean_pressure`).
 
     Raises
     ------
@@ -252,3 +252,30 @@ def slice_mean_pressure(network, pressure, axis, lo, hi) -> float:
         raise ValueError(f"no pore barycentre in the slab {lo!r} <= {axis!r} < {hi!r} m")
     v = network.void_volume[inside]
     return float(v @ p[inside] / v.sum())
+
+
+def plane_mean_pressure(network, pressure, axis, position, n_points=31) -> float:
+    """Mean pressure [Pa] at an ``n_points`` x ``n_points`` grid of points of the plane
+    ``x[axis] = position`` [m] across the box, corners and edges included (YADE's
+    ``averageSlicePressure``: 31 x 31 points, an area-weighted mean over the plane).
+
+    Raises
+    ------
+    ValueError
+        A bad axis, a plane outside the box (names the position), ``n_points`` < 2.
+    """
+    p = _pressure_of(network, pressure)
+    a = axis_index(axis)
+    position = real_number(position, "plane position", "m")
+    if isinstance(n_points, (bool, np.bool_)) or not isinstance(n_points, (int, np.integer)) \
+            or n_points < 2:
+        raise ValueError(f"n_points must be an int >= 2, got {n_points!r}")
+    tri = network.triangulation
+    other = [d for d in range(3) if d != a]
+    u = np.linspace(tri.lo[other[0]], tri.hi[other[0]], int(n_points))
+    v = np.linspace(tri.lo[other[1]], tri.hi[other[1]], int(n_points))
+    points = np.empty((u.size * v.size, 3))
+    points[:, a] = position
+    points[:, other[0]] = np.repeat(u, v.size)
+    points[:, other[1]] = np.tile(v, u.size)
+    return float(p[pore_at(network, points)].mean())

@@ -170,6 +170,37 @@ def test_restored_quasi_static_participant_continues_bit_for_bit(packing, thread
             assert np.array_equal(p0, p1) and np.array_equal(f0, f1), f"step {k} after the restore"
 
 
+def test_compaction_pressures_reproduce_yade_flowengine():
+    """tests/data/yade/quasi_static_compaction (its README): the same packing compacted along
+    y, drained at y_hi. The y_hi outflow equals YADE's to 1e-8 (both -dV_box/dt); the
+    31 x 31 plane means (YADE's averageSlicePressure), each normalised by its code's
+    Darcy scale mu V H / (2 k), agree within 0.05 (the remaining model differences: YADE
+    takes the rate of the whole cell volume, we that of the void volume, and the wall
+    throats are conducted differently, which shapes the field near the side walls)."""
+    import json
+
+    ref = json.loads((DATA.parent / "quasi_static_compaction" / "results.json").read_text())
+    centers, radii, lo, hi = load_packing(DATA / "packing_N300.txt")
+    mu, speed = ref["viscosity_Pa_s"], ref["wall_speed_m_s"]
+    flow = FlowParticipant(centers, radii, lo, hi, viscosity=mu, mode="quasi_static",
+                           displacement_tolerance=math.inf)
+    flow.set_face_pressure("y_hi", 0.0)
+    height = hi[1] - lo[1]
+    velocity = np.zeros_like(centers)
+    velocity[:, 1] = -speed * (centers[:, 1] - lo[1]) / height
+    box_velocity = np.zeros((2, 3))
+    box_velocity[1, 1] = -speed
+    flow.exchange.write("velocity", velocity)
+    flow.exchange.write("box_velocity", box_velocity)
+    flow.step(ref["dt_s"])
+    assert -flow.face_fluxes()["y_hi"] == pytest.approx(ref["flux_per_wall_id_0to5"][3], rel=1e-8)
+    k = permeability(centers, radii, lo, hi, axis="y", viscosity=mu)
+    scale = mu * speed * height / (2 * k)
+    for h, yade in zip(ref["probe_heights_over_H"], ref["averageSlicePressure_Pa"]):
+        ours = flow.plane_mean_pressure("y", lo[1] + h * height)
+        assert abs(ours / scale - yade / ref["darcy_scale_Pa"]) <= 0.05, (h, ours / scale)
+
+
 def load_example():
     spec = importlib.util.spec_from_file_location("yade_oedometer_consolidation", EXAMPLE)
     module = importlib.util.module_from_spec(spec)
