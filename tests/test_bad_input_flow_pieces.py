@@ -12,7 +12,8 @@ import pytest
 from dem_core.packing import random_cloud
 from flow import FlowParticipant, PoreNetwork, StokesSolver, TransientSolver
 from flow.injection import Injection
-from flow.probes import pore_at, pores_in_box, pressure_at, slab_pores, slice_mean_pressure
+from flow.probes import (plane_mean_pressure, pore_at, pores_in_box, pressure_at, slab_pores,
+                         slice_mean_pressure)
 
 pytestmark = [pytest.mark.bad_input,
               pytest.mark.filterwarnings("ignore::flow.validity.PackingWarning")]
@@ -139,6 +140,22 @@ SLABS = [
 def test_slab_probes_name_the_bad_slab(net, args, error, match):
     with pytest.raises(error, match=match):
         slice_mean_pressure(net, np.zeros(net.n_pores), *args)
+
+
+PLANES = [
+    (("q", 1e-3), {}, ValueError, r"axis must be 'x', 'y', 'z' or an integer 0, 1, 2, got 'q'"),
+    (("y", 5e-3), {}, ValueError, r"point \(0\.0, 0\.005, 0\.0\) m lies outside the flow box"),
+    (("y", "0.001"), {}, TypeError, r"plane position must .*'0\.001'"),
+    (("y", 1e-3), dict(n_points=1), ValueError, r"n_points must be an int >= 2, got 1"),
+    (("y", 1e-3), dict(n_points=3.0), ValueError, r"n_points must be an int >= 2, got 3\.0"),
+]
+
+
+@pytest.mark.parametrize("args, kwargs, error, match", PLANES,
+                         ids=["axis", "outside", "str", "one-point", "float-points"])
+def test_plane_probe_names_the_bad_plane(net, args, kwargs, error, match):
+    with pytest.raises(error, match=match):
+        plane_mean_pressure(net, np.zeros(net.n_pores), *args, **kwargs)
 
 
 def test_probes_need_a_pressure_of_the_network(net, packing):
