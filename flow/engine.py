@@ -99,11 +99,14 @@ velocities are not read; YADE's FlowEngine without the volume source).
 moving spheres and walls as the source (YADE's default FlowEngine consolidation,
 ``fluidBulkModulus=0``),
 
-.. math:: \mathsf L\, p = s - \dot V, \qquad \dot V = \mathsf B\,\dot x + \mathsf B_{box}\dot x_{box}
+.. math:: \mathsf L\, p = s - \dot V,
+          \qquad \dot V = \mathsf B\,\dot x + \mathsf B_{box}\dot x_{box}
 
 (a pore that shrinks pushes its fluid to its neighbours; the source is dropped on
 imposed-pressure pores, which drain to the outside, and on isolated pores, which get
-pressure 0). It is the :math:`K_f \to \infty` limit of the transient mode: the
+pressure 0). :math:`\dot V` is the rate of the void volume of each pore (cell minus
+sphere sectors), with the current velocities; YADE takes the change of the whole
+cell volume since the previous step (equal sums: the spheres are rigid). It is the :math:`K_f \to \infty` limit of the transient mode: the
 skeleton consolidates with :math:`c_v = k M / \mu` and no undrained settlement
 (``tests/test_flow_quasi_static.py``). A pressure must be imposed somewhere (a sealed
 incompressible packing cannot deform).
@@ -133,7 +136,7 @@ One step
        or max |x - x_ref| > displacement_tolerance, or a radius changed,
        or the box moved by more than displacement_tolerance (or set_box):
         triangulate, new PoreNetwork and solver (boundary conditions re-applied),
-        carry the pressure over (below), x_ref = x; transient: new VolumeRate
+        carry the pressure over (below), x_ref = x; quasi_static, transient: new VolumeRate
     steady:       p = StokesSolver.solve()            (factor of the current network reused)
     quasi_static: p = StokesSolver.solve(source=(added - seen) / dt - (B v + B_box v_box))
     transient:    p = TransientSolver.step(dt, B v + B_box v_box,
@@ -172,6 +175,7 @@ from .conductance import _check_viscosity
 from .forces import fluid_force_operator
 from .geometry import pore_particle_links
 from .network import PoreNetwork
+from . import probes
 from .probes import pore_values
 from .solver import StokesSolver
 from .sparse import ParallelCSR
@@ -816,33 +820,26 @@ class FlowParticipant:
         """Pressure [Pa] of the pore containing ``point`` ((3,) or (m, 3) [m]; YADE's
         ``getPorePressure``); ValueError naming a point outside the flow box
         (:func:`flow.probes.pressure_at`)."""
-        from .probes import pressure_at
-
-        return pressure_at(self._probe_network(), self.pressure, point)
+        return probes.pressure_at(self._probe_network(), self.pressure, point)
 
     def cell_barycentres(self) -> np.ndarray:
         """Barycentres of all pores [m], shape (n_pores, 3) (YADE's ``getCellBarycenter``
         of every cell; :func:`flow.probes.cell_barycentres`)."""
-        from .probes import cell_barycentres
-
-        return cell_barycentres(self._probe_network())
+        return probes.cell_barycentres(self._probe_network())
 
     def slice_mean_pressure(self, axis, lo, hi) -> float:
         """Void-volume-weighted mean pressure [Pa] of the pores whose barycentre lies in
         ``lo <= x[axis] < hi`` [m] (``axis`` "x".."z" or 0..2;
         :func:`flow.probes.slice_mean_pressure`; YADE's ``averageSlicePressure`` samples a
         plane instead: :meth:`plane_mean_pressure`)."""
-        from .probes import slice_mean_pressure
-
-        return slice_mean_pressure(self._probe_network(), self.pressure, axis, lo, hi)
+        return probes.slice_mean_pressure(self._probe_network(), self.pressure, axis, lo, hi)
 
     def plane_mean_pressure(self, axis, position, n_points=31) -> float:
         """Mean pressure [Pa] at an ``n_points`` x ``n_points`` grid of the plane
         ``x[axis] = position`` [m] (YADE's ``averageSlicePressure`` exactly: 31 x 31
         points; :func:`flow.probes.plane_mean_pressure`)."""
-        from .probes import plane_mean_pressure
-
-        return plane_mean_pressure(self._probe_network(), self.pressure, axis, position, n_points)
+        return probes.plane_mean_pressure(self._probe_network(), self.pressure, axis, position,
+                                          n_points)
 
     def save_state(self) -> dict:
         """The state to continue from, as a state tree (:mod:`coupling.io.checkpoint`).

@@ -111,6 +111,8 @@ class Injection:
         Pressures of the last solve [Pa] (0 off the saturated set).
     injected_volume, drained_volume, overflow_volume : float
         [m³], see the module notes.
+    initial_volume : float
+        Fluid of the initially saturated pores (inlet pores and ``initial_saturated``) [m³].
     time : float
         [s].
     inlet_flux : float

@@ -42,7 +42,8 @@ CONSTRUCTOR = [
     (dict(mode=2), ValueError, r"mode must be one of .*, got 2"),
     (dict(mode="transient"), ValueError, r"mode 'transient' needs the fluid bulk_modulus.*None"),
     (dict(mode="quasi_static", bulk_modulus=2.2e9), ValueError,
-     r"bulk_modulus \(got 2200000000\.0 Pa\) is used by mode 'transient' only; mode 'quasi_static'"),
+     r"bulk_modulus \(got 2200000000\.0 Pa\) is used by mode 'transient' only; "
+     r"mode 'quasi_static'"),
     (dict(initial_pressure="1e3"), TypeError, r"initial_pressure must .*'1e3'"),
     (dict(initial_pressure=True), TypeError, r"initial_pressure must .*True"),
     (dict(initial_pressure=float("nan")), ValueError, r"initial_pressure must .*nan"),
@@ -58,7 +59,8 @@ def test_participant_refuses_bad_mode_and_initial_pressure(packing, kwargs, erro
 
 
 FIELDS = [
-    (lambda x: np.zeros(3), r"initial_pressure\(positions\) must have shape \(\d+,\).*got shape \(3,\)"),
+    (lambda x: np.zeros(3),
+     r"initial_pressure\(positions\) must have shape \(\d+,\).*got shape \(3,\)"),
     (lambda x: np.full(x.shape[0], np.nan), r"initial_pressure\(positions\) must .*nan"),
     (lambda x: x, r"initial_pressure\(positions\) must have shape .*got shape \(\d+, 3\)"),
 ]
@@ -161,7 +163,8 @@ def test_plane_probe_names_the_bad_plane(net, args, kwargs, error, match):
 def test_probes_need_a_pressure_of_the_network(net, packing):
     with pytest.raises(ValueError, match=r"no pore pressure yet \(None\)"):
         slice_mean_pressure(net, None, "z", 0.0, 1e-3)
-    with pytest.raises(ValueError, match=rf"pressure must have shape \({net.n_pores},\), got \(3,\)"):
+    with pytest.raises(ValueError,
+                       match=rf"pressure must have shape \({net.n_pores},\), got \(3,\)"):
         pressure_at(net, np.zeros(3), (1e-3, 1e-3, 1e-3))
     with pytest.raises(RuntimeError, match=r"flow: no pore network yet, call step\(\) first"):
         participant(packing).slice_mean_pressure("z", 0.0, 1e-3)

@@ -22,7 +22,8 @@ from flow.probes import (cell_barycentres, pore_at, pores_in_box, pressure_at, s
                          slice_mean_pressure)
 
 #: YADE's 300-sphere packing (tests/data/yade/permeability_walls)
-PACKING = pathlib.Path(__file__).parent / "data" / "yade" / "permeability_walls" / "packing_N300.txt"
+PACKING = (pathlib.Path(__file__).parent / "data" / "yade" / "permeability_walls"
+           / "packing_N300.txt")
 
 
 def load_packing(path):

@@ -102,7 +102,7 @@ class TopServo:
 
 
 def dry_phase(scene, target, n_steps=DRY_STEPS):
-    """Servo the top wall to ``target`` [Pa] for ``n_steps`` dry steps; the height [m] at the end."""
+    """Servo the top wall to ``target`` [Pa] for ``n_steps`` dry steps; returns the height [m]."""
     servo = TopServo(target)
     for _ in range(n_steps):
         scene.step()
@@ -193,7 +193,8 @@ def consolidation(scene, modulus, k, height, t_end=T_END, steps_per_t=CONSOLIDAT
     net = flow.network
     drained = net.boundary[:, 5]
     depth = scene.walls.point[TOP, 2] - flow.cell_barycentres()[drained, 2]
-    return dict(drained_layer=float(net.void_volume[drained] @ depth / net.void_volume[drained].sum()),
+    void = net.void_volume[drained]
+    return dict(drained_layer=float(void @ depth / void.sum()),
                 time_factor=np.arange(1, n + 1) / steps_per_t, settlement=settlement,
                 bottom_pressure=slab, probe_pressure=point, probe=probe,
                 drained=height * DSIGMA / modulus, viscosity=viscosity,
@@ -235,8 +236,9 @@ def main():
               "runs; the errors below do not test the consolidation law")
     print(f"drained layer: the p = 0 pores reach {res['drained_layer'] * 1e3:.3f} mm below the "
           f"top wall ({100 * res['drained_layer'] / res['height']:.1f} % of the height)")
-    print(f"{'T':>5} {'U':>7} {'Terzaghi':>8} {'error':>7} {'p_slab':>7} {'Terzaghi':>8} {'error':>7} "
-          f"{'p_point':>7} {'Terzaghi':>8} {'error':>7}   (pressures / dsigma)")
+    print(f"{'T':>5} {'U':>7} {'Terzaghi':>8} {'error':>7} {'p_slab':>7} {'Terzaghi':>8} "
+          f"{'error':>7} {'p_point':>7} {'Terzaghi':>8} {'error':>7}   (pressures / dsigma)")
+    worst_u = worst_p = 0.0
     for target in (0.05, 0.1, 0.2, 0.3, 0.5, 0.7, 1.0, 1.5):
         if target > res["time_factor"][-1] + 1e-9:
             break
@@ -244,8 +246,12 @@ def main():
         t = res["time_factor"][i]
         u, slab, point = (v[0] for v in prediction(res, t))
         ps, pp = res["bottom_pressure"][i] / DSIGMA, res["probe_pressure"][i] / DSIGMA
+        worst_u = max(worst_u, abs(res["U"][i] - u))
+        worst_p = max(worst_p, abs(ps - slab)) if target >= 0.1 else worst_p
         print(f"{t:5.2f} {res['U'][i]:7.3f} {u:8.3f} {res['U'][i] - u:+7.3f} {ps:7.3f} {slab:8.3f} "
               f"{ps - slab:+7.3f} {pp:7.3f} {point:8.3f} {pp - point:+7.3f}")
+    print(f"largest error vs Terzaghi: U {worst_u:.3f}, bottom pressure (T >= 0.1) "
+          f"{worst_p:.3f} dsigma")
     os.makedirs(OUT, exist_ok=True)
     import matplotlib
     matplotlib.use("Agg")
