@@ -168,7 +168,8 @@ def test_thermal_safety_as_numpy_scalar_scales_the_stable_step(value):
     ("contacts", ["detect"], ValueError, r"contacts must be one of 'detect', 'exchange', got \['detect'\]"),
     ("contacts", 1, ValueError, r"contacts must be one of 'detect', 'exchange', got 1"),
     ("scheme", "Explicit", ValueError, r"scheme must be one of 'explicit', 'implicit', got 'Explicit'"),
-    ("contact_model", "hertz", ValueError, r"contact_model must be one of 'pipe', 'batchelor_obrien', got 'hertz'"),
+    ("contact_model", "hertz", ValueError, r"contact_model must be one of 'sphere_prism', 'contact_prism', "
+     r"'contact_cylinder_undeformed', 'contact_cylinder', 'disc_spreading', got 'hertz'"),
     ("contact_radius", "exact", ValueError, r"contact_radius must be one of 'intersection', 'hertz', got 'exact'"),
     ("pore_conduction", "no", TypeError, r"pore_conduction must be True or False, got 'no'"),
     ("name", 3, TypeError, r"name must be a non-empty str, got 3"),

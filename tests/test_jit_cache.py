@@ -238,7 +238,7 @@ overlap = np.array([2e-5, -1e-5])
 conductivity, temperature = np.ones(4), np.array([300.0, 310.0, 300.0, 310.0])
 intersection = models.get_radius("intersection").radius_squared
 results = {}
-for name in ("pipe", "doubled_pipe"):
+for name in ("contact_cylinder", "doubled_pipe"):
     rate, diagonal, g = np.zeros(4), np.zeros(4), np.empty(2)
     kernels.call(kernels.contact_rates, temperature, pi, pj, overlap, None, radius,
                  conductivity, None, models.get(name).conductance, intersection, rate, diagonal)
@@ -262,7 +262,7 @@ def test_second_process_loads_thermal_kernels_taking_conductance_models(tmp_path
 
     first, second, third = run("np.int64"), run("np.int64"), run("np.int32")
     assert first["results"] == second["results"] == third["results"]
-    pipe, doubled = first["results"]["pipe"], first["results"]["doubled_pipe"]
+    pipe, doubled = first["results"]["contact_cylinder"], first["results"]["doubled_pipe"]
     assert pipe[1][0] > 0.0 and pipe[1][1] == 0.0
     assert doubled[1][0] == 2.0 * pipe[1][0]
     assert pipe[0][0] == 10.0 * pipe[1][0]                  # G (T_1 - T_0)

@@ -44,7 +44,8 @@ def test_chain_transient_vs_fourier_series():
     th.set_face_temperature("x_hi", T0)
     # effective diffusivity of the chain from its own conductance and capacity
     a = contact_radius(np.array([2 * R - d]), np.array([R]), np.array([R]))
-    g = float(contact_conductance(a, np.array([d]), np.array([1.0]), np.array([1.0]))[0])
+    g = float(contact_conductance(a, np.array([d]), np.array([1.0]), np.array([1.0]),
+                                  radius_i=R, radius_j=R)[0])
     cap = 2500.0 * 800.0 * 4 / 3 * np.pi * R ** 3
     diff, length = g * d * d / cap, (n - 1) * d
     xs = np.arange(n) * d
@@ -300,13 +301,14 @@ def test_kernel_conductance_matches_reference_and_gap_limit():
     pi, pj = np.arange(n), np.arange(n, 2 * n)
     ov = rng.uniform(0, 1e-4, n)
     k = rng.uniform(0.5, 3, 2 * n)
-    for model in ("pipe", "batchelor_obrien"):
+    for model in ("sphere_prism", "contact_cylinder", "disc_spreading"):
         for rmodel in ("intersection", "hertz"):
             out = np.empty(n)
             kernels.contact_conductances(pi, pj, ov, rad, k, models.get(model).conductance,
                                          models.get_radius(rmodel).radius_squared, out)
             a = contact_radius(ov, rad[pi], rad[pj], rmodel)
-            ref = contact_conductance(a, rad[pi] + rad[pj] - ov, k[pi], k[pj], model)
+            ref = contact_conductance(a, rad[pi] + rad[pj] - ov, k[pi], k[pj], model,
+                                      rad[pi], rad[pj])
             assert np.allclose(out, ref, rtol=1e-12)
     # intersection radius of equal spheres: a^2 = r delta - delta^2 / 4 (exact)
     d = 1e-5
@@ -555,7 +557,7 @@ def test_step_kernels_match_reference_sums_with_one_and_two_threads(threads):
         k = rng.uniform(0.5, 3.0, n)
         temp = rng.uniform(290.0, 310.0, n)
         g = np.empty(m)
-        pipe, intersection = models.get("pipe").conductance, \
+        pipe, intersection = models.get("contact_cylinder").conductance, \
             models.get_radius("intersection").radius_squared
         kernels.contact_conductances(pi, pj, ov, rad, k, pipe, intersection, g)
         h = g * (temp[pj] - temp[pi])

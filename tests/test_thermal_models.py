@@ -1,6 +1,8 @@
 """Contact conductance models as plug-ins (``thermal.models``).
 
-References: the "thermal pipe" :math:`G = k_s \\pi a^2/d` (Caulk et al. 2020), the
+References: the prism of the spheres' square cross-section :math:`G = 4 k_s r_i r_j/d`
+(YADE's ThermalEngine default, Caulk & Chareyre 2019), the prism and cylinders of the
+contact disc :math:`4 k_s a^2/d`, :math:`k_s \\pi a^2/d`, :math:`k_s \\pi a^2/(r_i + r_j)`, the
 contact-disc conductance :math:`G = 2 k_s a` (Batchelor & O'Brien 1977), the circle
 of intersection of two spheres (Kern & Bland 1948) and the Hertzian contact radius
 :math:`a^2 = R^*\\delta` (Johnson 1985); a chain of spheres conducts as its contacts
@@ -51,13 +53,18 @@ def _pairs(seed=4, n=60):
 
 
 def test_builtin_models_are_registered():
-    assert {"pipe", "batchelor_obrien", "test_bridge"} <= set(models.names())
-    assert models.names()[:2] == ("pipe", "batchelor_obrien")
+    builtin = ("sphere_prism", "contact_prism", "contact_cylinder_undeformed",
+               "contact_cylinder", "disc_spreading")
+    assert models.names()[:5] == builtin and "test_bridge" in models.names()
     assert models.radius_names()[:2] == ("intersection", "hertz")
     assert models.register(BRIDGE) is BRIDGE                 # the same model again: a no-op
 
 
-@pytest.mark.parametrize("model", ["pipe", "batchelor_obrien", "test_bridge"])
+@pytest.mark.parametrize("model", [
+    "sphere_prism", "disc_spreading", "test_bridge",
+    pytest.param("contact_prism", marks=pytest.mark.slow),      # compiles the loops again:
+    pytest.param("contact_cylinder", marks=pytest.mark.slow),   # about 8 s per model
+    pytest.param("contact_cylinder_undeformed", marks=pytest.mark.slow)])
 @pytest.mark.parametrize("radius_model", ["intersection", "hertz"])
 @pytest.mark.parametrize("uniform", [False, True])
 def test_kernel_loop_equals_numpy_function(model, radius_model, uniform):
@@ -93,7 +100,7 @@ def test_kernel_loop_equals_numpy_function(model, radius_model, uniform):
 
 
 def test_models_match_their_published_formulas():
-    """Pipe (Caulk et al. 2020) and Batchelor & O'Brien (1977) with the intersection
+    """The prisms, the cylinders and Batchelor & O'Brien (1977) with the intersection
     radius of equal spheres, :math:`a^2 = r\\delta - \\delta^2/4` (Kern & Bland 1948),
     and the Hertzian :math:`a^2 = R^*\\delta` (Johnson 1985), written out here;
     1e-12 relative: the intersection formula computes :math:`\\delta = -d + r_i + r_j`
@@ -105,10 +112,17 @@ def test_models_match_their_published_formulas():
     a2 = r * delta - delta ** 2 / 4
     np.testing.assert_allclose(contact_radius(delta, r, r) ** 2, a2, rtol=1e-12)
     a = np.sqrt(a2)
-    np.testing.assert_allclose(contact_conductance(a, d, 1.0, 3.0, "pipe"), ks * math.pi * a2 / d,
-                               rtol=1e-12)
-    np.testing.assert_allclose(contact_conductance(a, d, 1.0, 3.0, "batchelor_obrien"), 2 * ks * a,
-                               rtol=1e-12)
+    for model, expected in (("contact_cylinder", ks * math.pi * a2 / d),
+                            ("contact_prism", 4 * ks * a2 / d),
+                            ("contact_cylinder_undeformed", ks * math.pi * a2 / (2 * r)),
+                            ("sphere_prism", 4 * ks * r * r / d),
+                            ("disc_spreading", 2 * ks * a)):
+        np.testing.assert_allclose(contact_conductance(a, d, 1.0, 3.0, model, r, r), expected,
+                                   rtol=1e-12, err_msg=model)
+    # the default is the sphere prism, whatever the contact radius
+    np.testing.assert_allclose(contact_conductance(a, d, 1.0, 3.0, radius_i=r, radius_j=r),
+                               4 * ks * r * r / d, rtol=1e-12)
+    assert contact_conductance(0.0, 2 * r, 1.0, 3.0, radius_i=r, radius_j=r) == 0.0
     ri, rj = 0.7e-3, 0.4e-3
     np.testing.assert_allclose(contact_radius(delta, ri, rj, "hertz") ** 2,
                                ri * rj / (ri + rj) * delta, rtol=1e-12)

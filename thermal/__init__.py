@@ -15,15 +15,16 @@ network, its pressure and fluxes arrive through it from a flow participant
 
 Modules
 -------
-``conductance``  contact (by a model of ``models``), gap, particle--fluid (Wakao &
-                 Kaguei 1982) and pore--pore conductances
+``conductance``  contact (by a model of ``models``), gap, particle--fluid (Nusselt
+                 correlations of Wakao & Kaguei 1982 and Ranz & Marshall 1952, by
+                 name) and pore--pore conductances
 ``models``       contact conductance and contact radius models, registered by name
 ``kernels``      Numba heat-rate and update kernels
 ``fluid``        :class:`Fluid`, the pore fluid properties
 ``contacts``     contact detection, contact conductances, particles touching faces
 ``pores``        the pore network as arrays (``PoreFields``), particle--pore links,
                  throat fluxes, inflow, Reynolds numbers
-``boundary``     face, inlet and fixed-particle conditions as node arrays
+``boundary``     face, fluid-face, inlet and fixed-particle conditions as node arrays
 ``operator``     static operator (CSR pattern, diagonals, constant rates) and heat rates
 ``stiff``        stiff pores of the explicit scheme (implicit--explicit splitting)
 ``implicit``     backward Euler (sparse LU or Jacobi-BiCGSTAB)
@@ -32,14 +33,15 @@ Modules
 ``routes``       coupling routes with a flow participant and a DEM (plain tuples)
 """
 
-from .conductance import (contact_conductance, contact_radius, gap_conductance,
-                          particle_fluid_conductance, pore_conductance, wakao_kaguei_nusselt)
+from .conductance import (contact_conductance, contact_radius, gap_conductance, nusselt,
+                          particle_fluid_conductance, pore_conductance, ranz_marshall_nusselt,
+                          wakao_kaguei_nusselt, yade_hertz_contact_radius)
 from .fluid import Fluid
 from .participant import ThermalParticipant
 from .pores import PoreFields, pore_particle_links
 from .routes import routes_with_dem, routes_with_flow
 
 __all__ = ["Fluid", "PoreFields", "ThermalParticipant", "contact_conductance", "contact_radius",
-           "gap_conductance", "particle_fluid_conductance", "pore_conductance",
-           "pore_particle_links", "routes_with_dem", "routes_with_flow",
-           "wakao_kaguei_nusselt"]
+           "gap_conductance", "nusselt", "particle_fluid_conductance", "pore_conductance",
+           "pore_particle_links", "ranz_marshall_nusselt", "routes_with_dem",
+           "routes_with_flow", "wakao_kaguei_nusselt", "yade_hertz_contact_radius"]

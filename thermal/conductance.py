@@ -14,16 +14,19 @@ Models
   :mod:`thermal.models` (exact sphere--sphere intersection, or the Hertzian
   :math:`a = \sqrt{R^* \delta}`).
 * :func:`contact_conductance` -- conduction through the solid contact, by a
-  model of :mod:`thermal.models`: the "thermal pipe" of Caulk et al.
-  (2020) [1]_ (cross-section :math:`\pi a^2` over the centre distance),
+  model of :mod:`thermal.models`: YADE's ThermalEngine default [1]_ (a prism of
+  the spheres' square cross-section between the centres, whatever the contact
+  size), prisms or cylinders of the contact disc over the centre distance,
   Batchelor & O'Brien's (1977) [2]_ :math:`2 k_s a` for a conductive contact
-  disc between half-spaces, or a registered one.
+  disc between half-spaces, or a registered one; :func:`yade_hertz_contact_radius`
+  is the contact radius of YADE's ``useHertzMethod``.
 * :func:`gap_conductance` -- optional near-contact conduction through the
   fluid gap between two close spheres (local parallel-flux integral; its
   :math:`h \to 0` limit is Batchelor & O'Brien's :math:`\pi k_f R \ln(R/h)`).
-* :func:`wakao_kaguei_nusselt` and :func:`particle_fluid_conductance` --
-  convection between a particle and the fluid of a pore (Wakao & Kaguei
-  1982 [3]_).
+* :func:`wakao_kaguei_nusselt`, :func:`ranz_marshall_nusselt` (by name:
+  :func:`nusselt`) and :func:`particle_fluid_conductance` -- convection between a
+  particle and the fluid of a pore (Wakao & Kaguei 1982 [3]_, Ranz & Marshall
+  1952 [4]_).
 * :func:`pore_conductance` -- conduction through the fluid of a throat
   between two pores, :math:`k_f A_t / L_t` (as in [1]_).
 
@@ -36,6 +39,8 @@ References
    conduction through a granular material. Proc. R. Soc. Lond. A 355:313-333.
 .. [3] Wakao, N. & Kaguei, S. (1982). Heat and Mass Transfer in Packed Beds.
    Gordon and Breach, New York (Nu = 2 + 1.1 Re^0.6 Pr^(1/3)).
+.. [4] Ranz, W. E. & Marshall, W. R. (1952). Evaporation from drops. Chemical
+   Engineering Progress 48:141-146, 173-180 (Nu = 2 + 0.6 Re^(1/2) Pr^(1/3)).
 """
 
 from __future__ import annotations
@@ -50,7 +55,7 @@ def _columns(*arrays):
     """The float64 arrays broadcast together, as contiguous 1-d columns, and their shape."""
     arrays = np.broadcast_arrays(*(np.asarray(x, dtype=np.float64) for x in arrays))
     shape = arrays[0].shape
-    return [np.ascontiguousarray(x).reshape(-1) for x in arrays], shape
+    return [np.array(x, order="C").reshape(-1) for x in arrays], shape    # writable copies
 
 
 def contact_radius(overlap, radius_i, radius_j, model="intersection"):
@@ -93,7 +98,8 @@ def contact_radius(overlap, radius_i, radius_j, model="intersection"):
     return np.sqrt(a2).reshape(shape)
 
 
-def contact_conductance(contact_radius_, distance, conductivity_i, conductivity_j, model="pipe",
+def contact_conductance(contact_radius_, distance, conductivity_i, conductivity_j,
+                        model="sphere_prism",
                         radius_i=None, radius_j=None):
     r"""Conductance of solid contacts [W/K].
 
@@ -108,23 +114,28 @@ def contact_conductance(contact_radius_, distance, conductivity_i, conductivity_
         :math:`k_s = 2 k_i k_j / (k_i + k_j)`.
     model : str
         A contact conductance model of :mod:`thermal.models` (:func:`thermal.models.names`):
-        ``"pipe"`` (Caulk et al. 2020 [1]_, the default,
-        :mod:`thermal.models.caulk_2020`): a cylinder of the contact cross-section
-        between the two centres,
+        ``"sphere_prism"`` (the default, YADE's ThermalEngine default [1]_,
+        :mod:`thermal.models.sphere_prism`): a prism of the square
+        :math:`(2r_i)(2r_j)` around the spheres between the two centres, whatever
+        the contact size,
 
-        .. math:: G = \frac{k_s\, \pi a^2}{d};
+        .. math:: G = \frac{4 k_s\, r_i r_j}{d};
 
-        ``"batchelor_obrien"``: two half-spaces touching on a disc of radius
+        ``"contact_prism"`` (YADE's ``useKernMethod``): :math:`4 k_s a^2/d`;
+        ``"contact_cylinder"``: :math:`k_s \pi a^2/d`;
+        ``"contact_cylinder_undeformed"`` (the geometry of YADE's
+        ``useHertzMethod``): :math:`k_s \pi a^2/(r_i + r_j)`;
+        ``"disc_spreading"``: two half-spaces touching on a disc of radius
         :math:`a` ([2]_, valid for :math:`a \ll r`, :mod:`thermal.models.batchelor_obrien_1977`),
         :math:`G = 2 k_s a`.
     radius_i, radius_j : ndarray, shape (n,), optional
-        Sphere radii [m], for models that use them (the two above do not); default
-        :math:`d/2` each.
+        Sphere radii [m], for the models that use them (``"sphere_prism"``,
+        ``"contact_cylinder_undeformed"``); default :math:`d/2` each.
 
     Returns
     -------
     ndarray, shape (n,)
-        :math:`G` [W/K].
+        :math:`G` [W/K]; 0 where :math:`a = 0` (no contact).
 
     Raises
     ------
@@ -191,10 +202,88 @@ def wakao_kaguei_nusselt(reynolds, prandtl):
        \qquad \mathrm{Re} = \frac{\rho_f\, u_s\, d_p}{\mu}, \quad \mathrm{Pr} = \frac{c_f \mu}{k_f}
 
     (:math:`u_s` superficial velocity, :math:`d_p` particle diameter). The
-    constant 2 is the conduction limit of a sphere in a still fluid.
+    constant 2 is the conduction limit of a sphere in a still fluid. It multiplies the
+    sphere surface inside each pore, :math:`\Omega r^2`
+    (:func:`particle_fluid_conductance`).
     """
     re = np.maximum(np.asarray(reynolds, dtype=np.float64), 0.0)
     return 2.0 + 1.1 * re ** 0.6 * float(prandtl) ** (1.0 / 3.0)
+
+
+def ranz_marshall_nusselt(reynolds, prandtl):
+    r"""Nusselt number of a single sphere in a stream, Ranz & Marshall (1952) [4]_
+    (the correlation of YADE's ThermalEngine).
+
+    .. math:: \mathrm{Nu} = \frac{h\, d_p}{k_f} = 2 + 0.6\, \mathrm{Re}^{1/2}\, \mathrm{Pr}^{1/3},
+       \qquad \mathrm{Re} = \frac{\rho_f\, u\, d_p}{\mu}, \quad \mathrm{Pr} = \frac{c_f \mu}{k_f}
+
+    (:math:`u` the fluid velocity relative to the particle, :math:`d_p` the particle
+    diameter). It is for an isolated sphere; in a packed bed it is below
+    Wakao & Kaguei's (:func:`wakao_kaguei_nusselt`) at every Re > 0. Either
+    multiplies the sphere surface inside each pore, :math:`\Omega r^2`
+    (:func:`particle_fluid_conductance`): the whole sphere surface over its pores.
+    YADE takes the same spherical-triangle area per cell, but with
+    ``ignoreFictiousConduction=True`` not in the cells with a wall vertex (the
+    spheres near a wall exchange on part of their surface only), and raises Pr to
+    0.33333.
+    """
+    re = np.maximum(np.asarray(reynolds, dtype=np.float64), 0.0)
+    return 2.0 + 0.6 * np.sqrt(re) * float(prandtl) ** (1.0 / 3.0)
+
+
+#: particle Nusselt correlations by name (``ThermalParticipant(nusselt=...)``)
+NUSSELT_MODELS = {"wakao_kaguei": wakao_kaguei_nusselt, "ranz_marshall": ranz_marshall_nusselt}
+
+
+def nusselt(model, reynolds, prandtl):
+    """The Nusselt numbers of the correlation named ``model`` (a key of
+    :data:`NUSSELT_MODELS`: ``"wakao_kaguei"``, ``"ranz_marshall"``) at ``reynolds``
+    and ``prandtl``.
+
+    Raises
+    ------
+    ValueError
+        Unknown ``model`` (the message lists the valid names).
+    """
+    function = NUSSELT_MODELS.get(model) if isinstance(model, str) else None
+    if function is None:
+        raise ValueError(f"unknown Nusselt correlation {model!r}; valid: "
+                         f"{', '.join(map(repr, NUSSELT_MODELS))}")
+    return function(reynolds, prandtl)
+
+
+def yade_hertz_contact_radius(normal_force, radius_i, radius_j, young_i, young_j, poisson_i,
+                              poisson_j):
+    r"""The contact radius YADE's ThermalEngine uses with ``useHertzMethod=True`` [m]
+    (as YADE evaluates it, for a YADE-parity check).
+
+    .. math:: a = \Big(\frac{3\, |F_n|^2\, (1/r_i + 1/r_j)}{4 E^*}\Big)^{1/3},
+       \qquad E^* = \frac{(E_i + E_j)/2}{1 - ((\nu_i + \nu_j)/2)^2}
+
+    with the normal force :math:`F_n` [N], the radii [m], Young's moduli [Pa] and
+    Poisson ratios (in (-1, 1); the others > 0, the force >= 0: else ValueError naming
+    it). YADE squares the force and inverts the radius where Hertz's
+    contact radius is :math:`(3 F_n R^* / (4 E^*))^{1/3}`,
+    :math:`R^* = r_i r_j/(r_i + r_j)`, so this :math:`a` is not a length
+    (its value in metres holds only in SI units); the physical one is the radius
+    model ``"hertz"`` (:math:`a^2 = R^*\delta`, the same for a Hertzian contact
+    law). Its conductance is ``"contact_cylinder_undeformed"``,
+    :math:`k_s \pi a^2/(r_i + r_j)`.
+    """
+    f = check_positive("normal_force", normal_force, "N", allow_zero=True)
+    ri = check_positive("radius_i", radius_i, "m")
+    rj = check_positive("radius_j", radius_j, "m")
+    ei = check_positive("young_i", young_i, "Pa")
+    ej = check_positive("young_j", young_j, "Pa")
+    nu = []
+    for name, value in (("poisson_i", poisson_i), ("poisson_j", poisson_j)):
+        v = as_real(name, value)
+        bad = ~((v > -1.0) & (v < 1.0))
+        if np.any(bad):
+            raise ValueError(f"{name} must be in (-1, 1), got {float(v[bad].ravel()[0])!r}")
+        nu.append(v)
+    e_star = 0.5 * (ei + ej) / (1.0 - (0.5 * (nu[0] + nu[1])) ** 2)
+    return np.cbrt(3.0 * f * f * (1.0 / ri + 1.0 / rj) / (4.0 * e_star))
 
 
 def particle_fluid_conductance(area, diameter, fluid_conductivity, nusselt):

@@ -99,12 +99,15 @@ def model_conductances(model, radius_squared, distance, conductivity_i, conducti
                        radius_i, radius_j, out):
     """``out[c] = model(ks, radius_squared[c], d, 1/d, radius_i[c], radius_j[c])`` [W/K],
     ``d = distance[c]`` (clamped at 1e-300 m in ``1/d``), ``ks`` the
-    :func:`series_conductivity` of ``conductivity_i[c]`` and ``conductivity_j[c]`` (the
-    NumPy function :func:`thermal.conductance.contact_conductance`)."""
+    :func:`series_conductivity` of ``conductivity_i[c]`` and ``conductivity_j[c]``; 0
+    where ``radius_squared[c] <= 0`` (no contact; the NumPy function
+    :func:`thermal.conductance.contact_conductance`)."""
     for c in range(out.shape[0]):
         ks = series_conductivity(conductivity_i[c], conductivity_j[c])
         d = distance[c]
-        out[c] = model(ks, radius_squared[c], d, 1.0 / max(d, 1e-300), radius_i[c], radius_j[c])
+        a2 = radius_squared[c]
+        g = model(ks, a2, d, 1.0 / max(d, 1e-300), radius_i[c], radius_j[c])
+        out[c] = g if a2 > 0.0 else 0.0
 
 
 @kernel(error_model="numpy")

@@ -27,10 +27,13 @@ __all__ = ["assemble", "pattern", "rates", "static_operator"]
 
 def assemble(*, r, capacity_particles, heat_source, reference_temperature, touch, lo, hi,
              network, nd, fluid, expanding, conductivity, pore_heat_source, face_temperature,
-             face_flux, inlet_temperature, fixed_particles, scheme, stiff_pores):
+             face_flux, inlet_temperature, fixed_particles, scheme, stiff_pores,
+             fluid_face_temperature=(None,) * 6, gaps=None):
     """The static part of the operator (see the module docstring).
 
-    ``r``: current radii [m]; ``touch``: particles touching each face (n, 6); ``nd``:
+    ``r``: current radii [m]; ``touch``: particles touching each face (n, 6) (``gaps``:
+    a callable returning their gaps to the faces [m], for the messages of
+    :func:`thermal.boundary.impose`); ``nd``:
     the data of :func:`thermal.pores.network_links` of ``network`` with its current
     ``flux``, ``inflow`` and ``nusselt`` (None without network; it keeps the
     particle--fluid conductances ``gp`` unless ``expanding`` and the pattern).
@@ -64,7 +67,7 @@ def assemble(*, r, capacity_particles, heat_source, reference_temperature, touch
         source[n:] = pore_heat_source
     impose(n, r, touch, lo, hi, face_temperature, face_flux, inlet_temperature,
            fixed_particles, network, nd["porosity"] if n_pores else None,
-           fixed, value, source, t_in)
+           fixed, value, source, t_in, fluid_face_temperature, gaps)
     links = [tuple(np.ascontiguousarray(a, dtype=t) for a, t in
                    zip(lk, (np.int64, np.int64, np.float64))) for lk in links]
     op = dict(links=links,

@@ -22,8 +22,8 @@ Energy balance of the nodes (particles :math:`p`, pores :math:`f`):
 with :math:`C_p = \rho_s c_s \tfrac43\pi r_{p,0}^3` (mass times specific heat,
 constant under thermal expansion), :math:`C_f = \rho_f c_f V_f` (void
 volume), contact conductances :math:`G^c` (:func:`thermal.conductance.contact_conductance`,
-Caulk et al. 2020, plus optional gap conduction), particle--fluid
-:math:`G^{sf} = h A` with :math:`h` from the Wakao--Kaguei Nusselt number and
+by default YADE's :math:`4 k_s r_i r_j / d`, plus optional gap conduction), particle--fluid
+:math:`G^{sf} = h A` with :math:`h` from a Nusselt number (Wakao--Kaguei or Ranz--Marshall) and
 :math:`A = \Omega r^2` the sphere surface in the pore, pore--pore
 :math:`G^{ff} = k_f A_t / L_t`, upwind advection with the throat fluxes
 :math:`q` of the PFV pressure, external inflow :math:`e^\pm` of the boundary
@@ -154,8 +154,9 @@ from flow.triangulation import FACES
 
 from . import kernels, models
 from ._checks import broadcast, fraction, option, per_particle, positive_scalar
-from .boundary import face_index
-from .conductance import as_real, check_positive, real_scalar, wakao_kaguei_nusselt
+from .boundary import face_gaps, face_index, face_layers
+from .conductance import NUSSELT_MODELS, as_real, check_positive, real_scalar
+from .conductance import nusselt as nusselt_numbers
 from .contacts import contact_conductances, detect_contacts, touching_faces
 from .energy import ENERGY_TERMS, energy_balance, energy_scalars
 from .fluid import Fluid
@@ -261,9 +262,11 @@ class ThermalParticipant:
         overlaps written into the exchange (from the DEM's ``contacts``),
         both before the first :meth:`step` (empty arrays when nothing touches).
     contact_model : str
-        A contact conductance model of :mod:`thermal.models`: ``"pipe"``,
-        ``"batchelor_obrien"`` or a registered one
-        (:func:`thermal.conductance.contact_conductance`).
+        A contact conductance model of :mod:`thermal.models`
+        (:func:`thermal.conductance.contact_conductance`): ``"sphere_prism"``
+        (default, YADE's default: :math:`4 k_s r_i r_j/d`, whatever the overlap),
+        ``"contact_prism"`` (YADE's ``useKernMethod``), ``"contact_cylinder"``,
+        ``"contact_cylinder_undeformed"``, ``"disc_spreading"`` or a registered one.
     contact_radius : str
         A contact radius model of :mod:`thermal.models`: ``"intersection"``,
         ``"hertz"`` or a registered one (:func:`thermal.conductance.contact_radius`).
@@ -277,6 +280,12 @@ class ThermalParticipant:
     uniform_reynolds : float, optional
         Particle Reynolds number used for every pore instead of the estimate
         from the fluxes (see :meth:`reynolds`).
+    nusselt : {"wakao_kaguei", "ranz_marshall"}
+        Particle--fluid Nusselt correlation (:data:`thermal.conductance.NUSSELT_MODELS`):
+        Wakao & Kaguei's packed bed, :math:`2 + 1.1\,\mathrm{Re}^{0.6}\mathrm{Pr}^{1/3}`
+        (default), or Ranz & Marshall's single sphere,
+        :math:`2 + 0.6\,\mathrm{Re}^{1/2}\mathrm{Pr}^{1/3}` (YADE's ThermalEngine).
+        Both multiply the sphere surface inside each pore.
     stiff_pores : float
         Explicit scheme: the free pores whose own step :math:`C_f/D_f` is below
         ``stiff_pores`` times the median over the free pores are integrated
@@ -312,9 +321,9 @@ class ThermalParticipant:
 
     def __init__(self, centers, radii, lo, hi, *, density, heat_capacity, conductivity,
                  temperature=293.15, expansion=0.0, reference_temperature=None, fluid=None,
-                 pore_temperature=None, contacts="detect", contact_model="pipe",
+                 pore_temperature=None, contacts="detect", contact_model="sphere_prism",
                  contact_radius="intersection", gap_conduction=None, pore_conduction=True,
-                 uniform_reynolds=None, stiff_pores=0.3,
+                 uniform_reynolds=None, nusselt="wakao_kaguei", stiff_pores=0.3,
                  scheme="explicit", safety=1.0, name="thermal"):
         x = np.array(as_real("centers", centers, "m"), dtype=np.float64)
         if x.ndim != 2 or x.shape[1] != 3 or x.shape[0] == 0:
@@ -353,6 +362,7 @@ class ThermalParticipant:
         option("contact_model", contact_model, models.names())
         option("contact_radius", contact_radius, models.radius_names())
         option("scheme", scheme, ("explicit", "implicit"))
+        option("nusselt", nusselt, tuple(NUSSELT_MODELS))
         safety = fraction("safety", safety, lo_open=True, hi_closed=True)
         if fluid is not None and not isinstance(fluid, Fluid):
             raise TypeError(f"fluid must be a thermal.Fluid, got {type(fluid).__name__}")
@@ -374,6 +384,7 @@ class ThermalParticipant:
         self.contact_radius_model = contact_radius
         self.gap_conduction = gap_conduction
         self.uniform_reynolds = uniform_reynolds
+        self.nusselt = nusselt
         self.pore_conduction = bool(pore_conduction)
         self.scheme = scheme
         self.safety = float(safety)
@@ -400,6 +411,8 @@ class ThermalParticipant:
         # boundary conditions
         self.face_temperature = [None] * 6
         self.face_flux = [None] * 6
+        self.face_nearest = [False] * 6
+        self.fluid_face_temperature = [None] * 6
         self.inlet_temperature = [None] * 6
         self.fixed_particles = {}
         #: contact fields written through the exchange so far (``contacts="exchange"``)
@@ -598,7 +611,8 @@ class ThermalParticipant:
         self.pressure = pressure
         self._net["flux"], self._net["inflow"] = flux, inflow
         if nusselt is None:
-            nusselt = wakao_kaguei_nusselt(self.reynolds(flux, inflow), self.fluid.prandtl)
+            nusselt = nusselt_numbers(self.nusselt, self.reynolds(flux, inflow),
+                                      self.fluid.prandtl)
         self._net["nusselt"] = nusselt
         self._net.pop("gp", None)
         self._op = None
@@ -642,31 +656,146 @@ class ThermalParticipant:
         return pore_reynolds(net, self._net, self.fluid, flux, inflow, self.radius,
                              cache_diameter=not self._expanding)
 
+    # -- probes ------------------------------------------------------------------------------
+    def contact_conductances(self):
+        """The solid contacts of the current state and their conductances.
+
+        Returns
+        -------
+        pairs : ndarray of int64, shape (k, 2)
+            The particles of each conducting pair (touching, or within the gap reach
+            of ``gap_conduction``), as the contact loops see them.
+        conductance : ndarray, shape (k,)
+            Their conductances [W/K] (the contact model, or gap conduction).
+        """
+        r = self.radius()
+        pi, pj, overlap = self._contact_links(r)
+        g = self._contact_conductances(pi, pj, overlap, r)
+        keep = (overlap > 0.0) | (g > 0.0)
+        pairs = np.column_stack([pi[keep], pj[keep]]).astype(np.int64)
+        return pairs, g[keep]
+
+    def node_at(self, point):
+        """The node holding the point ``point`` (3,) [m]: ``("particle", i)`` for the
+        sphere that contains it (the one whose centre is nearest relative to its
+        radius, if several overlap there), else ``("pore", j)`` for the pore whose
+        tetrahedron of four sphere centres contains it, else (a pore on a face, whose
+        cell has a wall vertex) the pore of the nearest centre.
+
+        Raises
+        ------
+        ValueError
+            A point that is not finite or lies outside the box, or in no sphere
+            while no pore network is held.
+        """
+        p = np.array(as_real("point", point, "m"), dtype=np.float64).reshape(-1)
+        if p.shape != (3,) or not np.all(np.isfinite(p)):
+            raise ValueError(f"point must be 3 finite coordinates [m], got {p.tolist()}")
+        if np.any(p < self.lo) or np.any(p > self.hi):
+            raise ValueError(f"point {p.tolist()} m is outside the box lo={self.lo.tolist()}, "
+                             f"hi={self.hi.tolist()} m")
+        r = self.radius()
+        rel = ((self.position - p) ** 2).sum(axis=1) / (r * r)
+        i = int(np.argmin(rel))
+        if rel[i] <= 1.0:
+            return "particle", i
+        self._sync()
+        if self.pores is None or self.pores.n_pores == 0:
+            raise ValueError(f"point {p.tolist()} m lies in no sphere and no pore network "
+                             "is held (the void has no temperature without a fluid network)")
+        return "pore", self._pore_at(p)
+
+    def _pore_at(self, p):
+        """Index of the pore whose tetrahedron holds ``p`` (see :meth:`node_at`)."""
+        pf = self.pores
+        corners = self.__dict__.get("_corners")
+        if corners is None or corners[0] is not pf:
+            sphere, pore = pf.link_pairs[:, 0], pf.link_pairs[:, 1]
+            order = np.argsort(pore, kind="stable")
+            count = np.bincount(pore, minlength=pf.n_pores)
+            start = np.concatenate([[0], np.cumsum(count)[:-1]])
+            four = np.flatnonzero(count == 4)
+            idx = sphere[order][start[four][:, None] + np.arange(4)]
+            corners = (pf, four, idx, cKDTree(pf.centre))
+            self._corners = corners
+        _, four, idx, tree = corners
+        if four.size:
+            v = self.position[idx]                                   # (m, 4, 3)
+            m = np.transpose(v[:, 1:] - v[:, :1], (0, 2, 1))        # (m, 3, 3)
+            ok = np.abs(np.linalg.det(m)) > 0.0
+            lam = np.full((four.size, 3), -1.0)
+            lam[ok] = np.linalg.solve(m[ok], (p - v[ok, 0])[..., None])[..., 0]
+            inside = (lam >= -1e-12).all(axis=1) & (lam.sum(axis=1) <= 1.0 + 1e-12)
+            if inside.any():
+                return int(four[np.flatnonzero(inside)[0]])
+        return int(tree.query(p)[1])
+
+    def temperature_at(self, point):
+        """Temperature [K] at the point ``point`` (3,) [m]: of the particle containing it,
+        else of the pore containing it (:meth:`node_at` says which; errors as there)."""
+        kind, i = self.node_at(point)
+        if kind == "particle":
+            return float(self.temperature[i])
+        return float(self.pore_temperature[i])
+
     # -- boundary conditions -----------------------------------------------------------------
-    def set_face_temperature(self, face, temperature):
-        """Impose ``temperature`` [K] on the particles touching ``face`` and its boundary pores."""
+    def set_face_temperature(self, face, temperature, *, nearest=False):
+        """Impose ``temperature`` [K] on the particles touching ``face`` and its boundary pores.
+
+        A face that no sphere touches and no boundary pore lies on is refused at the
+        next :meth:`step` (ValueError naming the face and the gap of the nearest
+        sphere), unless ``nearest``: then, while no sphere touches the face, the
+        temperature goes to its nearest layer of spheres, those whose gap to the face
+        is within the smallest radius of the smallest gap (YADE's ThermalEngine holds
+        the spheres of the Delaunay cells on the wall: the same first layer).
+        """
         f = face_index(face)
         self.face_temperature[f] = positive_scalar(f"temperature on {FACES[f]}", temperature, "K")
         self.face_flux[f] = None
+        self.face_nearest[f] = self._nearest(nearest)
         self._op = None
 
-    def set_face_flux(self, face, flux):
+    def set_face_flux(self, face, flux, *, nearest=False):
         """Impose a heat flux density ``flux`` [W/m²] *into* the box through ``face``.
 
         The total :math:`q A_{face}` goes to the particles touching the face
         (share :math:`1 - n`, split by :math:`r^2`) and, with a network, to
         its boundary pores (share :math:`n`, the network porosity, split by
-        wall area).
+        wall area). A face with neither is refused at the next :meth:`step`, unless
+        ``nearest`` (the nearest layer of spheres receives it, as in
+        :meth:`set_face_temperature`).
         """
         f = face_index(face)
         flux = real_scalar(f"heat flux on {FACES[f]}", flux, "W/m^2")
         self.face_flux[f], self.face_temperature[f] = flux, None
+        self.face_nearest[f] = self._nearest(nearest)
         self._op = None
 
+    @staticmethod
+    def _nearest(nearest):
+        if not isinstance(nearest, (bool, np.bool_)):
+            raise TypeError(f"nearest must be True or False, got {nearest!r}")
+        return bool(nearest)
+
     def set_adiabatic(self, face):
-        """No heat through ``face`` (the default; advection through open faces remains)."""
+        """No heat through ``face`` (the default; advection through open faces remains;
+        a fluid temperature of :meth:`set_fluid_face_temperature` stays)."""
         f = face_index(face)
         self.face_flux[f] = self.face_temperature[f] = None
+        self.face_nearest[f] = False
+        self._op = None
+
+    def set_fluid_face_temperature(self, face, temperature):
+        """Hold the fluid of the boundary pores of ``face`` at ``temperature`` [K] (None:
+        release them), not the particles (YADE's ``bndCondIsTemperature`` of the flow).
+
+        It overrides :meth:`set_face_temperature` on those pores. Checked at the next
+        :meth:`step`: a pore network must be held and have pores on that face
+        (ValueError naming the face otherwise).
+        """
+        f = face_index(face)
+        self.fluid_face_temperature[f] = None if temperature is None else positive_scalar(
+            f"fluid temperature on {FACES[f]}", temperature, "K")
         self._op = None
 
     def set_inlet_temperature(self, face, temperature):
@@ -710,15 +839,18 @@ class ThermalParticipant:
         """The static part of the operator (:func:`thermal.operator.assemble`); the
         contacts are added at each step (:meth:`_contact_links`, :meth:`_rates`)."""
         r = self.radius()
+        touch = face_layers(self.position, r, self.lo, self.hi, self.touching_faces(r),
+                            self.face_nearest)
         self._op = assemble(
             r=r, capacity_particles=self.capacity_particles, heat_source=self.heat_source,
-            reference_temperature=self.reference_temperature, touch=self.touching_faces(r),
+            reference_temperature=self.reference_temperature, touch=touch,
             lo=self.lo, hi=self.hi, network=self.pores, nd=self._net, fluid=self.fluid,
             expanding=self._expanding, conductivity=self.conductivity,
             pore_heat_source=self.pore_heat_source, face_temperature=self.face_temperature,
             face_flux=self.face_flux, inlet_temperature=self.inlet_temperature,
             fixed_particles=self.fixed_particles, scheme=self.scheme,
-            stiff_pores=self.stiff_pores)
+            stiff_pores=self.stiff_pores, fluid_face_temperature=self.fluid_face_temperature,
+            gaps=partial(face_gaps, self.position, r, self.lo, self.hi))
         self._version += 1
         return self._op
 

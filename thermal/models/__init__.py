@@ -10,16 +10,25 @@ says what the functions take and return). The contact loops of
 the NumPy functions :func:`thermal.contact_conductance` and
 :func:`thermal.contact_radius` call the same functions.
 
-Registered here:
+Registered here (conductance models named after what they compute; YADE's
+ThermalEngine names in brackets):
 
-======================  ==================================================  ================================
-name                    model                                               module
-======================  ==================================================  ================================
-``"pipe"``              :math:`G = k_s \pi a^2 / d` (Caulk et al. 2020)     :mod:`.caulk_2020`
-``"batchelor_obrien"``  :math:`G = 2 k_s a` (Batchelor & O'Brien 1977)      :mod:`.batchelor_obrien_1977`
-``"intersection"``      radius: circle where the sphere surfaces meet       :mod:`.sphere_intersection`
-``"hertz"``             radius: :math:`a^2 = R^*\delta` (Hertz 1882)        :mod:`.hertz_1882`
-======================  ==================================================  ================================
+=================================  ==================================================  =====================================
+name                               model                                               module
+=================================  ==================================================  =====================================
+``"sphere_prism"`` (default)       :math:`G = 4 k_s r_i r_j / d` (YADE's default)      :mod:`.sphere_prism`
+``"contact_prism"``                :math:`G = 4 k_s a^2 / d` (``useKernMethod``)       :mod:`.contact_prism`
+``"contact_cylinder_undeformed"``  :math:`G = k_s \pi a^2 / (r_i + r_j)`               :mod:`.contact_cylinder_undeformed`
+                                   (the geometry of ``useHertzMethod``)
+``"contact_cylinder"``             :math:`G = k_s \pi a^2 / d`                         :mod:`.contact_cylinder`
+``"disc_spreading"``               :math:`G = 2 k_s a` (Batchelor & O'Brien 1977)      :mod:`.batchelor_obrien_1977`
+``"intersection"``                 radius: circle where the sphere surfaces meet       :mod:`.sphere_intersection`
+``"hertz"``                        radius: :math:`a^2 = R^*\delta` (Hertz 1882)        :mod:`.hertz_1882`
+=================================  ==================================================  =====================================
+
+(:math:`k_s` the series conductivity of the two solids, :math:`a` the contact
+radius of the radius model, :math:`d` the centre distance, :math:`r_i, r_j` the
+radii.)
 
 A new conductance model is a :class:`ConductanceModel` passed to
 :func:`register` (a radius model: :class:`RadiusModel` and
@@ -31,15 +40,16 @@ is named. Example, in a user's file::
     from thermal import models
 
     @njit(**JIT_VECTOR)
-    def bridge(ks, a2, d, inv_d, ri, rj):   # a pipe as long as the two radii
-        return ks * np.pi * a2 / (ri + rj)
+    def one_side(ks, a2, d, inv_d, ri, rj):   # the spreading resistance of one side only
+        return 4.0 * ks * np.sqrt(a2)
 
-    models.register(models.ConductanceModel("bridge", bridge, "my notes"))
+    models.register(models.ConductanceModel("one_side", one_side, "my notes"))
 """
 
 from __future__ import annotations
 
-from . import batchelor_obrien_1977, caulk_2020, hertz_1882, sphere_intersection
+from . import (batchelor_obrien_1977, contact_cylinder, contact_cylinder_undeformed, contact_prism,
+               hertz_1882, sphere_intersection, sphere_prism)
 from .base import ConductanceModel, RadiusModel, Registry
 
 __all__ = ["ConductanceModel", "RadiusModel", "get", "get_radius", "names", "radius_names",
@@ -107,7 +117,8 @@ def radius_names() -> tuple:
     return _RADIUS.names()
 
 
-for _module in (caulk_2020, batchelor_obrien_1977):
+for _module in (sphere_prism, contact_prism, contact_cylinder_undeformed, contact_cylinder,
+                batchelor_obrien_1977):
     register(_module.MODEL)
 for _module in (sphere_intersection, hertz_1882):
     register_radius(_module.MODEL)

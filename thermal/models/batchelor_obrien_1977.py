@@ -1,5 +1,5 @@
 r"""Conduction through a contact disc between two half-spaces, Batchelor &
-O'Brien (1977), ``"batchelor_obrien"``.
+O'Brien (1977), ``"disc_spreading"``.
 
 Two solids of series conductivity :math:`k_s` touching on a disc of radius
 :math:`a \ll r` conduct as two half-spaces fed through that disc (the
@@ -26,5 +26,5 @@ def conductance(ks, a2, d, inv_d, ri, rj):
     return 2.0 * ks * np.sqrt(a2)
 
 
-MODEL = ConductanceModel("batchelor_obrien", conductance,
+MODEL = ConductanceModel("disc_spreading", conductance,
                          "Batchelor & O'Brien (1977), Proc. R. Soc. Lond. A 355:313-333")
