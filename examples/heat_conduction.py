@@ -2,8 +2,8 @@
 
 Shows: a :class:`thermal.ThermalParticipant` on a dry packing (no flow solver):
 a row of beads overlapping by 1 % of the diameter, the first held at T_HOT, the
-last at T_COLD, all initially at T_COLD. The contact conductance is Caulk et
-al.'s (2020) thermal pipe through the contact disc; the effective diffusivity of
+last at T_COLD, all initially at T_COLD. The contact conductance is the default
+model, YADE's prism of the beads' square cross-section (4 k r_i r_j / d); the effective diffusivity of
 the chain is D = G d² / C (G contact conductance, d spacing, C bead heat
 capacity). Prints the largest deviation from the Fourier series of the 1D heat
 equation at a few times and the explicit stable time step, and plots the
@@ -43,7 +43,8 @@ def main():
     th.set_face_temperature("x_lo", T_HOT)
     th.set_face_temperature("x_hi", T_COLD)
     a = contact_radius([2 * RADIUS - SPACING], [RADIUS], [RADIUS])
-    g = contact_conductance(a, [SPACING], [CONDUCTIVITY], [CONDUCTIVITY])[0]
+    g = contact_conductance(a, [SPACING], [CONDUCTIVITY], [CONDUCTIVITY], radius_i=RADIUS,
+                            radius_j=RADIUS)[0]
     cap = DENSITY * HEAT_CAPACITY * 4 / 3 * np.pi * RADIUS ** 3
     diff, length = g * SPACING ** 2 / cap, (n - 1) * SPACING
     dt = th.max_dt()
