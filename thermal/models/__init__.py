@@ -10,21 +10,27 @@ says what the functions take and return). The contact loops of
 the NumPy functions :func:`thermal.contact_conductance` and
 :func:`thermal.contact_radius` call the same functions.
 
-Registered here (conductance models named after what they compute; YADE's
-ThermalEngine names in brackets):
+Registered here (conductance models named after what they compute; the module
+in brackets, YADE's ThermalEngine setting after the colon):
 
-=================================  ==================================================  =====================================
-name                               model                                               module
-=================================  ==================================================  =====================================
-``"sphere_prism"`` (default)       :math:`G = 4 k_s r_i r_j / d` (YADE's default)      :mod:`.sphere_prism`
-``"contact_prism"``                :math:`G = 4 k_s a^2 / d` (``useKernMethod``)       :mod:`.contact_prism`
-``"contact_cylinder_undeformed"``  :math:`G = k_s \pi a^2 / (r_i + r_j)`               :mod:`.contact_cylinder_undeformed`
-                                   (the geometry of ``useHertzMethod``)
-``"contact_cylinder"``             :math:`G = k_s \pi a^2 / d`                         :mod:`.contact_cylinder`
-``"disc_spreading"``               :math:`G = 2 k_s a` (Batchelor & O'Brien 1977)      :mod:`.batchelor_obrien_1977`
-``"intersection"``                 radius: circle where the sphere surfaces meet       :mod:`.sphere_intersection`
-``"hertz"``                        radius: :math:`a^2 = R^*\delta` (Hertz 1882)        :mod:`.hertz_1882`
-=================================  ==================================================  =====================================
+=================================  ========================================================
+name                               model
+=================================  ========================================================
+``"sphere_prism"`` (default)       :math:`G = 4 k_s r_i r_j / d` (:mod:`.sphere_prism`):
+                                   YADE's default
+``"contact_prism"``                :math:`G = 4 k_s a^2 / d` (:mod:`.contact_prism`):
+                                   ``useKernMethod``
+``"contact_cylinder_undeformed"``  :math:`G = k_s \pi a^2 / (r_i + r_j)`
+                                   (:mod:`.contact_cylinder_undeformed`): the geometry
+                                   of ``useHertzMethod``
+``"contact_cylinder"``             :math:`G = k_s \pi a^2 / d` (:mod:`.contact_cylinder`)
+``"disc_spreading"``               :math:`G = 2 k_s a`, Batchelor & O'Brien 1977
+                                   (:mod:`.batchelor_obrien_1977`)
+``"intersection"``                 radius: circle where the sphere surfaces meet
+                                   (:mod:`.sphere_intersection`)
+``"hertz"``                        radius: :math:`a^2 = R^*\delta`, Hertz 1882
+                                   (:mod:`.hertz_1882`)
+=================================  ========================================================
 
 (:math:`k_s` the series conductivity of the two solids, :math:`a` the contact
 radius of the radius model, :math:`d` the centre distance, :math:`r_i, r_j` the

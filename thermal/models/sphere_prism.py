@@ -10,11 +10,12 @@ length of the centre distance :math:`d`, of the series conductivity :math:`k_s`:
 It does not depend on the size of the contact: a simple cubic lattice of touching
 spheres of radius :math:`r` (spacing :math:`2r`) conducts as the bulk solid,
 :math:`k_{eff} = G\,2r / (2r)^2 = k_s` for :math:`d = 2r`. It suits grains
-whose contacts do not limit the conduction (sintered or cemented grains, a
-saturated packing whose menisci bridge the contacts) and a DEM whose overlaps are
-set by a softened stiffness rather than by the real contact; for dry grains
-touching on small discs the models of the contact radius
-(:mod:`.batchelor_obrien_1977`, :mod:`.contact_prism`) are the physical ones.
+whose contacts do not limit the conduction (sintered or cemented grains, grains
+bridged by a binder or a liquid) and a DEM whose overlaps are set by a softened
+stiffness rather than by the real contact (a conductance from the overlap would
+inherit the chosen stiffness); for dry grains touching on small discs the models of
+the contact radius (:mod:`.batchelor_obrien_1977`, :mod:`.contact_prism`) are the
+physical ones.
 
 YADE's ThermalEngine (``useKernMethod=False``, ``useHertzMethod=False``, its
 default) computes :math:`2 (k_i + k_j) r_i r_j / d`: the same with the arithmetic
