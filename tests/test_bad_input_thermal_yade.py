@@ -24,11 +24,23 @@ def participant(**kw):
 @pytest.mark.parametrize("bad", ["ranz", "Ranz_Marshall", None, 2])
 def test_unknown_nusselt_correlation_lists_the_valid_ones(bad):
     with pytest.raises(ValueError, match=rf"nusselt must be one of 'wakao_kaguei', "
-                                         rf"'ranz_marshall', got {bad!r}"):
+                                         rf"'ranz_marshall', 'tavassoli', got {bad!r}"):
         participant(nusselt=bad, fluid=Fluid())
     with pytest.raises(ValueError, match=rf"unknown Nusselt correlation {bad!r}; valid: "
-                                         rf"'wakao_kaguei', 'ranz_marshall'"):
+                                         rf"'wakao_kaguei', 'ranz_marshall', 'tavassoli'"):
         nusselt(bad, 1.0, 7.0)
+
+
+@pytest.mark.parametrize("porosity, error, message", [
+    (None, ValueError, r"the 'tavassoli' Nusselt correlation needs the bed porosity"),
+    (1.5, ValueError, r"porosity must be in \[0, 1\], got 1\.5"),
+    (-0.1, ValueError, r"porosity must be in \[0, 1\], got -0\.1"),
+    ("0.4", TypeError, r"porosity must be a real number, got '0\.4'"),
+    (math.nan, ValueError, r"porosity must be finite"),
+])
+def test_tavassoli_needs_a_porosity(porosity, error, message):
+    with pytest.raises(error, match=message):
+        nusselt("tavassoli", 1.0, 7.0, porosity)
 
 
 @pytest.mark.parametrize("setter, value, what", [

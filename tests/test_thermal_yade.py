@@ -17,7 +17,7 @@ import pytest
 
 from flow import PoreNetwork
 from thermal import Fluid, ThermalParticipant, models
-from thermal.conductance import (contact_conductance, ranz_marshall_nusselt,
+from thermal.conductance import (contact_conductance, ranz_marshall_nusselt, tavassoli_nusselt,
                                  wakao_kaguei_nusselt, yade_hertz_contact_radius)
 
 DATA = pathlib.Path(__file__).parent / "data" / "yade"
@@ -197,7 +197,8 @@ def test_ranz_marshall_sum_ha_ratios_are_yades():
 
 def test_nusselt_correlations_follow_their_formulas():
     """Ranz--Marshall :math:`2 + 0.6 Re^{1/2} Pr^{1/3}`, Wakao--Kaguei
-    :math:`2 + 1.1 Re^{0.6} Pr^{1/3}`, written out (1e-14 relative), and YADE's
+    :math:`2 + 1.1 Re^{0.6} Pr^{1/3}`, Tavassoli et al. (2015), written out (1e-14
+    relative), and YADE's
     ``ranz_marshall_Nu`` of the stored runs."""
     re = np.array([0.0, 0.01, 1.0, 10.0, 100.0])
     pr = 7.2
@@ -205,10 +206,34 @@ def test_nusselt_correlations_follow_their_formulas():
                                rtol=1e-14)
     np.testing.assert_allclose(wakao_kaguei_nusselt(re, pr), 2 + 1.1 * re ** 0.6 * pr ** (1 / 3),
                                rtol=1e-14)
+    phi = 0.4
+    np.testing.assert_allclose(tavassoli_nusselt(re, pr, phi),
+                               (7 - 10 * phi + 5 * phi ** 2) * (1 + 0.1 * re ** 0.2 * pr ** (1 / 3))
+                               + (1.33 - 2.19 * phi + 1.15 * phi ** 2) * re ** 0.7 * pr ** (1 / 3),
+                               rtol=1e-14)
     for run in PFE["runs"].values():
         if run["ranz_marshall_Nu"] is not None:
             assert ranz_marshall_nusselt(run["uniformReynolds"], PFE["Prandtl_mu_cp_over_k"]) == \
                 pytest.approx(run["ranz_marshall_Nu"], rel=1e-12)
+
+
+def test_tavassoli_correlation_is_yades_default():
+    """YADE's default ``uniformReynolds=-1`` with the fluid at rest: every particle
+    exchanges 1.714833 times its Ranz--Marshall (Nu = 2) value, which is Tavassoli et
+    al.'s :math:`7 - 10\\phi + 5\\phi^2` over 2 at YADE's scene porosity (1e-12 relative:
+    the same closed form). The participant with ``nusselt="tavassoli"`` applies it at
+    its network porosity (the ratio of the total exchange to Ranz--Marshall's, 1e-12),
+    which for this walled packing is 0.4641, YADE's 0.4653."""
+    ref = json.loads((DATA / "nusselt_default" / "results.json").read_text())
+    phi = ref["utils_porosity"]
+    assert tavassoli_nusselt(0.0, PFE["Prandtl_mu_cp_over_k"], phi) / 2 == pytest.approx(
+        ref["sum_hA_ratio_default_to_Re0"], rel=1e-12)
+    rm, _ = _packing_participant("ranz_marshall", 0.0)
+    tv, _ = _packing_participant("tavassoli", 0.0)
+    ours = tv.pores.porosity
+    assert abs(ours - phi) < 0.005
+    assert _sum_ha(tv) / _sum_ha(rm) == pytest.approx((7 - 10 * ours + 5 * ours ** 2) / 2,
+                                                        rel=1e-12)
 
 
 def test_interior_spheres_exchange_on_their_whole_surface():

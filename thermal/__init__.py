@@ -16,8 +16,8 @@ network, its pressure and fluxes arrive through it from a flow participant
 Modules
 -------
 ``conductance``  contact (by a model of ``models``), gap, particle--fluid (Nusselt
-                 correlations of Wakao & Kaguei 1982 and Ranz & Marshall 1952, by
-                 name) and pore--pore conductances
+                 correlations of Wakao & Kaguei 1982, Ranz & Marshall 1952 and
+                 Tavassoli et al. 2015, by name) and pore--pore conductances
 ``models``       contact conductance and contact radius models, registered by name
 ``kernels``      Numba heat-rate and update kernels
 ``fluid``        :class:`Fluid`, the pore fluid properties
@@ -35,7 +35,7 @@ Modules
 
 from .conductance import (contact_conductance, contact_radius, gap_conductance, nusselt,
                           particle_fluid_conductance, pore_conductance, ranz_marshall_nusselt,
-                          wakao_kaguei_nusselt, yade_hertz_contact_radius)
+                          tavassoli_nusselt, wakao_kaguei_nusselt, yade_hertz_contact_radius)
 from .fluid import Fluid
 from .participant import ThermalParticipant
 from .pores import PoreFields, pore_particle_links
@@ -44,4 +44,5 @@ from .routes import routes_with_dem, routes_with_flow
 __all__ = ["Fluid", "PoreFields", "ThermalParticipant", "contact_conductance", "contact_radius",
            "gap_conductance", "nusselt", "particle_fluid_conductance", "pore_conductance",
            "pore_particle_links", "ranz_marshall_nusselt", "routes_with_dem",
-           "routes_with_flow", "wakao_kaguei_nusselt", "yade_hertz_contact_radius"]
+           "routes_with_flow", "tavassoli_nusselt", "wakao_kaguei_nusselt",
+           "yade_hertz_contact_radius"]

@@ -23,10 +23,11 @@ Models
 * :func:`gap_conductance` -- optional near-contact conduction through the
   fluid gap between two close spheres (local parallel-flux integral; its
   :math:`h \to 0` limit is Batchelor & O'Brien's :math:`\pi k_f R \ln(R/h)`).
-* :func:`wakao_kaguei_nusselt`, :func:`ranz_marshall_nusselt` (by name:
-  :func:`nusselt`) and :func:`particle_fluid_conductance` -- convection between a
-  particle and the fluid of a pore (Wakao & Kaguei 1982 [3]_, Ranz & Marshall
-  1952 [4]_).
+* :func:`wakao_kaguei_nusselt`, :func:`ranz_marshall_nusselt`,
+  :func:`tavassoli_nusselt` (by name: :func:`nusselt`) and
+  :func:`particle_fluid_conductance` -- convection between a particle and the fluid
+  of a pore (Wakao & Kaguei 1982 [3]_, Ranz & Marshall 1952 [4]_, Tavassoli et al.
+  2015 [5]_).
 * :func:`pore_conductance` -- conduction through the fluid of a throat
   between two pores, :math:`k_f A_t / L_t` (as in [1]_).
 
@@ -41,6 +42,9 @@ References
    Gordon and Breach, New York (Nu = 2 + 1.1 Re^0.6 Pr^(1/3)).
 .. [4] Ranz, W. E. & Marshall, W. R. (1952). Evaporation from drops. Chemical
    Engineering Progress 48:141-146, 173-180 (Nu = 2 + 0.6 Re^(1/2) Pr^(1/3)).
+.. [5] Tavassoli, H., Peters, E. A. J. F. & Kuipers, J. A. M. (2015). Direct numerical
+   simulation of fluid-particle heat transfer in fixed random arrays of non-spherical
+   particles. Chemical Engineering Science 129:42-48.
 """
 
 from __future__ import annotations
@@ -231,24 +235,55 @@ def ranz_marshall_nusselt(reynolds, prandtl):
     return 2.0 + 0.6 * np.sqrt(re) * float(prandtl) ** (1.0 / 3.0)
 
 
+def tavassoli_nusselt(reynolds, prandtl, porosity):
+    r"""Particle Nusselt number of a fixed random bed, Tavassoli, Peters & Kuipers
+    (2015) [5]_ (YADE ThermalEngine's default, ``uniformReynolds=-1``, for a porosity
+    >= 0.35 and Re <= 1000).
+
+    .. math:: \mathrm{Nu} = (7 - 10\phi + 5\phi^2)(1 + 0.1\,\mathrm{Re}^{0.2}\mathrm{Pr}^{1/3})
+       + (1.33 - 2.19\phi + 1.15\phi^2)\,\mathrm{Re}^{0.7}\mathrm{Pr}^{1/3}
+
+    with the bed porosity :math:`\phi` (Gunn's 1978 form refitted to simulations of
+    random arrays; :math:`7 - 10\phi + 5\phi^2 = 3.4` at Re = 0 and
+    :math:`\phi = 0.46`, where an isolated sphere has 2). It multiplies the sphere
+    surface inside each pore, as the others. YADE takes :math:`\phi` from the
+    bounding box of its scene (``utils.porosity()``) and switches to Ranz--Marshall
+    outside that range; the participant uses the porosity of its pore network.
+    """
+    re = np.maximum(np.asarray(reynolds, dtype=np.float64), 0.0)
+    phi = float(porosity)
+    pr3 = float(prandtl) ** (1.0 / 3.0)
+    return (7.0 - 10.0 * phi + 5.0 * phi * phi) * (1.0 + 0.1 * re ** 0.2 * pr3) \
+        + (1.33 - 2.19 * phi + 1.15 * phi * phi) * re ** 0.7 * pr3
+
+
 #: particle Nusselt correlations by name (``ThermalParticipant(nusselt=...)``)
-NUSSELT_MODELS = {"wakao_kaguei": wakao_kaguei_nusselt, "ranz_marshall": ranz_marshall_nusselt}
+NUSSELT_MODELS = {"wakao_kaguei": wakao_kaguei_nusselt, "ranz_marshall": ranz_marshall_nusselt,
+                  "tavassoli": tavassoli_nusselt}
 
 
-def nusselt(model, reynolds, prandtl):
+def nusselt(model, reynolds, prandtl, porosity=None):
     """The Nusselt numbers of the correlation named ``model`` (a key of
-    :data:`NUSSELT_MODELS`: ``"wakao_kaguei"``, ``"ranz_marshall"``) at ``reynolds``
-    and ``prandtl``.
+    :data:`NUSSELT_MODELS`: ``"wakao_kaguei"``, ``"ranz_marshall"``, ``"tavassoli"``,
+    the last with the bed ``porosity``) at ``reynolds`` and ``prandtl``.
 
     Raises
     ------
     ValueError
-        Unknown ``model`` (the message lists the valid names).
+        Unknown ``model`` (the message lists the valid names); ``"tavassoli"``
+        without a porosity in [0, 1].
     """
     function = NUSSELT_MODELS.get(model) if isinstance(model, str) else None
     if function is None:
         raise ValueError(f"unknown Nusselt correlation {model!r}; valid: "
                          f"{', '.join(map(repr, NUSSELT_MODELS))}")
+    if function is tavassoli_nusselt:
+        if porosity is None:
+            raise ValueError("the 'tavassoli' Nusselt correlation needs the bed porosity")
+        phi = real_scalar("porosity", porosity)
+        if not 0.0 <= phi <= 1.0:
+            raise ValueError(f"porosity must be in [0, 1], got {phi!r}")
+        return function(reynolds, prandtl, phi)
     return function(reynolds, prandtl)
 
 

@@ -280,12 +280,15 @@ class ThermalParticipant:
     uniform_reynolds : float, optional
         Particle Reynolds number used for every pore instead of the estimate
         from the fluxes (see :meth:`reynolds`).
-    nusselt : {"wakao_kaguei", "ranz_marshall"}
+    nusselt : {"wakao_kaguei", "ranz_marshall", "tavassoli"}
         Particle--fluid Nusselt correlation (:data:`thermal.conductance.NUSSELT_MODELS`):
         Wakao & Kaguei's packed bed, :math:`2 + 1.1\,\mathrm{Re}^{0.6}\mathrm{Pr}^{1/3}`
-        (default), or Ranz & Marshall's single sphere,
-        :math:`2 + 0.6\,\mathrm{Re}^{1/2}\mathrm{Pr}^{1/3}` (YADE's ThermalEngine).
-        Both multiply the sphere surface inside each pore.
+        (default), Ranz & Marshall's single sphere,
+        :math:`2 + 0.6\,\mathrm{Re}^{1/2}\mathrm{Pr}^{1/3}` (YADE's ThermalEngine with
+        ``uniformReynolds`` set), or Tavassoli et al.'s fixed bed at the network
+        porosity (YADE's default, ``uniformReynolds=-1``;
+        :func:`thermal.conductance.tavassoli_nusselt`). Each multiplies the sphere
+        surface inside each pore.
     stiff_pores : float
         Explicit scheme: the free pores whose own step :math:`C_f/D_f` is below
         ``stiff_pores`` times the median over the free pores are integrated
@@ -612,7 +615,7 @@ class ThermalParticipant:
         self._net["flux"], self._net["inflow"] = flux, inflow
         if nusselt is None:
             nusselt = nusselt_numbers(self.nusselt, self.reynolds(flux, inflow),
-                                      self.fluid.prandtl)
+                                      self.fluid.prandtl, self.pores.porosity)
         self._net["nusselt"] = nusselt
         self._net.pop("gp", None)
         self._op = None
