@@ -98,6 +98,18 @@ def test_yade_hertz_variant_is_reproduced_from_its_contact_radius():
     assert 0.3 < physical / a < 0.7
 
 
+def test_stable_step_is_the_explicit_limit_yades_estimate_is_not():
+    """Our explicit limit ``max_dt`` is :math:`m c_p / \\sum G` = 8.70 s (1e-12
+    relative). YADE's ``getMaxTimeStep`` with ``tsSafetyFactor=0.8`` is 3/(4r) = 250
+    times that (1e-9): it takes the mass as :math:`\\rho \\pi r^2` (an explicit step
+    that long diverges: the rod is run at YADE's dt = 1 s)."""
+    th = rod()
+    g = th.contact_conductances()[1]
+    assert th.max_dt() == pytest.approx(CAPACITY / (2 * g.mean()), rel=1e-12)
+    yade = ROD["default_tsSafetyFactor_0.8"]["getMaxTimeStep"]
+    assert yade / th.max_dt() == pytest.approx(3 / (4 * RADIUS), rel=1e-9)
+
+
 def test_default_rod_reproduces_yades_snapshots_and_the_fourier_series():
     """The default model on YADE's rod with YADE's explicit step dt = 1 s: every sphere
     temperature equals YADE's snapshot at 1000 ... 50000 s to 1e-8 K (both codes do the
