@@ -23,11 +23,24 @@ with :math:`C_p = \rho_s c_s \tfrac43\pi r_{p,0}^3` (mass times specific heat,
 constant under thermal expansion), :math:`C_f = \rho_f c_f V_f` (void
 volume), contact conductances :math:`G^c` (:func:`thermal.conductance.contact_conductance`,
 by default YADE's :math:`4 k_s r_i r_j / d`, plus optional gap conduction), particle--fluid
-:math:`G^{sf} = h A` with :math:`h` from a Nusselt number (Wakao--Kaguei or Ranz--Marshall) and
+:math:`G^{sf} = h A` with :math:`h` from a Nusselt number (Wakao--Kaguei, Ranz--Marshall or
+Tavassoli et al., by name) and
 :math:`A = \Omega r^2` the sphere surface in the pore, pore--pore
 :math:`G^{ff} = k_f A_t / L_t`, upwind advection with the throat fluxes
 :math:`q` of the PFV pressure, external inflow :math:`e^\pm` of the boundary
 pores (:math:`(\mathsf L p)_f`) and imposed heat sources :math:`s`.
+
+Boundary conditions and probes
+------------------------------
+Per box face: an imposed temperature (particles touching the face and its boundary
+pores), a heat flux, the inlet temperature of the fluid, or a temperature held on its
+boundary pores only (:meth:`~ThermalParticipant.set_fluid_face_temperature`); a face
+temperature or flux that nothing receives is refused at the next step unless its
+nearest layer of spheres is asked for (``nearest=True``). Particles can be held
+(:meth:`~ThermalParticipant.fix_particles`). :meth:`~ThermalParticipant.temperature_at`
+reads the temperature at a point (the particle or pore holding it), and
+:meth:`~ThermalParticipant.contact_conductances` gives the conducting pairs and their
+conductances.
 
 Time integration
 ----------------
