@@ -389,7 +389,9 @@ def isotropic_compression(scene, pressure, *, box=0, rate=None, tolerance=0.01,
     dt : float, optional
         Time step [s]; default ``scene.dt`` or half the critical step.
     gain : float
-        Servo gain :math:`g` in (0, 1] (YADE's ``wall_damping``, default 0.25).
+        Servo gain :math:`g` in (0, 1], default 0.25: ``1 - stressDamping`` of YADE's
+        ``TriaxialStressController`` (whose default ``stressDamping = 0.25`` is ``gain = 0.75``;
+        see :mod:`dem_core.servo`).
     check_every : int
         While all pressures are within tolerance, the unbalanced force is
         computed every ``check_every`` steps.
@@ -463,7 +465,7 @@ def isotropic_compression(scene, pressure, *, box=0, rate=None, tolerance=0.01,
     .. [1] Cundall, P. A., Strack, O. D. L. (1979). A discrete numerical model
        for granular assemblies. Géotechnique 29(1), 47–65.
     .. [2] Šmilauer, V. et al. (2021). Yade documentation, 3rd ed.,
-       ``TriaxialStressController`` (``wall_damping``, ``max_vel``).
+       ``TriaxialStressController`` (``stressDamping``, ``max_vel``).
        doi:10.5281/zenodo.5705394
     .. [3] GDR MiDi (2004). On dense granular flows. Eur. Phys. J. E 14, 341–365.
     .. [4] da Cruz, F., Emam, S., Prochnow, M., Roux, J.-N., Chevoir, F.
@@ -490,13 +492,11 @@ def isotropic_compression(scene, pressure, *, box=0, rate=None, tolerance=0.01,
         rate = DEFAULT_INERTIAL_NUMBER / (diameter * math.sqrt(density / target))
     else:
         rate = _positive("rate", rate, "1/s")
-    walls = scene.walls
-    lo_ids = np.array(ids[0::2])
-    hi_ids = np.array(ids[1::2])
+    from .servo import BoxServo
 
-    def stop_walls():
-        for w in ids:
-            scene.set_wall_velocity(w, (0.0, 0.0, 0.0))
+    servo = BoxServo(scene, box, gain=gain, max_strain_rate=rate, stiffness_every=1)
+    for a in range(3):
+        servo.set_pressure("xyz"[a], target)
 
     time0 = scene.time
     steps = 0
@@ -508,20 +508,8 @@ def isotropic_compression(scene, pressure, *, box=0, rate=None, tolerance=0.01,
     try:
         while steps < max_steps:
             # servo: velocities from the forces of the previous step
-            lo, hi = scene.box_bounds(box)
-            span = hi - lo
-            area = np.array([span[1] * span[2], span[0] * span[2], span[0] * span[1]])
-            stiffness = _wall_stiffness(scene)
-            k_axis = 0.5 * (stiffness[lo_ids] + stiffness[hi_ids])
-            error = target - sigma
-            v_max = 0.5 * rate * span
-            with np.errstate(divide="ignore", invalid="ignore"):
-                v = np.where(k_axis > 0.0, gain * error * area / (k_axis * dt), np.sign(error) * v_max)
-            v = np.clip(v, -v_max, v_max)
+            v = servo.update(dt, rate)[0::2]
             vmax_used = np.maximum(vmax_used, np.abs(v))
-            for a in range(3):
-                walls.velocity[ids[2 * a]] = v[a] * walls.normal[ids[2 * a]]
-                walls.velocity[ids[2 * a + 1]] = v[a] * walls.normal[ids[2 * a + 1]]
             scene.step(dt)
             steps += 1
             sigma = _axis_pressures(scene, ids, box)
@@ -535,7 +523,7 @@ def isotropic_compression(scene, pressure, *, box=0, rate=None, tolerance=0.01,
                     converged = True
                     break
     finally:
-        stop_walls()
+        servo.stop()
         if bar is not None:
             bar.close()
 

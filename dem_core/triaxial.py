@@ -30,11 +30,11 @@ import os
 
 import numpy as np
 
-from coupling.box import axis_index
+from coupling.box import AXES, axis_index
 
 from . import _checks as chk
-from .preparation import (ConvergenceError, _axis_pressures, _box_walls, _count, _positive,
-                          _progress_bar, _time_step, _wall_stiffness, isotropic_compression)
+from .preparation import ConvergenceError, _box_walls, _count, _positive, _progress_bar, _time_step, isotropic_compression
+from .servo import BoxServo
 
 __all__ = ["TriaxialCell", "triaxial_test", "set_friction"]
 
@@ -42,8 +42,13 @@ __all__ = ["TriaxialCell", "triaxial_test", "set_friction"]
 STIFFNESS_EVERY = 10
 
 
-class TriaxialCell:
-    r"""Per-axis servo of the six walls of a box.
+class TriaxialCell(BoxServo):
+    r"""Per-axis servo of the six walls of a box, in the stress convention (tension positive).
+
+    A :class:`~dem_core.servo.BoxServo` with the defaults of the triaxial test
+    (``gain = 0.5``, an integral term ``integral_gain = 0.02``, the boundary
+    stiffness re-evaluated every :data:`STIFFNESS_EVERY` updates) and the
+    stress-convention readings :meth:`stress` and :meth:`mean_stress`.
 
     Parameters
     ----------
@@ -52,187 +57,58 @@ class TriaxialCell:
     box : int
         Box index.
     gain : float
-        Servo gain in (0, 1] (YADE's ``wall_damping``).
+        Servo gain in (0, 1]: ``1 - stressDamping`` of YADE (see :mod:`dem_core.servo`).
     max_strain_rate : float, optional
-        Bound of the servo's axis strain rate [1/s], > 0; default from the
-        inertial number ``1e-2`` at the largest target stress (as
+        Bound of the servo's axis strain rate [1/s], > 0; default from the inertial
+        number ``1e-2`` at the largest target stress (as
         :func:`~dem_core.preparation.isotropic_compression`).
+    servo_every : int
+        Steps between two servo updates.
+    integral_gain : float
+        Integral gain in [0, 0.2].
 
     Notes
     -----
-    Servo law of a stress-controlled axis ``a`` (evaluated before every step
-    from the wall forces of the previous one): the inward speed of both walls is
-
-    .. math::
-        \dot u_a = \operatorname{clip}\Big(g\,\frac{(\sigma_a - \sigma^*_a) A_a}{K_a\,\Delta t},
-        \ \pm \dot\varepsilon_{max} L_a/2\Big),
-
-    with :math:`\sigma` tension positive (so a too small compression moves the
-    walls in), :math:`A_a` the face area and :math:`K_a` the mean normal
-    stiffness of the contacts on the two walls (the *boundary stiffness*: a
-    wall displacement :math:`\Delta u` changes the wall force by at most
-    :math:`K_a \Delta u`, hence no overshoot for :math:`g \le 1`).
-    A strain-rate axis moves its walls at :math:`-\dot\varepsilon_a L_a / 2` each.
-
-    The servo acts every ``servo_every`` steps (default every step; :math:`\Delta t`
-    above is then ``servo_every`` steps), the boundary stiffness is re-evaluated
-    every :data:`STIFFNESS_EVERY` updates, and an integral term is added:
-    :math:`\dot u_a \mathrel{+}= v_{I,a}`, :math:`v_{I,a} \mathrel{+}= h\,(\dots)` with the
-    same bracket and ``integral_gain`` :math:`h` (clipped to the same bound). A
-    purely proportional servo lags a sample that dilates or contracts steadily
-    by :math:`\dot u_{drift} K \Delta t / (g A)`; the integral term removes that
-    offset. The packing is softer than the wall contacts (:math:`\alpha = K_{sample}/K < 1`,
-    about ``d / L``): the loop then behaves as :math:`s^2 + \alpha g s + \alpha h = 0`,
-    damping ratio :math:`\zeta = g\sqrt{\alpha}/(2\sqrt h)`, 0.8 for the defaults
+    Servo law: :class:`~dem_core.servo.BoxServo`. With the integral term the
+    packing, softer than the wall contacts (:math:`\alpha = K_{sample}/K < 1`,
+    about ``d / L``), behaves as :math:`s^2 + \alpha g s + \alpha h = 0`, damping
+    ratio :math:`\zeta = g\sqrt{\alpha}/(2\sqrt h)`, 0.8 for the defaults
     (:math:`g = 0.5`, :math:`h = 0.02`) at :math:`\alpha = 0.1`.
     """
 
     def __init__(self, scene, box: int = 0, gain: float = 0.5, max_strain_rate=None, servo_every: int = 1,
                  integral_gain: float = 0.02):
-        self.scene = scene
-        self.servo_every = _count("servo_every", servo_every)
-        self.integral_gain = chk.real_scalar("integral_gain", integral_gain, lo=0.0, hi=0.2)
-        self.box = box
-        self.ids = _box_walls(scene, box)
-        if scene.particles.n == 0:
-            raise ValueError("the scene has no spheres; add some with Scene.add_spheres")
-        self.gain = _positive("gain", gain)
-        if self.gain > 1.0:
-            raise ValueError(f"gain must lie in (0, 1], got {gain!r}")
-        self.max_strain_rate = None if max_strain_rate is None else _positive("max_strain_rate",
-                                                                             max_strain_rate, "1/s")
-        self.mode = ["rate", "rate", "rate"]
-        self.value = np.zeros(3)
-        self._v_integral = np.zeros(3)
-        self._stress_sum = np.zeros(3)
-        self._stress_count = 0
-        self._stiffness = None
-        self._stiffness_age = 0
-        self.reset_reference()
+        super().__init__(scene, box, gain=gain, max_strain_rate=max_strain_rate, integral_gain=integral_gain,
+                         stiffness_every=STIFFNESS_EVERY, servo_every=servo_every)
 
     # ------------------------------------------------------------------ set-up
-    def set_stress(self, axis, stress: float) -> None:
+    def set_stress(self, axis, stress: float, ramp_time=None) -> None:
         """Servo axis ``axis`` (``"x"``, ``"y"``, ``"z"`` or 0, 1, 2) to the normal stress
         ``stress`` [Pa], **tension positive** (< 0)."""
         a = axis_index(axis)
-        stress = chk.real_scalar("stress", stress, finite=False)
-        if not math.isfinite(stress) or stress >= 0.0:
-            raise ValueError(
-                f"target stress of axis {a} is {stress:g} Pa: stresses are tension positive "
-                f"(compression negative), so a confining target is negative, e.g. {-abs(stress):g} Pa; "
-                "walls cannot pull on a cohesionless sample")
-        self.mode[a] = "stress"
-        self.value[a] = stress
-        self._v_integral[a] = 0.0
+        super().set_stress(AXES[a], stress, ramp_time)
 
-    def set_strain_rate(self, axis, rate: float) -> None:
-        """Move the walls of axis ``axis`` (``"x"``, ``"y"``, ``"z"`` or 0, 1, 2) at the strain rate
-        ``rate`` [1/s], extension positive."""
-        a = axis_index(axis)
-        rate = chk.real_scalar("strain rate", rate, unit="1/s")
-        self.mode[a] = "rate"
-        self.value[a] = rate
-
-    def reset_reference(self) -> None:
-        """Measure strains from the current box size."""
-        lo, hi = self.scene.box_bounds(self.box)
-        self.reference_size = hi - lo
+    @property
+    def value(self) -> np.ndarray:
+        """Goal of each axis: normal stress [Pa] (tension positive) of a stress axis, strain
+        rate [1/s] of a strain-rate axis."""
+        return np.array([-self._goal[2 * a] if self.mode[a] == "stress" else self.rate[a] for a in range(3)])
 
     # ---------------------------------------------------------------- measures
-    def size(self) -> np.ndarray:
-        lo, hi = self.scene.box_bounds(self.box)
-        return hi - lo
-
     def stress(self) -> np.ndarray:
         """Axis stresses [Pa], tension positive (minus :func:`~dem_core.preparation.wall_pressures`)."""
-        return -_axis_pressures(self.scene, self.ids, self.box)
+        return -self.axis_pressures()
 
     def mean_stress(self, reset: bool = True) -> np.ndarray:
         """Mean of the axis stresses [Pa] (tension positive) seen by the servo updates since the last
         call (or :meth:`stress` if there was none): averages out the step-to-step wall-force noise."""
-        out = self._stress_sum / self._stress_count if self._stress_count else self.stress()
-        if reset:
-            self._stress_sum = np.zeros(3)
-            self._stress_count = 0
-        return out
-
-    def strain(self) -> np.ndarray:
-        """Axis strains ``L / L_0 - 1`` (extension positive) since :meth:`reset_reference`."""
-        return self.size() / self.reference_size - 1.0
-
-    def volumetric_strain(self) -> float:
-        """``V / V_0 - 1`` (extension positive)."""
-        return float(np.prod(self.size()) / np.prod(self.reference_size) - 1.0)
-
-    def porosity(self) -> float:
-        return self.scene.porosity(*self.scene.box_bounds(self.box))
+        return -self.mean_pressure(reset)
 
     def state(self) -> dict:
         """Stresses [Pa], strains, porosity, coordination number (plain numbers)."""
         return {"stress": self.stress().tolist(), "strain": self.strain().tolist(),
                 "volumetric_strain": self.volumetric_strain(), "porosity": self.porosity(),
                 "coordination_number": self.scene.coordination_number(), "time": self.scene.time}
-
-    # ---------------------------------------------------------------- stepping
-    def _rate_limit(self) -> float:
-        if self.max_strain_rate is not None:
-            return self.max_strain_rate
-        stress = [abs(v) for m, v in zip(self.mode, self.value) if m == "stress"]
-        ps = self.scene.particles
-        d = 2.0 * float(ps.radius.mean())
-        rho = float(ps.mass.sum() / np.sum(4.0 / 3.0 * math.pi * ps.radius ** 3))
-        rate_max = max([abs(v) for m, v in zip(self.mode, self.value) if m == "rate"] + [0.0])
-        if stress:
-            rate_max = max(rate_max, 1e-2 / (d * math.sqrt(rho / max(stress))))
-        return rate_max
-
-    def _set_wall_velocities(self, interval: float, rate_max: float) -> None:
-        """Wall velocities for the next ``interval`` [s] (``servo_every`` steps)."""
-        scene = self.scene
-        walls = scene.walls
-        span = self.size()
-        area = np.array([span[1] * span[2], span[0] * span[2], span[0] * span[1]])
-        sigma = self.stress()
-        self._stress_sum += sigma
-        self._stress_count += 1
-        if "stress" in self.mode:
-            if self._stiffness is None or self._stiffness_age >= STIFFNESS_EVERY:
-                self._stiffness = _wall_stiffness(scene)
-                self._stiffness_age = 0
-            self._stiffness_age += 1
-            stiffness = self._stiffness
-        for a in range(3):
-            if self.mode[a] == "stress":
-                k = 0.5 * (stiffness[self.ids[2 * a]] + stiffness[self.ids[2 * a + 1]])
-                err = sigma[a] - self.value[a]          # > 0: not compressed enough, move in
-                vmax = 0.5 * rate_max * span[a]
-                if k > 0:
-                    x = err * area[a] / (k * interval)
-                    self._v_integral[a] = min(max(self._v_integral[a] + self.integral_gain * x, -vmax), vmax)
-                    v = self.gain * x + self._v_integral[a]
-                else:
-                    v = math.copysign(vmax, err)
-                v = min(max(v, -vmax), vmax)
-            else:
-                v = -0.5 * self.value[a] * span[a]
-            for w in (self.ids[2 * a], self.ids[2 * a + 1]):
-                walls.velocity[w] = v * walls.normal[w]
-
-    def step(self, n_steps: int = 1, dt=None) -> None:
-        """Advance ``n_steps`` steps, the servo acting every ``servo_every``; walls stop afterwards."""
-        n_steps = _count("n_steps", n_steps)
-        dt = _time_step(self.scene, dt)
-        rate_max = self._rate_limit()
-        done = 0
-        try:
-            while done < n_steps:
-                k = min(self.servo_every, n_steps - done)
-                self._set_wall_velocities(k * dt, rate_max)
-                self.scene.run(k, dt, progress=False)
-                done += k
-        finally:
-            for w in self.ids:
-                self.scene.walls.velocity[w] = 0.0
 
 
 def set_friction(scene, friction: float, particles_only: bool = True) -> None:
@@ -297,7 +173,8 @@ def _write_outputs(prefix: str, columns: dict, summary: dict) -> dict:
 def triaxial_test(scene, confining_pressure, *, box=0, axis="z", axial_strain=0.15, strain_rate=None,
                   inertial_number=1e-3, friction=None, record_every=100, output=None,
                   consolidation_steps=200_000, max_steps=2_000_000, dt=None, gain=0.5,
-                  tolerance=0.01, unbalanced=0.01, progress=False) -> dict:
+                  tolerance=0.01, unbalanced=0.01, ramp_strain=None, ramp_time=None,
+                  zero_velocities=False, progress=False) -> dict:
     r"""Drained triaxial compression: isotropic consolidation to :math:`\sigma_3`, then axial
     compression at constant lateral stress :math:`\sigma_3`.
 
@@ -330,9 +207,20 @@ def triaxial_test(scene, confining_pressure, *, box=0, axis="z", axial_strain=0.
     dt : float, optional
         Time step [s]; default the scene's.
     gain : float
-        Servo gain of the lateral walls, (0, 1].
+        Servo gain of the walls, (0, 1], in the consolidation and of the lateral walls in
+        the shear (``1 - stressDamping`` of YADE, see :mod:`dem_core.servo`).
     tolerance, unbalanced : float
         Stop criteria of the consolidation (:func:`~dem_core.preparation.isotropic_compression`).
+    ramp_strain, ramp_time : float, optional
+        Ramp of the axial strain rate from 0 to its value over this axial strain (> 0) or this
+        simulated time [s] (> 0), at most one of them
+        (:meth:`~dem_core.servo.BoxServo.set_rate_ramp`); default none (the full rate at once).
+    zero_velocities : bool
+        Set every sphere velocity and spin to zero after the consolidation (default False:
+        the state the consolidation reached is sheared as it is). Rattlers (spheres without
+        contacts) keep the speed the compression gave them, which may trigger candidate-list
+        rebuilds; zeroing them also stops the contact-carrying spheres, an artificial
+        perturbation of a static packing.
 
     Returns
     -------
@@ -391,17 +279,32 @@ def triaxial_test(scene, confining_pressure, *, box=0, axis="z", axial_strain=0.
         rate = _positive("strain_rate", strain_rate, "1/s")
     dt = _time_step(scene, dt)
 
+    gain = _positive("gain", gain)
+    if gain > 1.0:
+        raise ValueError(f"gain must lie in (0, 1] (it is 1 - YADE's stressDamping), got {gain!r}")
+    zero_velocities = chk.flag("zero_velocities", zero_velocities)
+    if ramp_strain is not None and ramp_time is not None:
+        raise ValueError(f"give at most one of ramp_strain and ramp_time, got ramp_strain={ramp_strain!r}, "
+                         f"ramp_time={ramp_time!r}")
+    if ramp_strain is not None:
+        ramp_strain = _positive("ramp_strain", ramp_strain)
+    if ramp_time is not None:
+        ramp_time = _positive("ramp_time", ramp_time, "s")
+
     consolidation = isotropic_compression(scene, sigma3, box=box, tolerance=tolerance, unbalanced=unbalanced,
-                                          max_steps=consolidation_steps, dt=dt, progress=progress)
+                                          max_steps=consolidation_steps, dt=dt, gain=gain, progress=progress)
     if friction is not None:
         set_friction(scene, friction)
-    ps.velocity[:] = 0.0           # rattlers keep the speed the compression gave them
-    ps.angular_velocity[:] = 0.0
+    if zero_velocities:
+        ps.velocity[:] = 0.0
+        ps.angular_velocity[:] = 0.0
     cell = TriaxialCell(scene, box=box, gain=gain)
     lateral = [a for a in range(3) if a != axis]
     for a in lateral:
         cell.set_stress(a, -sigma3)
     cell.set_strain_rate(axis, -rate)
+    if ramp_strain is not None or ramp_time is not None:
+        cell.set_rate_ramp(axis, strain=ramp_strain, time=ramp_time)
     cell.max_strain_rate = max(rate, 1e-2 / (d * math.sqrt(rho / sigma3)))
     keys = ("step", "time", "axial_strain", "volumetric_strain", "sigma1", "sigma3", "q", "p", "porosity",
             "coordination_number")
