@@ -532,6 +532,27 @@ class BoxServo:
 
 
 # --------------------------------------------------------------------------- radius growth
+def _count_growth_as_displacement(scene, growth: float) -> None:
+    r"""Let the candidate lists see a radius growth of at most ``growth`` [m] per sphere.
+
+    A growth :math:`\Delta r` closes every gap as a displacement :math:`\Delta r` of
+    each sphere would. The lists are rebuilt when twice the largest displacement
+    since the last rebuild exceeds the margin, measured from the reference positions
+    of that rebuild: moving each reference ``growth`` further away from its sphere
+    (along the displacement so far) adds ``growth`` to every measured displacement,
+    so the rebuild comes in time, without rebuilding at every growth.
+    """
+    if scene._need_rebuild or scene._reference.shape != scene.particles.position.shape:
+        scene._need_rebuild = True
+        return
+    ref = scene._reference
+    d = scene.particles.position - ref
+    norm = np.sqrt(np.einsum("ij,ij->i", d, d))
+    moved = norm > 0.0
+    ref[moved] -= d[moved] * (growth / norm[moved])[:, None]
+    ref[~moved, 0] -= growth
+
+
 def radius_growth_compaction(scene, pressure, *, box=0, max_multiplier=1.001, final_max_multiplier=1.00001,
                              interval=10, tolerance=0.01, unbalanced=0.01, max_steps, dt=None,
                              progress=False) -> dict:
@@ -642,7 +663,8 @@ def radius_growth_compaction(scene, pressure, *, box=0, max_multiplier=1.001, fi
             ps.mass *= m ** 3
             ps.inertia *= m ** 5
             factor *= m
-            scene._need_rebuild = True      # the gaps changed: new candidate lists
+            if m > 1.0:
+                _count_growth_as_displacement(scene, (m - 1.0) * float(ps.radius.max()) / m)
             scene._critical_dt = None
             scene._writes += 1              # touching-pair cache key
             dt = _time_step(scene, explicit_dt if explicit_dt is not None else None)

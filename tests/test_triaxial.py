@@ -167,3 +167,70 @@ def test_bad_triaxial_input(small):
     heavy.add_box((0, 0, 0), (1, 1, 1), Material(young=1e7, poisson=0.3, density=2600.0, friction=0.5))
     with pytest.raises(ValueError, match="gravity"):
         triaxial_test(heavy, 1e4)
+
+
+class _Stop(Exception):
+    pass
+
+
+def _intercept(monkeypatch, seen):
+    """triaxial_test with a stand-in consolidation (records its kwargs, leaves the spheres
+    moving) stopped at the first servo set-up of the shear."""
+    import dem_core.triaxial as triaxial
+
+    def consolidation(scene, pressure, **kwargs):
+        seen["consolidation"] = kwargs
+        scene.particles.velocity[:] = 1e-3
+        scene.particles.angular_velocity[:] = 0.5
+        return {}
+
+    def stop(self, axis, rate):
+        seen["velocity"] = self.scene.particles.velocity.copy()
+        seen["angular_velocity"] = self.scene.particles.angular_velocity.copy()
+        raise _Stop
+
+    monkeypatch.setattr(triaxial, "isotropic_compression", consolidation)
+    monkeypatch.setattr(triaxial.TriaxialCell, "set_strain_rate", stop)
+
+
+def test_triaxial_consolidation_uses_the_gain(small, monkeypatch):
+    """The gain passed to triaxial_test reaches the consolidation servo."""
+    import copy
+
+    seen = {}
+    _intercept(monkeypatch, seen)
+    with pytest.raises(_Stop):
+        triaxial_test(copy.deepcopy(small), SIGMA3, gain=0.8)
+    assert seen["consolidation"]["gain"] == 0.8
+
+
+@pytest.mark.parametrize("zero", [False, True])
+def test_triaxial_shears_the_consolidated_state_unless_asked_to_zero_velocities(small, monkeypatch, zero):
+    """Velocities after consolidation reach the shear unchanged; zero_velocities=True zeroes them."""
+    import copy
+
+    seen = {}
+    _intercept(monkeypatch, seen)
+    with pytest.raises(_Stop):
+        triaxial_test(copy.deepcopy(small), SIGMA3, zero_velocities=zero)
+    assert np.all(seen["velocity"] == (0.0 if zero else 1e-3))
+    assert np.all(seen["angular_velocity"] == (0.0 if zero else 0.5))
+
+
+def test_triaxial_strain_rate_ramp(small):
+    """With a ramp over the axial strain e_r, the rate rises linearly in time over
+    T = 2 e_r / rate, so the axial strain is e_r (t / T)^2 during the ramp (checked at T/2 and
+    at T; rel 2 %: the rate acts on the current length and records fall between steps)."""
+    import copy
+
+    s = copy.deepcopy(small)
+    out = triaxial_test(s, SIGMA3, friction=0.3, axial_strain=0.004, strain_rate=2.0, ramp_strain=0.002,
+                        record_every=20, max_steps=20_000)
+    t = np.asarray(out["path"]["time"]) - out["path"]["time"][0]
+    ea = np.asarray(out["path"]["axial_strain"])
+    ramp = 2 * 0.002 / 2.0
+    k = int(np.searchsorted(t, ramp))
+    assert ea[k] == pytest.approx(0.002 * (t[k] / ramp) ** 2 if t[k] < ramp else 0.002 + 2.0 * (t[k] - ramp),
+                                  rel=0.02)
+    j = max(1, k // 2)
+    assert ea[j] == pytest.approx(0.002 * (t[j] / ramp) ** 2, rel=0.02)
