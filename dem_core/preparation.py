@@ -84,8 +84,11 @@ def _check_particles(scene) -> None:
 
 
 def _time_step(scene, dt) -> float:
-    """``dt`` validated against the critical step; default: the scene's own default."""
-    if dt is None:
+    """``dt`` validated against the critical step; default: ``scene.dt``, else half the critical
+    step, or the step of the scene's ``time_stepper`` if it has one."""
+    if dt is None and getattr(scene, "time_stepper", None) is not None:
+        dt = scene._default_dt()      # the time stepper's current step
+    elif dt is None:
         dt = scene.dt if scene.dt is not None else 0.5 * scene.critical_dt()
     dt = _positive("dt", dt, "s")
     crit = scene.critical_dt()

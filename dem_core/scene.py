@@ -240,6 +240,9 @@ class Scene(ExtensionsMixin):
         self.time = 0.0
         self.step_count = 0
         self.dt: float | None = None
+        #: time-step rule: None, the contact laws' estimate (P-wave, Rayleigh); or a
+        #: :class:`~dem_core.timestep.StiffnessTimeStep` (from the contact stiffnesses)
+        self.time_stepper = None
         self.rebuild_count = 0
         self._table = np.zeros((0, 0, mat.N_COLUMNS))
         self._pair_start = np.zeros(1, np.int64)
@@ -754,7 +757,14 @@ class Scene(ExtensionsMixin):
 
     # -------------------------------------------------------------- time step
     def critical_dt(self) -> float:
-        """Critical time step [s]: P-wave (linear), Rayleigh (Hertz), ``sqrt(m/k)/2`` (viscoelastic)."""
+        """Critical time step [s]: P-wave (linear), Rayleigh (Hertz), ``sqrt(m/k)/2`` (viscoelastic);
+        with a :attr:`time_stepper`, its estimate from the current contact stiffnesses."""
+        if self.time_stepper is not None:
+            return self.time_stepper.critical_dt(self)
+        return self._law_critical_dt()
+
+    def _law_critical_dt(self) -> float:
+        """The contact laws' critical step [s] (and bonds' and clumps'), cached."""
         if self._critical_dt is None:
             dt = math.inf
             for k, m in enumerate(self.materials):
@@ -892,9 +902,11 @@ class Scene(ExtensionsMixin):
                 f"the scene is left as it is for inspection")
 
     def _default_dt(self) -> float:
-        """:attr:`dt` if set, else the smallest ``dt_fraction`` of the scene's laws times the
-        critical step (a half; a quarter with Hertz–Mindlin, whose Rayleigh estimate ignores
-        the stiffening of fast impacts)."""
+        """The :attr:`time_stepper`'s step if there is one; else :attr:`dt` if set, else the
+        smallest ``dt_fraction`` of the scene's laws times the critical step (a half; a quarter
+        with Hertz–Mindlin, whose Rayleigh estimate ignores the stiffening of fast impacts)."""
+        if self.time_stepper is not None:
+            return self.time_stepper.time_step(self)
         if self.dt is not None:
             return self.dt
         used, _ = mat.scene_laws(self.materials)
@@ -1132,9 +1144,13 @@ class Scene(ExtensionsMixin):
         else:
             t_end = chk.real_scalar("t_end", t_end, unit="s")
         progress = chk.flag("progress", progress)
+        adaptive = dt is None and self.time_stepper is not None
         dt = self._step_dt(dt)
         if n_steps is None:
             n_steps = max(0, math.ceil((t_end - self.time) / dt - 1e-9))
+        if adaptive:
+            self._run_adaptive(n_steps, t_end, progress, callback)
+            return
         self._external_dirty = True
         bar = None
         if progress and n_steps >= 100:
@@ -1151,6 +1167,42 @@ class Scene(ExtensionsMixin):
                 if callback is not None:
                     k = 1
                 self._check_written_overlaps()        # a callback may have written through the exchange
+                self._advance(k, dt)
+                self._check_finite_state()
+                done += k
+                if self._callbacks:
+                    self._after_step()
+                if callback is not None:
+                    callback(self)
+                    self._external_dirty = True
+                if bar is not None:
+                    bar.update(k)
+        finally:
+            if bar is not None:
+                bar.close()
+
+    def _run_adaptive(self, n_steps, t_end, progress, callback) -> None:
+        """:meth:`run` with the :attr:`time_stepper`'s step, re-evaluated every ``interval`` steps
+        (``t_end``: until the first step end at or after it)."""
+        interval = self.time_stepper.interval
+        bar = None
+        if progress and n_steps >= 100 and t_end is None:
+            from tqdm.auto import tqdm
+            bar = tqdm(total=n_steps, unit="step", mininterval=0.5, leave=False)
+        done = 0
+        try:
+            while (done < n_steps) if t_end is None else (self.time < t_end - 1e-9 * (self.dt or 0.0)):
+                dt = self._step_dt(None)
+                k = interval - self.step_count % interval
+                if t_end is None:
+                    k = min(k, n_steps - done)
+                else:
+                    k = min(k, max(1, math.ceil((t_end - self.time) / dt - 1e-9)))
+                for every, _ in self._callbacks:
+                    k = min(k, every - self.step_count % every)
+                if callback is not None:
+                    k = 1
+                self._check_written_overlaps()
                 self._advance(k, dt)
                 self._check_finite_state()
                 done += k
@@ -1382,6 +1434,7 @@ class Scene(ExtensionsMixin):
         "exchange": "the coupling interface over this scene, made by __init__",
         "name": "the participant name, not state",
         "_callbacks": "functions; load_state keeps the scene's own",
+        "time_stepper": "a setting (an object); load_state keeps the scene's own (the step it chose is dt)",
         "_table": "derived: materials.pair_table(materials)",
         "_critical_dt": "derived, cached: critical_dt()",
         "_bufs": "scratch and per-thread accumulators (energy folded first), restart from zero",
