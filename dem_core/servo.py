@@ -168,7 +168,7 @@ class BoxServo:
     contacts on the wall (:func:`~dem_core.preparation.wall_stiffness`): a
     displacement :math:`\Delta u` changes the wall force by at most
     :math:`K_w\Delta u`, hence no overshoot for :math:`g \le 1`. A wall without
-    contacts moves at the speed bound. With :math:`h > 0` an integral term is
+    contacts moves at the speed bound (without a bound it stays). With :math:`h > 0` an integral term is
     added, :math:`\dot u \mathrel{+}= v_I`, :math:`v_I \mathrel{+}= h\,x` with
     :math:`x = (p^*-p)A_a/(K\Delta t)` (clipped to the bound): it removes the
     lag :math:`\dot u_{drift} K \Delta t/(g A)` of a proportional servo behind a
@@ -435,8 +435,10 @@ class BoxServo:
                 v = self.gain * x + self._v_integral[slot]
             else:
                 v = self.gain * err * area / (k * interval)
-        else:
+        elif math.isfinite(vmax):
             v = float(np.sign(err)) * vmax
+        else:
+            v = 0.0             # no contact and no speed bound: the wall waits
         return min(max(v, -vmax), vmax)
 
     def update(self, interval: float, rate_max: float | None = None) -> np.ndarray:

@@ -2,7 +2,7 @@
 
 Shows: a dense polydisperse packing (isotropic compression to ``SIGMA0``) in a
 rigid box with frictionless side walls, loaded by a servo-controlled top piston
-from ``SIGMA0`` to ``SIGMA0 + DSIGMA``. The pore fluid (viscosity ``mu``, bulk
+(:class:`dem_core.servo.BoxServo`, the other walls fixed) from ``SIGMA0`` to ``SIGMA0 + DSIGMA``. The pore fluid (viscosity ``mu``, bulk
 modulus ``K_f``) drains through the top face only (p = 0 there; the bottom and
 the sides are impermeable). DEM and compressible PFV flow
 (:class:`flow.FlowParticipant` with ``bulk_modulus``) are staggered by
@@ -37,7 +37,8 @@ import numpy as np
 from coupling import Coupling, CouplingManager
 from dem_core import Material, Scene
 from dem_core.packing import random_cloud
-from dem_core.preparation import isotropic_compression, wall_stiffness
+from dem_core.preparation import isotropic_compression
+from dem_core.servo import BoxServo
 from flow import FlowParticipant, permeability
 
 SMOKE = os.environ.get("MULTIGRAIN_SMOKE") == "1"
@@ -80,53 +81,33 @@ def dense_packing(seed=1):
     return scene
 
 
-class PistonServo:
-    r"""Holds the normal stress on the top wall at ``target`` [Pa] (compression positive).
-
-    Velocity of the wall along -z, set after every step from the stress error,
-
-    .. math:: v = \operatorname{clip}\big(g\,(\sigma^* - \sigma) A / (K \Delta t),\ \pm v_{max}\big),
-
-    with :math:`K` the secant stiffness of the wall contacts
-    (:func:`dem_core.preparation.wall_stiffness`), as one axis of
-    :func:`~dem_core.preparation.isotropic_compression`.
-    """
-
-    def __init__(self, target, gain, max_speed=None, start=None, ramp=0.0):
-        self.final, self.gain, self.max_speed = float(target), float(gain), max_speed
-        self.start, self.t0, self.ramp = start, None, float(ramp)
-
-    def stress_target(self, time):
-        """Target [Pa] at ``time`` [s]: a linear ramp from ``start`` over ``ramp`` seconds."""
-        if self.start is None or self.ramp <= 0.0:
-            return self.final
-        if self.t0 is None:
-            self.t0 = time
-        f = min(1.0, (time - self.t0) / self.ramp)
-        return self.start + f * (self.final - self.start)
-
-    def __call__(self, scene):
-        lo, hi = scene.box_bounds()
-        area = (hi[0] - lo[0]) * (hi[1] - lo[1])
-        sigma = scene.walls.force[TOP, 2] / area      # the spheres push the top wall along +z
-        stiffness = max(wall_stiffness(scene)[TOP], 1e-30)
-        v = self.gain * (self.stress_target(scene.time) - sigma) * area / (stiffness * scene.dt)
-        if self.max_speed is not None:
-            v = float(np.clip(v, -self.max_speed, self.max_speed))
-        scene.set_wall_velocity(TOP, (0.0, 0.0, -v))
+def piston(scene, target, start=None):
+    """The oedometer servo (:class:`dem_core.servo.BoxServo`, YADE's ``TriaxialStressController``
+    with the bottom and lateral walls deactivated): the top wall ``z_hi`` holds ``target`` [Pa]
+    (compression positive) on its own pressure, ramped from ``start`` over ``RAMP_STEPS``
+    steps; the five other walls are fixed."""
+    servo = BoxServo(scene, gain=SERVO_GAIN, stiffness_every=1)
+    servo.fix("x")
+    servo.fix("y")
+    servo.fix("z_lo")
+    if start is not None:
+        servo.set_pressure("z_hi", start)
+        servo.set_pressure("z_hi", target, ramp_time=RAMP_STEPS * scene.dt)
+    else:
+        servo.set_pressure("z_hi", target)
+    return servo
 
 
-def settle_piston(scene, target, n_steps, gain=SERVO_GAIN, start=None):
+def settle_piston(scene, target, n_steps, start=None):
     """Move the piston to ``target`` [Pa] (dry, other walls fixed; ramped from ``start``
     as in the coupled run) for ``n_steps``; return the top wall height [m] history."""
-    for w in range(6):
-        scene.set_wall_velocity(w, (0.0, 0.0, 0.0))
-    servo = PistonServo(target, gain, start=start, ramp=RAMP_STEPS * scene.dt)
+    servo = piston(scene, target, start)
     z = np.empty(n_steps)
     for i in range(n_steps):
         scene.step()
-        servo(scene)
+        servo.update(scene.dt)
         z[i] = scene.walls.point[TOP, 2]
+    servo.stop()
     return z
 
 
@@ -185,9 +166,9 @@ def consolidation(scene, modulus, k, porosity, height, n_steps):
                  Coupling("flow", "fluid_force", "dem", "external_force")]
     manager = CouplingManager([scene, flow], couplings, window=DEM_SUBSTEPS * scene.dt,
                               scheme="serial", substeps={"dem": DEM_SUBSTEPS})
-    servo = PistonServo(SIGMA0 + DSIGMA, SERVO_GAIN, start=SIGMA0, ramp=RAMP_STEPS * scene.dt)
+    servo = piston(scene, SIGMA0 + DSIGMA, start=SIGMA0)
     n_windows = n_steps // DEM_SUBSTEPS
-    scene.add_callback(servo, every=1)
+    servo.attach(every=1)
     z0 = scene.walls.point[TOP, 2]
     time, settlement, bottom = np.empty(n_windows), np.empty(n_windows), np.empty(n_windows)
     for i in range(n_windows):
@@ -196,7 +177,7 @@ def consolidation(scene, modulus, k, porosity, height, n_steps):
         settlement[i] = z0 - scene.walls.point[TOP, 2]
         on_bottom = flow.network.boundary[:, 4]
         bottom[i] = flow.pressure[on_bottom].mean()
-    scene._callbacks.remove((1, servo))
+    servo.detach()
     s_d = height * DSIGMA / modulus
     s_u = height * DSIGMA / (modulus + bulk / porosity)
     return dict(time=time, time_factor=time / t_c, settlement=settlement, bottom_pressure=bottom,
