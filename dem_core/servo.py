@@ -192,9 +192,6 @@ class BoxServo:
                  integral_gain: float = 0.0, stiffness_every: int = 10, servo_every: int = 1):
         self.scene = scene
         self.box = box
-        self.ids = _box_walls(scene, box)
-        if scene.particles.n == 0:
-            raise ValueError("the scene has no spheres; add some with Scene.add_spheres")
         self.gain = _positive("gain", gain)
         if self.gain > 1.0:
             raise ValueError(f"gain must lie in (0, 1] (it is 1 - YADE's stressDamping), got {gain!r}")
@@ -205,6 +202,9 @@ class BoxServo:
         self.integral_gain = chk.real_scalar("integral_gain", integral_gain, lo=0.0, hi=0.2)
         self.stiffness_every = _count("stiffness_every", stiffness_every)
         self.servo_every = _count("servo_every", servo_every)
+        self.ids = _box_walls(scene, box)
+        if scene.particles.n == 0:
+            raise ValueError("the scene has no spheres; add some with Scene.add_spheres")
         self.mode = ["rate", "rate", "rate"]        # per axis: "stress" | "rate"
         self.paired = [True, True, True]            # per axis: goal of the axis (mean pressure)
         self.fixed = np.zeros(6, bool)              # per wall

@@ -29,21 +29,11 @@ import math
 
 import numpy as np
 
-from coupling._jit import JIT, njit
-
 from . import _checks as chk
 from . import materials as mat
-from .kernels.contact_laws import law_stiffness
+from .kernels.stiffness import contact_stiffness
 
 __all__ = ["StiffnessTimeStep", "body_stiffness", "stiffness_critical_dt"]
-
-
-@njit(**JIT)
-def _contact_stiffness(laws, table, mat_a, mat_b, delta, r1, r2, r_eff, m_eff, kn, ks):
-    """``kn, ks`` [N/m] of each listed contact from its law's ``stiffness``."""
-    for q in range(delta.shape[0]):
-        kn[q], ks[q], _ = law_stiffness(laws, table[mat_a[q], mat_b[q]], delta[q], r1[q], r2[q], r_eff[q],
-                                        m_eff[q])
 
 
 def _stiffness_of(scene, mat_a, mat_b, delta, r1, r2, r_eff, m_eff):
@@ -51,7 +41,7 @@ def _stiffness_of(scene, mat_a, mat_b, delta, r1, r2, r_eff, m_eff):
     ks = np.zeros(delta.size)
     if delta.size:
         _, laws = mat.scene_laws(scene.materials)
-        scene._resolved(_contact_stiffness, ("mat_a", "mat_b", "delta", "r1", "r2", "r_eff", "m_eff", "kn", "ks"))(
+        scene._resolved(contact_stiffness, ("mat_a", "mat_b", "delta", "r1", "r2", "r_eff", "m_eff", "kn", "ks"))(
             laws, scene._table, mat_a, mat_b, delta, r1, r2, r_eff, m_eff, kn, ks)
     return kn, ks
 
