@@ -183,9 +183,6 @@ class BoxServo:
     ----------
     .. [1] Šmilauer, V. et al. (2021). Yade documentation, 3rd ed.,
        ``TriaxialStressController``. doi:10.5281/zenodo.5705394
-    .. [2] Chareyre, B., Briançon, L., Villard, P. (2005). Numerical versus
-       experimental modeling of the uplift capacity of horizontal anchors.
-       Transport in Porous Media / Comptes rendus (wall servo of the triaxial cell).
     """
 
     def __init__(self, scene, box: int = 0, *, gain: float = 0.5, max_strain_rate=None, max_wall_speed=None,

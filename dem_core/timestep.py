@@ -121,8 +121,6 @@ def stiffness_critical_dt(scene) -> float:
     ----------
     .. [1] Šmilauer, V. et al. (2021). Yade documentation, 3rd ed.,
        ``GlobalStiffnessTimeStepper``. doi:10.5281/zenodo.5705394
-    .. [2] Chareyre, B., Villard, P. (2005). Dynamic spring model for granular
-       media. Proc. 2nd MIT Conf. on Comput. Fluid and Solid Mech.
     """
     kt, kr = body_stiffness(scene)
     ps = scene.particles

@@ -5,10 +5,13 @@ Contract
 --------
 :class:`TriaxialCell` drives the six walls of a box made by
 :meth:`Scene.add_box <dem_core.scene.Scene.add_box>`: each axis takes either a
-target stress or a strain rate; the two walls of an axis move symmetrically.
+target stress or a strain rate; the two walls of an axis move symmetrically. It is
+the :class:`~dem_core.servo.BoxServo` (per-wall goals, fixed walls, speed bounds,
+ramps, YADE's stress mask) with the triaxial defaults and stress-convention readings.
 :func:`triaxial_test` runs isotropic consolidation to :math:`\sigma_3`, then
-drained axial compression at constant :math:`\sigma_3`, records the path and
-writes CSV, HDF5 and a PNG plot (each file written atomically).
+drained axial compression at constant :math:`\sigma_3` (the axial strain rate
+optionally ramped up), records the path and writes CSV, HDF5 and a PNG plot (each
+file written atomically).
 
 Sign conventions (see :mod:`dem_core.cell`): the axis stresses and strain rates
 of :class:`TriaxialCell` are **tension / extension positive** (a confining

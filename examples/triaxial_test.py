@@ -2,8 +2,8 @@
 
 Random loose cloud -> frictionless isotropic compaction to sigma3 (dense) ->
 friction raised to MU -> axial compression at constant sigma3 (servo-controlled
-lateral walls). Prints the peak state and writes results/triaxial_test.{csv,h5,png}
-(q-ea and ev-ea). Stresses here are compression positive (soil mechanics).
+lateral walls), the axial strain rate ramped up from 0 over RAMP_STRAIN. Prints the
+peak state and writes results/triaxial_test.{csv,h5,png} (q-ea and ev-ea). Stresses here are compression positive (soil mechanics).
 
     python examples/triaxial_test.py            # ~1000 spheres, 10 % axial strain
     MULTIGRAIN_SMOKE=1 python examples/triaxial_test.py   # seconds
@@ -29,6 +29,7 @@ DAMPING = 0.2                        # local damping
 SIGMA3 = 1e4                         # confining pressure [Pa], sigma3 / E = 1e-3
 AXIAL_STRAIN = 0.01 if SMOKE else 0.10
 INERTIAL_NUMBER = 2e-3 if SMOKE else 3e-4
+RAMP_STRAIN = 0.001                  # the axial rate rises linearly from 0 over this strain
 OUTPUT = os.path.join("results", "triaxial_test")
 
 
@@ -42,7 +43,8 @@ def main():
     scene.add_spheres(centers, radii, grain)
     scene.add_box((0, 0, 0), (side,) * 3, wall)
     out = triaxial_test(scene, SIGMA3, friction=MU, axial_strain=AXIAL_STRAIN,
-                        inertial_number=INERTIAL_NUMBER, record_every=200, output=OUTPUT)
+                        inertial_number=INERTIAL_NUMBER, ramp_strain=RAMP_STRAIN, record_every=200,
+                        output=OUTPUT)
     c = out["consolidation"]
     if SMOKE:
         print(f"smoke run (MULTIGRAIN_SMOKE=1): {N_SPHERES} spheres, {100 * AXIAL_STRAIN:g} % "

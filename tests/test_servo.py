@@ -201,3 +201,35 @@ def test_radius_growth_compaction_to_yade_pressure_walls_fixed():
     assert abs(out["porosity"] - 0.4641) < 0.03, out["porosity"]
     assert out["radius_factor"] > 1.1
     np.testing.assert_allclose(s.particles.mass, DENSITY * 4 / 3 * math.pi * s.particles.radius ** 3, rtol=1e-9)
+
+
+def test_radius_growth_of_yade_cloud_matches_yade_porosity():
+    """The 300-sphere cloud YADE compacted in tests/data/yade/triaxial (README there: radius
+    growth, maxMultiplier 1.002, finalMaxMultiplier 1.00004, frictionless, damping 0.2, to
+    1e4 Pa, GlobalStiffnessTimeStepper 0.8): here with the stiffness time step as well. YADE:
+    porosity 0.4347 (sphere volumes over the box). Ours within 0.01 of it (same cloud and law,
+    but another wall-contact stiffness and chaotic paths: not the same packing), mean wall
+    pressure within the 1 % tolerance, walls unmoved."""
+    import json
+
+    from dem_core.timestep import StiffnessTimeStep
+
+    folder = DATA.parent / "triaxial"
+    ref = json.loads((folder / "results.json").read_text())["compaction"]
+    path = folder / "cloud_N300.txt"
+    box = [line for line in open(path) if line.startswith("# box")][0]
+    b = np.array([float(x) for x in box.split("=")[1].split()])
+    data = np.loadtxt(path)
+    s = Scene(gravity=(0, 0, 0), damping=0.2)
+    s.add_spheres(data[:, :3], data[:, 3], Material(YOUNG, POISSON, DENSITY, 0.0, name="grain"))
+    s.add_box(b[:3], b[3:], Material(YOUNG, POISSON, DENSITY, 0.0, name="wall"))
+    s.time_stepper = StiffnessTimeStep(safety=0.8, interval=100)
+    walls = s.walls.point.copy()
+    out = radius_growth_compaction(s, 1e4, max_multiplier=1.002, final_max_multiplier=1.00004,
+                                   tolerance=0.01, max_steps=100_000)
+    solid = np.sum(4 / 3 * math.pi * s.particles.radius ** 3) / np.prod(b[3:] - b[:3])
+    print(f"porosity {1 - solid:.4f} (YADE {ref['porosity']:.4f}), {out['steps']} steps "
+          f"(YADE {ref['iterations']}), dt {s.dt:.4g} s (YADE {ref['dt']:.4g} s)")
+    assert abs((1 - solid) - ref["porosity"]) < 0.01, (1 - solid, ref["porosity"])
+    assert abs(out["mean_pressure"] / 1e4 - 1) <= 0.01
+    np.testing.assert_array_equal(s.walls.point, walls)

@@ -116,3 +116,33 @@ def test_adaptive_step_follows_the_contacts_with_bounded_growth():
     assert ratios.max() <= 1.05 ** 5 * (1 + 1e-12)
     assert np.isfinite(s.particles.position).all()
     assert s.time_stepper._evaluate(s)[1] and steps[-1] != law_default   # from the contacts
+
+
+def _settling(n=40, seed=3):
+    from dem_core.packing import random_cloud
+
+    c, r = random_cloud((0, 0, 0), (0.008, 0.008, 0.008), n=n, radius_range=(0.8e-3, 1.2e-3), seed=seed)
+    s = Scene(damping=0.3)
+    s.add_spheres(c, r, Material(1e7, 0.3, RHO, 0.3))
+    s.add_box((0, 0, 0), (0.008, 0.008, 0.008), Material(1e7, 0.3, RHO, 0.3))
+    s.time_stepper = StiffnessTimeStep(interval=10)
+    return s
+
+
+def test_adaptive_run_to_t_end_and_restart_bit_for_bit():
+    """run(t_end=...) with the stepper stops at the first step end at or after t_end; a state
+    saved between two updates and loaded into a scene with the same stepper continues bit for
+    bit (the chosen step is scene.dt, part of the state)."""
+    s = _settling()
+    s.run(1000, progress=False)
+    t_end = s.time + 0.003
+    s.run(t_end=t_end, progress=False)
+    assert t_end <= s.time < t_end + s.dt * (1 + 1e-9)
+    s.run(7, progress=False)                    # between two updates
+    state = s.save_state()
+    s.run(300, progress=False)
+    b = _settling()
+    b.load_state(state)
+    b.run(300, progress=False)
+    np.testing.assert_array_equal(b.particles.position, s.particles.position)
+    assert b.dt == s.dt and b.time == s.time
