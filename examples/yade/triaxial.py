@@ -24,7 +24,7 @@ trajectories (another wall-contact stiffness, another servo), so the agreement i
 statistical: a few degrees on phi, a few per cent on porosity.
 Writes ``results/yade_triaxial/path.csv`` (the stress-strain path).
 
-    python examples/yade/triaxial.py                   # ~1-2 min
+    python examples/yade/triaxial.py                   # a few minutes (40 000 steps of 300 spheres)
     MULTIGRAIN_SMOKE=1 python examples/yade/triaxial.py
 """
 import csv
