@@ -43,6 +43,7 @@ owner's version callable, or None (unknown) without one.
 """
 from __future__ import annotations
 
+import math
 from typing import Any, Callable, Mapping
 
 import numpy as np
@@ -224,9 +225,7 @@ class Exchange:
             raise TypeError(f"values for field {name!r} must hold real numbers, got "
                             f"{_KINDS.get(raw.dtype.kind, str(raw.dtype))} (first value {shown})")
         if f.dtype.kind == "i" and raw.dtype.kind == "f":
-            finite = np.isfinite(raw)
-            if not finite.all():
-                _non_finite(name, raw, finite)
+            _check_finite(name, raw)
             whole = raw == np.round(raw)
             if not whole.all():
                 bad = _first(~whole)
@@ -251,9 +250,7 @@ class Exchange:
             if arr.shape != expected:
                 raise ValueError(f"field {name!r} expects shape {expected}, got {arr.shape}")
         if f.dtype.kind == "f":
-            finite = np.isfinite(arr)
-            if not finite.all():
-                _non_finite(name, arr, finite)
+            _check_finite(name, arr)
         arr = np.ascontiguousarray(arr)
         if name in self._check:
             self._check[name](arr)
@@ -315,6 +312,17 @@ def _first(mask):
     return tuple(int(i) for i in np.argwhere(mask)[0])
 
 
-def _non_finite(name, arr, finite):
+def _check_finite(name, arr):
+    """Refuse NaN and inf in the floating array ``arr`` (ValueError naming the first).
+
+    One sum, no temporary (NaN and inf propagate into it); the entries are
+    looked at only when the sum is not finite, which also catches a sum of
+    finite values that overflowed.
+    """
+    if not arr.size or math.isfinite(float(arr.sum())):
+        return
+    finite = np.isfinite(arr)
+    if finite.all():
+        return
     bad = _first(~finite)
     raise ValueError(f"field {name!r} has a non-finite value {float(arr[bad])!r} at index {bad}")

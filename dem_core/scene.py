@@ -877,7 +877,11 @@ class Scene(ExtensionsMixin):
         ``O(n)`` additions and no allocation.
         """
         ps = self.particles
-        for name in self._FINITE_ARRAYS if names is None else names:
+        if names is None:
+            names = self._FINITE_ARRAYS
+            if math.isfinite(float(sum(getattr(ps, name).sum() for name in names))):
+                return            # one scalar test of the three sums: the common case
+        for name in names:
             values = getattr(ps, name)
             if not values.size or math.isfinite(float(values.sum())):
                 continue
@@ -1075,7 +1079,7 @@ class Scene(ExtensionsMixin):
     def _has_external(self) -> bool:
         if self._external_dirty:
             ps = self.particles
-            self._external_nonzero = bool(np.any(ps.external_force) or np.any(ps.external_torque))
+            self._external_nonzero = bool(ps.external_force.any() or ps.external_torque.any())
             self._external_dirty = False
         return self._external_nonzero
 
