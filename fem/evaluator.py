@@ -290,8 +290,28 @@ async def _identity(address: str, timeout: float):
         comm.abort()
 
 
-def _unreachable_reason(exc: BaseException, timeout: float) -> str:
-    """Why the probe failed, in the user's terms."""
+def _tcp_refused(address: str) -> bool:
+    """Whether a plain TCP connection to the ``tcp://host:port`` `address` is refused now.
+
+    distributed retries a refused connection until its time-out and may then
+    report only the time-out (when the last attempt was cut short by it, as on
+    a loaded machine): this one attempt tells "nothing listens" apart.
+    """
+    scheme, _, rest = address.partition("://")
+    host, _, port = rest.rpartition(":")
+    if scheme != "tcp" or not port.isdigit():
+        return False
+    try:
+        with socket.create_connection((host.strip("[]"), int(port)), timeout=1.0):
+            return False
+    except ConnectionRefusedError:
+        return True
+    except OSError:
+        return False
+
+
+def _unreachable_reason(exc: BaseException, timeout: float, address: str = "") -> str:
+    """Why the probe of `address` failed, in the user's terms."""
     from distributed.comm import CommClosedError
 
     if isinstance(exc, TimeoutError):             # the probe's own deadline
@@ -307,7 +327,8 @@ def _unreachable_reason(exc: BaseException, timeout: float) -> str:
         chain.append(e)
         e = e.__cause__ or e.__context__
     text = " ".join(str(e) for e in chain)
-    if any(isinstance(e, ConnectionRefusedError) for e in chain) or "refused" in text.lower():
+    if any(isinstance(e, ConnectionRefusedError) for e in chain) or "refused" in text.lower() \
+            or (address and _tcp_refused(address)):
         return "nothing listens there (connection refused)"
     if any(isinstance(e, socket.gaierror) for e in chain):
         return f"the host name does not resolve ({text})"
@@ -343,7 +364,7 @@ def _probe_scheduler(address: str, timeout: float) -> None:
     if thread.is_alive():
         raise ConnectionError(head + "the connection attempt did not return (abandoned)")
     if "error" in outcome:
-        raise ConnectionError(head + _unreachable_reason(outcome["error"], timeout)) from None
+        raise ConnectionError(head + _unreachable_reason(outcome["error"], timeout, address)) from None
     reply = outcome.get("reply")
     kind = reply.get("type") if isinstance(reply, dict) else None
     if not (isinstance(kind, str) and kind.endswith("Scheduler")):
