@@ -81,6 +81,8 @@ _PARTICLE_FIELDS = [
     # touching sphere pairs (i < j) and their overlap r_i + r_j - |x_j - x_i|, for heat conduction
     Field("contact_pairs", "contacts", (2,), "", False, "r", np.int64),
     Field("contact_overlap", "contacts", (), "m", False, "r"),
+    # normal force magnitude |F . n| of the contact force of the last step, same pairs
+    Field("contact_normal_force", "contacts", (), "N", False, "r"),
 ]
 
 
@@ -579,6 +581,8 @@ class Scene(ExtensionsMixin):
     def _field_get(self, name: str) -> np.ndarray:
         if name in ("contact_pairs", "contact_overlap"):
             return self._touching()[0 if name == "contact_pairs" else 1]
+        if name == "contact_normal_force":
+            return self._touching_normal_force()
         if name == "wall_force":
             return self.walls.force
         if name == "wall_velocity":
@@ -593,7 +597,7 @@ class Scene(ExtensionsMixin):
             return np.zeros((0, 2), np.int64), np.zeros(0)
         if self._need_rebuild:
             self.rebuild()
-        key = (id(self.particles), self.step_count, self.rebuild_count, self._writes)
+        key = self._touching_key()
         cached = self.__dict__.get("_touching_cache")
         if cached is None or cached[0] != key:
             from .kernels.touching import touching_pairs
@@ -603,6 +607,28 @@ class Scene(ExtensionsMixin):
             k = touching_pairs(ps.position, ps.radius, cs.pair_i, cs.pair_j, pairs, overlap)
             cached = self._touching_cache = (key, pairs[:k], overlap[:k])
         return cached[1], cached[2]
+
+    def _touching_key(self) -> tuple:
+        """Cache key of :meth:`_touching`: the state it was computed for."""
+        return (id(self.particles), self.step_count, self.rebuild_count, self._writes)
+
+    def _touching_normal_force(self) -> np.ndarray:
+        """Normal force magnitude [N] of the pairs of :meth:`_touching` (same order):
+        :math:`|F \\cdot n|` of the contact force ``contacts.pair_force`` of the last step
+        (0 before the first step) on the current unit branch vector; computed when read,
+        once per state."""
+        if not self.particles.n:
+            return np.zeros(0)
+        self._touching()
+        key = self._touching_cache[0]
+        cached = self.__dict__.get("_normal_force_cache")
+        if cached is None or cached[0] != key:
+            from .kernels.touching import touching_normal_forces
+            ps, cs = self.particles, self.contacts
+            out = np.empty(cs.pair_i.shape[0])
+            k = touching_normal_forces(ps.position, ps.radius, cs.pair_i, cs.pair_j, cs.pair_force, out)
+            cached = self._normal_force_cache = (key, out[:k])
+        return cached[1]
 
     _writes = 0
 
@@ -1446,6 +1472,7 @@ class Scene(ExtensionsMixin):
         "_external_nonzero": "derived, cached: whether external forces are non-zero",
         "_vtk_series": "output files; write_vtk resumes its .pvd after a load",
         "_touching_cache": "derived, cached: touching pairs of the current state",
+        "_normal_force_cache": "derived, cached: their normal forces",
         "_write_snapshot": "exchange writes since the last step; a restored state has none",
         "_writes": "count of exchange writes, a cache key",
     }
@@ -1589,7 +1616,7 @@ class Scene(ExtensionsMixin):
         self._critical_dt = None
         self._bufs = None  # scratch and per-thread accumulators restart from zero
         self._external_dirty = True
-        for key in ("_vtk_series", "_touching_cache", "_write_snapshot"):
+        for key in ("_vtk_series", "_touching_cache", "_normal_force_cache", "_write_snapshot"):
             self.__dict__.pop(key, None)  # the next write_vtk resumes its .pvd, dropping later frames
 
     def _check_state(self, v: dict, where: str) -> None:

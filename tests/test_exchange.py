@@ -32,6 +32,7 @@ EXPECTED_FIELDS = {
     "wall_position": ("walls", (3,), "m", False, "r"),
     "contact_pairs": ("contacts", (2,), "", False, "r", np.int64),
     "contact_overlap": ("contacts", (), "m", False, "r"),
+    "contact_normal_force": ("contacts", (), "N", False, "r"),
 }
 
 
@@ -251,6 +252,28 @@ def test_contacts_are_the_touching_pairs_with_their_geometric_overlap():
     overlap = s.exchange.read("contact_overlap")
     assert pairs.tolist() == [[0, 1], [1, 2]]
     assert np.allclose(overlap, [0.1 * R, 0.3 * R], rtol=1e-12, atol=0)
-    for name in ("contact_pairs", "contact_overlap"):
+    for name in ("contact_pairs", "contact_overlap", "contact_normal_force"):
         with pytest.raises(ValueError, match="read-only"):
             s.exchange.write(name, s.exchange.read(name))
+
+
+def test_contact_normal_force_is_the_law_force_of_each_published_pair():
+    r"""``contact_normal_force`` follows ``contact_pairs``: 0 before the first step (no
+    force computed yet), then the linear law's :math:`k_n \delta`,
+    :math:`k_n = E r` for two spheres of one material (Cundall & Strack 1979, YADE's
+    FrictMat), on spheres held in place (every DOF blocked); 1e-12 relative (one
+    product and a projection on the branch vector). A pair that stops touching leaves
+    the list with its force."""
+    x = np.array([[0.0, 0, 0], [1.9 * R, 0, 0], [3.6 * R, 0, 0], [9 * R, 0, 0]])
+    s = scene_of(x)
+    s.block(np.arange(4), "xyzrxryrz")
+    assert s.exchange.read("contact_normal_force").tolist() == [0.0, 0.0]
+    s.step(1e-7)
+    overlap = s.exchange.read("contact_overlap")
+    force = s.exchange.read("contact_normal_force")
+    assert force.shape == (s.exchange.count("contacts"),) == (2,)
+    np.testing.assert_allclose(force, MATERIAL.young * R * overlap, rtol=1e-12, atol=0)
+    s.exchange.write("position", x * [1.0, 1.0, 1.0] + [[0.0, 0, 0], [0.0, 0, 0], [0.4 * R, 0, 0],
+                                                        [0.0, 0, 0]])
+    assert s.exchange.read("contact_pairs").tolist() == [[0, 1]]
+    np.testing.assert_allclose(s.exchange.read("contact_normal_force"), force[:1], rtol=1e-12)

@@ -231,6 +231,24 @@ def test_particle_crossing_the_boundary_keeps_its_contact():
     assert s.rebuild_count > 3
 
 
+def test_exchange_contacts_through_the_boundary():
+    r"""Two spheres touching through the y face of the cell: the ``contacts`` exchange
+    location lists their pair with the overlap of the image (1e-5 m, 1e-9 relative: the
+    image shift of 1e-2 m rounds at 1e-18 m) and, after a step, the linear law's normal
+    force :math:`k_n \delta`, :math:`k_n = E r` (1e-9 relative), on spheres held in
+    place."""
+    side, r, delta = 0.01, 1e-3, 1e-5
+    mat = Material(young=1e7, poisson=0.3, density=2600.0, friction=0.3)
+    s = PeriodicScene(np.diag([side] * 3))
+    s.add_spheres([[0.005, 0.5e-3, 0.005], [0.005, 0.5e-3 - 2 * r + delta + side, 0.005]], r, mat)
+    s.block([0, 1], "xyzrxryrz")
+    assert s.exchange.read("contact_pairs").tolist() == [[0, 1]]
+    assert s.exchange.read("contact_overlap") == pytest.approx([delta], rel=1e-9)
+    assert s.exchange.read("contact_normal_force").tolist() == [0.0]
+    s.step(s._default_dt())
+    assert s.exchange.read("contact_normal_force") == pytest.approx([1e7 * r * delta], rel=1e-9)
+
+
 def test_contact_tangent_matches_finite_difference(dense):
     """Guo & Zhao (2014) contact tangent vs central differences of affine probes (h = 1e-6):
     within 5 % (Frobenius norm, and on every diagonal entry) on the dense packing."""
