@@ -119,3 +119,104 @@ def test_yade_hertz_contact_radius_input_is_refused(name, bad, error, message):
     kw[name] = bad
     with pytest.raises(error, match=message):
         yade_hertz_contact_radius(**kw)
+
+
+# -- YADE's Hertz variant by name: the contact radius from the DEM's normal forces --------
+HERTZ = dict(contacts="exchange", contact_model="contact_cylinder_undeformed",
+             contact_radius="yade_hertz_force", young=1e6, poisson=0.5)
+
+
+def hertz_participant(**kw):
+    return participant(**{**HERTZ, **kw})
+
+
+@pytest.mark.parametrize("kw, message", [
+    (dict(contacts="detect"), r"contact_radius='yade_hertz_force' takes the contact radius "
+                              r"from the contact normal force.*contacts='exchange'.*"
+                              r"thermal\.routes_with_dem\(\.\.\., normal_force=True\)"),
+    (dict(young=None), r"contact_radius='yade_hertz_force' needs the elastic moduli of the "
+                       r"solid: give young \("),
+    (dict(young=None, poisson=None), r"give young and poisson"),
+    (dict(poisson=None), r"give poisson \("),
+])
+def test_force_radius_without_what_it_needs_is_refused(kw, message):
+    with pytest.raises(ValueError, match=message):
+        hertz_participant(**kw)
+
+
+@pytest.mark.parametrize("name, bad, error, message", [
+    ("young", 0.0, ValueError, r"young must be > 0 Pa, got 0\.0"),
+    ("young", [1e6, -1e6], ValueError, r"young must be > 0 Pa, got -1000000\.0"),
+    ("young", "1e6", TypeError, r"young must be a real number \[Pa\], got '1e6'"),
+    ("young", [1e6, 1e6, 1e6], ValueError, r"young"),
+    ("poisson", 0.6, ValueError, r"poisson must be in \(-1, 0\.5\], got 0\.6"),
+    ("poisson", -1.0, ValueError, r"poisson must be in \(-1, 0\.5\], got -1\.0"),
+    ("poisson", math.nan, ValueError, r"poisson must be in \(-1, 0\.5\], got nan"),
+    ("poisson", "0.3", TypeError, r"poisson must be a real number, got '0\.3'"),
+])
+def test_elastic_moduli_are_checked(name, bad, error, message):
+    with pytest.raises(error, match=message):
+        hertz_participant(**{name: bad})
+
+
+def _written(th, pairs=((0, 1),), overlap=(2e-5,), force=None):
+    th.exchange.write("contact_pairs", np.array(pairs, dtype=np.int64).reshape(-1, 2))
+    th.exchange.write("contact_overlap", np.array(overlap, dtype=np.float64))
+    if force is not None:
+        th.exchange.write("contact_normal_force", np.array(force, dtype=np.float64))
+    return th
+
+
+def test_step_without_normal_forces_names_the_field_and_the_route():
+    th = _written(hertz_participant())
+    with pytest.raises(ValueError, match=r"contact_normal_force was not written into the "
+                                         r"exchange: route the DEM's contact_normal_force.*"
+                                         r"thermal\.routes_with_dem\(\.\.\., normal_force=True\)"):
+        th.step(1e-3)
+
+
+@pytest.mark.parametrize("force, message", [
+    ([-1e-3], r"field 'contact_normal_force' is a force magnitude and must be >= 0 N, got "
+              r"-0\.001"),
+    ([math.nan], r"field 'contact_normal_force' has a non-finite value"),
+])
+def test_bad_normal_force_is_refused(force, message):
+    th = hertz_participant()
+    with pytest.raises(ValueError, match=message):
+        th.exchange.write("contact_normal_force", np.array(force))
+
+
+@pytest.mark.parametrize("force", [[], [1e-3, 1e-3]])
+def test_normal_forces_of_another_state_are_refused(force):
+    th = _written(hertz_participant(), force=force)
+    with pytest.raises(ValueError, match=rf"contact_pairs has 1 rows but contact_normal_force "
+                                         rf"{len(force)}: write the contact fields of one state "
+                                         rf"together"):
+        th.step(1e-3)
+
+
+def test_force_radius_is_refused_by_the_overlap_function():
+    from thermal.conductance import contact_radius
+    with pytest.raises(ValueError, match=r"contact radius model 'yade_hertz_force' takes the "
+                                         r"radius from the contact normal force.*"
+                                         r"yade_hertz_contact_radius"):
+        contact_radius(1e-8, 3e-3, 3e-3, model="yade_hertz_force")
+
+
+@pytest.mark.parametrize("bad", ["hertz_force", "yade_hertz", None])
+def test_unknown_radius_model_lists_the_force_one(bad):
+    with pytest.raises(ValueError, match=rf"contact_radius must be one of 'intersection', "
+                                         rf"'hertz', 'yade_hertz_force'.*got {bad!r}"):
+        participant(contact_radius=bad)
+
+
+@pytest.mark.parametrize("kw, error, message", [
+    (dict(normal_force=1), TypeError, r"normal_force must be True or False, got 1"),
+    (dict(normal_force="yes"), TypeError, r"normal_force must be True or False, got 'yes'"),
+    (dict(normal_force=True, contacts=False), ValueError,
+     r"normal_force=True needs contacts=True"),
+])
+def test_normal_force_route_option_is_checked(kw, error, message):
+    from thermal import routes_with_dem
+    with pytest.raises(error, match=message):
+        routes_with_dem(**kw)

@@ -98,6 +98,64 @@ def test_yade_hertz_variant_is_reproduced_from_its_contact_radius():
     assert 0.3 < physical / a < 0.7
 
 
+def coupled_hertz_rod(contact_radius="yade_hertz_force"):
+    r"""YADE's rod as a coupled run: a DEM scene of the rod spheres (YADE's FrictMat,
+    E = 1e6 Pa, nu = 0.5: the linear law's :math:`k_n = E r` = 3000 N/m gives
+    :math:`F_n = k_n \delta` = 3e-5 N at :math:`\delta` = 1e-8 m, as YADE's README says),
+    every DOF blocked (YADE's ``dynamic=False``), and the thermal participant reading
+    positions, pairs, overlaps and normal forces through ``routes_with_dem``; windows of
+    YADE's dt = 1 s, one DEM step each. The blocked spheres' mass does not enter the
+    forces, so the DEM density is raised until the DEM's critical step (3 s) exceeds
+    the window."""
+    from coupling.manager import CouplingManager
+    from dem_core import Material, Scene
+    from thermal import routes_with_dem
+
+    xyz = np.loadtxt(DATA / "conduction_rod" / "rod_spheres.txt")
+    dem = Scene(gravity=(0.0, 0.0, 0.0))
+    dem.add_spheres(xyz[:, :3], xyz[:, 3], Material(young=1e6, poisson=0.5, density=1e12,
+                                                    friction=0.5))
+    dem.block(np.arange(N), "xyzrxryrz")
+    dem.dt = 1.0
+    dem.name = "dem"
+    th = rod(contacts="exchange", contact_model="contact_cylinder_undeformed",
+             contact_radius=contact_radius, young=1e6, poisson=0.5)
+    manager = CouplingManager([dem, th], routes_with_dem(temperature=False, normal_force=True),
+                              window=1.0)
+    return manager, th
+
+
+def test_yade_hertz_rod_in_a_coupled_run_reproduces_yade():
+    r"""YADE's ``useHertzMethod`` by name in a coupled run: ``contact_cylinder_undeformed``
+    with the radius ``"yade_hertz_force"`` from the DEM's normal forces gives YADE's
+    inferred 5.076e-6 W/K on every contact (1e-7 relative, as the standalone check: the
+    inference, and the overlap :math:`10^{-8}` m of 6 mm centre distances entering
+    :math:`F_n^{4/3}`, 1.3e-8 relative), and YADE's 1000 s snapshot (1000 steps of 1 s):
+    the temperature drop of each sphere to 1e-6 of that of the first free sphere
+    (2.4 K), as the Kern variant. The physical Hertz radius from the overlap
+    (``"hertz"``, :math:`a^2 = R^*\delta`) gives a conductance 323 times smaller (YADE's
+    squared force), the ratio of the two :math:`a^2` (1e-6 relative)."""
+    manager, th = coupled_hertz_rod()
+    manager.run(1, progress=False)
+    pairs, g = th.contact_conductances()
+    assert sorted(pairs.tolist()) == [[i, i + 1] for i in range(N - 1)]
+    hertz = ROD["models"]["hertz"]
+    np.testing.assert_allclose(g, hertz["conductance_per_contact_W_per_K_inferred_from_step1"],
+                               rtol=1e-7)
+    manager.run(999, progress=False)
+    assert th.time == pytest.approx(1000.0, rel=1e-12)
+    yade = np.array(hertz["snapshots"]["1000"]["T_K"])
+    drop = T0 - yade
+    assert drop[1] > 1.0
+    np.testing.assert_allclose(T0 - th.temperature, drop, rtol=0, atol=1e-6 * drop[1])
+    physical = rod(contact_model="contact_cylinder_undeformed", contact_radius="hertz")
+    a2 = yade_hertz_contact_radius(hertz["contact_normal_force_N"], RADIUS, RADIUS, 1e6, 1e6,
+                                   0.5, 0.5) ** 2
+    ratio = a2 / (RADIUS / 2 * (2 * RADIUS - SPACING))
+    assert ratio > 300
+    assert g.mean() / physical.contact_conductances()[1].mean() == pytest.approx(ratio, rel=1e-6)
+
+
 def test_stable_step_is_the_explicit_limit_yades_estimate_is_not():
     """Our explicit limit ``max_dt`` is :math:`m c_p / \\sum G` = 8.70 s (1e-12
     relative). YADE's ``getMaxTimeStep`` with ``tsSafetyFactor=0.8`` is 3/(4r) = 250

@@ -96,6 +96,10 @@ def contact_radius(overlap, radius_i, radius_j, model="intersection"):
         Unknown ``model`` (the message lists the registered ones).
     """
     radius_model = models.get_radius(model)
+    if radius_model.normal_force is not None:
+        raise ValueError(f"contact radius model {model!r} takes the radius from the contact "
+                         "normal force, not the overlap: use "
+                         "thermal.conductance.yade_hertz_contact_radius")
     (delta, ri, rj), shape = _columns(overlap, radius_i, radius_j)
     a2 = np.empty(delta.shape[0])
     kernels.call(kernels.contact_radii_squared, radius_model.radius_squared, delta, ri, rj, a2)
@@ -303,7 +307,8 @@ def yade_hertz_contact_radius(normal_force, radius_i, radius_j, young_i, young_j
     (its value in metres holds only in SI units); the physical one is the radius
     model ``"hertz"`` (:math:`a^2 = R^*\delta`, the same for a Hertzian contact
     law). Its conductance is ``"contact_cylinder_undeformed"``,
-    :math:`k_s \pi a^2/(r_i + r_j)`.
+    :math:`k_s \pi a^2/(r_i + r_j)`. In a coupled run it is the contact radius model
+    ``"yade_hertz_force"`` (:mod:`thermal.models.yade_hertz_force`).
     """
     f = check_positive("normal_force", normal_force, "N", allow_zero=True)
     ri = check_positive("radius_i", radius_i, "m")
@@ -317,8 +322,7 @@ def yade_hertz_contact_radius(normal_force, radius_i, radius_j, young_i, young_j
         if np.any(bad):
             raise ValueError(f"{name} must be in (-1, 1), got {float(v[bad].ravel()[0])!r}")
         nu.append(v)
-    e_star = 0.5 * (ei + ej) / (1.0 - (0.5 * (nu[0] + nu[1])) ** 2)
-    return np.cbrt(3.0 * f * f * (1.0 / ri + 1.0 / rj) / (4.0 * e_star))
+    return models.yade_hertz_force.contact_radius(f, ri, rj, ei, ej, nu[0], nu[1])
 
 
 def particle_fluid_conductance(area, diameter, fluid_conductivity, nusselt):

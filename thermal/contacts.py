@@ -63,19 +63,30 @@ def detect_contacts(x, r, gap_reach, candidates):
 
 
 def contact_conductances(pi, pj, overlap, r, conductivity, contact_model, radius_model,
-                         gap_reach=None, fluid_conductivity=0.0):
+                         gap_reach=None, fluid_conductivity=0.0, normal_force=None, young=None,
+                         poisson=None):
     """Conductance [W/K] of each contact link ``(pi, pj)`` with ``overlap`` [m].
 
     ``contact_model`` and ``radius_model`` name a contact conductance model and a
     contact radius model of :mod:`thermal.models` (ValueError listing the registered
-    names if unknown); with
+    names if unknown); a radius model that takes the radius from the normal force
+    (``RadiusModel.normal_force``) uses ``normal_force`` [N] per contact and ``young``
+    [Pa], ``poisson`` per particle (checked values, the caller's job), and conducts
+    only where the overlap is > 0; with
     ``gap_reach``, the pairs whose gap is below ``gap_reach`` times the smaller radius
     conduct through the fluid (:func:`thermal.conductance.gap_conductance`).
     """
     g = np.empty(pi.shape[0])
-    kernels.call(kernels.contact_conductances, pi, pj, overlap, r, conductivity,
-                 models.get(contact_model).conductance,
-                 models.get_radius(radius_model).radius_squared, g)
+    rm = models.get_radius(radius_model)
+    if rm.normal_force is None:
+        kernels.call(kernels.contact_conductances, pi, pj, overlap, r, conductivity,
+                     models.get(contact_model).conductance, rm.radius_squared, g)
+    else:
+        ri, rj = r[pi], r[pj]
+        a2 = rm.normal_force(normal_force, ri, rj, young[pi], young[pj], poisson[pi], poisson[pj])
+        a2 = np.ascontiguousarray(np.where(overlap > 0.0, a2, 0.0), dtype=np.float64)
+        kernels.call(kernels.model_conductances, models.get(contact_model).conductance, a2,
+                     ri + rj - overlap, conductivity[pi], conductivity[pj], ri, rj, g)
     if gap_reach is not None and pi.shape[0]:
         ri, rj = r[pi], r[pj]
         gap = -overlap

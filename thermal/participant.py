@@ -98,6 +98,7 @@ name                      location    shape  unit  access  meaning
 ``heat_source``           particles   ()     W     rw      extra heat into each particle
 ``contact_pairs``         contacts    (2,)         w       touching pairs (``contacts="exchange"``)
 ``contact_overlap``       contacts    ()     m     w       their overlaps
+``contact_normal_force``  contacts    ()     N     w       their normal forces (force radius models)
 ``pore_temperature``      pores       ()     K     r       fluid temperatures
 ``pore_heat_source``      pores       ()     W     rw      extra heat into each pore
 ``fluid_volume_source``   pores       ()     m³/s  r       thermal volume source of the last step
@@ -189,6 +190,7 @@ _FIELDS = (
     Field("heat_source", "particles", (), "W", True, "rw"),
     Field("contact_pairs", "contacts", (2,), "", False, "w", np.int64),
     Field("contact_overlap", "contacts", (), "m", False, "w"),
+    Field("contact_normal_force", "contacts", (), "N", False, "w"),
     Field("pore_temperature", "pores", (), "K", False, "r"),
     Field("pore_heat_source", "pores", (), "W", True, "rw"),
     Field("fluid_volume_source", "pores", (), "m³/s", True, "r"),
@@ -282,7 +284,17 @@ class ThermalParticipant:
         ``"contact_cylinder_undeformed"``, ``"disc_spreading"`` or a registered one.
     contact_radius : str
         A contact radius model of :mod:`thermal.models`: ``"intersection"``,
-        ``"hertz"`` or a registered one (:func:`thermal.conductance.contact_radius`).
+        ``"hertz"`` (from the overlap, :func:`thermal.conductance.contact_radius`),
+        ``"yade_hertz_force"`` (YADE's ``useHertzMethod`` formula from the contact
+        normal force, :mod:`thermal.models.yade_hertz_force`; not Hertz's radius)
+        or a registered one. A radius from the normal force needs
+        ``contacts="exchange"``, the ``contact_normal_force`` field written with the
+        pairs (the route of :func:`thermal.routes_with_dem` with ``normal_force=True``)
+        and ``young`` and ``poisson``.
+    young, poisson : float or array_like (n,), optional
+        Young's modulus [Pa] (> 0) and Poisson ratio (in (-1, 0.5]) of the solid per
+        particle (as the DEM materials), for a contact radius from the normal force
+        (needed then; checked whenever given).
     gap_conduction : float or None
         If given (needs ``fluid``), pairs whose gap is below ``gap_conduction``
         times the smaller radius conduct through the fluid
@@ -340,7 +352,7 @@ class ThermalParticipant:
                  pore_temperature=None, contacts="detect", contact_model="sphere_prism",
                  contact_radius="intersection", gap_conduction=None, pore_conduction=True,
                  uniform_reynolds=None, nusselt="wakao_kaguei", stiff_pores=0.3,
-                 scheme="explicit", safety=1.0, name="thermal"):
+                 scheme="explicit", safety=1.0, name="thermal", young=None, poisson=None):
         x = np.array(as_real("centers", centers, "m"), dtype=np.float64)
         if x.ndim != 2 or x.shape[1] != 3 or x.shape[0] == 0:
             raise ValueError(f"centers must have shape (n, 3) with n >= 1, got {x.shape}")
@@ -377,6 +389,20 @@ class ThermalParticipant:
         option("contacts", contacts, ("detect", "exchange"))
         option("contact_model", contact_model, models.names())
         option("contact_radius", contact_radius, models.radius_names())
+        self.young = None if young is None else per_particle("young", young, n, "Pa")
+        self.poisson = None if poisson is None else self._poisson(poisson, n)
+        self._force_radius = models.get_radius(contact_radius).normal_force is not None
+        if self._force_radius:
+            if contacts != "exchange":
+                raise ValueError(f"contact_radius={contact_radius!r} takes the contact radius "
+                                 "from the contact normal force, which only the DEM knows: use "
+                                 "contacts='exchange' and route contact_normal_force "
+                                 "(thermal.routes_with_dem(..., normal_force=True))")
+            missing = [k for k, v in (("young", young), ("poisson", poisson)) if v is None]
+            if missing:
+                raise ValueError(f"contact_radius={contact_radius!r} needs the elastic moduli "
+                                 f"of the solid: give {' and '.join(missing)} (per particle or "
+                                 "one value, as the DEM materials)")
         option("scheme", scheme, ("explicit", "implicit"))
         option("nusselt", nusselt, tuple(NUSSELT_MODELS))
         safety = fraction("safety", safety, lo_open=True, hi_closed=True)
@@ -413,6 +439,7 @@ class ThermalParticipant:
         self.heat_source = np.zeros(n)
         self._pair_i = self._pair_j = np.zeros(0, np.int32)
         self.contact_overlap = np.zeros(0)
+        self.contact_normal_force = np.zeros(0)
         # network state
         self.pores = None
         self.network_version = 0
@@ -444,6 +471,15 @@ class ThermalParticipant:
         self._version = 0
         self._stored0 = None
         self._last_stored = None
+
+    @staticmethod
+    def _poisson(value, n):
+        """Poisson ratios, one per particle, each in (-1, 0.5]."""
+        v = as_real("poisson", value)
+        bad = ~((v > -1.0) & (v <= 0.5))
+        if np.any(bad):
+            raise ValueError(f"poisson must be in (-1, 0.5], got {float(v[bad].ravel()[0])!r}")
+        return broadcast("poisson", v, n)
 
     # -- exchange plumbing -----------------------------------------------------------------
     def _get(self, name):
@@ -494,7 +530,13 @@ class ThermalParticipant:
             out = np.empty(k)
             if not kernels.copy_finite(arr, out):
                 raise ValueError(f"field {name!r} has a non-finite value")
-            self.contact_overlap = out
+            if name == "contact_overlap":
+                self.contact_overlap = out
+            else:
+                if k and out.min() < 0.0:
+                    raise ValueError(f"field {name!r} is a force magnitude and must be >= 0 N, "
+                                     f"got {float(out.min())!r}")
+                self.contact_normal_force = out
         self._contact_version += 1
         self._contacts_written.add(name)
 
@@ -910,9 +952,17 @@ class ThermalParticipant:
     _detected = None
 
     def _contact_conductances(self, pi, pj, overlap, r):
+        force = None
+        if self._force_radius:
+            force = self.contact_normal_force
+            if force.shape[0] != pi.shape[0]:
+                raise ValueError(f"contact_pairs has {pi.shape[0]} rows but "
+                                 f"contact_normal_force {force.shape[0]}: write the contact "
+                                 "fields of one state together")
         return contact_conductances(pi, pj, overlap, r, self.conductivity, self.contact_model,
                                     self.contact_radius_model, self.gap_conduction,
-                                    None if self.fluid is None else self.fluid.conductivity)
+                                    None if self.fluid is None else self.fluid.conductivity,
+                                    force, self.young, self.poisson)
 
     def _all_links(self, op):
         """Contact links (with conductances) followed by the network links."""
@@ -939,10 +989,13 @@ class ThermalParticipant:
     def _compute_rates(self, op, particle_t, pore_t):
         r = self.radius()
         pi, pj, overlap = self._contact_links(r)
-        given = self._no_g if self.gap_conduction is None else \
+        given = self._no_g if self.gap_conduction is None and not self._force_radius else \
             self._contact_conductances(pi, pj, overlap, r)
+        names = (self.contact_model, self.contact_radius_model)
+        if self._force_radius:     # conductances given: the loop evaluates no model, so it
+            names = ("sphere_prism", "intersection")     # is the compiled default one
         return rates(op, particle_t, pore_t, pi, pj, overlap, given, r, self.conductivity,
-                     self.contact_model, self.contact_radius_model)
+                     *names)
 
     _rates_cache = None
     _contact_version = 0
@@ -982,6 +1035,12 @@ class ThermalParticipant:
         if not dt > 0.0:
             raise ValueError(f"dt must be finite and > 0 s, got {dt!r}")
         if self.contacts == "exchange":
+            if self._force_radius and "contact_normal_force" not in self._contacts_written:
+                raise ValueError(f"contact_radius={self.contact_radius_model!r} takes the "
+                                 "contact radius from the normal force, but "
+                                 "contact_normal_force was not written into the exchange: "
+                                 "route the DEM's contact_normal_force into this participant "
+                                 "(thermal.routes_with_dem(..., normal_force=True))")
             missing = {"contact_pairs", "contact_overlap"} - self._contacts_written
             if missing:
                 raise ValueError(f"contacts='exchange' but {' and '.join(sorted(missing))} "
@@ -1087,6 +1146,7 @@ class ThermalParticipant:
                     pore_heat_source=self.pore_heat_source.copy(),
                     position=self.position.copy(), pairs=self.contact_pairs.copy(),
                     overlap=self.contact_overlap.copy(),
+                    normal_force=self.contact_normal_force.copy(),
                     energy={k: float(v) for k, v in self._energy.items()},
                     stored0=None if self._stored0 is None else float(self._stored0),
                     last_stored=None if self._last_stored is None else float(self._last_stored),
@@ -1122,6 +1182,7 @@ class ThermalParticipant:
         self._pair_i = np.ascontiguousarray(pairs[:, 0], dtype=np.int32)
         self._pair_j = np.ascontiguousarray(pairs[:, 1], dtype=np.int32)
         self.contact_overlap = np.array(s["overlap"], np.float64)
+        self.contact_normal_force = np.array(s.get("normal_force", ()), np.float64)
         self.fluid_volume_source = np.array(s["fvs"], np.float64)
         self.fluid_volume_added = np.array(s["volume_added"], np.float64)
         self._contacts_written = set(s["contacts_written"])

@@ -58,14 +58,16 @@ def routes_with_flow(flow="flow", thermal="thermal"):
             + [(thermal, name, flow, name) for name in VOLUME_FIELDS])
 
 
-def routes_with_dem(dem="dem", thermal="thermal", *, contacts=True, temperature=True):
+def routes_with_dem(dem="dem", thermal="thermal", *, contacts=True, temperature=True,
+                    normal_force=False):
     """Routes between a DEM participant (:class:`dem_core.Scene`) and a
     :class:`~thermal.participant.ThermalParticipant`.
 
     DEM to thermal: ``position`` and, with ``contacts`` (a thermal participant built
-    with ``contacts="exchange"``), ``contact_pairs`` and ``contact_overlap``; thermal
-    to DEM: the expanded ``radius`` and, with ``temperature``, the particle
-    ``temperature``.
+    with ``contacts="exchange"``), ``contact_pairs`` and ``contact_overlap``, and with
+    ``normal_force`` also ``contact_normal_force`` (for a contact radius from the normal
+    force, ``contact_radius="yade_hertz_force"``); thermal to DEM: the expanded
+    ``radius`` and, with ``temperature``, the particle ``temperature``.
 
     Parameters
     ----------
@@ -73,6 +75,9 @@ def routes_with_dem(dem="dem", thermal="thermal", *, contacts=True, temperature=
         Participant names.
     contacts, temperature : bool
         Include the contact routes, resp. the temperature route.
+    normal_force : bool
+        Include the route of the contact normal forces (needs ``contacts``; default
+        False: the thermal participant reads them only for a force-based radius model).
 
     Returns
     -------
@@ -80,10 +85,17 @@ def routes_with_dem(dem="dem", thermal="thermal", *, contacts=True, temperature=
         ``(source, source_field, target, target_field)``.
     """
     dem, thermal = _name("dem", dem), _name("thermal", thermal)
+    if not isinstance(normal_force, bool):
+        raise TypeError(f"normal_force must be True or False, got {normal_force!r}")
+    if normal_force and not contacts:
+        raise ValueError("normal_force=True needs contacts=True (the normal forces belong to "
+                         "the contact pairs)")
     out = [(dem, "position", thermal, "position")]
     if contacts:
         out += [(dem, "contact_pairs", thermal, "contact_pairs"),
                 (dem, "contact_overlap", thermal, "contact_overlap")]
+    if normal_force:
+        out.append((dem, "contact_normal_force", thermal, "contact_normal_force"))
     out.append((thermal, "radius", dem, "radius"))
     if temperature:
         out.append((thermal, "temperature", dem, "temperature"))

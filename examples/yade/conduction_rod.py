@@ -18,7 +18,13 @@ Prints, at each time, the largest deviation from the series (in % of the 100 K s
 and from YADE's temperatures stored in ``tests/data/yade/conduction_rod/`` (same
 explicit step, dt = 1 s), then the per-contact conductance of YADE's three
 ThermalEngine variants by our model names (default, ``useKernMethod``,
-``useHertzMethod``) beside YADE's. Writes the profiles as
+``useHertzMethod``) beside YADE's. The Hertz variant takes its contact radius from the
+contact normal force, so it runs coupled: a DEM scene of the same spheres, held in
+place (YADE's ``dynamic=False``), with YADE's FrictMat E = 1e6 Pa, nu = 0.5 (linear law,
+k_n = E r: F_n = k_n delta = 3e-5 N), passes pairs, overlaps and normal forces to the
+thermal participant (``contact_radius="yade_hertz_force"``) through
+``thermal.routes_with_dem(normal_force=True)``; the full run also compares its 1000 s
+temperatures with YADE's. Writes the profiles as
 ``results/conduction_rod/profiles.csv`` (x [m], then T [K] at each time).
 """
 import json
@@ -28,8 +34,9 @@ import pathlib
 
 import numpy as np
 
-from thermal import ThermalParticipant
-from thermal.conductance import contact_conductance, yade_hertz_contact_radius
+from coupling.manager import CouplingManager
+from dem_core import Material, Scene
+from thermal import ThermalParticipant, routes_with_dem
 
 SMOKE = os.environ.get("MULTIGRAIN_SMOKE") == "1"
 
@@ -46,15 +53,36 @@ REFERENCE = pathlib.Path(__file__).resolve().parents[2] / "tests" / "data" / "ya
 OUT = os.path.join("results", "conduction_rod")
 
 
-def rod(model):
+def centres():
     x0 = (BOX[0] - (N - 1) * SPACING) / 2
-    centres = np.column_stack([x0 + SPACING * np.arange(N), np.full(N, BOX[1] / 2),
-                               np.full(N, BOX[2] / 2)])
-    th = ThermalParticipant(centres, RADIUS, [0, 0, 0], BOX, density=RHO, heat_capacity=CP,
-                            conductivity=K, temperature=T0, contact_model=model)
+    return np.column_stack([x0 + SPACING * np.arange(N), np.full(N, BOX[1] / 2),
+                            np.full(N, BOX[2] / 2)])
+
+
+def rod(model, **kw):
+    th = ThermalParticipant(centres(), RADIUS, [0, 0, 0], BOX, density=RHO, heat_capacity=CP,
+                            conductivity=K, temperature=T0, contact_model=model, **kw)
     th.set_face_temperature("x_lo", TB, nearest=True)
     th.set_face_temperature("x_hi", TB, nearest=True)
     return th
+
+
+def coupled_hertz_rod():
+    """YADE's ``useHertzMethod``: the DEM's normal forces give the contact radius. The
+    spheres are blocked, so their mass does not enter the forces: the DEM density is
+    raised until the DEM's critical step exceeds the thermal step DT (one DEM step per
+    window)."""
+    dem = Scene(gravity=(0.0, 0.0, 0.0))
+    dem.add_spheres(centres(), RADIUS, Material(young=1e6, poisson=0.5, density=1e12,
+                                                friction=0.5))
+    dem.block(np.arange(N), "xyzrxryrz")
+    dem.dt = DT
+    dem.name = "dem"
+    th = rod("contact_cylinder_undeformed", contacts="exchange",
+             contact_radius="yade_hertz_force", young=1e6, poisson=0.5)
+    manager = CouplingManager([dem, th], routes_with_dem(temperature=False, normal_force=True),
+                              window=DT)
+    return manager, th
 
 
 def fourier(t, alpha, length, terms=400):
@@ -89,18 +117,27 @@ def main():
         profiles.append(th.temperature.copy())
 
     # YADE's three conductances by our names, on this rod's contact
-    a_yade = yade_hertz_contact_radius(3e-5, RADIUS, RADIUS, 1e6, 1e6, 0.5, 0.5)
+    manager, hertz = coupled_hertz_rod()
+    manager.run(1, progress=False)             # the DEM's forces reach the thermal participant
     ours = {"default": g,
             "kern": float(rod("contact_prism").contact_conductances()[1].mean()),
-            "hertz": float(contact_conductance(a_yade, SPACING, K, K,
-                                               "contact_cylinder_undeformed", RADIUS, RADIUS))}
+            "hertz": float(hertz.contact_conductances()[1].mean())}
+    fn = float(manager.participants["dem"].exchange.read("contact_normal_force").mean())
     names = {"default": "sphere_prism", "kern": "contact_prism (intersection radius)",
-             "hertz": "contact_cylinder_undeformed (YADE's radius from Fn = 3e-5 N)"}
+             "hertz": f"contact_cylinder_undeformed + yade_hertz_force (DEM Fn = {fn:.3g} N)"}
     for key in ("default", "kern", "hertz"):
         line = f"YADE {key:7s} -> {names[key]}: G = {ours[key]:.6g} W/K"
         if reference is not None:
             ref = reference["models"][key]["conductance_per_contact_W_per_K_inferred_from_step1"]
             line += f", YADE {ref:.6g} W/K (relative difference {abs(ours[key] / ref - 1):.1e})"
+        print(line)
+    if not SMOKE:
+        manager.run(int(round(1000.0 / DT)) - 1, progress=False)
+        line = (f"YADE hertz at t = {hertz.time:.0f} s: drop of the first free sphere "
+                f"{T0 - hertz.temperature[1]:.4f} K")
+        if reference is not None:
+            yade = np.array(reference["models"]["hertz"]["snapshots"]["1000"]["T_K"])
+            line += f", max |T - T_YADE| = {np.abs(hertz.temperature - yade).max():.2g} K"
         print(line)
 
     os.makedirs(OUT, exist_ok=True)

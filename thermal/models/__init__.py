@@ -30,6 +30,9 @@ name                               model
                                    (:mod:`.sphere_intersection`)
 ``"hertz"``                        radius: :math:`a^2 = R^*\delta`, Hertz 1882
                                    (:mod:`.hertz_1882`)
+``"yade_hertz_force"``             radius: :math:`a^3 = 3 F_n^2 (1/r_i + 1/r_j)/(4E^*)`
+                                   from the contact normal force
+                                   (:mod:`.yade_hertz_force`): ``useHertzMethod``
 =================================  ========================================================
 
 (:math:`k_s` the series conductivity of the two solids, :math:`a` the contact
@@ -55,7 +58,7 @@ is named. Example, in a user's file::
 from __future__ import annotations
 
 from . import (batchelor_obrien_1977, contact_cylinder, contact_cylinder_undeformed, contact_prism,
-               hertz_1882, sphere_intersection, sphere_prism)
+               hertz_1882, sphere_intersection, sphere_prism, yade_hertz_force)
 from .base import ConductanceModel, RadiusModel, Registry
 
 __all__ = ["ConductanceModel", "RadiusModel", "get", "get_radius", "names", "radius_names",
@@ -126,6 +129,6 @@ def radius_names() -> tuple:
 for _module in (sphere_prism, contact_prism, contact_cylinder_undeformed, contact_cylinder,
                 batchelor_obrien_1977):
     register(_module.MODEL)
-for _module in (sphere_intersection, hertz_1882):
+for _module in (sphere_intersection, hertz_1882, yade_hertz_force):
     register_radius(_module.MODEL)
 del _module

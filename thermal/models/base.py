@@ -17,6 +17,13 @@ rule shared by every model, :func:`thermal.kernels.series_conductivity`), the
 squared contact radius ``a2`` [m²] of the radius model, the centre distance
 :math:`d` [m], its inverse and the radii [m] in, :math:`G` out.
 
+A radius model may take the contact radius from the contact normal force instead of
+the overlap (``RadiusModel.normal_force``, a NumPy function
+``normal_force(f_n, r_i, r_j, E_i, E_j, nu_i, nu_j) -> a2`` of arrays per contact:
+normal force [N], radii [m], Young's moduli [Pa], Poisson ratios); its
+``radius_squared`` then returns nan, and the conductances of such a model are
+computed per contact in NumPy and handed to the loops as given values.
+
 ``inv_d`` is :math:`1/d` (:math:`d` clamped at 1e-300 m), computed once per contact:
 multiply by it rather than divide by :math:`d` (a division costs as much as the rest
 of a contact in the loops).
@@ -78,17 +85,27 @@ class RadiusModel:
     name : str
         The name it is selected by (``ThermalParticipant(contact_radius=name)``).
     radius_squared : numba dispatcher
-        ``radius_squared(r_i, r_j, delta, d, inv_d) -> a2`` [m²].
+        ``radius_squared(r_i, r_j, delta, d, inv_d) -> a2`` [m²] (nan for a model
+        with ``normal_force``).
     reference : str
         The source of the model.
+    normal_force : callable or None
+        For a model whose radius follows from the contact normal force:
+        ``normal_force(f_n, r_i, r_j, E_i, E_j, nu_i, nu_j) -> a2`` [m²] on arrays
+        (see the module docstring); None (default): the radius follows from the
+        overlap.
     """
     name: str
     radius_squared: Any
     reference: str = ""
+    normal_force: Any = None
 
     def __post_init__(self):
         _check_function("contact radius model", self.name, "radius_squared",
                         self.radius_squared)
+        if self.normal_force is not None and not callable(self.normal_force):
+            raise TypeError(f"contact radius model {self.name!r}: normal_force must be "
+                            f"callable or None, got {type(self.normal_force).__name__}")
 
 
 class Registry:
