@@ -170,7 +170,7 @@ def test_thermal_safety_as_numpy_scalar_scales_the_stable_step(value):
     ("scheme", "Explicit", ValueError, r"scheme must be one of 'explicit', 'implicit', got 'Explicit'"),
     ("contact_model", "hertz", ValueError, r"contact_model must be one of 'sphere_prism', 'contact_prism', "
      r"'contact_cylinder_undeformed', 'contact_cylinder', 'disc_spreading', got 'hertz'"),
-    ("contact_radius", "exact", ValueError, r"contact_radius must be one of 'intersection', 'hertz', got 'exact'"),
+    ("contact_radius", "exact", ValueError, r"contact_radius must be one of 'intersection', 'hertz', 'yade_hertz_force', got 'exact'"),
     ("pore_conduction", "no", TypeError, r"pore_conduction must be True or False, got 'no'"),
     ("name", 3, TypeError, r"name must be a non-empty str, got 3"),
     ("name", "", TypeError, r"name must be a non-empty str, got ''"),
@@ -281,7 +281,8 @@ def test_thermal_exchange_value_not_a_real_number_is_refused(values, kind, value
 
 def test_thermal_writing_a_read_only_field_lists_the_writable_ones():
     from thermal.participant import FLOW_FIELDS
-    own = ["contact_overlap", "contact_pairs", "heat_source", "pore_heat_source", "position"]
+    own = ["contact_normal_force", "contact_overlap", "contact_pairs", "heat_source",
+           "pore_heat_source", "position"]
     writable = re.escape(repr(sorted(own + list(FLOW_FIELDS))))
     with pytest.raises(ValueError, match=rf"field 'temperature' is read-only; writable fields: {writable}"):
         participant().exchange.write("temperature", [300.0] * 3)
