@@ -34,8 +34,8 @@ thermal step, plus the DEM read and the validated thermal copy of the contacts,
 against about 25 ns per contact in the DEM's own contact loop); the raw per-call
 ratio of the flow step does **not** either, at about 2--6 (845 000 non-zeros of the
 particle--pore, pore--pore and advection operator at 82 000 nodes for 10 648
-spheres); the amortised figures **do**, by far (dry: one thermal step per 2e7 DEM
-steps; flow: one per about 190 DEM steps, amortised 0.01--0.03).
+spheres); the amortised figures **do**, by far (dry, default `sphere_prism` conductance:
+one thermal step per 2e5 DEM steps; flow: one per about 190 DEM steps, amortised 0.01--0.03).
 
 ``coupled_{dry,flow}_*`` measure the same directly in a coupled run rather than by
 division: the packing held by walls, the DEM and the thermal participant in a
@@ -64,9 +64,10 @@ import statistics
 import sys
 import time
 
-# this file is named like the package: keep its folder off the import path
+# this file is named like the package: keep its folder off the import path, and import
+# the checkout it belongs to (as the other benchmarks do), not whichever copy is installed
 _here = os.path.dirname(os.path.abspath(__file__))
-sys.path = [p for p in sys.path if os.path.abspath(p or ".") != _here]
+sys.path = [os.path.dirname(_here)] + [p for p in sys.path if os.path.abspath(p or ".") != _here]
 
 import numpy as np
 
