@@ -1131,7 +1131,9 @@ class Scene(ExtensionsMixin):
             progress: bool = True, callback: Callable[["Scene"], object] | None = None) -> None:
         """Run ``n_steps`` steps of ``dt`` [s], or steps until the first step end >= ``t_end`` [s].
 
-        ``dt`` defaults to :attr:`dt`, else a safe fraction of the critical step.
+        ``dt`` defaults to :attr:`dt`, else a safe fraction of the critical step; with a
+        :attr:`time_stepper` and no ``dt``, the stepper's step, re-evaluated every
+        ``interval`` steps (with ``t_end``: steps until the first step end at or after it).
         The state is checked for NaN and inf at every candidate-list rebuild
         (positions) and after the steps, and before each callback or progress-bar
         update (positions, velocities, angular velocities): a diverged run
@@ -1178,18 +1180,29 @@ class Scene(ExtensionsMixin):
         dt = self._step_dt(dt)
         if n_steps is None:
             n_steps = max(0, math.ceil((t_end - self.time) / dt - 1e-9))
-        if adaptive:
-            self._run_adaptive(n_steps, t_end, progress, callback)
-            return
+        # an adaptive run to t_end does not know its step count: it runs until the end time
+        until_time = adaptive and t_end is not None
+        interval = self.time_stepper.interval if adaptive else None
         self._external_dirty = True
         bar = None
-        if progress and n_steps >= 100:
+        if progress and n_steps >= 100 and not until_time:
             from tqdm.auto import tqdm
             bar = tqdm(total=n_steps, unit="step", mininterval=0.5, leave=False)
         done = 0
         try:
-            while done < n_steps:
-                k = n_steps - done
+            while True:
+                if adaptive:
+                    dt = self._step_dt(None)      # the time stepper's step, every `interval` steps
+                if until_time:
+                    if self.time >= t_end - 1e-9 * dt:
+                        break
+                    k = max(1, math.ceil((t_end - self.time) / dt - 1e-9))
+                else:
+                    k = n_steps - done
+                    if k <= 0:
+                        break
+                if adaptive:
+                    k = min(k, interval - self.step_count % interval)
                 for every, _ in self._callbacks:
                     k = min(k, every - self.step_count % every)
                 if bar is not None:
@@ -1197,42 +1210,6 @@ class Scene(ExtensionsMixin):
                 if callback is not None:
                     k = 1
                 self._check_written_overlaps()        # a callback may have written through the exchange
-                self._advance(k, dt)
-                self._check_finite_state()
-                done += k
-                if self._callbacks:
-                    self._after_step()
-                if callback is not None:
-                    callback(self)
-                    self._external_dirty = True
-                if bar is not None:
-                    bar.update(k)
-        finally:
-            if bar is not None:
-                bar.close()
-
-    def _run_adaptive(self, n_steps, t_end, progress, callback) -> None:
-        """:meth:`run` with the :attr:`time_stepper`'s step, re-evaluated every ``interval`` steps
-        (``t_end``: until the first step end at or after it)."""
-        interval = self.time_stepper.interval
-        bar = None
-        if progress and n_steps >= 100 and t_end is None:
-            from tqdm.auto import tqdm
-            bar = tqdm(total=n_steps, unit="step", mininterval=0.5, leave=False)
-        done = 0
-        try:
-            while (done < n_steps) if t_end is None else (self.time < t_end - 1e-9 * (self.dt or 0.0)):
-                dt = self._step_dt(None)
-                k = interval - self.step_count % interval
-                if t_end is None:
-                    k = min(k, n_steps - done)
-                else:
-                    k = min(k, max(1, math.ceil((t_end - self.time) / dt - 1e-9)))
-                for every, _ in self._callbacks:
-                    k = min(k, every - self.step_count % every)
-                if callback is not None:
-                    k = 1
-                self._check_written_overlaps()
                 self._advance(k, dt)
                 self._check_finite_state()
                 done += k

@@ -58,6 +58,17 @@ def _check_viscosity(viscosity) -> float:
     return real_number(viscosity, "viscosity", "Pa s", positive=True)
 
 
+def _floored_length(length, min_length):
+    """Throat lengths [m] raised to ``min_length`` [m] (None: 1e-3 of the median positive
+    length), so that near-coincident power centres give no infinite conductance."""
+    if min_length is None:
+        positive = length[length > 0.0]
+        min_length = 1e-3 * float(np.median(positive)) if positive.size else 1e-300
+    else:
+        min_length = real_number(min_length, "min_length", "m", positive=True)
+    return np.maximum(length, min_length)
+
+
 def throat_conductance(fluid_area, hydraulic_radius, length, viscosity, *, alpha=ALPHA,
                        permeability_factor=1.0, min_length=None):
     r"""Hydraulic conductance of throats [m³/(Pa s)].
@@ -105,13 +116,7 @@ def throat_conductance(fluid_area, hydraulic_radius, length, viscosity, *, alpha
     permeability_factor = real_number(permeability_factor, "permeability_factor", positive=True)
     fluid_area = real_array(fluid_area, "fluid_area")
     hydraulic_radius = real_array(hydraulic_radius, "hydraulic_radius")
-    length = real_array(length, "length")
-    if min_length is None:
-        positive = length[length > 0.0]
-        min_length = 1e-3 * float(np.median(positive)) if positive.size else 1e-300
-    else:
-        min_length = real_number(min_length, "min_length", "m", positive=True)
-    length = np.maximum(length, min_length)
+    length = _floored_length(real_array(length, "length"), min_length)
     return permeability_factor * alpha * fluid_area * hydraulic_radius ** 2 / (viscosity * length)
 
 
@@ -306,10 +311,4 @@ def homogeneous_conductance(facet_area, length, conductivity, *, min_length=None
     """
     conductivity = real_number(conductivity, "conductivity", "m²/(Pa s)", positive=True)
     facet_area = real_array(facet_area, "facet_area")
-    length = real_array(length, "length")
-    if min_length is None:
-        positive = length[length > 0.0]
-        min_length = 1e-3 * float(np.median(positive)) if positive.size else 1e-300
-    else:
-        min_length = real_number(min_length, "min_length", "m", positive=True)
-    return conductivity * facet_area / np.maximum(length, min_length)
+    return conductivity * facet_area / _floored_length(real_array(length, "length"), min_length)
