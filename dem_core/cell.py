@@ -414,27 +414,19 @@ class PeriodicScene(Scene):
         pk.branch_vectors(ps.position, cs.pair_i, cs.pair_j, self.pair_shift, self.cell.hsize, out)
         return out
 
-    def _touching(self) -> tuple[np.ndarray, np.ndarray]:
-        """Touching pairs and overlaps (:meth:`Scene._touching`) with the image shifts of
-        the candidates (:meth:`branch_vectors`); their normal forces are computed in the
-        same pass."""
-        if not self.particles.n:
-            return np.zeros((0, 2), np.int64), np.zeros(0)
-        if self._need_rebuild:
-            self.rebuild()
-        key = self._touching_key()
-        cached = self.__dict__.get("_touching_cache")
-        if cached is None or cached[0] != key:
-            from .kernels.touching import touching_branches
-            l = self.branch_vectors()
-            ps, cs = self.particles, self.contacts
-            p = cs.pair_i.shape[0]
-            pairs, overlap, force = np.empty((p, 2), np.int64), np.empty(p), np.empty(p)
-            k = touching_branches(l, ps.radius, cs.pair_i, cs.pair_j, cs.pair_force, pairs,
-                                  overlap, force)
-            cached = self._touching_cache = (key, pairs[:k], overlap[:k])
-            self._normal_force_cache = (key, force[:k])
-        return cached[1], cached[2]
+    def _find_touching(self, key) -> tuple[np.ndarray, np.ndarray]:
+        """Touching pairs and overlaps (:meth:`Scene._find_touching`) with the image shifts
+        of the candidates (:meth:`branch_vectors`); their normal forces are computed in
+        the same pass (cached under ``key`` for :meth:`_touching_normal_force`)."""
+        from .kernels.touching import touching_branches
+        l = self.branch_vectors()
+        ps, cs = self.particles, self.contacts
+        p = cs.pair_i.shape[0]
+        pairs, overlap, force = np.empty((p, 2), np.int64), np.empty(p), np.empty(p)
+        k = touching_branches(l, ps.radius, cs.pair_i, cs.pair_j, cs.pair_force, pairs,
+                              overlap, force)
+        self._normal_force_cache = (key, force[:k])
+        return pairs[:k], overlap[:k]
 
     def _touching_normal_force(self) -> np.ndarray:
         """Normal force magnitudes of the pairs of :meth:`_touching` (same order)."""

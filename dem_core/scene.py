@@ -600,13 +600,18 @@ class Scene(ExtensionsMixin):
         key = self._touching_key()
         cached = self.__dict__.get("_touching_cache")
         if cached is None or cached[0] != key:
-            from .kernels.touching import touching_pairs
-            ps, cs = self.particles, self.contacts
-            pairs = np.empty((cs.pair_i.shape[0], 2), np.int64)
-            overlap = np.empty(cs.pair_i.shape[0])
-            k = touching_pairs(ps.position, ps.radius, cs.pair_i, cs.pair_j, pairs, overlap)
-            cached = self._touching_cache = (key, pairs[:k], overlap[:k])
+            cached = self._touching_cache = (key, *self._find_touching(key))
         return cached[1], cached[2]
+
+    def _find_touching(self, key) -> tuple[np.ndarray, np.ndarray]:
+        """The computation behind :meth:`_touching` (its cache ``key``): the touching
+        candidate pairs and their overlaps now."""
+        from .kernels.touching import touching_pairs
+        ps, cs = self.particles, self.contacts
+        pairs = np.empty((cs.pair_i.shape[0], 2), np.int64)
+        overlap = np.empty(cs.pair_i.shape[0])
+        k = touching_pairs(ps.position, ps.radius, cs.pair_i, cs.pair_j, pairs, overlap)
+        return pairs[:k], overlap[:k]
 
     def _touching_key(self) -> tuple:
         """Cache key of :meth:`_touching`: the state it was computed for."""
