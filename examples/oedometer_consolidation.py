@@ -39,7 +39,7 @@ from dem_core import Material, Scene
 from dem_core.packing import random_cloud
 from dem_core.preparation import isotropic_compression
 from dem_core.servo import BoxServo
-from flow import FlowParticipant, permeability
+from flow import FlowParticipant, permeability, terzaghi
 
 SMOKE = os.environ.get("MULTIGRAIN_SMOKE") == "1"
 
@@ -119,24 +119,6 @@ def drained_modulus(scene, n_steps):
     z = settle_piston(scene, SIGMA0 + DSIGMA, n_steps, start=SIGMA0)
     strain = (h0 - (z[-1] - scene.walls.point[4, 2])) / h0
     return DSIGMA / strain, h0
-
-
-def terzaghi_degree(time_factor, n_terms=200):
-    """Terzaghi's average degree of consolidation U(T) (single drainage, uniform initial
-    excess pressure)."""
-    t = np.atleast_1d(np.asarray(time_factor, dtype=np.float64))
-    m = np.arange(n_terms)[:, None]
-    big_m = np.pi * (2 * m + 1) / 2
-    return 1.0 - (2.0 / big_m ** 2 * np.exp(-big_m ** 2 * t)).sum(axis=0)
-
-
-def terzaghi_pressure(time_factor, depth_ratio, n_terms=200):
-    """Excess pressure / initial excess at depth z/H from the drained face (z/H = 1: the
-    undrained bottom)."""
-    t = np.atleast_1d(np.asarray(time_factor, dtype=np.float64))
-    m = np.arange(n_terms)[:, None]
-    big_m = np.pi * (2 * m + 1) / 2
-    return (2.0 / big_m * np.sin(big_m * depth_ratio) * np.exp(-big_m ** 2 * t)).sum(axis=0)
 
 
 def corners(walls):
@@ -230,12 +212,12 @@ def main():
                 break
             i = at(res, target)
             t = res["time_factor"][i]
-            print(f"{t:6.2f} {res['U'][i]:11.3f} {terzaghi_degree(t)[0]:11.3f} "
+            print(f"{t:6.2f} {res['U'][i]:11.3f} {terzaghi.degree(t)[0]:11.3f} "
                   f"{res['bottom_pressure'][i] / (res['skempton'] * DSIGMA):20.3f} "
-                  f"{terzaghi_pressure(t, 1.0)[0]:9.3f}")
+                  f"{terzaghi.excess_pressure(t, 1.0)[0]:9.3f}")
         print(f"final settlement {res['settlement'][-1] * 1e6:.2f} um; drained prediction "
               f"H dsigma / M = {res['drained'] * 1e6:.2f} um (Terzaghi U(T_end) = "
-              f"{terzaghi_degree(res['time_factor'][-1])[0]:.3f})")
+              f"{terzaghi.degree(res['time_factor'][-1])[0]:.3f})")
     print(res["manager"].timing_table())
     os.makedirs(OUT, exist_ok=True)
     import matplotlib
@@ -244,11 +226,11 @@ def main():
     tf = res["time_factor"]
     fig, ax = plt.subplots(1, 2, figsize=(10, 4))
     ax[0].plot(tf, res["U"], label="DEM–PFV")
-    ax[0].plot(tf, terzaghi_degree(tf), "k--", label="Terzaghi")
+    ax[0].plot(tf, terzaghi.degree(tf), "k--", label="Terzaghi")
     ax[0].set(xlabel="time factor T = c_v t / H²", ylabel="degree of consolidation U",
               ylim=(-0.1, 1.1))
     ax[1].plot(tf, res["bottom_pressure"] / DSIGMA, label="DEM–PFV (bottom pores)")
-    ax[1].plot(tf, res["skempton"] * terzaghi_pressure(tf, 1.0), "k--", label="Terzaghi")
+    ax[1].plot(tf, res["skempton"] * terzaghi.excess_pressure(tf, 1.0), "k--", label="Terzaghi")
     ax[1].set(xlabel="time factor T", ylabel="bottom excess pressure / Δσ")
     for a in ax:
         a.legend()

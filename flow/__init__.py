@@ -24,6 +24,7 @@ Modules
 ``injection``      invasion of a dry packing with exact volume bookkeeping
 ``probes``         pressure at a point, cell barycentres, slab and plane mean pressures
 ``forces``         fluid forces on the spheres (pressure + throat shear)
+``terzaghi``       Terzaghi's 1D consolidation, the reference of oedometer runs
 ``engine``         :class:`FlowParticipant` for the coupling manager
 ``vtk``            the pore network as VTK for ParaView
 """
@@ -33,6 +34,7 @@ from .forces import fluid_forces
 from .injection import Injection
 from .network import PoreNetwork, laplacian
 from .permeability import permeability
+from . import terzaghi
 from .solver import StokesSolver
 from .transient import TransientSolver, VolumeRate, pore_volume_rate
 from .triangulation import FACES, Triangulation, regular_triangulation

@@ -23,6 +23,8 @@ import pathlib
 import numpy as np
 import pytest
 
+from flow import terzaghi
+
 EXAMPLE = pathlib.Path(__file__).parents[1] / "examples" / "oedometer_consolidation.py"
 
 
@@ -39,13 +41,30 @@ def test_terzaghi_consolidation_of_coupled_dem_pfv_oedometer():
     res = ex.run(t_end=2.0)
     for t in (0.05, 0.1, 0.2, 0.3, 0.5, 0.7, 1.0, 1.5):
         i = ex.at(res, t)
-        expected = ex.terzaghi_degree(res["time_factor"][i])[0]
+        expected = terzaghi.degree(res["time_factor"][i])[0]
         assert abs(res["U"][i] - expected) <= 0.1 * expected, (t, res["U"][i], expected)
     for t in (0.1, 0.2, 0.3, 0.5):
         i = ex.at(res, t)
-        expected = res["skempton"] * ex.DSIGMA * ex.terzaghi_pressure(res["time_factor"][i], 1.0)[0]
+        expected = res["skempton"] * ex.DSIGMA * terzaghi.excess_pressure(res["time_factor"][i], 1.0)[0]
         assert abs(res["bottom_pressure"][i] - expected) <= 0.1 * expected, (t, expected)
     final = res["settlement"][-1]
     assert abs(final - res["drained"]) <= 0.05 * res["drained"], (final, res["drained"])
     assert 0.4 < res["skempton"] < 0.6
     assert np.all(np.isfinite(res["bottom_pressure"]))
+
+
+def test_terzaghi_series_against_its_table():
+    """The series of :mod:`flow.terzaghi` against the classical table (Verruijt 2012, ch. 15):
+    U(0.197) = 0.50, U(0.848) = 0.90 to the table's 3 digits (tolerance 2e-3); the excess
+    pressure is still 1 in the middle of the layer at T = 1e-3 (the drained face's
+    influence reaches about 2 sqrt(T) = 0.06 H; 200 terms leave a remainder of e^(-400):
+    within 1e-9), 0 at the drained face, and at the sealed face decays as the first mode, 4/pi exp(-pi^2 T / 4),
+    for T >= 1 (relative 1e-8: the second mode is e^(-2 pi^2 T) / 3 = 9e-10 of it at T = 1)."""
+    assert abs(terzaghi.degree(0.197)[0] - 0.50) < 2e-3
+    assert abs(terzaghi.degree(0.848)[0] - 0.90) < 2e-3
+    assert terzaghi.degree([0.0, 10.0]) == pytest.approx([0.0, 1.0], abs=5e-3)
+    assert abs(terzaghi.excess_pressure(1e-3, 0.5)[0] - 1.0) < 1e-9
+    assert abs(terzaghi.excess_pressure(0.3, 0.0)[0]) < 1e-12
+    t = np.array([1.0, 1.5, 2.0])
+    first = 4.0 / np.pi * np.exp(-np.pi ** 2 * t / 4.0)
+    assert np.allclose(terzaghi.excess_pressure(t, 1.0), first, rtol=1e-8)

@@ -38,7 +38,7 @@ import numpy as np
 from coupling import Coupling, CouplingManager
 from dem_core import Material, Scene
 from dem_core.preparation import wall_stiffness
-from flow import FlowParticipant, permeability
+from flow import FlowParticipant, permeability, terzaghi
 
 SMOKE = os.environ.get("MULTIGRAIN_SMOKE") == "1"
 
@@ -123,22 +123,6 @@ def drained_modulus(scene, n_steps=DRY_STEPS):
     return DSIGMA * h0 / (h0 - h1), h0
 
 
-def terzaghi_degree(time_factor, n_terms=200):
-    """Terzaghi's average degree of consolidation U(T) (single drainage, uniform initial
-    excess pressure)."""
-    t = np.atleast_1d(np.asarray(time_factor, dtype=np.float64))
-    m = np.pi * (2 * np.arange(n_terms)[:, None] + 1) / 2
-    return 1.0 - (2.0 / m ** 2 * np.exp(-m ** 2 * t)).sum(axis=0)
-
-
-def terzaghi_pressure(time_factor, depth_ratio=1.0, n_terms=200):
-    """Excess pressure / initial excess at depth z/H from the drained face (1: the undrained
-    bottom), Terzaghi's series."""
-    t = np.atleast_1d(np.asarray(time_factor, dtype=np.float64))
-    m = np.pi * (2 * np.arange(n_terms)[:, None] + 1) / 2
-    return (2.0 / m * np.sin(m * depth_ratio) * np.exp(-m ** 2 * t)).sum(axis=0)
-
-
 def prediction(res, time_factor):
     """Terzaghi for the wet height: the drained pores (p = 0) reach ``drained_layer`` below
     the top wall, so that layer (fraction f of the height) drains at once and the rest, of
@@ -147,10 +131,10 @@ def prediction(res, time_factor):
     (based on the full height H)."""
     f = res["drained_layer"] / res["height"]
     t = np.asarray(time_factor) / (1.0 - f) ** 2
-    u = f + (1.0 - f) * terzaghi_degree(t)
+    u = f + (1.0 - f) * terzaghi.degree(t)
     wet = res["height"] * (1.0 - f)
-    slab = terzaghi_pressure(t, (0.95 * res["height"] - res["drained_layer"]) / wet)
-    point = terzaghi_pressure(t, (0.9 * res["height"] - res["drained_layer"]) / wet)
+    slab = terzaghi.excess_pressure(t, (0.95 * res["height"] - res["drained_layer"]) / wet)
+    point = terzaghi.excess_pressure(t, (0.9 * res["height"] - res["drained_layer"]) / wet)
     return u, slab, point
 
 
