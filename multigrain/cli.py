@@ -12,6 +12,11 @@ Contract
     ``NUMBA_NUM_THREADS`` is set to ``N`` too, so the pool has exactly ``N``
     threads and child processes inherit the setting. ``N`` must lie in
     ``[1, numba.config.NUMBA_NUM_THREADS]``.
+``multigrain --version``
+    Print the installed version of multigrain.
+``multigrain COMMAND ...`` for the other commands
+    Each is a module of :mod:`multigrain.commands` (see there for the shape of
+    one); ``multigrain --help`` lists them.
 ``multigrain info``
     Print the versions of multigrain and its main dependencies, the Numba
     thread settings, threading layer and cache folder.
@@ -115,6 +120,8 @@ def _build_parser() -> tuple[argparse.ArgumentParser, dict[str, argparse.Argumen
         prog="multigrain",
         description="multigrain: discrete element toolkit on Numba.",
     )
+    parser.add_argument("--version", action="version",
+                        version=f"multigrain {_multigrain_version()}")
     commands = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
 
     run = commands.add_parser(
@@ -158,7 +165,34 @@ def _build_parser() -> tuple[argparse.ArgumentParser, dict[str, argparse.Argumen
                       help="flow direction (default y)")
     perm.add_argument("--viscosity", type=float, default=1e-3, metavar="MU",
                       help="dynamic viscosity [Pa s] (default 1e-3; k does not depend on it)")
-    return parser, {"run": run, "permeability": perm}
+    by_name = {"run": run, "permeability": perm}
+    for name, module in _command_modules().items():
+        sub = commands.add_parser(name, help=module.HELP, description=module.DESCRIPTION)
+        module.add_arguments(sub)
+        by_name[name] = sub
+    return parser, by_name
+
+
+def _command_modules() -> dict:
+    """``{command: module}`` of the commands defined in :mod:`multigrain.commands`.
+
+    Each module there defines ``COMMAND`` (its name), ``HELP`` (one line),
+    ``DESCRIPTION``, ``add_arguments(parser)`` and ``main(parser, namespace)``
+    returning the exit status; ``parser.error`` reports a command-line error.
+    The modules are imported when the parser is built, so they import their own
+    heavy dependencies (the physics packages, Dask, matplotlib) inside ``main``.
+    """
+    import pkgutil
+
+    from multigrain import commands
+
+    out = {}
+    for info in sorted(pkgutil.iter_modules(commands.__path__), key=lambda i: i.name):
+        if info.name.startswith("_"):
+            continue
+        module = importlib.import_module(f"multigrain.commands.{info.name}")
+        out[module.COMMAND] = module
+    return out
 
 
 def read_packing(path: str) -> tuple:
@@ -403,7 +437,9 @@ def main(argv: Sequence[str] | None = None) -> int:
         return _run(commands["run"], namespace)
     if namespace.command == "permeability":
         return _permeability(commands["permeability"], namespace)
-    return _info()
+    if namespace.command == "info":
+        return _info()
+    return _command_modules()[namespace.command].main(commands[namespace.command], namespace)
 
 
 if __name__ == "__main__":
