@@ -893,7 +893,8 @@ class Scene(ExtensionsMixin):
         self._check_written_overlaps()
         self._external_dirty = True
         self._advance(1, dt)
-        self._check_finite_state()
+        if self._need_rebuild:        # a non-finite state always asks for one (kernels/integrate.py)
+            self._check_finite_state()
         self._after_step()
 
     def _step_dt(self, dt) -> float:
@@ -981,6 +982,8 @@ class Scene(ExtensionsMixin):
                 if self._need_rebuild or (use_rolling and (
                         self.contacts.rolling.shape[0] != self.contacts.pair_i.shape[0]
                         or self.facets.rolling.shape[0] != self.facets.particle.shape[0])):
+                    if done:                  # the kernel asked: the whole state, not only positions
+                        self._check_finite_state()
                     self.rebuild()
                 clock = np.array([self.time, float(self.step_count)])
                 k, again, broken = self._advance_kernel(laws, n_steps - done, dt, clock, use_rolling,
@@ -1139,10 +1142,12 @@ class Scene(ExtensionsMixin):
         ``dt`` defaults to :attr:`dt`, else a safe fraction of the critical step; with a
         :attr:`time_stepper` and no ``dt``, the stepper's step, re-evaluated every
         ``interval`` steps (with ``t_end``: steps until the first step end at or after it).
-        The state is checked for NaN and inf at every candidate-list rebuild
-        (positions) and after the steps, and before each callback or progress-bar
-        update (positions, velocities, angular velocities): a diverged run
-        stops there with the step and the particle named.
+        A diverged run stops at the step it diverged, with the step and the
+        particle named: the integrator asks for a candidate-list rebuild as soon
+        as a position or angular velocity is not finite (a velocity's NaN reaches
+        the position in the same step), and positions, velocities and angular
+        velocities are checked at every rebuild, so a finite run pays no extra
+        pass over the state.
 
         Parameters
         ----------
@@ -1216,7 +1221,8 @@ class Scene(ExtensionsMixin):
                     k = 1
                 self._check_written_overlaps()        # a callback may have written through the exchange
                 self._advance(k, dt)
-                self._check_finite_state()
+                if self._need_rebuild:    # a non-finite state always asks for one
+                    self._check_finite_state()
                 done += k
                 if self._callbacks:
                     self._after_step()

@@ -319,5 +319,9 @@ def integrate_clumps(clump_position, clump_velocity, clump_momentum, clump_angul
             dx = x - reference[k, 0]
             dy = y - reference[k, 1]
             dz = z - reference[k, 2]
-            dmax = max(dmax, dx * dx + dy * dy + dz * dz)
+            d2 = dx * dx + dy * dy + dz * dz
+            if d2 > dmax:
+                dmax = d2
+            elif d2 != d2:      # NaN: infinite, as in leapfrog
+                dmax = math.inf
     return dmax

@@ -72,7 +72,9 @@ def leapfrog(position, velocity, angular_velocity, orientation, force, torque, e
              external_torque, prescribed_velocity, mass, inertia, blocked, fbuf, tbuf,
              gravity, damping, dt, reference, has_external, track_energy, disp2, ebuf):
     """Advance every sphere by ``dt``; zero the force buffers; ``disp2[t]`` = max squared
-    displacement from ``reference`` over chunk ``t``'s spheres.
+    displacement from ``reference`` over chunk ``t``'s spheres, ``inf`` if a sphere's new
+    position or angular velocity is not finite (the displacement test then asks for a
+    rebuild, whose finiteness check names the sphere: no separate pass over the state).
 
     ``has_external`` False skips reading the external force/torque arrays (they
     must then be zero).
@@ -183,6 +185,8 @@ def leapfrog(position, velocity, angular_velocity, orientation, force, torque, e
             dd = ddx * ddx + ddy * ddy + ddz * ddz
             if dd > dmax:
                 dmax = dd
+            elif dd != dd:          # NaN: infinite, so that the caller rebuilds and checks
+                dmax = math.inf
             wx = angular_velocity[i, 0]
             wy = angular_velocity[i, 1]
             wz = angular_velocity[i, 2]
@@ -209,6 +213,8 @@ def leapfrog(position, velocity, angular_velocity, orientation, force, torque, e
                 angular_velocity[i, 1] = nwy
                 angular_velocity[i, 2] = nwz
             wn2 = nwx * nwx + nwy * nwy + nwz * nwz
+            if not wn2 < math.inf:  # NaN or inf spin: as a NaN position
+                dmax = math.inf
             if wn2 > 0.0:
                 # orientation: q <- exp(w dt / 2) q
                 c, sn = _half_turn(wn2, dt)

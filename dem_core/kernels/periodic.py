@@ -564,7 +564,8 @@ def advance_periodic(laws, n_steps, bodies, pairs, cell, settings, work):
                 v = h[a, 0] * h_ref_inv[0, b] + h[a, 1] * h_ref_inv[1, b] + h[a, 2] * h_ref_inv[2, b]
                 v -= 1.0 if a == b else 0.0
                 dev += v * v
-        if 2.0 * math.sqrt(dmax) + math.sqrt(dev) * (2.0 * r_max + margin) > margin:
+        # not <=: a NaN cell or position (disp2 inf, see leapfrog) asks for a rebuild too
+        if not 2.0 * math.sqrt(dmax) + math.sqrt(dev) * (2.0 * r_max + margin) <= margin:
             return k + 1, True
     return n_steps, False
 
