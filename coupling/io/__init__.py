@@ -16,6 +16,12 @@ The physics packages import it as they import the coupling protocol
 :mod:`coupling.io.pvd` is the one ParaView ``.pvd`` series writer
 (:class:`~coupling.io.pvd.PVDSeries`): resumed after a restart, later entries
 dropped, rewritten atomically.
+
+:mod:`coupling.io.recorder` is the one recorder of named scalar series
+(:class:`~coupling.io.recorder.Recorder`, ``yade.plot`` style): rows appended to
+an HDF5 file in place, columns that may appear later, CSV export and
+matplotlib plots (:func:`~coupling.io.recorder.plot_record`), read back with
+:func:`~coupling.io.recorder.read_record`.
 """
 from .atomic import (atomic_write, check_folder, remove_stale_temporaries, stale_temporary,
                      temporary_path, write_bytes, write_text)
@@ -23,7 +29,9 @@ from .atomic import (atomic_write, check_folder, remove_stale_temporaries, stale
 from .checkpoint import (CheckpointError, check_tree, read_checkpoint, read_tree,
                          write_checkpoint, write_tree)
 from .pvd import PVDSeries, write_vtu
+from .recorder import Recorder, plot_record, read_record, write_record_csv
 
 __all__ = ["CheckpointError", "PVDSeries", "check_tree", "read_checkpoint", "read_tree", "write_checkpoint", "write_vtu",
            "write_tree", "atomic_write", "check_folder", "remove_stale_temporaries", "stale_temporary",
-           "temporary_path", "write_bytes", "write_text"]
+           "temporary_path", "write_bytes", "write_text", "Recorder", "plot_record", "read_record",
+           "write_record_csv"]
