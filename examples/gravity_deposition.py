@@ -2,20 +2,25 @@
 
 Shows: a random loose cloud (:func:`dem_core.packing.random_cloud`), the
 linear Cundall–Strack law with local damping, a progress bar, VTK/PVD output
-every few milliseconds of simulated time and an HDF5 checkpoint at the end.
+every few milliseconds of simulated time, a recorder of the kinetic energy and
+the unbalanced force (:class:`coupling.io.Recorder`, plotted to PNG) and an
+HDF5 checkpoint at the end.
 Prints the settled porosity, coordination number and the bottom-wall force
 against the weight of the packing.
 
 Open ``results/gravity_deposition/particles.pvd`` in ParaView (Glyph filter,
-sphere glyphs scaled by ``radius``) to watch the deposition.
+sphere glyphs scaled by ``radius``) to watch the deposition, and
+``multigrain plot results/gravity_deposition/history.h5 time kinetic_energy`` to
+plot the recorded history again.
 """
 import os
 
 import numpy as np
 
+from coupling.io import Recorder
 from dem_core import Material, Scene
 from dem_core.packing import random_cloud
-from dem_core.preparation import gravity_deposition
+from dem_core.preparation import gravity_deposition, kinetic_energy
 
 SMOKE = os.environ.get("MULTIGRAIN_SMOKE") == "1"
 
@@ -27,6 +32,7 @@ YOUNG, POISSON, DENSITY, FRICTION = 1e7, 0.25, 2500.0, 0.4
 DAMPING = 0.3                          # Cundall local damping [-]
 MAX_STEPS = 200_000 if not SMOKE else 4_000
 FRAME_EVERY = 2_000                    # steps between VTK frames
+RECORD_EVERY = 100                     # steps between recorded rows
 OUT = os.path.join("results", "gravity_deposition")
 
 
@@ -46,6 +52,12 @@ def main():
 
     os.makedirs(OUT, exist_ok=True)
     scene.add_callback(lambda s: s.write_vtk(OUT), every=FRAME_EVERY)
+    # the unbalanced force is inf until the first contact carries force
+    history = Recorder(os.path.join(OUT, "history.h5"), allow_inf=True,
+                       units={"time": "s", "kinetic_energy": "J", "unbalanced_force": "-"})
+    scene.add_callback(history.callback(lambda s: {
+        "time": s.time, "kinetic_energy": kinetic_energy(s),
+        "unbalanced_force": s.unbalanced_force()}), every=RECORD_EVERY)
     scene.write_vtk(OUT)
     try:
         summary = gravity_deposition(scene, max_steps=MAX_STEPS, dt=dt, progress=True)
@@ -73,6 +85,12 @@ def main():
     path = os.path.join(OUT, "deposited.h5")
     scene.save(path)
     print(f"VTK series in {OUT}/particles.pvd, checkpoint {path}")
+    picture = history.plot("time", "kinetic_energy", "unbalanced_force", logy=True, subplots=True,
+                           out=os.path.join(OUT, "history.png"))
+    history.close()
+    energy = history.data()["kinetic_energy"]
+    print(f"history: {history.n_rows} rows in {history.path} (kinetic energy peak "
+          f"{np.nanmax(energy):.3g} J, last {energy[-1]:.3g} J), plot {picture}")
     return scene
 
 
