@@ -14,6 +14,7 @@ import signal
 import subprocess
 import sys
 import textwrap
+import warnings
 
 import h5py
 import numpy as np
@@ -271,6 +272,37 @@ def test_live_plot_without_display_rewrites_the_png(tmp_path):
     assert_not_blank(png)
 
 
+def test_window_with_a_display(tmp_path, monkeypatch):
+    """With a display (simulated: display_available() True, the figures drawn by Agg): a live
+    plot is a pyplot figure redrawn as rows come (its line holds every row), a figure the user
+    closed is not reopened, and a plot that is not live shows the rows so far."""
+    import matplotlib.pyplot as plt
+
+    from coupling.io import recorder
+
+    monkeypatch.setattr(recorder, "display_available", lambda: True)
+    plt.close("all")
+    with warnings.catch_warnings():
+        warnings.filterwarnings("ignore", message=".*non-interactive")  # Agg cannot show
+        rec = Recorder(tmp_path / "r.h5")
+        assert rec.plot("t", "e", live=True, interval=1e-9) is None
+        assert plt.get_fignums() == []           # drawn once rows exist
+        rec.add(t=0.0, e=1.0)
+        rec.add(t=1.0, e=2.0)
+        (number,) = plt.get_fignums()
+        line = plt.figure(number).axes[0].lines[0]
+        assert line.get_xdata().tolist() == [0.0, 1.0] and line.get_ydata().tolist() == [1.0, 2.0]
+        plt.close(number)                         # the user closes the window
+        rec.add(t=2.0, e=4.0)
+        assert plt.get_fignums() == []
+        assert rec.plot("t", "e") is None        # shown (blocking with a real display)
+        (number,) = plt.get_fignums()
+        assert plt.figure(number).axes[0].lines[0].get_ydata().tolist() == [1.0, 2.0, 4.0]
+        rec.close()
+    plt.close("all")
+    assert not (tmp_path / "r.png").exists()
+
+
 # ------------------------------------------------------------------ command line
 def test_cli_plot_writes_png_and_csv(tmp_path, capsys):
     path = tmp_path / "r.h5"
@@ -308,7 +340,8 @@ WRITER = textwrap.dedent("""
 
 @pytest.mark.parametrize("flush_every", [1, 4])
 def test_killed_writer_leaves_every_flushed_row(tmp_path, flush_every):
-    """SIGKILL a writer after it reported at least 60 flushed rows: the file reads, holds
+    """Reads while a writer appends in another process see complete, consistent rows. SIGKILL
+    the writer after it reported at least 60 flushed rows: the file reads, holds
     every row reported before the kill and a multiple of flush_every rows, all consistent
     (twice = 2 k, late = -k from row 10, NaN before), and can be continued (mode="a")."""
     path = str(tmp_path / "r.h5")
@@ -316,10 +349,12 @@ def test_killed_writer_leaves_every_flushed_row(tmp_path, flush_every):
     script.write_text(WRITER.format(root=ROOT, path=path, flush_every=flush_every))
     proc = subprocess.Popen([sys.executable, str(script)], stdout=subprocess.PIPE, text=True,
                             env=dict(os.environ, NUMBA_NUM_THREADS="1"))
-    last = 0
+    last, reads = 0, []
     try:
         for line in proc.stdout:
             last = int(line)
+            if last >= 20 and len(reads) < 5:       # read while the writer appends
+                reads.append(read_record(path))
             if last >= 60:
                 break
         os.kill(proc.pid, signal.SIGKILL)
@@ -328,6 +363,10 @@ def test_killed_writer_leaves_every_flushed_row(tmp_path, flush_every):
         proc.wait(timeout=60)
         proc.stdout.close()
     assert proc.returncode == -signal.SIGKILL and last >= 60
+    for seen in reads:                          # each read: complete, consistent rows
+        k = np.arange(seen["k"].shape[0], dtype=float)
+        assert k.size >= 20 and np.array_equal(seen["twice"], 2 * seen["k"])
+        assert np.array_equal(seen["k"], k) and np.array_equal(seen["late"][10:], -k[10:])
     data = read_record(path)
     n = data["k"].shape[0]
     assert n >= last and n % flush_every == 0

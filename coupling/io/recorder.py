@@ -233,14 +233,13 @@ def _read(path) -> tuple[dict, dict]:
                 problem = _format_problem(f, path)
                 if problem is not None:
                     raise ValueError(problem)
-                n = int(f.attrs["n_rows"])
+                datasets = {name: f[_GROUP][name] for name in json.loads(f.attrs["columns"])}
+                # every column is as long as n_rows once flushed (a new one is created at that
+                # length): a shorter one belongs to a flush caught half-way
+                n = min([int(f.attrs["n_rows"]), *(ds.shape[0] for ds in datasets.values())])
                 data, units = {}, {}
-                for name in json.loads(f.attrs["columns"]):
-                    ds = f[_GROUP][name]
-                    column = np.full(n, np.nan)
-                    m = min(n, ds.shape[0])
-                    column[:m] = ds[:m]
-                    data[name] = column
+                for name, ds in datasets.items():
+                    data[name] = np.asarray(ds[:n], dtype=np.float64)
                     unit = ds.attrs.get("unit")
                     if unit:
                         units[name] = unit.decode() if isinstance(unit, bytes) else str(unit)
