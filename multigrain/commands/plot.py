@@ -31,6 +31,8 @@ DESCRIPTION = (
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     """Options of ``multigrain plot``."""
+    parser.usage = ("%(prog)s [-h] FILE.h5 X Y1 [Y2 ...] [--out FILE.png] [--csv FILE.csv] "
+                    "[--logy] [--subplots]")
     parser.add_argument("file", metavar="FILE.h5", help="recorder file (HDF5)")
     parser.add_argument("columns", nargs="*", metavar="COLUMN",
                         help="X, then the Y columns drawn against it (at least one)")
