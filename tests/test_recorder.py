@@ -142,6 +142,19 @@ def test_mode_a_continues_and_mode_w_restarts(tmp_path):
     assert list(data) == ["t"] and np.array_equal(data["t"], [5.0])
 
 
+def test_fsync_and_a_recorder_never_closed(tmp_path):
+    """fsync=True rows read back the same; a recorder dropped without close() still flushes
+    its pending rows when it is garbage-collected."""
+    with Recorder(tmp_path / "a.h5", fsync=True) as rec:
+        rec.add(t=1.0)
+        rec.add(t=2.0)
+    assert read_record(tmp_path / "a.h5")["t"].tolist() == [1.0, 2.0]
+    rec = Recorder(tmp_path / "b.h5", flush_every=10)
+    rec.add(t=3.0)
+    del rec
+    assert read_record(tmp_path / "b.h5")["t"].tolist() == [3.0]
+
+
 def test_units_stored_on_the_datasets(tmp_path):
     path = tmp_path / "r.h5"
     with Recorder(path, units={"time": "s"}) as rec:
