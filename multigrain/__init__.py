@@ -5,6 +5,10 @@ The physics lives in the packages ``dem_core`` (discrete elements), ``flow``
 (fields, exchange, coupling manager, OpenFOAM participant). This package is the
 one place that knows all of them: the ``multigrain`` command
 (:mod:`multigrain.cli`, also ``python -m multigrain``).
+
+A study script declares its parameters, output folder and result scalars
+with :func:`params`, :func:`output_dir` and :func:`result`
+(:mod:`multigrain.study`), for ``multigrain batch`` (:mod:`multigrain.batch`).
 """
 from __future__ import annotations
 
@@ -15,4 +19,6 @@ try:
 except importlib.metadata.PackageNotFoundError:   # a source tree that is not installed
     __version__ = "unknown"
 
-__all__ = ["__version__"]
+from .study import Params, output_dir, params, result
+
+__all__ = ["Params", "__version__", "output_dir", "params", "result"]

@@ -2,7 +2,8 @@
 
 * Library code does not print: it logs (:mod:`logging`, one logger per
   package) or shows a progress bar; only the command line
-  (``multigrain/cli.py``) writes to stdout.
+  (``multigrain/cli.py`` and the commands in ``multigrain/commands/``) writes
+  to stdout.
 * No global side effects: nothing outside ``examples/`` switches the
   matplotlib backend.
 * ``psutil`` is a benchmark dependency (the ``bench`` extra): imported only in
@@ -23,6 +24,7 @@ import pytest
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 LIBRARY = ("dem_core", "flow", "thermal", "fem", "coupling", "multigrain")
 MAY_PRINT = {os.path.join("multigrain", "cli.py")}
+COMMANDS = os.path.join("multigrain", "commands") + os.sep
 SKIP_DIRS = {"__pycache__", "results", "build", "dist", "node_modules"}
 THIS = os.path.relpath(os.path.abspath(__file__), ROOT)
 
@@ -97,7 +99,8 @@ def test_the_scan_sees_the_packages():
 
 def test_library_code_does_not_print():
     """No ``print(...)`` in the library packages; the CLI may print."""
-    found = [f"{p}:{line}" for p in LIBRARY_FILES if p not in MAY_PRINT for line in _calls(p, "print")]
+    found = [f"{p}:{line}" for p in LIBRARY_FILES
+             if p not in MAY_PRINT and not p.startswith(COMMANDS) for line in _calls(p, "print")]
     assert not found, "print in library code (use logging): " + ", ".join(found)
 
 
