@@ -15,7 +15,8 @@ re-runs only the runs that failed or did not finish. Run alone
 (``python examples/batch/settling.py``) the script uses its defaults and
 writes to ``results/``.
 
-Each run settles a cloud of Hertz–Mindlin spheres under gravity in a box
+Each run settles a cloud of spheres (linear Cundall–Strack law, local
+damping) under gravity in a box
 (:func:`dem_core.preparation.gravity_deposition`) and prints the porosity of
 the core of the bed and the coordination number: friction keeps grains from
 sliding into the gaps, so the porosity grows with the friction coefficient
@@ -39,15 +40,15 @@ SMOKE = os.environ.get("MULTIGRAIN_SMOKE") == "1"
 # --- parameters: the defaults; a batch table overrides any of them by column name ----------
 p = multigrain.params(
     friction=0.3,          # Coulomb friction between grains [-]
-    restitution=0.5,       # normal coefficient of restitution [-]
+    damping=0.4,           # Cundall local damping [-]
     seed=1,                # random cloud
-    n_steps=30_000,        # most settling steps
+    n_steps=60_000,        # most settling steps
 )
 RADIUS_RANGE = (0.8e-3, 1.2e-3)        # [m]
-BOX_HI = np.array([0.008, 0.008, 0.024]) if SMOKE else np.array([0.012, 0.012, 0.036])  # [m]
-CLOUD_POROSITY = 0.75                  # initial loose cloud [-]
-YOUNG, POISSON, DENSITY = 5e7, 0.25, 2500.0   # soft glass-like beads [Pa, -, kg/m^3]
-DAMPING = 0.2                          # Cundall local damping [-]
+BOX_HI = np.array([0.008, 0.008, 0.024]) if SMOKE else np.array([0.01, 0.01, 0.03])  # [m]
+CLOUD_POROSITY = 0.7                   # initial loose cloud [-]
+UNBALANCED = 0.02                      # settled: unbalanced force ratio below this [-]
+YOUNG, POISSON, DENSITY = 1e6, 0.25, 2500.0   # soft beads: overlaps < 0.1 % of d [Pa, -, kg/m^3]
 MAX_STEPS = 1_500 if SMOKE else p.n_steps
 
 
@@ -56,17 +57,17 @@ def main():
     if SMOKE:
         print(f"smoke run (MULTIGRAIN_SMOKE=1): a smaller box, at most {MAX_STEPS} steps")
     lo = np.zeros(3)
-    beads = Material(YOUNG, POISSON, DENSITY, p.friction, law="hertz_mindlin",
-                     restitution=p.restitution, name="beads")
-    walls = Material(YOUNG, POISSON, DENSITY, 0.0, law="hertz_mindlin", name="smooth walls")
+    beads = Material(YOUNG, POISSON, DENSITY, p.friction, law="linear", name="beads")
+    walls = Material(YOUNG, POISSON, DENSITY, 0.0, law="linear", name="smooth walls")
     centers, radii = random_cloud(lo, BOX_HI, porosity=CLOUD_POROSITY, radius_range=RADIUS_RANGE,
                                   seed=p.seed)
-    scene = Scene(gravity=(0.0, 0.0, -9.81), damping=DAMPING)
+    scene = Scene(gravity=(0.0, 0.0, -9.81), damping=p.damping)
     scene.add_spheres(centers, radii, beads)
     box = scene.add_box(lo, BOX_HI, walls)
-    print(f"{scene.particles.n} spheres, friction {p.friction}, restitution {p.restitution}")
+    print(f"{scene.particles.n} spheres, friction {p.friction}, damping {p.damping}")
     try:
-        summary = gravity_deposition(scene, max_steps=MAX_STEPS, progress=False)
+        summary = gravity_deposition(scene, max_steps=MAX_STEPS, unbalanced=UNBALANCED,
+                                     progress=False)
     except ConvergenceError as error:        # smoke runs stop early on purpose
         if not SMOKE:
             raise
