@@ -886,7 +886,7 @@ def _execute(todo, out_abs, script_abs, statuses, summary, *, client, workers, s
                 pending -= 1
                 if status.get("status") != "ok":
                     n_failed += 1
-                    logger.warning("run %s failed: %s", run.name, status.get("error"))
+                    logger.info("run %s failed: %s", run.name, status.get("error"))
                 bar.update(1)
                 bar.set_postfix_str(f"running {min(pending, slots)}, failed {n_failed}")
                 if time.monotonic() - last_summary > _SUMMARY_EVERY:

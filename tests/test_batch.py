@@ -31,7 +31,7 @@ import numpy as np
 import multigrain
 import tiny_state          # next to the script: its folder is first on sys.path
 
-p = multigrain.params(seed=1, scale=1.0, fail=False, sleep=0.0, crash="")
+p = multigrain.params(seed=1, scale=1.0, fail=False, sleep=0.0, crash="", hold="")
 out = multigrain.output_dir()
 counter = os.path.join(out, "count.txt")
 n = int(open(counter).read()) + 1 if os.path.exists(counter) else 1
@@ -41,6 +41,9 @@ with open(os.path.join(out, "pid.txt"), "w") as f:
     f.write(str(os.getpid()))
 print("run", dict(p), "cwd", os.getcwd())
 time.sleep(p.sleep)
+t0 = time.monotonic()
+while p.hold and os.path.exists(p.hold) and time.monotonic() < t0 + 60:
+    time.sleep(0.05)             # held until the test removes the file
 if p.fail:
     raise ValueError(f"failing by design (seed={p.seed})")
 if p.crash == "exit":
@@ -180,7 +183,7 @@ def test_six_runs_one_failing_five_results_one_traceback(first_batch):
     assert all(rows[n]["calls"] == "1" for n in "abcdf")      # no two runs shared a process
     status = json.loads((out / "e" / "status.json").read_text())
     assert status["traceback"].startswith("Traceback (most recent call last):")
-    assert 'tiny.py", line 17' in status["traceback"] and "runpy" not in status["traceback"]
+    assert 'tiny.py", line 20' in status["traceback"] and "runpy" not in status["traceback"]
     assert "ValueError: failing by design" in (out / "e" / "log.txt").read_text()
     log = (out / "a" / "log.txt").read_text()       # the run's cwd is its folder
     assert f"cwd {out / 'a'}" in log
@@ -259,45 +262,53 @@ def test_crash_exit_code_and_timeout_are_failures(client, study_dir, tmp_path):
 
 
 def test_killed_batch_leaves_consistent_folders_and_resumes(client, study_dir, tmp_path):
+    hold = tmp_path / "hold"
+    hold.write_text("")
     table = tmp_path / "t.csv"
-    table.write_text("seed,sleep\n" + "".join(f"{k},0.8\n" for k in range(1, 5)))
+    names = [f"r{k}" for k in range(1, 5)]
+    table.write_text("name,seed,hold\nr1,1,\n" + "".join(f"r{k},{k},{hold}\n" for k in range(2, 5)))
     out = tmp_path / "out"
     errors = open(tmp_path / "stderr.txt", "w+")
     proc = subprocess.Popen([sys.executable, "-m", "multigrain", "batch",
                              str(study_dir / "tiny.py"), str(table), "--out", str(out),
                              "--workers", "1"], cwd=tmp_path, env=_env(),
                             stdout=subprocess.DEVNULL, stderr=errors)
-    names = [f"seed={k}_sleep=0.8" for k in range(1, 5)]
     deadline = time.monotonic() + 120
-    while not (out / names[0] / "status.json").exists():   # one run done, the next running
+    while not (out / "r2" / "pid.txt").exists():     # r1 done, r2 running (held)
         assert proc.poll() is None, (tmp_path / "stderr.txt").read_text()[-3000:]
         assert time.monotonic() < deadline
         time.sleep(0.05)
     proc.send_signal(signal.SIGKILL)
     proc.wait()
     errors.close()
-    pids = [int((out / n / "pid.txt").read_text()) for n in names if (out / n / "pid.txt").exists()]
-    deadline = time.monotonic() + 20                 # the runs end with their batch
-    for pid in pids:
-        while True:
-            try:
-                os.kill(pid, 0)
-            except ProcessLookupError:
-                break
-            assert time.monotonic() < deadline, f"run process {pid} outlived its batch"
-            time.sleep(0.05)
-    done = [n for n in names if (out / n / "status.json").exists()]
-    assert done and len(done) < len(names)
-    for n in done:                                   # complete files, never torn ones
-        assert json.loads((out / n / "status.json").read_text())["status"] == "ok"
+    pid = int((out / "r2" / "pid.txt").read_text())
+    deadline = time.monotonic() + 10                 # the held run ends with its batch
+    while True:
+        try:
+            os.kill(pid, 0)
+        except ProcessLookupError:
+            break
+        assert time.monotonic() < deadline, f"run process {pid} outlived its batch"
+        time.sleep(0.05)
+    assert json.loads((out / "r1" / "status.json").read_text())["status"] == "ok"
+    assert not [n for n in names[1:] if (out / n / "status.json").exists()]
     assert not list(out.rglob("*.tmp-*"))
+    hold.unlink()
     report = run_batch(str(study_dir / "tiny.py"), str(table), str(out), client=client,
                        resume=True, progress=False)
-    assert report.skipped == done and report.ran == [n for n in names if n not in done]
-    assert report.failed == []
-    assert all(_count(out / n) == 1 for n in done)
+    assert report.skipped == ["r1"] and report.ran == names[1:] and report.failed == []
+    assert [_count(out / n) for n in names] == [1, 2, 1, 1]
     with open(out / "summary.csv", newline="") as f:
         assert [r["status"] for r in csv.DictReader(f)] == ["ok"] * 4
+
+
+def test_existing_scheduler_by_address(client, study_dir, tmp_path):
+    table = tmp_path / "t.toml"
+    table.write_text('[[run]]\nseed = 7\n[[run]]\nseed = 8\nscale = 2\n')
+    report = run_batch(str(study_dir / "tiny.py"), str(table), str(tmp_path / "out"),
+                       scheduler=client.scheduler.address, connect_timeout=10, progress=False)
+    assert report.failed == [] and list(report.statuses) == ["seed=7", "seed=8_scale=2"]
+    assert report.statuses["seed=8_scale=2"]["params"]["scale"] == 2.0
 
 
 @pytest.mark.slow
