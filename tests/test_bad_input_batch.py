@@ -3,6 +3,7 @@
 Every case checks that the message names the offending value and that no
 output folder was written (no run started).
 """
+import os
 import re
 import socket
 import threading
@@ -131,3 +132,17 @@ def test_silent_scheduler_times_out(tmp_path, capsys):
         server.close()
     assert re.search(rf"cannot reach the Dask scheduler at 'tcp://127\.0\.0\.1:{port}' within "
                      r"0\.5 s: no answer", err), err
+
+
+def test_a_folder_in_use_by_a_live_batch_is_refused(tmp_path, capsys):
+    (tmp_path / "s.py").write_text(SCRIPT)
+    (tmp_path / "t.csv").write_text("seed\n1\n")
+    out = tmp_path / "out"
+    out.mkdir()
+    (out / ".batch-lock").write_text(f"{os.getppid()}\n")      # a live process
+    with pytest.raises(SystemExit) as excinfo:
+        main(["batch", str(tmp_path / "s.py"), str(tmp_path / "t.csv"), "--out", str(out)])
+    assert excinfo.value.code == 2
+    assert re.search(rf"another multigrain batch \(process {os.getppid()}\) is writing to",
+                     capsys.readouterr().err)
+    assert sorted(p.name for p in out.iterdir()) == [".batch-lock"]

@@ -17,10 +17,11 @@ HELP = "run a script once per row of a parameter table (CSV or TOML), on Dask"
 DESCRIPTION = (
     "Run SCRIPT once per row of TABLE (.csv with a header row, or .toml with [[run]] tables; "
     "an optional 'name' column names the runs), each run a Python process of its own in "
-    "OUT/<name>/ with its log, status and results, on a Dask LocalCluster (--workers) or an "
+    "DIR/<name>/ with its log, status and results, on a Dask LocalCluster (--workers) or an "
     "existing scheduler (--scheduler). SCRIPT declares its parameters with literal defaults, "
     "p = multigrain.params(friction=0.3, n=200), and its results with "
-    "multigrain.result(porosity=...). Writes OUT/summary.csv and OUT/summary.h5. "
+    "multigrain.result(porosity=...). Writes DIR/summary.csv and DIR/summary.h5; --resume "
+    "skips the runs that are ok and complete. "
     "Exit status 1 if a run failed."
 )
 
