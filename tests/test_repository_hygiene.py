@@ -104,9 +104,10 @@ def test_library_code_does_not_print():
     assert not found, "print in library code (use logging): " + ", ".join(found)
 
 
-def test_no_matplotlib_backend_switch_outside_examples():
-    """``matplotlib.use`` changes the backend of the whole process: scripts only."""
-    found = [f"{p}:{line}" for p in ALL_PY if not p.startswith("examples" + os.sep)
+def test_no_matplotlib_backend_switch_outside_examples_and_tests():
+    """``matplotlib.use`` changes the backend of the whole process: scripts and test
+    fixtures only (a test that draws into a simulated window restores Agg)."""
+    found = [f"{p}:{line}" for p in ALL_PY if not p.startswith(("examples" + os.sep, "tests" + os.sep))
              for name in ("matplotlib.use", "mpl.use", "plt.switch_backend", "pyplot.switch_backend")
              for line in _calls(p, name)]
     assert not found, "backend switched outside examples/: " + ", ".join(found)
