@@ -1076,7 +1076,11 @@ class Snapshots:
         name = f"{self.prefix}_{len(self.files):06d}{self.extension}"
         path = os.path.join(self.folder, name)
         os.makedirs(self.folder, exist_ok=True)
-        snapshot(self.scene, path, title=self._title() or None, **self.options)
+        options = self.options
+        network = options.get("network")
+        if network is not None and getattr(network, "network", True) is None:
+            options = dict(options, network=None)  # a flow participant before its first step
+        snapshot(self.scene, path, title=self._title() or None, **options)
         self.files.append(path)
         self.times.append(float(self.scene.time))
         return path

@@ -118,6 +118,29 @@ def test_particle_stress_sums_to_the_love_weber_stress():
     assert total == pytest.approx(love, rel=1e-12)
 
 
+def test_periodic_cell_and_facets_are_drawn(tmp_path):
+    """The cell outline (black lines) of a periodic scene and a facet mesh under a
+    scene show up: the pictures differ from those without them."""
+    from dem_core.cell import PeriodicScene
+
+    m = Material(1e7, 0.3, 2500.0, 0.5)
+    p = PeriodicScene(np.diag([6e-3, 6e-3, 6e-3]))
+    p.add_spheres([[1.5e-3, 1.5e-3, 1.5e-3], [4e-3, 4e-3, 4e-3]], 1e-3, m)
+    render.snapshot(p, tmp_path / "cell.png", color_by="stress", **SMALL)
+    rgb = _pixels(tmp_path / "cell.png")
+    black = ((rgb.max(axis=2) < 80) & (np.ptp(rgb, axis=2) < 20)).mean()
+    assert black > 0.02, black          # the cell's black edges (0.004 without: bar title)
+    s = _scene(box=False)
+    render.snapshot(s, tmp_path / "no_facets.png", **SMALL)
+    s.add_facets([[-2e-3, -2e-3, -1e-3], [1e-2, -2e-3, -1e-3], [-2e-3, 1e-2, -1e-3]],
+                 [[0, 1, 2]], m)
+    render.snapshot(s, tmp_path / "facets.png", facet_opacity=1.0, **SMALL)
+    render.snapshot(s, tmp_path / "hidden.png", facets=False, **SMALL)
+    a, b, c = (_pixels(tmp_path / f) for f in ("no_facets.png", "facets.png", "hidden.png"))
+    assert np.any(a != b, axis=2).mean() > 0.02
+    np.testing.assert_array_equal(a, c)
+
+
 def test_snapshots_on_the_scene_schedule(tmp_path):
     s = _scene()
     snaps = render.Snapshots(s, tmp_path / "pics", every=3, color_by="velocity", **SMALL)
