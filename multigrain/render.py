@@ -970,11 +970,10 @@ class Snapshots:
         The scene drawn.
     folder : str or os.PathLike
         Output folder, created if missing.
-    every : int, optional
-        Without `manager`: a picture after every ``every``-th step of the
-        scene (registered with :meth:`dem_core.Scene.add_callback`). With
-        `manager`: every ``every`` coupling windows. Default 1 without a
-        manager.
+    every : int
+        Without `manager` (required): a picture after every ``every``-th step
+        of the scene (registered with :meth:`dem_core.Scene.add_callback`).
+        With `manager`: every ``every`` coupling windows (or give `interval`).
     color_by, fields, unit, clim, network, pressure, mesh, mesh_color_by, camera, zoom,
     window_size, ... :
         As :func:`snapshot`; `network` may be a flow participant, whose
@@ -1055,7 +1054,10 @@ class Snapshots:
             if interval is not None:
                 raise ValueError("interval (seconds) needs a manager; a scene schedule counts "
                                  "steps (every)")
-            self.every = chk.integer("every", 1 if every is None else every, lo=1)
+            if every is None:
+                raise ValueError("give every (a picture every N steps of the scene), got "
+                                 "every=None")
+            self.every = chk.integer("every", every, lo=1)
             self.schedule = None
             scene.add_callback(self, every=self.every)
         else:

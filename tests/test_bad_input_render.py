@@ -118,15 +118,17 @@ def test_nothing_to_draw(tmp_path):
 
 
 @pytest.mark.parametrize("kwargs, error, match", [
+    (dict(), ValueError, r"give every \(a picture every N steps of the scene\), got every=None"),
     (dict(every=0), ValueError, r"every"),
     (dict(every=2.5), TypeError, r"every"),
-    (dict(interval=1.0), ValueError, r"interval \(seconds\) needs a manager"),
-    (dict(color_by="speed"), ValueError, r"unknown color_by field 'speed'"),
-    (dict(prefix=""), ValueError, r"prefix must be a non-empty file stem"),
-    (dict(extension=".gif"), ValueError, r"extension must be one of \.png.*'\.gif'"),
-    (dict(colour_by="velocity"), TypeError, r"unknown option 'colour_by' of Snapshots"),
+    (dict(interval=1.0, every=1), ValueError, r"interval \(seconds\) needs a manager"),
+    (dict(every=1, color_by="speed"), ValueError, r"unknown color_by field 'speed'"),
+    (dict(every=1, prefix=""), ValueError, r"prefix must be a non-empty file stem"),
+    (dict(every=1, extension=".gif"), ValueError, r"extension must be one of \.png.*'\.gif'"),
+    (dict(every=1, colour_by="velocity"), TypeError, r"unknown option 'colour_by' of Snapshots"),
     (dict(manager=object(), every=1), TypeError, r"manager must be a coupling.manager"),
-    (dict(window_size=(1, 1)), ValueError, r"window_size must be two integers"),
+    (dict(every=1, window_size=(1, 1)), ValueError, r"window_size must be two integers"),
+    (dict(every=None, manager="m"), TypeError, r"manager must be a coupling.manager"),
 ])
 def test_snapshots_arguments(scene, tmp_path, kwargs, error, match):
     with pytest.raises(error, match=match):
@@ -136,7 +138,7 @@ def test_snapshots_arguments(scene, tmp_path, kwargs, error, match):
 
 def test_snapshots_of_not_a_scene(tmp_path):
     with pytest.raises(TypeError, match=r"scene must be a dem_core.Scene, got str"):
-        render.Snapshots("scene.h5", tmp_path)
+        render.Snapshots("scene.h5", tmp_path, every=1)
 
 
 def test_missing_pyvista_says_how_to_install(scene, tmp_path, monkeypatch):
@@ -175,3 +177,20 @@ def test_cli_view(scene, tmp_path, monkeypatch, capsys, args, match):
     assert exit_info.value.code == 2
     message = capsys.readouterr().err
     assert re.search(match, message, re.DOTALL), message
+
+
+@pytest.mark.parametrize("kwargs, match", [
+    (dict(), r"give exactly one of every \(windows\) and interval \(seconds\) with a manager, "
+             r"got every=None, interval=None"),
+    (dict(every=2, interval=0.1), r"give exactly one of every.*every=2, interval=0.1"),
+    (dict(interval=-1.0), r"interval"),
+])
+def test_snapshots_manager_schedule(tmp_path, kwargs, match):
+    from coupling.manager import CouplingManager
+
+    s = Scene()
+    s.add_spheres([[0, 0, 0]], 1e-3, Material(1e7, 0.3, 2500.0, 0.5))
+    manager = CouplingManager([s], [], window=1e-4)
+    with pytest.raises(ValueError, match=match):
+        render.Snapshots(s, tmp_path, manager=manager, **kwargs)
+    assert not manager.writers
