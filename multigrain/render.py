@@ -44,8 +44,10 @@ views (``"xy"``, ``"xz"``, ``"yz"``, ...) or an explicit camera position
 
 Off-screen rendering needs no X server: VTK renders through EGL or OSMesa
 (Mesa's software renderer) when no display is set; ``.ci/run`` installs the
-Debian packages it needs. pyvista is imported when the first picture is made;
-without it an ``ImportError`` says how to install it.
+Debian packages it needs, and without any of them
+:class:`OffscreenUnavailableError` names them (where VTK alone would crash).
+pyvista is imported when the first picture is made; without it an
+``ImportError`` says how to install it.
 
 This module is the one place besides the command line that knows every
 package (it draws DEM scenes, pore networks and FEM meshes); the physics
@@ -63,8 +65,8 @@ import numpy as np
 
 from coupling.io.atomic import atomic_write
 
-__all__ = ["NoDisplayError", "PARTICLE_FIELDS", "Snapshots", "display_available",
-           "offscreen_problem", "snapshot", "view"]
+__all__ = ["NoDisplayError", "OffscreenUnavailableError", "PARTICLE_FIELDS", "Snapshots",
+           "display_available", "offscreen_problem", "snapshot", "view"]
 
 log = logging.getLogger("multigrain")
 
@@ -191,14 +193,25 @@ _OFFSCREEN_WINDOWS = (
 )
 
 
+class OffscreenUnavailableError(RuntimeError):
+    """No library for off-screen rendering (EGL, OSMesa) loads on a machine without a display."""
+
+
+_INSTALL_HINT = ("on Debian or Ubuntu: `apt-get install libegl1 libegl-mesa0 libgl1-mesa-dri` "
+                 "(Mesa's EGL and its software renderer), or `apt-get install libosmesa6`")
+
+
 def _choose_offscreen_window() -> None:
     """Without a display, point VTK at an off-screen window it can open.
 
-    VTK (9.4 and later) tries X first, which fails with a warning on a machine
-    without a display, then EGL, then OSMesa. Where no display exists and the
-    user has not chosen (``VTK_DEFAULT_OPENGL_WINDOW`` unset), the first of
-    :data:`_OFFSCREEN_WINDOWS` whose libraries load is set for this process;
-    if none loads, VTK's own search runs and reports what is missing.
+    VTK (9.4 and later) loads its GL libraries at run time and tries X first,
+    which fails with a warning on a machine without a display, then EGL, then
+    OSMesa. Where no display exists and the user has not chosen
+    (``VTK_DEFAULT_OPENGL_WINDOW`` unset), the first of
+    :data:`_OFFSCREEN_WINDOWS` whose libraries load is set for this process.
+    If none loads, :class:`OffscreenUnavailableError` is raised here: VTK
+    itself would crash the process (a segmentation fault, seen on a Debian
+    machine without any GL library).
     """
     if (display_available() or os.environ.get("VTK_DEFAULT_OPENGL_WINDOW")
             or not sys.platform.startswith("linux")):
@@ -214,19 +227,24 @@ def _choose_offscreen_window() -> None:
         os.environ["VTK_DEFAULT_OPENGL_WINDOW"] = window
         log.debug("no display: VTK renders off-screen with %s", window)
         return
+    tried = "; ".join(" + ".join(libraries) for libraries, _ in _OFFSCREEN_WINDOWS)
+    raise OffscreenUnavailableError(
+        f"cannot render off-screen: there is no display (DISPLAY is not set) and none of the "
+        f"off-screen GL libraries loads (tried {tried}); install them, {_INSTALL_HINT}")
 
 
 def _pyvista():
-    """Import pyvista, or an ImportError that says how to get it."""
-    _choose_offscreen_window()
+    """Import pyvista (and choose VTK's off-screen window), or an ImportError that says
+    how to get it; :class:`OffscreenUnavailableError` without a display or a GL library."""
     try:
         import pyvista
     except ImportError as error:
         raise ImportError(
             f"3-D pictures need pyvista, which is not importable here ({error}); install it "
             "with `pip install pyvista` (a dependency of multigrain: `pip install -e .`); "
-            "off-screen rendering on Linux also needs Mesa's EGL or OSMesa (Debian: "
-            "`apt-get install libegl1 libegl-mesa0 libgl1-mesa-dri libosmesa6`)") from error
+            f"off-screen rendering on Linux also needs Mesa's EGL or OSMesa, {_INSTALL_HINT}"
+        ) from error
+    _choose_offscreen_window()
     return pyvista
 
 

@@ -194,3 +194,18 @@ def test_snapshots_manager_schedule(tmp_path, kwargs, match):
     with pytest.raises(ValueError, match=match):
         render.Snapshots(s, tmp_path, manager=manager, **kwargs)
     assert not manager.writers
+
+
+def test_no_offscreen_library_is_a_clear_error(scene, tmp_path, monkeypatch):
+    """Without a display and without EGL or OSMesa, an error names the packages (VTK
+    itself would crash the process)."""
+    monkeypatch.setattr(sys, "platform", "linux")
+    for name in ("DISPLAY", "WAYLAND_DISPLAY", "VTK_DEFAULT_OPENGL_WINDOW"):
+        monkeypatch.delenv(name, raising=False)
+    monkeypatch.setattr(render, "_OFFSCREEN_WINDOWS",
+                        ((("libEGL_missing.so.1",), "vtkEGLRenderWindow"),))
+    with pytest.raises(render.OffscreenUnavailableError,
+                       match=r"none of the off-screen GL libraries loads \(tried "
+                             r"libEGL_missing.so.1\).*apt-get install libegl1 libegl-mesa0"):
+        render.snapshot(scene, tmp_path / "out.png", **SMALL)
+    assert "OffscreenUnavailableError" in render.offscreen_problem()

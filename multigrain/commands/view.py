@@ -65,6 +65,7 @@ def main(parser: argparse.ArgumentParser, namespace: argparse.Namespace) -> int:
     except render.NoDisplayError:
         parser.error(f"no display to open a window on (DISPLAY is not set); render "
                      f"off-screen instead: multigrain view {namespace.file} --screenshot OUT.png")
-    except (ValueError, TypeError, OSError, ImportError) as error:
+    except (ValueError, TypeError, OSError, ImportError, render.OffscreenUnavailableError) \
+            as error:
         parser.error(str(error))
     return 0
