@@ -1088,7 +1088,7 @@ class Snapshots:
 
     def _title(self) -> str:
         if self.title is None:
-            return f"t = {self.scene.time:.6g} s"
+            return f"t = {self.scene.time:.4g} s"
         return self.title(self.scene) if callable(self.title) else self.title
 
     def __call__(self, _obj=None) -> str:
