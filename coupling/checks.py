@@ -98,7 +98,7 @@ def real_scalar(name: str, value, *, lo=None, hi=None, lo_open: bool = False, hi
     value : int, float, NumPy real scalar or 0-d array of one
         Not a bool, complex number or string.
     lo, hi : float, optional
-        Bounds; ``lo_open`` / ``hi_open`` exclude them.
+        Bounds, in the value's unit (``unit``) [unit]; ``lo_open`` / ``hi_open`` exclude them.
     unit : str
         SI unit shown after the bound (``"m"``; with ``terse`` also in
         brackets after "a real number").

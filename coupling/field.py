@@ -110,9 +110,11 @@ class ExchangeProtocol(Protocol):
 
     fields: Mapping[str, Any]
 
-    def read(self, name: str) -> np.ndarray: ...
+    def read(self, name: str) -> np.ndarray:
+        """A copy of field ``name`` (needs ``"r"`` access)."""
 
-    def write(self, name: str, values) -> None: ...
+    def write(self, name: str, values) -> None:
+        """Set field ``name`` from another solver (needs ``"w"`` access)."""
 
 
 @runtime_checkable
@@ -145,10 +147,14 @@ class Participant(Protocol):
     name: str
     exchange: ExchangeProtocol
 
-    def max_dt(self) -> float: ...
+    def max_dt(self) -> float:
+        """Stability limit of the next step [s], > 0 (``math.inf``: none)."""
 
-    def step(self, dt: float) -> None: ...
+    def step(self, dt: float) -> None:
+        """Advance by ``dt`` [s], ``0 < dt <= max_dt()``, from the values last written."""
 
-    def save_state(self) -> dict: ...
+    def save_state(self) -> dict:
+        """The state as a state tree that shares no mutable data with the solver."""
 
-    def load_state(self, s: dict) -> None: ...
+    def load_state(self, s: dict) -> None:
+        """Continue from ``s`` (from :meth:`save_state`), bit for bit."""

@@ -92,7 +92,7 @@ class BondParameters:
     shear_strength : float
         Shear cohesion tau_c [Pa], > 0 (``inf``: unbreakable in shear).
     radius_factor : float
-        lambda: bond radius ``r_b = lambda min(r_i, r_j)``, > 0.
+        lambda [-]: bond radius ``r_b = lambda min(r_i, r_j)``, > 0.
     friction : float or None
         Coulomb coefficient added to the shear strength under compression;
         default: that of the pair's materials.
@@ -217,13 +217,16 @@ class BondState:
 
     @property
     def n(self) -> int:
+        """Number of bonds, intact and broken."""
         return self.bond_i.shape[0]
 
     @property
     def n_intact(self) -> int:
+        """Number of intact bonds."""
         return int(np.count_nonzero(self.state == 0))
 
     def arrays(self) -> dict[str, np.ndarray]:
+        """Every attribute array by name (the arrays themselves, not copies)."""
         return {f.name: getattr(self, f.name) for f in fields(self)}
 
     def append(self, **values: np.ndarray) -> None:

@@ -189,7 +189,7 @@ class PeriodicScene(Scene):
     verlet_distance : float, optional
         Verlet margin [m]; default 0.3 × the smallest radius.
     gravity : (3,) array_like
-        Default zero.
+        Gravitational acceleration [m/s^2]; default zero.
 
     Notes
     -----

@@ -89,9 +89,11 @@ class ClumpState:
 
     @property
     def n(self) -> int:
+        """Number of clumps."""
         return self.mass.shape[0]
 
     def arrays(self) -> dict[str, np.ndarray]:
+        """Every attribute array by name (the arrays themselves, not copies)."""
         return {f.name: getattr(self, f.name) for f in fields(self)}
 
     def clump_of(self, n_particles: int) -> np.ndarray:
@@ -115,7 +117,9 @@ def mass_properties(centers, radii, density, resolution=160):
     Parameters
     ----------
     centers : (k, 3) ndarray
+        Member centres [m].
     radii : (k,) ndarray
+        Member radii [m].
     density : float
         [kg/m^3].
     resolution : int
@@ -125,7 +129,8 @@ def mass_properties(centers, radii, density, resolution=160):
     Returns
     -------
     mass, center, tensor, exact : float, (3,), (3, 3), bool
-        ``exact`` is False when the voxel integration was used.
+        Mass [kg], centre of mass [m], inertia tensor [kg m^2]; ``exact`` is False
+        when the voxel integration was used.
     """
     centers = np.asarray(centers, np.float64)
     radii = np.asarray(radii, np.float64)

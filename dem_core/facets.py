@@ -89,13 +89,16 @@ class FacetState:
 
     @property
     def n(self) -> int:
+        """Number of facets (triangles)."""
         return self.triangles.shape[0]
 
     @property
     def n_meshes(self) -> int:
+        """Number of meshes (rigid groups of facets)."""
         return self.mesh_center.shape[0]
 
     def arrays(self) -> dict[str, np.ndarray]:
+        """Every attribute array by name (the arrays themselves, not copies)."""
         return {f.name: getattr(self, f.name) for f in fields(self)}
 
 

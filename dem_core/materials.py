@@ -186,9 +186,11 @@ class Material:
 
     @property
     def shear_ratio(self) -> float:
+        """Shear/normal stiffness ratio ``ks/kn`` [-] of the linear law: ``stiffness_ratio``, else ``poisson``."""
         return float(self.poisson if self.stiffness_ratio is None else self.stiffness_ratio)
 
     def to_dict(self) -> dict:
+        """The parameters as a plain dict (field name to value)."""
         return asdict(self)
 
 

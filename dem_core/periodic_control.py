@@ -57,7 +57,7 @@ def stress_strain_control(scene, target_stress, stress_mask, *, velocity_gradien
     tolerance : float
         Relative stress error of the stop criterion, in (0, 1).
     unbalanced : float
-        Unbalanced-force threshold of the stop criterion, > 0.
+        Threshold of the unbalanced force ratio [-] of the stop criterion, > 0.
     max_steps : int
         Most steps (>= 1).
     dt : float, optional

@@ -98,7 +98,7 @@ def face_pressures(scene, box: int = 0) -> np.ndarray:
     Returns
     -------
     ndarray, shape (6,)
-        :math:`p_w = -F_w\cdot n_w / A_a` in face order ``x_lo, x_hi, y_lo, y_hi, z_lo, z_hi``
+        [Pa] :math:`p_w = -F_w\cdot n_w / A_a` in face order ``x_lo, x_hi, y_lo, y_hi, z_lo, z_hi``
         (:data:`coupling.box.FACES`), with :math:`F_w` the force of the spheres on wall
         :math:`w` in the last step, :math:`n_w` its inward normal and :math:`A_a` the current
         area of a face normal to its axis. The mean of the two faces of an axis is
@@ -575,7 +575,7 @@ def radius_growth_compaction(scene, pressure, *, box=0, max_multiplier=1.001, fi
     tolerance : float
         Relative tolerance of the mean wall pressure, in (0, 1).
     unbalanced : float
-        Threshold of :meth:`Scene.unbalanced_force`, > 0.
+        Threshold of :meth:`Scene.unbalanced_force` [-], > 0.
     max_steps : int
         Most steps.
     dt : float, optional

@@ -82,9 +82,11 @@ class ParticleState:
 
     @property
     def n(self) -> int:
+        """Number of particles."""
         return self.radius.shape[0]
 
     def arrays(self) -> dict[str, np.ndarray]:
+        """Every attribute array by name (the arrays themselves, not copies)."""
         return {f.name: getattr(self, f.name) for f in fields(self)}
 
     def append(self, **values: np.ndarray) -> None:
@@ -119,12 +121,15 @@ class WallState:
 
     @property
     def n(self) -> int:
+        """Number of walls."""
         return self.point.shape[0]
 
     def arrays(self) -> dict[str, np.ndarray]:
+        """Every attribute array by name (the arrays themselves, not copies)."""
         return {f.name: getattr(self, f.name) for f in fields(self)}
 
     def append(self, **values: np.ndarray) -> None:
+        """Append rows; ``values`` must hold every attribute with matching length."""
         for f in fields(self):
             old = getattr(self, f.name)
             new = np.ascontiguousarray(values[f.name], dtype=old.dtype)
@@ -165,6 +170,7 @@ class ContactState:
     wall_force: np.ndarray = field(default_factory=lambda: _empty((0, 3)))
 
     def arrays(self) -> dict[str, np.ndarray]:
+        """Every attribute array by name (the arrays themselves, not copies)."""
         return {f.name: getattr(self, f.name) for f in fields(self)}
 
 
@@ -420,7 +426,7 @@ def check_finite(where: str, name: str, values: np.ndarray, item: str = "row") -
     name : str
         Item, e.g. ``"particles/position"``.
     values : ndarray, shape (n, ...)
-        Float array whose rows are items (particles, walls, ...).
+        Float array whose rows are items (particles, walls, ...), in any unit [any].
     item : str, optional
         What a row is, e.g. ``"particle"``; the message names the first bad one
         and its value.

@@ -213,7 +213,7 @@ def triaxial_test(scene, confining_pressure, *, box=0, axis="z", axial_strain=0.
         Servo gain of the walls, (0, 1], in the consolidation and of the lateral walls in
         the shear (``1 - stressDamping`` of YADE, see :mod:`dem_core.servo`).
     tolerance, unbalanced : float
-        Stop criteria of the consolidation (:func:`~dem_core.preparation.isotropic_compression`).
+        Stop criteria of the consolidation [-] (:func:`~dem_core.preparation.isotropic_compression`).
     ramp_strain, ramp_time : float, optional
         Ramp of the axial strain rate from 0 to its value over this axial strain (> 0) or this
         simulated time [s] (> 0), at most one of them

@@ -38,7 +38,7 @@ def plane_strain_match(angle: float) -> tuple[float, float]:
     Returns
     -------
     (eta, xi) : tuple of float
-        :math:`\eta = 3\tan\phi/\sqrt{9+12\tan^2\phi}`, :math:`\xi = 3/\sqrt{9+12\tan^2\phi}`
+        Dimensionless [-]: :math:`\eta = 3\tan\phi/\sqrt{9+12\tan^2\phi}`, :math:`\xi = 3/\sqrt{9+12\tan^2\phi}`
         (de Souza Neto et al. 2008, eq. 6.122).
     """
     t = np.tan(angle)

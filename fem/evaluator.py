@@ -116,11 +116,13 @@ class PointGroup:
         return stress, tangent, time.perf_counter() - t0
 
     def commit(self, backup=False):
+        """Commit every point; with ``backup``, return their committed states pickled."""
         for p in self.points:
             p.commit()
         return pickle.dumps(self.save_state()) if backup else None
 
     def rollback(self):
+        """Discard the trial state of every point."""
         for p in self.points:
             p.rollback()
 
@@ -131,9 +133,11 @@ class PointGroup:
             self.commit()
 
     def measures(self):
+        """The scalar measures of each point, one dict per point."""
         return [p.measures() for p in self.points]
 
     def save_state(self):
+        """The committed state of each point, one state tree per point."""
         return [p.save_state() for p in self.points]
 
     def load_state(self, states):
@@ -165,9 +169,11 @@ class SerialEvaluator:
 
     @property
     def n_points(self) -> int:
+        """Number of Gauss points (0 before :meth:`setup`)."""
         return 0 if self.group is None else len(self.group.points)
 
     def setup(self, factory: Callable, points) -> None:
+        """Make one point per row of ``points`` (n, 3) [m] with ``factory(index, x)``."""
         x = _check_points(points)
         self.group = PointGroup(factory, np.arange(len(x)), x)
 
@@ -188,6 +194,8 @@ class SerialEvaluator:
         return de
 
     def update(self, strain_increments):
+        """Trial update of every point by its strain increment (n, 6) [-]; returns the
+        stresses (n, 6) [Pa] and tangents (n, 6, 6) [Pa]."""
         t0 = time.perf_counter()
         s, d, tc = self._group.update(self._check_increments(strain_increments))
         self.timing["update_wall_s"] += time.perf_counter() - t0
@@ -196,21 +204,27 @@ class SerialEvaluator:
         return s, d
 
     def commit(self) -> None:
+        """Make the trial states of the last :meth:`update` the committed ones."""
         self._group.commit()
 
     def rollback(self) -> None:
+        """Discard the trial states of the last :meth:`update`."""
         self._group.rollback()
 
     def measures(self) -> dict[str, np.ndarray]:
+        """Each scalar measure of the committed states, as an array over the points."""
         return _merge_measures(self._group.measures())
 
     def save_state(self) -> list:
+        """The committed state of every point (a list of state trees)."""
         return self._group.save_state()
 
     def load_state(self, states) -> None:
+        """Load the committed states of :meth:`save_state`, one per point."""
         self._group.load_state(list(states))
 
     def close(self) -> None:
+        """Release the evaluator's resources (nothing here; the Dask cluster or client there)."""
         pass
 
     def __enter__(self):

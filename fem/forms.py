@@ -251,12 +251,12 @@ def strain_voigt(grad: np.ndarray) -> np.ndarray:
     Parameters
     ----------
     grad : ndarray, shape (dim, dim, ...)
-        :math:`\partial u_i / \partial x_j`.
+        :math:`\partial u_i / \partial x_j` [-].
 
     Returns
     -------
     ndarray, shape (n_voigt, ...)
-        2D: :math:`(\varepsilon_{xx}, \varepsilon_{yy}, \gamma_{xy})`;
+        Strain [-]; 2D: :math:`(\varepsilon_{xx}, \varepsilon_{yy}, \gamma_{xy})`;
         3D: :math:`(\varepsilon_{xx}, \varepsilon_{yy}, \varepsilon_{zz}, \gamma_{yz}, \gamma_{xz}, \gamma_{xy})`.
     """
     if grad.shape[0] == 2:

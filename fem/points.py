@@ -159,6 +159,8 @@ class MaterialPoint:
         self._trial: dict | None = None
 
     def update(self, strain_increment):  # pragma: no cover - abstract
+        """Trial state for the Voigt ``strain_increment`` (6,) [-] from the committed state;
+        returns ``(stress (6,) [Pa], tangent (6, 6) [Pa])``."""
         raise NotImplementedError
 
     def commit(self) -> None:

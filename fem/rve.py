@@ -75,11 +75,15 @@ from .points import PointFailure, stress_voigt_to_tensor
 class RVE(Protocol):
     """The micro-model interface (see the module contract)."""
 
-    def solve(self, strain_increment: np.ndarray, dt: float) -> tuple[np.ndarray, np.ndarray]: ...
+    def solve(self, strain_increment: np.ndarray, dt: float) -> tuple[np.ndarray, np.ndarray]:
+        """Apply the Voigt strain increment (6,) [-] over ``dt`` [s]; returns the stress (6,)
+        [Pa] and the tangent (6, 6) [Pa]."""
 
-    def save_state(self) -> dict: ...
+    def save_state(self) -> dict:
+        """The micro state, a state tree."""
 
-    def load_state(self, state: dict) -> None: ...
+    def load_state(self, state: dict) -> None:
+        """Continue from a state of :meth:`save_state`."""
 
 
 def velocity_gradient(strain_increment, dt: float) -> np.ndarray:
@@ -110,12 +114,13 @@ def finite_difference_tangent(rve: RVE, strain_increment, dt: float, state, stre
     ----------
     rve : RVE
     strain_increment : array (6,)
+        Voigt strain increment [-].
     dt : float
         Duration of the increment [s].
     state : object
         Snapshot (``save_state``) the increment starts from.
     stress : array (6,), optional
-        :math:`\sigma(\Delta\varepsilon)` if already known (saves one solve).
+        :math:`\sigma(\Delta\varepsilon)` [Pa] if already known (saves one solve).
     step : float
         Perturbation h of each strain component [-].
 
@@ -177,6 +182,8 @@ class RVEPoint:
         return dict(m()) if callable(m) else {}
 
     def update(self, strain_increment):
+        """Trial solve of the RVE for the Voigt ``strain_increment`` (6,) [-] from the
+        committed state, over :attr:`dt`; returns ``(stress (6,) [Pa], tangent (6, 6) [Pa])``."""
         de = np.asarray(strain_increment, dtype=float)
         if de.shape != (6,):
             raise ValueError(f"strain_increment must have shape (6,), got {de.shape}")
@@ -196,23 +203,28 @@ class RVEPoint:
         return stress, tangent
 
     def commit(self) -> None:
+        """Make the RVE state of the last update the committed one."""
         if self._dirty:
             self._committed = self.rve.save_state()
             self._measures = self._rve_measures()
             self._dirty = False
 
     def rollback(self) -> None:
+        """Return the RVE to the committed state."""
         if self._dirty:
             self.rve.load_state(self._committed)
             self._dirty = False
 
     def measures(self) -> dict[str, float]:
+        """Scalar measures of the committed RVE state (the RVE's ``measures()``, if it has one)."""
         return dict(self._measures)
 
     def save_state(self):
+        """The committed RVE state (a state tree)."""
         return self._committed
 
     def load_state(self, state) -> None:
+        """Load a committed RVE state of :meth:`save_state`."""
         self.rve.load_state(state)
         self._committed = self.rve.save_state()
         self._measures = self._rve_measures()

@@ -247,7 +247,7 @@ class QuasiStaticSolver:
         boundary : str
             Boundary tag.
         value : array (dim,) or callable
-            Constant traction vector, or ``f(points (m, 3)) -> (m, dim)`` at the
+            Constant traction vector [Pa], or ``f(points (m, 3)) -> (m, dim)`` at the
             facet quadrature points.
         proportional : bool, optional
             Scale with the load factor (default) or act fully from the start

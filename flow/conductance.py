@@ -139,7 +139,7 @@ def clamp_conductance(conductance, *, min_ratio=None, max_ratio=None, reference=
     Returns
     -------
     ndarray
-        :math:`\min(\max(g, r_{min} g_{ref}), r_{max} g_{ref})`, a new array.
+        :math:`\min(\max(g, r_{min} g_{ref}), r_{max} g_{ref})` [m³/(Pa s)], a new array.
 
     Notes
     -----
@@ -181,7 +181,7 @@ def yade_global_conductance(length, fluid_volume, solid_surface, viscosity, *,
     viscosity : float
         :math:`\mu` [Pa s], > 0.
     permeability_factor : float
-        :math:`\kappa`, > 0.
+        :math:`\kappa` [-], > 0.
 
     Returns
     -------

@@ -610,6 +610,7 @@ class FlowParticipant:
     # -- protocol ------------------------------------------------------------------------
     @property
     def n_factorizations(self) -> int:
+        """Factorisations of the pressure matrix so far, summed over all networks."""
         current = self.solver.n_factorizations if self.solver is not None else 0
         return self._factorizations_before + current
 

@@ -108,6 +108,7 @@ def facet_normals(tri):
     Returns
     -------
     ndarray, shape (n_facets, 3)
+        Unit normals [-].
 
     Notes
     -----

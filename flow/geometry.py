@@ -94,7 +94,7 @@ def solid_angle(u, v, w):
     Parameters
     ----------
     u, v, w : ndarray, shape (..., 3)
-        Edge vectors from the apex (any length, not coplanar).
+        Edge vectors from the apex, in any length unit [m] (not coplanar).
 
     Returns
     -------
@@ -620,7 +620,8 @@ def throat_hydraulic_radius(position, radius, wall, apex_a, apex_b, facet_area):
     Parameters
     ----------
     position, radius, wall : ndarray, shapes (n, 3, 3), (n, 3), (n, 3)
-        Facet vertices as in :func:`facet_geometry`.
+        Facet vertices as in :func:`facet_geometry`: positions [m], radii [m], wall face
+        index (-1: a sphere).
     apex_a, apex_b : ndarray, shape (n, 3)
         Power centres of the two pores sharing the facet [m].
     facet_area : ndarray, shape (n,)

@@ -166,6 +166,7 @@ class Injection:
         return float(self.filled.sum()) - self.initial_volume
 
     def outlet_reached(self) -> bool:
+        """Whether a saturated pore touches the outlet face (False without an outlet)."""
         return bool(np.any(self.saturated & self.network.boundary[:, self.outlet_face])) \
             if self.outlet_face is not None else False
 

@@ -342,14 +342,17 @@ class PoreNetwork:
 
     @property
     def n_pores(self) -> int:
+        """Number of pores (finite cells of the triangulation)."""
         return self.cells.size
 
     @property
     def n_throats(self) -> int:
+        """Number of throats (facets between two pores)."""
         return self.throats.shape[0]
 
     @property
     def faces(self):
+        """The box face names, ``x_lo`` .. ``z_hi`` (:data:`flow.triangulation.FACES`)."""
         return FACES
 
     def laplacian(self):

@@ -45,7 +45,7 @@ def nested_dissection(adjacency, position, leaf_size=32):
     Parameters
     ----------
     adjacency : scipy.sparse.csr_matrix, shape (n, n)
-        Symmetric sparsity pattern (values ignored).
+        Symmetric sparsity pattern (values ignored) [-].
     position : ndarray, shape (n, 3)
         A point per node [m] (pore centres).
     leaf_size : int
@@ -193,8 +193,9 @@ def factorize(matrix, position=None, backend=None, ordering="metis"):
     Parameters
     ----------
     matrix : sparse matrix, shape (n, n)
+        The matrix, in any unit (e.g. a conductance Laplacian [m³/(Pa s)]).
     position : ndarray, shape (n, 3), optional
-        Node positions for a :func:`nested_dissection` ordering; without them
+        Node positions [m] for a :func:`nested_dissection` ordering; without them
         SuperLU uses its COLAMD ordering (much more fill in 3-D).
     backend : {"auto", "cholmod", "superlu"}, optional
         Default :data:`BACKEND`. ``"auto"`` takes CHOLMOD's supernodal Cholesky
@@ -285,7 +286,7 @@ def reduce_system(lap, fixed, fixed_values, source):
     Parameters
     ----------
     lap : scipy.sparse matrix, shape (n, n)
-        Laplacian.
+        Laplacian [m³/(Pa s)].
     fixed : ndarray of bool, shape (n,)
         Dirichlet nodes.
     fixed_values : ndarray, shape (n,)
@@ -298,7 +299,7 @@ def reduce_system(lap, fixed, fixed_values, source):
     a_uu : csr_matrix
         :math:`\mathsf{L}_{uu}`.
     rhs : ndarray
-        :math:`s_u - \mathsf{L}_{uk} p_k`.
+        :math:`s_u - \mathsf{L}_{uk} p_k` [m³/s].
     a_uk : csr_matrix
         :math:`\mathsf{L}_{uk}` (to rebuild the rhs for new values).
     """

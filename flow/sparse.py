@@ -39,6 +39,7 @@ class ParallelCSR:
     Parameters
     ----------
     matrix : sparse matrix, shape (m, n)
+        The operator, in the unit of its use (e.g. [m²] for a volume-rate operator).
 
     Attributes
     ----------
@@ -67,6 +68,7 @@ class ParallelCSR:
 
     @property
     def nnz(self) -> int:
+        """Number of stored entries of the matrix."""
         return self.matrix.nnz
 
     def __matmul__(self, x):

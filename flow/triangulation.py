@@ -127,14 +127,17 @@ class Triangulation:
 
     @property
     def n_spheres(self) -> int:
+        """Number of (real) spheres."""
         return self.centers.shape[0]
 
     @property
     def n_cells(self) -> int:
+        """Number of cells (tetrahedra), those with fictitious wall vertices included."""
         return self.tetra.shape[0]
 
     @property
     def n_facets(self) -> int:
+        """Number of facets (triangles shared by two cells)."""
         return self.facets.shape[0]
 
 
@@ -314,7 +317,7 @@ def regular_triangulation(centers, radii, lo, hi, *, wall_radius_factor=1e3) -> 
         Box corners [m], ``lo < hi``.
     wall_radius_factor : float
         Radius of the fictitious wall spheres in units of the largest box side
-        (module Notes); > 1.
+        (module Notes) [-]; > 1.
 
     Returns
     -------

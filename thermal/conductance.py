@@ -173,7 +173,7 @@ def gap_conductance(gap, radius_i, radius_j, fluid_conductivity, *, min_gap_rati
     fluid_conductivity : float
         :math:`k_f` [W/(m K)].
     min_gap_ratio : float
-        The gap is clamped to ``min_gap_ratio * R*`` (the integral diverges
+        The gap is clamped to ``min_gap_ratio * R*`` [-] (the integral diverges
         logarithmically at contact, where :func:`contact_conductance` takes over).
 
     Returns

@@ -28,7 +28,7 @@ def detect_contacts(x, r, gap_reach, candidates):
     r : ndarray, shape (n,)
         Radii [m].
     gap_reach : float or None
-        Pairs whose gap is below ``gap_reach`` times the largest radius are kept too
+        Pairs whose gap is below ``gap_reach`` [-] times the largest radius are kept too
         (None: touching pairs only, within the skin).
     candidates : tuple or None
         ``(pairs, x, r)`` of the previous call, reused while no sphere moved or grew

@@ -37,5 +37,6 @@ class Fluid:
 
     @property
     def prandtl(self) -> float:
+        """Prandtl number :math:`c_p \\mu / k` [-]."""
         return self.heat_capacity * self.viscosity / max(self.conductivity, 1e-300)
 

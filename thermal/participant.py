@@ -296,7 +296,7 @@ class ThermalParticipant:
         particle (as the DEM materials), for a contact radius from the normal force
         (needed then; checked whenever given).
     gap_conduction : float or None
-        If given (needs ``fluid``), pairs whose gap is below ``gap_conduction``
+        If given (needs ``fluid``), pairs whose gap is below ``gap_conduction`` [-]
         times the smaller radius conduct through the fluid
         (:func:`thermal.conductance.gap_conductance`). Near pairs are found
         with ``contacts="detect"`` only (the DEM exchange lists touching pairs).
@@ -316,7 +316,7 @@ class ThermalParticipant:
         surface inside each pore.
     stiff_pores : float
         Explicit scheme: the free pores whose own step :math:`C_f/D_f` is below
-        ``stiff_pores`` times the median over the free pores are integrated
+        ``stiff_pores`` [-] times the median over the free pores are integrated
         implicitly (see *Stiff pores* in the module docstring; 0: none; default
         0.3).
     scheme : {"explicit", "implicit"}

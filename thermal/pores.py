@@ -86,10 +86,12 @@ class PoreFields:
 
     @property
     def n_pores(self) -> int:
+        """Number of pores."""
         return self.void_volume.shape[0]
 
     @property
     def n_throats(self) -> int:
+        """Number of throats."""
         return self.throats.shape[0]
 
     @classmethod

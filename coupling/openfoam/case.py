@@ -172,7 +172,7 @@ def run_openfoam(case, program: str, args=(), timeout: float = 600.0, project_di
     args : sequence of str
         Extra arguments (``-case`` is added).
     timeout : float
-        Seconds before the run is killed and :class:`OpenFOAMError` raised.
+        Time [s] before the run is killed and :class:`OpenFOAMError` raised.
     project_dir : str, optional
         ``WM_PROJECT_DIR`` (default :func:`find_project_dir`).
     log_name : str, optional

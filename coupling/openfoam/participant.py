@@ -282,7 +282,7 @@ class OpenFOAMParticipant:
     cfd_dt : float
         Largest OpenFOAM time step [s]; each window uses ``ceil(dt/cfd_dt)`` steps.
     timeout : float
-        Seconds allowed for one DPMFoam run.
+        Time allowed for one DPMFoam run [s].
     write_format : {"ascii", "binary"}
         Template: OpenFOAM's ``writeFormat``.
     keep_times : int
@@ -290,7 +290,7 @@ class OpenFOAMParticipant:
     reference_pressure : float
         Pressure [Pa] at ``reference_point`` (the outlet centre for the template).
     reference_point : (3,) array_like, optional
-        Where the pressure is ``reference_pressure``.
+        Where the pressure is ``reference_pressure`` [m].
     phase : str
         Name of the continuous phase.
     alpha_min : float

@@ -98,10 +98,12 @@ NO_LAW = LawKernels(_no_force, _no_stiffness, _no_dashpots)
 
 
 def _never(row) -> bool:
+    """Default ``has_dashpots``: a law without dashpots."""
     return False
 
 
 def _same(row):
+    """Default ``elastic``: the row itself (nothing to remove)."""
     return row
 
 

@@ -61,6 +61,7 @@ def mix(a, b):
 
 
 def check(m):
+    """Refuse a negative shear/normal stiffness ratio (the default ``poisson`` may be < 0)."""
     if m.stiffness_ratio is None and m.poisson < 0:
         raise ValueError(f"linear law: stiffness ratio (default poisson) must be >= 0, got {m.poisson!r}")
 

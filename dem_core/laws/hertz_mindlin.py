@@ -145,10 +145,12 @@ def critical_dt(m, radius, mass):
 
 
 def has_dashpots(row) -> bool:
+    """Whether the pair has viscous damping (a restitution below 1)."""
     return bool(row[4] > 0)
 
 
 def elastic(row):
+    """A copy of the pair-table row without the viscous damping."""
     row = row.copy()
     row[4] = 0.0
     return row

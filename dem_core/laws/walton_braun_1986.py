@@ -85,6 +85,7 @@ def mix(a, b):
 
 
 def check(m):
+    """Check and store ``contact_time`` (+ restitution) or the direct ``kn, cn, ks, cs``, not both."""
     def store(name, value):
         object.__setattr__(m, name, value)   # frozen dataclass: normalise the given numbers
 
@@ -119,6 +120,7 @@ def critical_dt(m, radius, mass):
 
 
 def has_dashpots(row) -> bool:
+    """Always True: the law is a spring-dashpot."""
     return True
 
 
