@@ -1,0 +1,117 @@
+"""The user guide (``docs/*.md``) runs as written.
+
+Each page's ```python blocks are executed in order, in one namespace (``__name__`` is
+``"__main__"``, as in a script), in an empty temporary folder, with progress bars off and
+matplotlib drawing off-screen. Blocks that are not meant to run carry another fence
+language: ``yade-python`` (YADE scripts), ``bash`` (shell commands) and ``text`` (tables,
+file contents); any other fence, and a fence without a language, is refused.
+
+A block that uses a public API of this distribution that the checkout does not have (listed
+in :data:`REQUIRES`) stops its page there with a skip naming the API, so that the guide can
+describe components installed separately; every other failure fails the test.
+"""
+from __future__ import annotations
+
+import importlib
+import os
+import re
+from pathlib import Path
+
+import pytest
+
+DOCS = Path(__file__).resolve().parents[1] / "docs"
+PAGES = sorted(p.name for p in DOCS.glob("*.md"))
+LANGUAGES = {"python", "yade-python", "bash", "text"}
+#: pages whose blocks take more than a few seconds: run with ``-m slow``
+SLOW = {"fem.md", "yade.md", "openfoam.md"}
+#: (text in a block, module, attribute): the block needs ``module.attribute``
+REQUIRES = [
+    ("multigrain.params", "multigrain", "params"),
+    ("multigrain.output_dir", "multigrain", "output_dir"),
+    ("multigrain.result", "multigrain", "result"),
+    ("Recorder", "coupling.io", "Recorder"),
+    ("read_record", "coupling.io", "read_record"),
+    ("presets", "multigrain.presets", "dem_flow"),
+    ("render", "multigrain.render", "snapshot"),
+]
+
+_FENCE = re.compile(r"^```(.*)$")
+
+
+def blocks(text: str):
+    """``(language, code, line)`` of every fenced block of a Markdown text."""
+    out, lang, start, body = [], None, 0, []
+    for number, line in enumerate(text.splitlines(), 1):
+        m = _FENCE.match(line.strip()) if line.lstrip().startswith("```") else None
+        if m and lang is None:
+            lang, start, body = m.group(1).strip(), number, []
+            indent = len(line) - len(line.lstrip())
+        elif m and m.group(1).strip() == "" and lang is not None:
+            out.append((lang, "\n".join(body) + "\n", start))
+            lang = None
+        elif lang is not None:
+            body.append(line[indent:] if line[:indent].strip() == "" else line)
+    if lang is not None:
+        raise ValueError(f"unclosed ``` block from line {start}")
+    return out
+
+
+def _missing(code: str) -> str | None:
+    """The first API of :data:`REQUIRES` that ``code`` uses and this checkout lacks."""
+    for text, module, attribute in REQUIRES:
+        if text not in code:
+            continue
+        try:
+            mod = importlib.import_module(module)
+        except ImportError:
+            return f"{module} (for {text!r})"
+        if not hasattr(mod, attribute):
+            return f"{module}.{attribute} (for {text!r})"
+    return None
+
+
+def test_guide_has_pages_and_index_links_them():
+    """Every page is linked from the index (a page nobody finds is not part of the guide)."""
+    index = (DOCS / "index.md").read_text(encoding="utf-8")
+    assert len(PAGES) >= 12
+    unlinked = [p for p in PAGES if p != "index.md" and f"({p})" not in index]
+    assert not unlinked, f"pages not linked from docs/index.md: {unlinked}"
+
+
+@pytest.mark.parametrize("page", PAGES)
+def test_fences_have_known_languages(page):
+    """Every fenced block says what it is: python (run), yade-python, bash or text (not run)."""
+    bad = [(line, lang) for lang, _, line in blocks((DOCS / page).read_text(encoding="utf-8"))
+           if lang not in LANGUAGES]
+    assert not bad, f"{page}: blocks with fence languages outside {sorted(LANGUAGES)} at (line, language) {bad}"
+
+
+def test_yade_script_in_the_guide_is_the_file():
+    """The YADE script shown in yade.md is docs/yade/deposition.py (the file that was run by YADE),
+    minus its two header comment lines."""
+    shown = [code for lang, code, _ in blocks((DOCS / "yade.md").read_text(encoding="utf-8"))
+             if lang == "yade-python"]
+    script = (DOCS / "yade" / "deposition.py").read_text(encoding="utf-8").splitlines(keepends=True)
+    body = "".join(line for line in script if not line.startswith("# "))
+    assert len(shown) == 1 and shown[0].strip() == body.strip()
+
+
+def _run_page(page, tmp_path, monkeypatch):
+    monkeypatch.setenv("MPLBACKEND", "Agg")       # a page that plots draws off-screen
+    monkeypatch.chdir(tmp_path)
+    monkeypatch.setenv("MULTIGRAIN_PROGRESS", "0")
+    namespace = {"__name__": "__main__"}
+    for lang, code, line in blocks((DOCS / page).read_text(encoding="utf-8")):
+        if lang != "python":
+            continue
+        missing = _missing(code)
+        if missing:
+            pytest.skip(f"{page} line {line}: needs {missing}, not in this checkout")
+        exec(compile("\n" * line + code, str(DOCS / page), "exec"), namespace)   # page line numbers
+
+
+@pytest.mark.parametrize("page", [pytest.param(p, marks=pytest.mark.slow) if p in SLOW else p
+                                  for p in PAGES])
+def test_page_runs(page, tmp_path, monkeypatch):
+    """Every python block of the page runs, in order, in one namespace."""
+    _run_page(page, tmp_path, monkeypatch)
