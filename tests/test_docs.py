@@ -23,7 +23,7 @@ DOCS = Path(__file__).resolve().parents[1] / "docs"
 PAGES = sorted(p.name for p in DOCS.glob("*.md"))
 LANGUAGES = {"python", "yade-python", "bash", "text"}
 #: pages whose blocks take more than a few seconds: run with ``-m slow``
-SLOW = {"fem.md", "yade.md", "openfoam.md"}
+SLOW = {"fem.md", "yade.md", "openfoam.md", "periodic_triaxial.md"}
 #: (text in a block, module, attribute): the block needs ``module.attribute``
 REQUIRES = [
     ("multigrain.params", "multigrain", "params"),
