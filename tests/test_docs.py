@@ -86,6 +86,12 @@ def test_fences_have_known_languages(page):
     assert not bad, f"{page}: blocks with fence languages outside {sorted(LANGUAGES)} at (line, language) {bad}"
 
 
+def test_blocks_are_found_with_their_languages():
+    """The fence parser sees bare fences, languages and indented (list item) blocks."""
+    text = "a\n```python\nx = 1\n```\n- item\n\n  ```bash\n  ls\n  ```\n```\nplain\n```\n"
+    assert blocks(text) == [("python", "x = 1\n", 2), ("bash", "ls\n", 7), ("", "plain\n", 10)]
+
+
 def test_yade_script_in_the_guide_is_the_file():
     """The YADE script shown in yade.md is docs/yade/deposition.py (the file that was run by YADE),
     minus its two header comment lines."""
