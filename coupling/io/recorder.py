@@ -399,7 +399,8 @@ def plot_record(source, x: str, *ys: str, out=None, logy: bool = False, subplots
     Parameters
     ----------
     source : str, os.PathLike or mapping name -> 1-d array
-        A recorder file (:func:`read_record`; its units label the axes) or columns.
+        A recorder file (:func:`read_record`; its units label the axes) or columns
+        [unit of each column].
     x : str
         Column on the horizontal axis.
     *ys : str
@@ -731,7 +732,8 @@ class Recorder:
         Parameters
         ----------
         **scalars : real number
-            One value per column, e.g. ``rec.add(time=scene.time, unbalanced=f)``:
+            One value per column [unit of each column] (see ``units``), e.g.
+            ``rec.add(time=scene.time, unbalanced=f)``:
             a Python or NumPy real number or a 0-d array (stored as float64).
             ``nan`` means *missing*; columns absent from the row are NaN in it,
             and a new column is NaN in the rows before. The row is written to
@@ -772,7 +774,7 @@ class Recorder:
         Parameters
         ----------
         func : callable(obj) -> mapping column name -> real number, or None
-            Computes the row, e.g. ``lambda s: {"time": s.time, "unbalanced":
+            Computes the row [unit of each column], e.g. ``lambda s: {"time": s.time, "unbalanced":
             s.unbalanced_force()}``; returning None adds no row.
 
         Returns
