@@ -22,7 +22,7 @@ import pytest
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 LIBRARY = ("dem_core", "flow", "thermal", "fem", "coupling", "multigrain")
-MAY_PRINT = {os.path.join("multigrain", "cli.py")}
+MAY_PRINT = {os.path.join("multigrain", "cli.py"), os.path.join("multigrain", "commands", "validate.py")}
 SKIP_DIRS = {"__pycache__", "results", "build", "dist", "node_modules"}
 THIS = os.path.relpath(os.path.abspath(__file__), ROOT)
 

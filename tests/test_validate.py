@@ -1,0 +1,123 @@
+"""``multigrain validate``: the case registry and the report machinery (:mod:`multigrain.validation`).
+
+The report is checked on toy cases registered through :func:`multigrain.validation.register`
+(a trapezoid-rule integral of exp on [0, 1] against e - 1: error ~ h^2 / 12 e ... , exact
+reference), one of them with an impossible tolerance (0: the run fails, exit status 1), one
+that cannot run here and one that crashes, and on one cheap built-in case. Every built-in
+case at its quick size runs in CI's ``multigrain validate --quick`` stage, not here.
+"""
+import csv
+import math
+
+import numpy as np
+import pytest
+
+from multigrain import validation
+from multigrain.cli import main
+from multigrain.validation import Case, Curve, NotRun, Result
+
+PNG = b"\x89PNG\r\n\x1a\n"
+
+
+def _trapezoid(quick):
+    """exp on [0, 1] by the trapezoid rule with n = 2 ... 16 intervals, against e - 1."""
+    sizes, errors = [2, 4, 8, 16], []
+    for n in sizes:
+        x = np.linspace(0.0, 1.0, n + 1)
+        errors.append(abs(np.trapezoid(np.exp(x), x) / (math.e - 1.0) - 1.0))
+    grid = np.linspace(0, 1, 50)
+    return Result(errors[-1], sizes, errors, "intervals",
+                  [Curve(grid, np.exp(grid), "exp", reference=True), Curve(grid[::5], np.exp(grid[::5]), "nodes")],
+                  "x", "exp(x)", "toy case")
+
+
+def _not_here(quick):
+    raise NotRun("not run: ToyFoam not on PATH")
+
+
+def _crash(quick):
+    raise RuntimeError("toy case crashed on purpose")
+
+
+TOYS = [
+    Case("toy_trapezoid", "numpy", "trapezoid rule", "e - 1", "calculus", "rel. error", 1e-3, _trapezoid),
+    Case("toy_impossible", "numpy", "trapezoid rule", "e - 1", "calculus", "rel. error", 0.0, _trapezoid),
+    Case("toy_not_run", "numpy", "toy solver", "none", "none", "rel. error", 1e-3, _not_here),
+    Case("toy_crash", "numpy", "toy solver", "none", "none", "rel. error", 1e-3, _crash),
+]
+
+
+@pytest.fixture
+def toys():
+    for case in TOYS:
+        validation.register(case)
+    yield
+    for case in TOYS:
+        validation.unregister(case.name)
+
+
+def _csv(path):
+    with open(path, newline="") as f:
+        return list(csv.DictReader(f))
+
+
+def test_built_in_cases_cover_every_package():
+    """At least 8 cases; every physics package and the OpenFOAM participant have one; each
+    names its reference with a citation and a positive tolerance."""
+    cases = validation.cases()
+    assert len(cases) >= 8
+    assert {"dem_core", "flow", "thermal", "fem", "coupling.openfoam"} <= {c.package for c in cases}
+    for c in cases:
+        assert c.citation and c.reference and c.compared and c.tolerance > 0, c.name
+    assert {"hertz_impact", "terzaghi_consolidation", "permeability_yade"} <= set(validation.names())
+
+
+def test_report_files_table_and_passing_exit_status(toys, tmp_path, capsys):
+    """A passing case: exit 0, report.md/.html/validation.csv and the case's PNG written, the
+    table printed with its columns; the CSV holds the value, tolerance and convergence."""
+    out = tmp_path / "report"
+    assert main(["validate", "--case", "toy_trapezoid", "--out", str(out)]) == 0
+    printed = capsys.readouterr().out
+    header = printed.splitlines()[0].split()
+    assert header[:3] == ["case", "model", "reference"] and "tolerance" in header and "verdict" in header
+    assert "toy_trapezoid" in printed and "1 passed, 0 failed" in printed
+    for name in ("report.md", "report.html", "validation.csv"):
+        assert (out / name).is_file()
+    assert (out / "toy_trapezoid.png").read_bytes()[:8] == PNG
+    md = (out / "report.md").read_text()
+    assert "| case | model | reference | value | tolerance | verdict | wall time [s] |" in md
+    assert "![toy_trapezoid](toy_trapezoid.png)" in md
+    assert "<img src='toy_trapezoid.png'" in (out / "report.html").read_text()
+    (row,) = _csv(out / "validation.csv")
+    assert row["verdict"] == "pass" and float(row["tolerance"]) == 1e-3
+    errors = [float(e) for e in row["errors"].split()]
+    assert float(row["value"]) == errors[-1] and errors == sorted(errors, reverse=True)
+
+
+def test_failing_error_and_not_run_cases(toys, tmp_path, capsys):
+    """Tolerance 0 fails and a crash is an error (exit status 1, the traceback in the report);
+    a case that cannot run is "not run", neither a pass nor a failure; the others still run."""
+    out = tmp_path / "r"
+    status = main(["validate", "--out", str(out), "--case", "toy_impossible", "toy_crash",
+                   "--case", "toy_not_run", "toy_trapezoid"])
+    assert status == 1
+    printed = capsys.readouterr().out
+    assert "1 passed, 2 failed, 1 not run" in printed
+    rows = {r["case"]: r for r in _csv(out / "validation.csv")}
+    assert [r["verdict"] for r in rows.values()] == ["fail", "error", "not run", "pass"]
+    assert "ToyFoam not on PATH" in rows["toy_not_run"]["message"]
+    md = (out / "report.md").read_text()
+    assert "RuntimeError: toy case crashed on purpose" in md and "Traceback" in md
+    assert not (out / "toy_crash.png").exists() and (out / "toy_impossible.png").is_file()
+    assert main(["validate", "--out", str(out), "--case", "toy_not_run"]) == 0
+
+
+def test_cheap_built_in_case_passes(tmp_path, capsys):
+    """The periodic Hertz lattice at its quick size passes, and its error falls with the
+    strain increment (secant -> tangent modulus)."""
+    out = tmp_path / "lattice"
+    assert main(["validate", "--quick", "--out", str(out), "--case", "periodic_lattice_modulus"]) == 0
+    (row,) = _csv(out / "validation.csv")
+    errors = [float(e) for e in row["errors"].split()]
+    assert row["verdict"] == "pass" and errors == sorted(errors, reverse=True)
+    assert (out / "periodic_lattice_modulus.png").read_bytes()[:8] == PNG
