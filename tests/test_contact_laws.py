@@ -40,11 +40,8 @@ import pytest
 from scipy.integrate import quad
 
 from dem_core import Material, Scene
+from multigrain.validation.contact import collide
 
-#: direction of the line of centres of the sphere–sphere impacts and the wall
-#: normal: oblique, so that every vector component of the kernels is used
-AXIS = np.array([1.0, 2.0, 2.0]) / 3.0
-WALL_NORMAL = np.array([2.0, -1.0, 2.0]) / 3.0
 
 RADIUS = 1e-3           # [m]
 SPEEDS = (0.1, 1.0, 10.0)   # relative normal impact speed [m/s]
@@ -65,35 +62,12 @@ def _sphere_mass(material, radius=RADIUS):
 def _collide(material, v, t_ref, wall_material=None, dt_fraction=DT_FRACTION):
     """Normal impact at relative speed ``v`` [m/s]; returns ``(duration [s], v_out / v)``.
 
-    Two equal spheres of ``material`` approach along :data:`AXIS` with ``±v/2``,
-    or (``wall_material`` given) one sphere hits a wall of normal
-    :data:`WALL_NORMAL` with ``v``. ``t_ref`` (the expected duration) sets the
-    initial gap (5 % of the contact) and the simulated time (1.5 contacts).
+    :func:`multigrain.validation.contact.collide` (the measurement of the module
+    docstring): two equal spheres along an oblique line of centres, or one sphere
+    on an oblique wall, so that every vector component of the kernels is used.
     """
-    scene = Scene(gravity=(0.0, 0.0, 0.0))
-    gap = 0.05 * t_ref * v
-    if wall_material is None:
-        n = AXIS
-        scene.add_spheres([np.zeros(3), -(2.0 * RADIUS + gap) * n], RADIUS, material,
-                          velocity=[-0.5 * v * n, 0.5 * v * n])
-    else:
-        n = WALL_NORMAL
-        scene.add_spheres([(RADIUS + gap) * n], RADIUS, material, velocity=-v * n)
-        scene.add_wall((0.0, 0.0, 0.0), n, wall_material)
-    dt = dt_fraction * scene.critical_dt()
-    n_steps = int(math.ceil((gap / v + 1.5 * t_ref) / dt))
-    scene.run(n_steps, dt, progress=False)
-    p = scene.particles
-    if wall_material is None:
-        gap_end = (p.position[0] - p.position[1]) @ n - 2.0 * RADIUS
-        v_out = (p.velocity[0] - p.velocity[1]) @ n
-    else:
-        gap_end = p.position[0] @ n - RADIUS
-        v_out = p.velocity[0] @ n
-    # the contact is over and the bodies fly apart (no second contact without gravity)
-    assert v_out > 0.0 and gap_end > v_out * dt, (gap_end, v_out)
-    t_out = n_steps * dt - gap_end / v_out
-    return t_out - gap / v, v_out / v
+    out = collide(material, v, t_ref, wall_material, dt_fraction=dt_fraction)
+    return out["duration"], out["restitution"]
 
 
 # --------------------------------------------------------------------- Hertz

@@ -5,6 +5,7 @@ import skfem
 
 from fem import ConvergenceError, DruckerPragerPoint, LinearElasticPoint, QuasiStaticSolver
 from fem.points import PointFailure
+from multigrain.validation.fem_cases import cantilever
 
 E, NU = 1e7, 0.3
 
@@ -52,36 +53,10 @@ def test_patch_test_linear_field_exact(cell, order):
 
 # Timoshenko & Goodier (1970), Theory of Elasticity, sect. 21: cantilever of length L,
 # depth D, fixed at x = 0, parabolic shear P at x = L; plane strain via E' = E/(1-nu^2), nu' = nu/(1-nu).
-L_BEAM, D_BEAM, P_LOAD = 4.0, 1.0, 1e3
-
-
-def timoshenko_displacement(x, y):
-    e, nu = E / (1 - NU ** 2), NU / (1 - NU)
-    inertia = D_BEAM ** 3 / 12
-    ux = -P_LOAD * y / (6 * e * inertia) * ((6 * L_BEAM - 3 * x) * x + (2 + nu) * (y ** 2 - D_BEAM ** 2 / 4))
-    uy = P_LOAD / (6 * e * inertia) * (3 * nu * y ** 2 * (L_BEAM - x) + (4 + 5 * nu) * D_BEAM ** 2 * x / 4
-                                        + (3 * L_BEAM - x) * x ** 2)
-    return np.array([ux, uy])
-
-
-def timoshenko_shear(y):
-    return P_LOAD / (2 * D_BEAM ** 3 / 12) * (D_BEAM ** 2 / 4 - y ** 2)
-
-
 def _cantilever_error(n, cell, order):
-    mesh_cls = skfem.MeshQuad if cell == "quad" else skfem.MeshTri
-    mesh = mesh_cls.init_tensor(np.linspace(0, L_BEAM, 4 * n + 1), np.linspace(-D_BEAM / 2, D_BEAM / 2, n + 1))
-    mesh = mesh.with_boundaries({"clamped": lambda x: np.isclose(x[0], 0), "end": lambda x: np.isclose(x[0], L_BEAM)})
-    s = QuasiStaticSolver(mesh, LinearElasticPoint(E, NU), order=order)
-    s.fix("clamped", value=lambda x: timoshenko_displacement(x[:, 0], x[:, 1]).T)
-    s.traction("end", lambda x: np.column_stack([np.zeros(len(x)), timoshenko_shear(x[:, 1])]))
-    s.solve(1.0)
-    fine = skfem.Basis(mesh, s.element, intorder=2 * order + 4)
-    u_h = np.asarray(fine.interpolate(s.displacement_dofs))
-    xq = np.asarray(fine.global_coordinates())
-    err = u_h - timoshenko_displacement(xq[0], xq[1])
-    norm = timoshenko_displacement(xq[0], xq[1])
-    return np.sqrt(((err ** 2).sum(axis=0) * fine.dx).sum() / ((norm ** 2).sum(axis=0) * fine.dx).sum())
+    """Relative L2 displacement error of the cantilever on a 4n x n mesh of linear elastic
+    points (:func:`multigrain.validation.fem_cases.cantilever`, E = 1e7 Pa, nu = 0.3)."""
+    return cantilever(n, LinearElasticPoint(E, NU), cell, order)[1]
 
 
 @pytest.mark.parametrize("cell,order,rate", [("quad", 1, 2.0), ("quad", 2, 3.0), ("tri", 2, 3.0)])

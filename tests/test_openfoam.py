@@ -15,6 +15,7 @@ from coupling.openfoam import (OpenFOAMError, OpenFOAMNotFoundError, OpenFOAMPar
                                ergun_pressure_gradient, find_project_dir, openfoam_available, run_openfoam,
                                terminal_velocity)
 from coupling.openfoam.lagrangian import read_field, read_positions, write_cloud
+from multigrain.validation.openfoam_cases import fixed_bed as _fixed_bed
 
 needs_openfoam = pytest.mark.skipif(not openfoam_available(), reason="OpenFOAM (DPMFoam + WM_PROJECT_DIR) is not "
                                     "installed; CI installs it with apt-get install -y openfoam")
@@ -115,15 +116,6 @@ def test_missing_openfoam_is_a_clear_error(tmp_path):
 
 
 # ------------------------------------------------------------------ real OpenFOAM
-def _fixed_bed(d, eps_target, h, n_layers, seed=0):
-    """Particles at random positions, the same number in every cell: a uniform fluid fraction."""
-    vp = math.pi / 6 * d ** 3
-    n_cell = int(round((1 - eps_target) * h ** 3 / vp))
-    rng = np.random.default_rng(seed)
-    x = np.concatenate([np.array([i, j, k]) * h + rng.uniform(0.02 * h, 0.98 * h, (n_cell, 3))
-                        for k in range(n_layers) for j in range(2) for i in range(2)])
-    return x, 1 - n_cell * vp / h ** 3
-
 
 @needs_openfoam
 @pytest.mark.parametrize("dp", [20.0, 80.0, 200.0])

@@ -16,6 +16,7 @@ import numpy as np
 import pytest
 
 from flow import PoreNetwork
+from multigrain.validation.thermal_cases import yade_rod
 from thermal import Fluid, ThermalParticipant, models
 from thermal.conductance import (contact_conductance, ranz_marshall_nusselt, tavassoli_nusselt,
                                  wakao_kaguei_nusselt, yade_hertz_contact_radius)
@@ -34,14 +35,9 @@ TIMES = sorted(float(t) for t in ROD["models"]["default"]["snapshots"])
 
 def rod(**kw):
     """YADE's rod: 166 spheres in the 1 x 0.008 x 0.008 m box, at 400 K, the end spheres
-    held at 300 K (YADE holds them: its x faces touch no sphere, the ends are 2 mm away)."""
-    xyz = np.loadtxt(DATA / "conduction_rod" / "rod_spheres.txt")
-    th = ThermalParticipant(xyz[:, :3], xyz[:, 3], [0, 0, 0], SETUP["box"][3:],
-                            density=SETUP["rho"], heat_capacity=SETUP["cp"],
-                            conductivity=SETUP["k"], temperature=T0, **kw)
-    th.set_face_temperature("x_lo", TB, nearest=True)
-    th.set_face_temperature("x_hi", TB, nearest=True)
-    return th
+    held at 300 K (YADE holds them: its x faces touch no sphere, the ends are 2 mm away);
+    :func:`multigrain.validation.thermal_cases.yade_rod`."""
+    return yade_rod(**kw)[0]
 
 
 def fourier(t, diffusivity, terms=400):
