@@ -12,10 +12,9 @@ import pytest
 
 from coupling import CouplingManager
 from coupling.openfoam import (OpenFOAMError, OpenFOAMNotFoundError, OpenFOAMParticipant, drag_coefficient,
-                               ergun_pressure_gradient, find_project_dir, openfoam_available, run_openfoam,
-                               terminal_velocity)
+                               ergun_pressure_gradient, find_project_dir, openfoam_available, run_openfoam)
 from coupling.openfoam.lagrangian import read_field, read_positions, write_cloud
-from multigrain.validation.openfoam_cases import fixed_bed as _fixed_bed
+from multigrain.validation.openfoam_cases import fixed_bed as _fixed_bed, settling
 
 needs_openfoam = pytest.mark.skipif(not openfoam_available(), reason="OpenFOAM (DPMFoam + WM_PROJECT_DIR) is not "
                                     "installed; CI installs it with apt-get install -y openfoam")
@@ -152,19 +151,8 @@ def test_fixed_bed_pressure_drop_vs_ergun(tmp_path, dp):
 
 
 def _settling(tmp_path, law, windows, **kw):
-    from dem_core import Material, Scene
-
-    d, rp, rho, mu, h = 0.5e-3, 2500.0, 1000.0, 1e-3, 0.02
-    of = OpenFOAMParticipant(tmp_path / "settle", 1, box=((0, 0, 0), (3 * h, 3 * h, 5 * h)), cells=(3, 3, 5),
-                             density=rho, viscosity=mu, phase="water", drag=law, cfd_dt=2e-3, **kw)
-    scene = Scene(gravity=(0.0, 0.0, -9.81))
-    # soft (contact-free anyway) material: a DEM step of ~2e-4 s, ~20 sub-steps per window
-    scene.add_spheres([[1.5 * h, 1.5 * h, 4.5 * h]], d / 2, Material(1e3, 0.3, rp, 0.3))
-    couplings = [("dem", "position", "openfoam", "position"), ("dem", "velocity", "openfoam", "velocity"),
-                 ("dem", "radius", "openfoam", "radius"), ("openfoam", "fluid_force", "dem", "external_force")]
-    m = CouplingManager([scene, of], couplings, window=4e-3)
-    m.run(n_windows=windows, progress=False)
-    return scene, of, terminal_velocity(law, d, rp, rho, mu)
+    """The settling bead of :func:`multigrain.validation.openfoam_cases.settling`."""
+    return settling(tmp_path, law, windows, **kw)
 
 
 @needs_openfoam

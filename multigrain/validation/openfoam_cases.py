@@ -1,6 +1,6 @@
-r"""Validation case of the OpenFOAM participant (``coupling.openfoam``): Ergun's fixed bed.
+r"""Validation cases of the OpenFOAM participant (``coupling.openfoam``).
 
-Air is driven by an inlet pressure through a fixed bed of 1 mm spheres that
+``openfoam_ergun_bed``: air is driven by an inlet pressure through a fixed bed of 1 mm spheres that
 fills a column (2 x 2 x 6 cells of 1 cm, fluid fraction 0.45, the same number
 of particles in every cell) with DPMFoam. The pressure drop that Ergun's
 equation gives at the superficial velocity read back from OpenFOAM is compared
@@ -10,12 +10,20 @@ with the imposed one; the error falls as the flow reaches its steady state
 .. math:: \frac{\Delta p}{H} = 150\frac{\mu (1-\varepsilon)^2}{\varepsilon^3 d^2} U_s
     + 1.75\frac{\rho (1-\varepsilon)}{\varepsilon^3 d} U_s^2
 
-Needs DPMFoam on ``PATH`` (``coupling.openfoam.openfoam_available``); else the
-case is reported as not run.
+``openfoam_settling``: a 0.5 mm glass bead settling in water (Re ~ 35), DEM and
+DPMFoam two-way coupled through :class:`coupling.CouplingManager` (the fluid force
+on the bead from the drag law, the bead's momentum source in the fluid), reaches
+the drag law's terminal velocity (:func:`coupling.openfoam.terminal_velocity`);
+the error falls as the transient dies out (the sequence: coupling windows).
+
+Both need DPMFoam on ``PATH`` (``coupling.openfoam.openfoam_available``); else
+they are reported as not run.
 
 References
 ----------
 .. [1] Ergun, S. (1952). Fluid flow through packed columns. Chem. Eng. Prog. 48:89-94.
+.. [2] Wen, C. Y., Yu, Y. H. (1966). Mechanics of fluidization. Chem. Eng. Prog. Symp.
+       Ser. 62:100-111; Schiller, L., Naumann, A. (1933). Z. Ver. Dtsch. Ing. 77:318.
 """
 from __future__ import annotations
 
@@ -79,3 +87,63 @@ register(Case(
     citation="Ergun, S. (1952). Fluid flow through packed columns. Chem. Eng. Prog. 48:89-94.",
     compared="|dp_Ergun / dp - 1|",
     tolerance=0.05, run=_ergun_bed))
+
+
+# ---------------------------------------------------------------- settling
+WINDOW = 4e-3                    # coupling window [s]
+
+
+def settling(folder, law, windows, record=None, **options):
+    """A 0.5 mm glass bead (2500 kg/m^3) released at rest in water in a 3 x 3 x 5 column
+    of 2 cm cells, DEM (soft contact-free material, ~20 steps per window) and DPMFoam
+    coupled for ``windows`` windows of :data:`WINDOW`; ``record`` (a list) receives
+    ``(time [s], vertical velocity [m/s])`` after every DEM step. ``options`` go to
+    :class:`~coupling.openfoam.OpenFOAMParticipant`. Returns ``(scene, participant,
+    terminal velocity of the drag law [m/s])``."""
+    from coupling import CouplingManager
+    from coupling.openfoam import OpenFOAMParticipant, terminal_velocity
+    from dem_core import Material, Scene
+
+    d, rp, rho, mu, h = 0.5e-3, 2500.0, 1000.0, 1e-3, 0.02
+    of = OpenFOAMParticipant(f"{folder}/settle", 1, box=((0, 0, 0), (3 * h, 3 * h, 5 * h)), cells=(3, 3, 5),
+                             density=rho, viscosity=mu, phase="water", drag=law, cfd_dt=2e-3, **options)
+    scene = Scene(gravity=(0.0, 0.0, -9.81))
+    scene.add_spheres([[1.5 * h, 1.5 * h, 4.5 * h]], d / 2, Material(1e3, 0.3, rp, 0.3))
+    if record is not None:
+        scene.add_callback(lambda s: record.append((s.time, float(s.particles.velocity[0, 2]))))
+    couplings = [("dem", "position", "openfoam", "position"), ("dem", "velocity", "openfoam", "velocity"),
+                 ("dem", "radius", "openfoam", "radius"), ("openfoam", "fluid_force", "dem", "external_force")]
+    m = CouplingManager([scene, of], couplings, window=WINDOW)
+    m.run(n_windows=windows, progress=False)
+    return scene, of, terminal_velocity(law, d, rp, rho, mu)
+
+
+def _settling(quick: bool) -> Result:
+    from coupling.openfoam import openfoam_available
+
+    if not openfoam_available():
+        raise NotRun("not run: DPMFoam not on PATH (OpenFOAM is not installed)")
+    windows = 16 if quick else 24
+    record = []
+    with tempfile.TemporaryDirectory(prefix="multigrain-validate-") as folder:
+        _, _, vt = settling(folder, "wen_yu", windows, record)
+    data = np.array(record)
+    time, speed = data[:, 0], -data[:, 1]
+    sizes = list(range(4, windows + 1, 4))
+    errors = [abs(speed[np.searchsorted(time, n * WINDOW * (1 - 1e-9))] / vt - 1.0) for n in sizes]
+    return Result(errors[-1], sizes, errors, "coupling windows", [
+        Curve([0.0, time[-1] * 1e3], [vt * 1e3] * 2, "terminal velocity of the Wen-Yu law", reference=True),
+        Curve(time[::4] * 1e3, speed[::4] * 1e3, "multigrain DEM + DPMFoam")],
+        "time [ms]", "settling speed [mm/s]",
+        f"0.5 mm glass bead in water, Wen-Yu drag, {windows} windows of {WINDOW * 1e3:g} ms: "
+        f"{speed[-1] * 1e3:.4g} mm/s against {vt * 1e3:.4g} mm/s")
+
+
+register(Case(
+    name="openfoam_settling", package="coupling.openfoam",
+    model="DEM + OpenFOAMParticipant (DPMFoam) two-way coupled by the CouplingManager: one settling bead",
+    reference="terminal velocity of the drag law (Wen-Yu / Schiller-Naumann)",
+    citation=("Wen, Yu (1966), Chem. Eng. Prog. Symp. Ser. 62:100; Schiller, Naumann (1933), "
+              "Z. Ver. Dtsch. Ing. 77:318."),
+    compared="|v / v_terminal - 1|",
+    tolerance=0.03, run=_settling))
