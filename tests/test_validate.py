@@ -121,3 +121,11 @@ def test_cheap_built_in_case_passes(tmp_path, capsys):
     errors = [float(e) for e in row["errors"].split()]
     assert row["verdict"] == "pass" and errors == sorted(errors, reverse=True)
     assert (out / "periodic_lattice_modulus.png").read_bytes()[:8] == PNG
+
+
+def test_list_names_every_case_and_runs_none(tmp_path, capsys, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    assert main(["validate", "--list"]) == 0
+    lines = capsys.readouterr().out.splitlines()
+    assert [line.split()[0] for line in lines] == validation.names()
+    assert not (tmp_path / "validation").exists()

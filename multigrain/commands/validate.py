@@ -1,4 +1,4 @@
-"""``multigrain validate [--quick] [--out DIR] [--case NAME ...]``: the validation report.
+"""``multigrain validate [--quick] [--out DIR] [--case NAME ...] [--list]``: the validation report.
 
 Runs the validation cases of :mod:`multigrain.validation` (all, or the named
 ones) and writes ``DIR/report.md``, ``DIR/report.html``, ``DIR/validation.csv``
@@ -7,6 +7,7 @@ tolerance, verdict, wall time). Exit status 0 when no case fails, 1 when one
 fails or errs (a case that cannot run here, such as OpenFOAM without its
 solver, is reported as not run and does not fail), 2 for a bad command line
 (an unknown case name, which lists the valid ones; an ``--out`` that is a file).
+``--list`` prints the cases and runs none.
 """
 from __future__ import annotations
 
@@ -27,7 +28,9 @@ def add_arguments(parser) -> None:
     parser.add_argument("--out", metavar="DIR", default="validation",
                         help="output folder (created; default: ./validation)")
     parser.add_argument("--case", metavar="NAME", nargs="+", action="extend", default=None,
-                        help="run only these cases (repeatable); default: all")
+                        help="run only these cases (repeatable; --list names them); default: all")
+    parser.add_argument("--list", action="store_true",
+                        help="list the cases (name, package, reference) and exit")
 
 
 def main(parser, namespace) -> int:
@@ -36,6 +39,10 @@ def main(parser, namespace) -> int:
     from multigrain import validation
     from multigrain.validation import report
 
+    if namespace.list:
+        for case in validation.cases():
+            print(f"{case.name:28s} {case.package:18s} {case.reference}")
+        return 0
     out = namespace.out
     if not out:
         parser.error("argument --out: expected a folder, got an empty string")

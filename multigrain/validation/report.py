@@ -155,6 +155,7 @@ def plot_case(outcome: Outcome, path: str) -> None:
         from matplotlib.ticker import NullFormatter
 
         right.xaxis.set_minor_formatter(NullFormatter())
+        right.set_xticks(sizes, [f"{s:g}" for s in sizes])
     right.set_xlabel(r.size_label)
     right.set_ylabel(case.compared, fontsize=8)
     right.set_title(f"convergence: {outcome.verdict}", fontsize=9)
