@@ -213,7 +213,8 @@ def _linear_restitution(quick: bool) -> Result:
                   f"two spheres, kn = {KN:g} N/m, cn = {CN:g} N s/m, 1 m/s: restitution "
                   f"{last['restitution']:.5f} (analytical {ref['restitution']:.5f}), contact time "
                   f"{last['duration']:.5g} s (analytical {ref['duration']:.5g} s); the dashpot's "
-                  "half-step lag makes the error first order in dt")
+                  "half-step lag bounds the error by c dt / m* (first order in dt); within that bound it "
+                  "varies with the fraction of a step at which the contact ends")
 
 
 register(Case(
