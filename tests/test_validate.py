@@ -1,7 +1,7 @@
 """``multigrain validate``: the case registry and the report machinery (:mod:`multigrain.validation`).
 
 The report is checked on toy cases registered through :func:`multigrain.validation.register`
-(a trapezoid-rule integral of exp on [0, 1] against e - 1: error ~ h^2 / 12 e ... , exact
+(the trapezoid rule on exp over [0, 1] against e - 1, whose error falls as h^2: an exact
 reference), one of them with an impossible tolerance (0: the run fails, exit status 1), one
 that cannot run here and one that crashes, and on one cheap built-in case. Every built-in
 case at its quick size runs in CI's ``multigrain validate --quick`` stage, not here.
