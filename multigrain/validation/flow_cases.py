@@ -190,3 +190,45 @@ register(Case(
               "tests/data/yade/permeability_walls/results.json."),
     compared="max rel. error of k",
     tolerance=2e-4, run=_permeability_yade))
+
+
+# ------------------------------------------------- coupled DEM + PFV oedometer
+#: the coupled study, an example of the repository (an installed copy without examples/ has none)
+OEDOMETER = pathlib.Path(__file__).resolve().parents[2] / "examples" / "oedometer_consolidation.py"
+
+
+def _oedometer(quick: bool) -> Result:
+    import importlib.util
+
+    from flow import terzaghi
+
+    if not OEDOMETER.is_file():
+        raise NotRun(f"not run: the study {OEDOMETER} not found (a source checkout has it)")
+    spec = importlib.util.spec_from_file_location("oedometer_consolidation", OEDOMETER)
+    study = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(study)
+    res = study.run(t_end=2.0)
+    checks = [0.05, 0.1, 0.2, 0.3, 0.5, 0.7, 1.0, 1.5]
+    errors = []
+    for t in checks:
+        i = study.at(res, t)
+        expected = terzaghi.degree(res["time_factor"][i])[0]
+        errors.append(abs(res["U"][i] - expected) / expected)
+    t_ref = np.linspace(0.0, 2.0, 200)
+    return Result(max(errors), checks, errors, "time factor T (one coupled run)", [
+        Curve(t_ref, terzaghi.degree(t_ref), "Terzaghi (1943)", reference=True),
+        Curve(res["time_factor"][::20], res["U"][::20], "multigrain DEM + PFV oedometer")],
+        "time factor T = c_v t / H^2", "degree of consolidation U",
+        f"examples/oedometer_consolidation.py: {study.N_SPHERES} spheres, c_v predicted from the "
+        f"measured k and drained modulus (nothing fitted); Skempton B {res['skempton']:.3f}; "
+        "value = the largest relative error of U at T = 0.05 ... 1.5")
+
+
+register(Case(
+    name="terzaghi_oedometer", package="flow",
+    model="DEM skeleton + compressible PFV (FlowParticipant) coupled in an oedometer (the example study)",
+    reference="Terzaghi's degree of consolidation with c_v from the measured k and M",
+    citation=("Terzaghi, K. (1943). Theoretical Soil Mechanics. Wiley, ch. XIII; Biot, M. A. "
+              "(1941), J. Appl. Phys. 12:155."),
+    compared="max |U / U_Terzaghi - 1| for T in [0.05, 1.5]",
+    tolerance=0.1, run=_oedometer, quick=False))
