@@ -85,9 +85,10 @@ import signal
 import socket
 import subprocess
 import sys
-import threading
 import time
 from dataclasses import dataclass, field
+
+from coupling.scheduler import probe_scheduler
 
 from .study import PARAMS_FILE, RESULTS_FILE, RUN_ENV, convert, declared_params
 
@@ -499,78 +500,6 @@ def _check_address(address: str) -> None:
     if not colon or not host or not (port.isdigit() and 1 <= int(port) <= 65535):
         raise BatchError(f"scheduler address {address!r} needs a host and a port in "
                          f"[1, 65535] ('tcp://host:8786')")
-
-
-def _tcp_refused(address: str, timeout: float) -> bool:
-    """Whether a plain TCP connection to a ``tcp://host:port`` address is refused now."""
-    scheme, _, rest = address.partition("://")
-    host, _, port = rest.rpartition(":")
-    if scheme != "tcp" or not port.isdigit():
-        return False
-    try:
-        with socket.create_connection((host.strip("[]"), int(port)), timeout=min(timeout, 2.0)):
-            return False
-    except ConnectionRefusedError:
-        return True
-    except OSError:
-        return False
-
-
-def probe_scheduler(address: str, timeout: float) -> None:
-    """Raise ConnectionError unless a Dask scheduler answers at `address` within `timeout` s.
-
-    The Dask handshake and an ``identity`` request run in a thread with an
-    event loop of its own under a deadline, so that a peer that accepts the
-    connection and stays silent gives a time-out rather than a hang.
-
-    Raises
-    ------
-    ConnectionError
-        Naming the address, the time-out and what happened (refused, silent,
-        not a scheduler).
-    """
-    import asyncio
-
-    head = f"cannot reach the Dask scheduler at {address!r} within {timeout:g} s: "
-    if _tcp_refused(address, timeout):           # distributed would retry until the time-out
-        raise ConnectionError(head + "nothing listens there (connection refused)")
-    from distributed.comm import connect   # imported here: not within the time-out
-
-    outcome: dict = {}
-
-    async def identity():
-        comm = await connect(address, timeout=timeout)
-        try:
-            await comm.write({"op": "identity", "reply": True})
-            return await comm.read()
-        finally:
-            comm.abort()
-
-    def probe():
-        try:
-            outcome["reply"] = asyncio.run(asyncio.wait_for(identity(), timeout))
-        except BaseException as exc:               # noqa: BLE001 - reported in the caller
-            outcome["error"] = exc
-
-    thread = threading.Thread(target=probe, name=f"probe {address}", daemon=True)
-    thread.start()
-    thread.join(timeout + 5.0)
-    if thread.is_alive():
-        raise ConnectionError(head + "the connection attempt did not return")
-    error = outcome.get("error")
-    if isinstance(error, (TimeoutError, asyncio.TimeoutError)):
-        raise ConnectionError(head + "no answer (nothing listening that accepts the "
-                              "connection, or a silent peer: not a scheduler, or a stalled "
-                              "one)")
-    if error is not None:
-        text = f"{type(error).__name__}: {error}"
-        if "refused" in text.lower():
-            text = "nothing listens there (connection refused)"
-        raise ConnectionError(head + text)
-    reply = outcome.get("reply")
-    kind = reply.get("type") if isinstance(reply, dict) else None
-    if not (isinstance(kind, str) and kind.endswith("Scheduler")):
-        raise ConnectionError(head + f"it answered, but is not a Dask scheduler ({kind or reply!r})")
 
 
 # --- the summary -------------------------------------------------------------------------------

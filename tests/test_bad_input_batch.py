@@ -131,7 +131,7 @@ def test_silent_scheduler_times_out(tmp_path, capsys):
             conn.close()
         server.close()
     assert re.search(rf"cannot reach the Dask scheduler at 'tcp://127\.0\.0\.1:{port}' within "
-                     r"0\.5 s: no answer", err), err
+                     r"0\.5 s: it accepts connections but gave no Dask handshake", err), err
 
 
 def test_a_folder_in_use_by_a_live_batch_is_refused(tmp_path, capsys):
