@@ -33,6 +33,11 @@ and the type of a dispatcher is only equal to itself within one process: with
 plain ``cache=True`` such a kernel is compiled again, and a new cache entry
 written, in every process. :func:`kernel` fixes this with
 :class:`StableFunctionCache`; see there for what the key holds.
+
+Compilation notice
+------------------
+Importing this module installs :func:`coupling.progress.install_compile_notice`: the
+first kernel compiled for want of a cached version says so once per process.
 """
 from __future__ import annotations
 
@@ -88,6 +93,11 @@ def _configure_cache() -> None:
 
 
 _configure_cache()
+
+# the first compilation of a cached kernel in a process says so (coupling.progress)
+from .progress import install_compile_notice  # noqa: E402
+
+install_compile_notice()
 
 JIT = dict(cache=True, nogil=True)
 # Holds the GIL while it runs (the flow kernels that never released it).

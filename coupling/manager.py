@@ -104,6 +104,7 @@ import numpy as np
 
 from .io.checkpoint import CheckpointError, check_tree, read_checkpoint, write_checkpoint
 from .io.timeseries import TimeSeries
+from .progress import bar as _progress_bar
 
 log = logging.getLogger("coupling")
 
@@ -967,7 +968,9 @@ class CouplingManager:
             End time [s]; the run stops at the first window end ``>= t_end``
             (windows are never shortened, so restarts stay bit for bit).
         progress : bool
-            Show a progress bar over windows (tqdm, on stderr).
+            Show a progress bar over windows (tqdm, on stderr) where
+            :mod:`coupling.progress` allows it (stderr a terminal,
+            ``MULTIGRAIN_PROGRESS`` not 0).
         callback : callable(manager), optional
             Called after each window, once its writers have run.
 
@@ -1006,10 +1009,7 @@ class CouplingManager:
             t_end = _real("t_end", t_end, "seconds")
             n = max(0, math.ceil((t_end - self.time) / self.window - 1e-9))
         self._check_window(n)
-        bar = None
-        if progress and n > 1:
-            from tqdm.auto import tqdm
-            bar = tqdm(total=n, unit="window", mininterval=0.5, leave=False)
+        bar = _progress_bar(n, unit="window", progress=progress) if n > 1 else None
         t_start = _time.perf_counter()
         try:
             for _ in range(n):

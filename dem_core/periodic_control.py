@@ -41,7 +41,7 @@ def _default_rate(scene, pressure):
 
 def stress_strain_control(scene, target_stress, stress_mask, *, velocity_gradient=None, tolerance=0.01,
                           unbalanced=0.01, max_steps, dt=None, gain=0.3, max_strain_rate=None,
-                          check_every=20, keep_running=False, progress=False) -> dict:
+                          check_every=20, keep_running=False, progress=True) -> dict:
     r"""Drive a periodic cell with any mix of prescribed ``L_ab`` and target stresses ``sigma_ab``.
 
     Parameters
@@ -74,7 +74,7 @@ def stress_strain_control(scene, target_stress, stress_mask, *, velocity_gradien
         servo and ``L`` on (e.g. to shear at constant lateral stress afterwards).
     progress : bool
         Show a progress bar (tqdm) over ``max_steps``, with the current relative
-        stress error.
+        stress error, where :mod:`coupling.progress` allows it (stderr a terminal).
 
     Returns
     -------
@@ -163,7 +163,8 @@ def stress_strain_control(scene, target_stress, stress_mask, *, velocity_gradien
 
 
 def periodic_isotropic_compression(scene, pressure, *, tolerance=0.01, unbalanced=0.01, max_steps,
-                                   dt=None, gain=0.3, max_strain_rate=None, check_every=20) -> dict:
+                                   dt=None, gain=0.3, max_strain_rate=None, check_every=20,
+                                   progress=True) -> dict:
     r"""Compress a periodic cell isotropically to the mean pressure ``pressure`` (PeriIsoCompressor).
 
     The three normal components are servo-controlled to :math:`\sigma = -p\,I`
@@ -188,4 +189,5 @@ def periodic_isotropic_compression(scene, pressure, *, tolerance=0.01, unbalance
     p = float(pressure)
     return stress_strain_control(scene, -p * np.eye(3), np.eye(3, dtype=bool), tolerance=tolerance,
                                  unbalanced=unbalanced, max_steps=max_steps, dt=dt, gain=gain,
-                                 max_strain_rate=max_strain_rate, check_every=check_every)
+                                 max_strain_rate=max_strain_rate, check_every=check_every,
+                                 progress=progress)

@@ -37,6 +37,7 @@ import numbers
 import numpy as np
 
 from coupling.box import FACES, FaceList
+from coupling.progress import bar as progress_bar
 
 from . import _checks as chk
 
@@ -125,11 +126,8 @@ def _box_walls(scene, box) -> FaceList:
 
 
 def _progress_bar(progress: bool, total: int, desc: str):
-    if not progress:
-        return None
-    from tqdm.auto import tqdm
-
-    return tqdm(total=total, unit="step", desc=desc, mininterval=0.5, leave=False)
+    """The bar of a preparation loop (:func:`coupling.progress.bar`), or None."""
+    return progress_bar(total, desc, progress=progress)
 
 
 # --------------------------------------------------------------------------- measures
@@ -247,7 +245,8 @@ def gravity_deposition(scene, *, max_steps, dt=None, unbalanced=0.01, kinetic=1e
     check_every : int
         Steps between two checks of the criteria (each costs about one step).
     progress : bool
-        Show a progress bar.
+        Show a progress bar where :mod:`coupling.progress` allows it (stderr a
+        terminal, ``MULTIGRAIN_PROGRESS`` not 0).
 
     Returns
     -------
@@ -399,7 +398,8 @@ def isotropic_compression(scene, pressure, *, box=0, rate=None, tolerance=0.01,
         While all pressures are within tolerance, the unbalanced force is
         computed every ``check_every`` steps.
     progress : bool
-        Show a progress bar.
+        Show a progress bar where :mod:`coupling.progress` allows it (stderr a
+        terminal, ``MULTIGRAIN_PROGRESS`` not 0).
 
     Returns
     -------

@@ -46,6 +46,7 @@ from coupling._jit import get_num_threads, set_num_threads
 from coupling.box import AXES as _AXES, FACES as _FACES, FaceList
 from coupling.exchange import Exchange
 from coupling.field import Field
+from coupling.progress import bar as _progress_bar
 
 from . import _checks as chk
 from . import materials as mat
@@ -1155,7 +1156,9 @@ class Scene(ExtensionsMixin):
             is already there); steps are never shortened, so the end time is
             reached or passed by less than one step.
         progress : bool
-            Show a progress bar over steps (tqdm, on stderr) for 100 steps or more.
+            Show a progress bar over steps (tqdm, on stderr) for 100 steps or more,
+            where :mod:`coupling.progress` allows it (stderr a terminal,
+            ``MULTIGRAIN_PROGRESS`` not 0).
         callback : callable(scene), optional
             Called after every step (the steps then run one at a time); for
             callbacks every N steps use :meth:`add_callback`.
@@ -1190,9 +1193,8 @@ class Scene(ExtensionsMixin):
         interval = self.time_stepper.interval if adaptive else None
         self._external_dirty = True
         bar = None
-        if progress and n_steps >= 100 and not until_time:
-            from tqdm.auto import tqdm
-            bar = tqdm(total=n_steps, unit="step", mininterval=0.5, leave=False)
+        if n_steps >= 100 and not until_time:
+            bar = _progress_bar(n_steps, progress=progress)
         done = 0
         try:
             while True:

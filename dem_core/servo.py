@@ -492,12 +492,15 @@ class BoxServo:
         for w in self.ids:
             self.scene.walls.velocity[w] = 0.0
 
-    def step(self, n_steps: int = 1, dt=None) -> None:
+    def step(self, n_steps: int = 1, dt=None, *, progress: bool = True) -> None:
         """Advance ``n_steps`` steps of ``dt`` [s] (default the scene's), the servo acting every
-        ``servo_every``; the walls stop afterwards."""
+        ``servo_every``; the walls stop afterwards. ``progress``: a progress bar for 100 steps
+        or more, where :mod:`coupling.progress` allows it (stderr a terminal)."""
         n_steps = _count("n_steps", n_steps)
         dt = _time_step(self.scene, dt)
         rate_max = self.rate_limit()
+        progress = chk.flag("progress", progress)
+        bar = _progress_bar(progress, n_steps, "servo") if n_steps >= 100 else None
         done = 0
         try:
             while done < n_steps:
@@ -505,8 +508,12 @@ class BoxServo:
                 self.update(k * dt, rate_max)
                 self.scene.run(k, dt, progress=False)
                 done += k
+                if bar is not None:
+                    bar.update(k)
         finally:
             self.stop()
+            if bar is not None:
+                bar.close()
 
     def attach(self, every: int = 1) -> None:
         """Run the servo as a scene callback after every ``every``-th step (interval
@@ -554,7 +561,7 @@ def _count_growth_as_displacement(scene, growth: float) -> None:
 
 def radius_growth_compaction(scene, pressure, *, box=0, max_multiplier=1.001, final_max_multiplier=1.00001,
                              interval=10, tolerance=0.01, unbalanced=0.01, max_steps, dt=None,
-                             progress=False) -> dict:
+                             progress=True) -> dict:
     r"""Compact a box of spheres to the isotropic wall ``pressure`` by growing (or shrinking)
     all radii, the walls fixed (YADE's ``TriaxialStressController(internalCompaction=True)``).
 
@@ -582,7 +589,8 @@ def radius_growth_compaction(scene, pressure, *, box=0, max_multiplier=1.001, fi
         Time step [s]; default the scene's (checked against the critical step after every
         growth, since larger spheres are heavier and stiffer).
     progress : bool
-        Progress bar.
+        Show a progress bar where :mod:`coupling.progress` allows it (stderr a
+        terminal, ``MULTIGRAIN_PROGRESS`` not 0).
 
     Returns
     -------

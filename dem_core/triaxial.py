@@ -177,7 +177,7 @@ def triaxial_test(scene, confining_pressure, *, box=0, axis="z", axial_strain=0.
                   inertial_number=1e-3, friction=None, record_every=100, output=None,
                   consolidation_steps=200_000, max_steps=2_000_000, dt=None, gain=0.5,
                   tolerance=0.01, unbalanced=0.01, ramp_strain=None, ramp_time=None,
-                  zero_velocities=False, progress=False) -> dict:
+                  zero_velocities=False, progress=True) -> dict:
     r"""Drained triaxial compression: isotropic consolidation to :math:`\sigma_3`, then axial
     compression at constant lateral stress :math:`\sigma_3`.
 
@@ -224,6 +224,9 @@ def triaxial_test(scene, confining_pressure, *, box=0, axis="z", axial_strain=0.
         contacts) keep the speed the compression gave them, which may trigger candidate-list
         rebuilds; zeroing them also stops the contact-carrying spheres, an artificial
         perturbation of a static packing.
+    progress : bool
+        Show progress bars of both stages where :mod:`coupling.progress` allows it
+        (stderr a terminal, ``MULTIGRAIN_PROGRESS`` not 0).
 
     Returns
     -------

@@ -54,7 +54,7 @@ def settled_packing(seed=3):
     m = Material(YOUNG, POISSON, DENSITY, FRICTION)
     scene.add_spheres(centers, radii, m)
     scene.add_box((0, 0, 0), hi, m)
-    gravity_deposition(scene, max_steps=300_000, progress=False)
+    gravity_deposition(scene, max_steps=300_000)          # a progress bar on a terminal
     x, r = scene.particles.position, scene.particles.radius
     top = float((x[:, 2] + r).max())
     return x.copy(), r.copy(), np.zeros(3), np.array([WIDTH, WIDTH, top])

@@ -40,6 +40,9 @@ import numpy as np
 import skfem
 from skfem import FacetBasis, asm, condense, solve as sk_solve
 
+from coupling.checks import flag
+from coupling.progress import bar as progress_bar
+
 from . import forms
 from .evaluator import CopyFactory, SerialEvaluator
 from .points import PointFailure
@@ -413,7 +416,7 @@ class QuasiStaticSolver:
 
     def solve(self, load_factor: float = 1.0, n_steps: int = 1, tol: float = 1e-10, max_iter: int = 25,
               min_increment: float | None = None, callback: Callable | None = None,
-              predictor: bool = False, acceleration: int = 0) -> list[StepReport]:
+              predictor: bool = False, acceleration: int = 0, progress: bool = True) -> list[StepReport]:
         r"""Advance the load factor to `load_factor` in `n_steps` equal steps.
 
         Parameters
@@ -445,6 +448,10 @@ class QuasiStaticSolver:
             :math:`\gamma = \arg\min \|f_k - \Delta F \gamma\|` over the free
             DOFs, with :math:`f_k = K^{-1} R(u_k)` the Newton correction and
             :math:`\Delta U, \Delta F` the differences of the last iterates.
+        progress : bool, optional
+            Show a progress bar over the load factor for ``n_steps > 1``, where
+            :mod:`coupling.progress` allows it (stderr a terminal,
+            ``MULTIGRAIN_PROGRESS`` not 0).
 
         Returns
         -------
@@ -476,6 +483,7 @@ class QuasiStaticSolver:
             raise ValueError(f"acceleration must be an integer >= 0 (Anderson depth), got {acceleration!r}")
         if callback is not None and not callable(callback):
             raise TypeError(f"callback must be callable(solver, report) or None, got {type(callback).__name__}")
+        progress = flag("progress", progress)
         self.check_supports()
         nominal = (load_factor - self.load_factor) / n_steps
         if min_increment is None:
@@ -486,39 +494,48 @@ class QuasiStaticSolver:
         dlam = nominal
         done = []
         failed: list = []
-        while self.load_factor < load_factor * (1 - 1e-14) - 1e-300:
-            dlam = min(dlam, load_factor - self.load_factor)
-            lam = self.load_factor + dlam
-            guess = None
-            if predictor and self._last_increment is not None:
-                du_prev, dlam_prev = self._last_increment
-                guess = self.displacement_dofs + (dlam / dlam_prev) * du_prev
-            try:
-                u, de, stress, residuals = self._attempt(lam, tol, max_iter, guess, int(acceleration))
-            except _StepFailed as exc:
-                self.evaluator.rollback()
-                failed.append(exc.residuals)
-                if dlam / 2 < min_increment:
-                    raise ConvergenceError(
-                        f"Newton failed at load factor {lam:.6g} with increment {dlam:.3g} "
-                        f"(<{2 * min_increment:.3g} after halving): {exc.reason}; the solver is "
-                        f"still at load factor {self.load_factor:.6g}") from None
-                dlam /= 2
-                continue
-            self.evaluator.commit()
-            self._last_increment = (u - self.displacement_dofs, dlam)
-            self.displacement_dofs = u
-            self.strain = self.strain + de
-            self.stress = stress
-            self.load_factor = lam if abs(lam - load_factor) > 1e-12 * abs(load_factor) else float(load_factor)
-            report = StepReport(self.load_factor, dlam, len(residuals) - 1, residuals, len(failed), failed)
-            failed = []
-            self.reports.append(report)
-            done.append(report)
-            if callback is not None:
-                callback(self, report)
-            if report.iterations <= max(1, max_iter // 2):   # easy step: grow back towards nominal
-                dlam = min(2 * dlam, nominal)
+        start = self.load_factor
+        bar = (progress_bar(load_factor - start, "load steps", unit="", progress=progress)
+               if n_steps > 1 else None)
+        try:
+            while self.load_factor < load_factor * (1 - 1e-14) - 1e-300:
+                dlam = min(dlam, load_factor - self.load_factor)
+                lam = self.load_factor + dlam
+                guess = None
+                if predictor and self._last_increment is not None:
+                    du_prev, dlam_prev = self._last_increment
+                    guess = self.displacement_dofs + (dlam / dlam_prev) * du_prev
+                try:
+                    u, de, stress, residuals = self._attempt(lam, tol, max_iter, guess, int(acceleration))
+                except _StepFailed as exc:
+                    self.evaluator.rollback()
+                    failed.append(exc.residuals)
+                    if dlam / 2 < min_increment:
+                        raise ConvergenceError(
+                            f"Newton failed at load factor {lam:.6g} with increment {dlam:.3g} "
+                            f"(<{2 * min_increment:.3g} after halving): {exc.reason}; the solver is "
+                            f"still at load factor {self.load_factor:.6g}") from None
+                    dlam /= 2
+                    continue
+                self.evaluator.commit()
+                self._last_increment = (u - self.displacement_dofs, dlam)
+                self.displacement_dofs = u
+                self.strain = self.strain + de
+                self.stress = stress
+                self.load_factor = lam if abs(lam - load_factor) > 1e-12 * abs(load_factor) else float(load_factor)
+                report = StepReport(self.load_factor, dlam, len(residuals) - 1, residuals, len(failed), failed)
+                failed = []
+                self.reports.append(report)
+                done.append(report)
+                if callback is not None:
+                    callback(self, report)
+                if report.iterations <= max(1, max_iter // 2):   # easy step: grow back towards nominal
+                    dlam = min(2 * dlam, nominal)
+                if bar is not None:
+                    bar.update(self.load_factor - start - bar.n)
+        finally:
+            if bar is not None:
+                bar.close()
         return done
 
     # ------------------------------------------------------------------ output

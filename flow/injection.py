@@ -57,6 +57,8 @@ from __future__ import annotations
 import numpy as np
 import scipy.sparse as sp
 
+from coupling.progress import bar as progress_bar
+
 from ._checks import real_number
 from .network import PoreNetwork, open_components
 from .solver import factorize, reduce_system
@@ -273,7 +275,7 @@ class Injection:
                     self.overflow_volume += excess
         raise RuntimeError("overflow cascade did not terminate")  # pragma: no cover
 
-    def run(self, n_steps=None, dt=None, *, t_end=None, stop_at_outlet=True, progress=False,
+    def run(self, n_steps=None, dt=None, *, t_end=None, stop_at_outlet=True, progress=True,
             callback=None):
         """Take ``n_steps`` steps of ``dt`` [s], or step until ``t_end`` [s]; stop earlier
         when the outlet is reached (if ``stop_at_outlet``) or no dry pore is reachable.
@@ -289,7 +291,9 @@ class Injection:
         stop_at_outlet : bool
             Stop once a saturated pore touches the outlet face.
         progress : bool
-            Show a progress bar (tqdm, on stderr) over steps or over time.
+            Show a progress bar (tqdm, on stderr) over steps or over time where
+            :mod:`coupling.progress` allows it (stderr a terminal,
+            ``MULTIGRAIN_PROGRESS`` not 0).
         callback : callable(injection), optional
             Called after every step.
 
@@ -323,11 +327,8 @@ class Injection:
             t_end = real_number(t_end, "t_end", "s")
         if callback is not None and not callable(callback):
             raise TypeError(f"callback must be callable(injection), got {callback!r}")
-        bar = None
-        if progress:
-            from tqdm.auto import tqdm
-            bar = tqdm(total=int(n_steps) if n_steps is not None else max(t_end - self.time, 0.0),
-                       unit="step" if n_steps is not None else "s", mininterval=0.5, leave=False)
+        bar = progress_bar(int(n_steps) if n_steps is not None else max(t_end - self.time, 0.0), "injection",
+                           unit="step" if n_steps is not None else "s", progress=progress)
         done = 0
         try:
             while (done < n_steps if n_steps is not None else self.time < t_end * (1.0 - 1e-12)) \

@@ -85,8 +85,10 @@ def test_porosity_with_a_box_is_refused():
         s.porosity((0, 0, 0), (0.005, 0.005, 0.005))
 
 
-def test_stress_strain_control_progress_bar(capsys):
-    """``progress=True`` shows a tqdm bar on stderr (nothing on stdout); default: no bar."""
+def test_stress_strain_control_progress_bar(capsys, monkeypatch):
+    """``progress=True`` shows a tqdm bar on stderr (nothing on stdout; forced onto pytest's
+    pipe by ``MULTIGRAIN_PROGRESS=1``), ``progress=False`` none."""
+    monkeypatch.setenv("MULTIGRAIN_PROGRESS", "1")
     c, r = random_cloud((0, 0, 0), (SIDE,) * 3, n=50, radius_range=(0.8e-3, 1.2e-3), seed=3)
     for progress in (False, True):
         s = PeriodicScene(np.diag([SIDE] * 3), damping=0.3)
