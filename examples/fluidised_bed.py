@@ -25,6 +25,7 @@ import numpy as np
 
 from coupling import CouplingManager
 from coupling.openfoam import OpenFOAMParticipant, ergun_minimum_fluidisation_velocity, openfoam_missing
+from multigrain import presets
 
 SMOKE = os.environ.get("MULTIGRAIN_SMOKE") == "1"
 
@@ -94,8 +95,7 @@ def main():
                              density=AIR_DENSITY, viscosity=AIR_VISCOSITY,
                              inlet_velocity=(0.0, 0.0, VELOCITY_FACTOR * u_mf), drag="ergun_wen_yu",
                              cfd_dt=CFD_DT, overwrite=True, write_format="binary")
-    couplings = [("dem", "position", "openfoam", "position"), ("dem", "velocity", "openfoam", "velocity"),
-                 ("dem", "radius", "openfoam", "radius"), ("openfoam", "fluid_force", "dem", "external_force")]
+    couplings = presets.dem_openfoam(scene, of)     # particles to DPMFoam, fluid forces back
     manager = CouplingManager([scene, of], couplings, window=WINDOW)
     manager.write_vtk(OUT, participants=["dem"], every=max(1, int(round(0.02 / WINDOW))))
 

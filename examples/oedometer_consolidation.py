@@ -34,12 +34,13 @@ import os
 
 import numpy as np
 
-from coupling import Coupling, CouplingManager
+from coupling import CouplingManager
 from dem_core import Material, Scene
 from dem_core.packing import random_cloud
 from dem_core.preparation import isotropic_compression
 from dem_core.servo import BoxServo
 from flow import FlowParticipant, permeability, terzaghi
+from multigrain import presets
 
 SMOKE = os.environ.get("MULTIGRAIN_SMOKE") == "1"
 
@@ -121,12 +122,6 @@ def drained_modulus(scene, n_steps):
     return DSIGMA / strain, h0
 
 
-def corners(walls):
-    """Box corners (2, 3) from the six walls of Scene.add_box (x-, x+, y-, y+, z-, z+)."""
-    return np.array([[walls[0, 0], walls[2, 1], walls[4, 2]],
-                     [walls[1, 0], walls[3, 1], walls[5, 2]]])
-
-
 def consolidation(scene, modulus, k, porosity, height, n_steps):
     """Coupled consolidation under ``SIGMA0 + DSIGMA`` from the equilibrium at ``SIGMA0``.
 
@@ -141,11 +136,8 @@ def consolidation(scene, modulus, k, porosity, height, n_steps):
     flow = FlowParticipant(scene.particles.position, scene.particles.radius, lo, hi,
                            viscosity=viscosity, bulk_modulus=bulk, displacement_tolerance=0.3e-3)
     flow.set_face_pressure("z_hi", 0.0)
-    couplings = [Coupling("dem", "position", "flow", "position"),
-                 Coupling("dem", "velocity", "flow", "velocity"),
-                 Coupling("dem", "wall_position", "flow", "box_corner", corners),
-                 Coupling("dem", "wall_velocity", "flow", "box_velocity", corners),
-                 Coupling("flow", "fluid_force", "dem", "external_force")]
+    # positions, velocities, the box following its walls (the piston); fluid forces back
+    couplings = presets.dem_flow(scene, flow, radius=False, walls=scene.boxes[0])
     manager = CouplingManager([scene, flow], couplings, window=DEM_SUBSTEPS * scene.dt,
                               scheme="serial", substeps={"dem": DEM_SUBSTEPS})
     servo = piston(scene, SIGMA0 + DSIGMA, start=SIGMA0)

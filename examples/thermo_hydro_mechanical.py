@@ -23,7 +23,8 @@ from coupling import CouplingManager
 from dem_core import Material, Scene
 from dem_core.packing import random_cloud
 from flow import FlowParticipant
-from thermal import Fluid, ThermalParticipant, routes_with_dem, routes_with_flow
+from multigrain import presets
+from thermal import Fluid, ThermalParticipant
 
 SMOKE = os.environ.get("MULTIGRAIN_SMOKE") == "1"
 
@@ -54,10 +55,9 @@ def main():
                               conductivity=CONDUCTIVITY, temperature=T0, expansion=ALPHA,
                               fluid=Fluid(), contacts="exchange", scheme="implicit")
     heat.set_inlet_temperature("x_lo", T_IN)
-    couplings = ([("dem", "position", "flow", "position"), ("dem", "radius", "flow", "radius"),
-                  ("flow", "fluid_force", "dem", "external_force")]
-                 + routes_with_flow("flow", "thermal")        # network, pressure, fluxes
-                 + routes_with_dem("dem", "thermal"))         # positions, contacts; radii back
+    # DEM-flow (positions, radii; fluid forces back; a steady flow needs no velocities), flow-thermal
+    # (network, pressure, fluxes), DEM-thermal (positions, contacts; radii and temperatures back)
+    couplings = presets.dem_flow_heat(dem, flow, heat, velocity=False)
     m = CouplingManager([dem, flow, heat], couplings, window=WINDOW, scheme="serial")
     os.makedirs(OUT, exist_ok=True)
     m.write_vtk(OUT, participants=["dem", "flow", "thermal"], every=max(1, N_WINDOWS // 6))

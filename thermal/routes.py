@@ -85,8 +85,9 @@ def routes_with_dem(dem="dem", thermal="thermal", *, contacts=True, temperature=
         ``(source, source_field, target, target_field)``.
     """
     dem, thermal = _name("dem", dem), _name("thermal", thermal)
-    if not isinstance(normal_force, bool):
-        raise TypeError(f"normal_force must be True or False, got {normal_force!r}")
+    for what, value in (("contacts", contacts), ("temperature", temperature), ("normal_force", normal_force)):
+        if not isinstance(value, bool):
+            raise TypeError(f"{what} must be True or False, got {value!r}")
     if normal_force and not contacts:
         raise ValueError("normal_force=True needs contacts=True (the normal forces belong to "
                          "the contact pairs)")

@@ -35,10 +35,11 @@ import pathlib
 
 import numpy as np
 
-from coupling import Coupling, CouplingManager
+from coupling import CouplingManager
 from dem_core import Material, Scene
 from dem_core.preparation import wall_stiffness
 from flow import FlowParticipant, permeability, terzaghi
+from multigrain import presets
 
 SMOKE = os.environ.get("MULTIGRAIN_SMOKE") == "1"
 
@@ -138,12 +139,6 @@ def prediction(res, time_factor):
     return u, slab, point
 
 
-def corners(walls):
-    """Box corners (2, 3) from the six walls of Scene.add_box (x-, x+, y-, y+, z-, z+)."""
-    return np.array([[walls[0, 0], walls[2, 1], walls[4, 2]],
-                     [walls[1, 0], walls[3, 1], walls[5, 2]]])
-
-
 def consolidation(scene, modulus, k, height, t_end=T_END, steps_per_t=CONSOLIDATION_STEPS):
     """The coupled consolidation under SIGMA0 + DSIGMA from equilibrium at SIGMA0; returns a
     dict of time factor, settlement [m], bottom pressures [Pa] and the predictions."""
@@ -154,11 +149,8 @@ def consolidation(scene, modulus, k, height, t_end=T_END, steps_per_t=CONSOLIDAT
                            viscosity=viscosity, mode="quasi_static",
                            displacement_tolerance=0.2 * float(scene.particles.radius.min()))
     flow.set_face_pressure("z_hi", 0.0)
-    couplings = [Coupling("dem", "position", "flow", "position"),
-                 Coupling("dem", "velocity", "flow", "velocity"),
-                 Coupling("dem", "wall_position", "flow", "box_corner", corners),
-                 Coupling("dem", "wall_velocity", "flow", "box_velocity", corners),
-                 Coupling("flow", "fluid_force", "dem", "external_force")]
+    # positions, velocities, the box following its walls (the piston); fluid forces back
+    couplings = presets.dem_flow(scene, flow, radius=False, walls=scene.boxes[0])
     manager = CouplingManager([scene, flow], couplings, window=scene.dt, scheme="serial")
     servo = TopServo(SIGMA0 + DSIGMA)
     scene.add_callback(servo, every=1)
