@@ -19,7 +19,10 @@ Contract
     one); ``multigrain --help`` lists them.
 ``multigrain info``
     Print the versions of multigrain and its main dependencies, the Numba
-    thread settings, threading layer and cache folder.
+    thread settings, threading layer and cache folder, and every optional
+    component with whether it is usable here, and why not
+    (:func:`multigrain.components.optional_components`); ``--no-render`` skips
+    the off-screen render check of pyvista.
 ``multigrain permeability PACKING.txt --box X0 Y0 Z0 X1 Y1 Z1 [--axis y] [--viscosity MU]``
     Darcy permeability [m²] of a frozen sphere packing in the box
     (:func:`flow.permeability`: 1 Pa on the ``lo`` face of the axis, 0 on its
@@ -142,11 +145,14 @@ def _build_parser() -> tuple[argparse.ArgumentParser, dict[str, argparse.Argumen
     run.add_argument("args", nargs=argparse.REMAINDER, metavar="ARGS",
                      help="arguments passed to the script")
 
-    commands.add_parser(
+    info = commands.add_parser(
         "info",
-        help="print versions, Numba threads and cache settings",
-        description="Print versions, Numba thread settings and the Numba cache folder.",
+        help="print versions, Numba threads and cache settings, optional components",
+        description=("Print versions, Numba thread settings, the Numba cache folder and whether "
+                     "each optional component is usable here (and why not)."),
     )
+    info.add_argument("--no-render", action="store_true",
+                      help="skip the off-screen render check of pyvista (a child process, seconds)")
     perm = commands.add_parser(
         "permeability",
         help="Darcy permeability of a sphere packing in a box",
@@ -380,7 +386,7 @@ def _run(parser: argparse.ArgumentParser, namespace: argparse.Namespace) -> int:
     return 0
 
 
-def _info() -> int:
+def _info(render: bool = True) -> int:
     rows = [
         ("multigrain", _multigrain_version()),
         ("python", f"{platform.python_version()} ({sys.executable})"),
@@ -403,6 +409,11 @@ def _info() -> int:
         cache_dir = numba.config.CACHE_DIR
         rows.append(("numba cache dir",
                      cache_dir or "__pycache__ next to each module (default)"))
+    from multigrain.components import optional_components
+
+    verdict = {True: "usable", False: "not usable", None: "not checked"}
+    rows += [(c.name, f"{verdict[c.usable]}: {c.detail} (for {c.used_for})")
+             for c in optional_components(render=render)]
     width = max(len(key) for key, _ in rows)
     for key, value in rows:
         print(f"{key:<{width}} : {value}")
@@ -438,7 +449,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     if namespace.command == "permeability":
         return _permeability(commands["permeability"], namespace)
     if namespace.command == "info":
-        return _info()
+        return _info(render=not namespace.no_render)
     return _command_modules()[namespace.command].main(commands[namespace.command], namespace)
 
 

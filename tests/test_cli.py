@@ -33,7 +33,7 @@ def script(tmp_path):
 
 
 def test_info_prints_versions_threads_and_cache(capsys):
-    assert main(["info"]) == 0
+    assert main(["info", "--no-render"]) == 0
     out = capsys.readouterr().out
     for line in ("multigrain", "python", "numba threads", "numba threading layer",
                  "numba cache dir"):
@@ -120,6 +120,84 @@ def test_module_run_passes_later_threads_option_to_script(script, tmp_path):
 
 
 def test_module_info_exit_status():
-    result = _run_module("info")
+    result = _run_module("info", "--no-render")
     assert result.returncode == 0, result.stderr
     assert "numba cache dir" in result.stdout
+
+
+COMPONENTS = ("scikit-fem", "dask / distributed", "foamlib", "OpenFOAM solvers", "CHOLMOD (scikit-sparse)",
+              "pyvista (off-screen)", "matplotlib", "mpi4py")
+
+
+def test_info_lists_every_optional_component(capsys):
+    """One row per optional component: usable with its version, or not usable with the reason
+    (pyvista's render not checked with ``--no-render``); the verdicts agree with what is
+    installed here."""
+    import importlib.util
+    import shutil
+
+    assert main(["info", "--no-render"]) == 0
+    out = capsys.readouterr().out
+    rows = {}
+    for name in COMPONENTS:
+        found = re.search(rf"^{re.escape(name)}\s+: (usable|not usable|not checked): (.*)$", out, re.MULTILINE)
+        assert found, f"no row for {name}:\n{out}"
+        rows[name] = found.groups()
+    import skfem
+    assert rows["scikit-fem"] == ("usable", f"{skfem.__version__} (for FEM and FEM x DEM (fem/))")
+    on_path = shutil.which("DPMFoam") and shutil.which("blockMesh")
+    assert (rows["OpenFOAM solvers"][0] == "usable") <= bool(on_path)
+    if importlib.util.find_spec("pyvista") is None:
+        assert rows["pyvista (off-screen)"][0] == "not usable"
+        assert rows["pyvista (off-screen)"][1].startswith("not installed (pip install pyvista)")
+    else:
+        assert rows["pyvista (off-screen)"][0] == "not checked"
+    if importlib.util.find_spec("mpi4py") is None:
+        assert rows["mpi4py"][1].startswith("not installed")
+
+
+def test_info_says_why_openfoam_is_not_usable(monkeypatch):
+    """Without the OpenFOAM programs on PATH the row names the missing ones and the package."""
+    from multigrain import components
+
+    monkeypatch.setattr(components.shutil, "which", lambda program: None)
+    row = {c.name: c for c in components.optional_components(render=False)}["OpenFOAM solvers"]
+    assert not row.usable
+    assert row.detail == "DPMFoam and blockMesh not on PATH (Debian: apt-get install -y openfoam)"
+
+
+FAKE_PYVISTA = """\
+import numpy as np
+
+class Plotter:
+    def __init__(self, off_screen, window_size):
+        assert off_screen
+    def add_mesh(self, mesh, color):
+        pass
+    def screenshot(self, return_img):
+        {screenshot}
+    def close(self):
+        pass
+
+def Sphere():
+    return None
+"""
+
+
+@pytest.mark.parametrize("screenshot, usable, detail", [
+    ("return np.arange(12).reshape(2, 2, 3)", True, r"off-screen rendering works"),
+    ("return np.zeros((2, 2, 3))", False, r"but the off-screen render is blank"),
+    ("raise RuntimeError('no OpenGL context')", False,
+     r"but off-screen rendering fails \(exit status 1: RuntimeError: no OpenGL context; .*xvfb\)"),
+])
+def test_info_checks_pyvista_off_screen_in_a_child(tmp_path, monkeypatch, screenshot, usable, detail):
+    """The render check runs in a child process: a working, a blank and a failing renderer
+    (a stand-in pyvista module) each get their verdict."""
+    from multigrain import components
+
+    (tmp_path / "pyvista.py").write_text(FAKE_PYVISTA.format(screenshot=screenshot))
+    monkeypatch.syspath_prepend(str(tmp_path))
+    monkeypatch.setenv("PYTHONPATH", os.pathsep.join([str(tmp_path), os.environ.get("PYTHONPATH", "")]))
+    row = {c.name: c for c in components.optional_components()}["pyvista (off-screen)"]
+    assert row.usable is usable
+    assert re.search(detail, row.detail), row.detail
