@@ -36,28 +36,33 @@ written, in every process. :func:`kernel` fixes this with
 
 Compilation notice
 ------------------
-Importing this module installs :func:`coupling.progress.install_compile_notice`: the
-first kernel compiled for want of a cached version says so once per process.
+Importing this module says :data:`coupling.progress.COMPILE_NOTICE` at once when the
+cache folder holds none of our kernels (a first run: every kernel will compile), before
+Numba itself is imported, and installs
+:func:`coupling.progress.install_compile_notice`, so that otherwise the first kernel
+compiled for want of a cached version says it; once per process either way.
 """
 from __future__ import annotations
 
 import hashlib
+import importlib.metadata
 import inspect
 import os
 import pathlib
 
-import numba
-from numba import get_num_threads, njit, prange, set_num_threads  # noqa: F401
-
-# Threading layer: OpenMP first, then Numba's workqueue, TBB last. The parallel kernels
-# split their loops statically (the README's note on busy cores), and TBB's finaliser was
-# seen to spin forever at interpreter exit (Debian's libtbb12 with numba 0.68). A layer
-# chosen by the user (NUMBA_THREADING_LAYER or NUMBA_THREADING_LAYER_PRIORITY) is kept.
-if not {"NUMBA_THREADING_LAYER", "NUMBA_THREADING_LAYER_PRIORITY"} & set(os.environ):
-    numba.config.THREADING_LAYER_PRIORITY = ["omp", "workqueue", "tbb"]
+from .progress import install_compile_notice, say_compiling
 
 _KERNEL_PACKAGES = ("dem_core", "flow", "thermal")
 """Top-level packages, beside ``coupling``, whose sources key the cache folder."""
+
+
+def _numba_version() -> str:
+    """The installed Numba version, read without importing Numba."""
+    try:
+        return importlib.metadata.version("numba")
+    except importlib.metadata.PackageNotFoundError:   # pragma: no cover - a Numba without metadata
+        import numba
+        return numba.__version__
 
 
 def _source_hash(roots) -> str:
@@ -71,7 +76,7 @@ def _source_hash(roots) -> str:
             h.update(f"{root.name}/{path.relative_to(root).as_posix()}".encode())
             h.update(path.read_bytes())
     h.update(pathlib.Path(__file__).read_bytes())
-    h.update(numba.__version__.encode())
+    h.update(_numba_version().encode())
     return h.hexdigest()[:16]
 
 
@@ -80,23 +85,63 @@ def _kernel_roots() -> list[pathlib.Path]:
     return [top / name for name in _KERNEL_PACKAGES]
 
 
-def _configure_cache() -> None:
+def _cache_folder() -> pathlib.Path | None:
+    """The cache folder named after the sources (created), or None: ``NUMBA_CACHE_DIR``
+    is set, or the home is read-only (then Numba's default, ``__pycache__`` beside the
+    modules)."""
     if os.environ.get("NUMBA_CACHE_DIR"):
-        return
+        return None
     base = pathlib.Path(os.environ.get("XDG_CACHE_HOME") or pathlib.Path.home() / ".cache")
     folder = base / "multigrain" / f"numba-{_source_hash(_kernel_roots())}"
     try:
         folder.mkdir(parents=True, exist_ok=True)
     except OSError:
-        return  # read-only home: Numba's default (__pycache__ beside the modules)
-    numba.config.CACHE_DIR = str(folder)
+        return None
+    return folder
 
 
-_configure_cache()
+def _holds_kernels(cache_dir) -> bool:
+    """Whether ``cache_dir`` holds a cached kernel of ours: an index file in the folder
+    Numba gives one of our source folders there (``<name>_<sha1 of its path>``, Numba's
+    ``_CacheLocator.get_suitable_cache_subpath``). A folder that cannot be read counts
+    as holding kernels (no notice from here; the compile listener still speaks)."""
+    try:
+        cache_dir = pathlib.Path(cache_dir)
+        if not cache_dir.is_dir():
+            return False
+        for root in _kernel_roots():
+            for folder in {path.parent for path in root.rglob("*.py")}:
+                path = os.path.abspath(folder)
+                sub = f"{os.path.basename(path)}_{hashlib.sha1(path.encode()).hexdigest()}"
+                if any((cache_dir / sub).glob("*.nbi")):
+                    return True
+        return False
+    except OSError:
+        return True
 
-# the first compilation of a cached kernel in a process says so (coupling.progress)
-from .progress import install_compile_notice  # noqa: E402
 
+_CACHE_FOLDER = _cache_folder()
+# An empty cache means that this run compiles its kernels: say so now, before Numba is
+# even imported, rather than at the first compilation seconds later (coupling.progress).
+_CACHE_DIR = _CACHE_FOLDER if _CACHE_FOLDER is not None else os.environ.get("NUMBA_CACHE_DIR")
+if _CACHE_DIR and os.environ.get("NUMBA_DISABLE_JIT", "0").strip() in ("", "0") \
+        and not _holds_kernels(_CACHE_DIR):
+    say_compiling()
+
+import numba  # noqa: E402
+from numba import get_num_threads, njit, prange, set_num_threads  # noqa: E402,F401
+
+# Threading layer: OpenMP first, then Numba's workqueue, TBB last. The parallel kernels
+# split their loops statically (the README's note on busy cores), and TBB's finaliser was
+# seen to spin forever at interpreter exit (Debian's libtbb12 with numba 0.68). A layer
+# chosen by the user (NUMBA_THREADING_LAYER or NUMBA_THREADING_LAYER_PRIORITY) is kept.
+if not {"NUMBA_THREADING_LAYER", "NUMBA_THREADING_LAYER_PRIORITY"} & set(os.environ):
+    numba.config.THREADING_LAYER_PRIORITY = ["omp", "workqueue", "tbb"]
+
+if _CACHE_FOLDER is not None:
+    numba.config.CACHE_DIR = str(_CACHE_FOLDER)
+
+# any later first compilation of a cached kernel in this process says so too
 install_compile_notice()
 
 JIT = dict(cache=True, nogil=True)

@@ -25,9 +25,12 @@ variable raises ``ValueError`` naming it at the first bar.
 
 Compilation notice
 ------------------
-The first time in a process that a cached kernel has to be compiled (no
-compiled version in the Numba cache: the first run after installing or
-editing the sources), :data:`COMPILE_NOTICE` is said once:
+When a run is about to compile kernels, :data:`COMPILE_NOTICE` is said once per
+process: at the import of :mod:`coupling._jit` if the cache folder holds none of
+the toolkit's kernels (the first run after installing or editing the sources:
+within the first second, before Numba is imported), else at the first
+compilation of a cached kernel (no compiled version in the cache, e.g. a new
+argument type):
 
 * where bars are shown (a terminal, or ``MULTIGRAIN_PROGRESS=1``), as a line
   on stderr (through :func:`tqdm.tqdm.write`, so an open bar stays intact);

@@ -6,6 +6,7 @@ and with neither a bar shows only where stderr is a terminal (here a stand-in wh
 compile notice is checked in child processes with an empty Numba cache folder: said
 once on the first run, not at all once the kernels are cached.
 """
+import hashlib
 import importlib.util
 import io
 import logging
@@ -170,17 +171,42 @@ def _child(tmp_path, cache, **env):
                           cwd=tmp_path, timeout=120)
 
 
+def _mark_cached(cache):
+    """Put an (empty) index file where Numba caches the kernels of ``dem_core/kernels``."""
+    folder = os.path.abspath(ROOT / "dem_core" / "kernels")
+    sub = Path(cache) / f"kernels_{hashlib.sha1(folder.encode()).hexdigest()}"
+    sub.mkdir(parents=True, exist_ok=True)
+    (sub / "stepper.advance-1.py311.nbi").write_bytes(b"")
+
+
+def test_an_empty_cache_folder_is_told_from_one_with_kernels(tmp_path):
+    """:func:`coupling._jit._holds_kernels`: a missing or empty folder, or one with other
+    projects' kernels, holds none of ours; an index file in the folder of one of our source
+    folders counts."""
+    from coupling import _jit
+
+    assert not _jit._holds_kernels(tmp_path / "missing")
+    assert not _jit._holds_kernels(tmp_path)
+    (tmp_path / "other_0123").mkdir()
+    (tmp_path / "other_0123" / "f-1.py311.nbi").write_bytes(b"")
+    assert not _jit._holds_kernels(tmp_path)
+    _mark_cached(tmp_path)
+    assert _jit._holds_kernels(tmp_path)
+
+
 @pytest.mark.slow
 def test_compile_notice_first_run_only_in_new_processes(tmp_path):
     """Three processes. Empty cache: the notice once (here forced onto the pipe by
-    MULTIGRAIN_PROGRESS=1), however many kernels compile; second run, kernels cached: no
-    notice; a pipe without the switch: the notice only as a log record."""
+    MULTIGRAIN_PROGRESS=1), though the empty folder is seen at import and kernels compile
+    later; second run, the toolkit's kernels and the script's cached: no notice; a pipe
+    without the switch: the notice only as a log record."""
     cache = tmp_path / "cache"
     first = _child(tmp_path, cache, MULTIGRAIN_PROGRESS="1")
     assert first.returncode == 0, first.stderr
     assert "result 4.0 3" in first.stdout
     assert first.stderr.count(progress.COMPILE_NOTICE) == 1, first.stderr
     assert progress.COMPILE_NOTICE not in first.stdout
+    _mark_cached(cache)
     second = _child(tmp_path, cache, MULTIGRAIN_PROGRESS="1")
     assert second.returncode == 0, second.stderr
     assert progress.COMPILE_NOTICE not in second.stderr + second.stdout
