@@ -6,13 +6,10 @@ matplotlib drawing off-screen. Blocks that are not meant to run carry another fe
 language: ``yade-python`` (YADE scripts), ``bash`` (shell commands) and ``text`` (tables,
 file contents); any other fence, and a fence without a language, is refused.
 
-A block that uses a public API of this distribution that the checkout does not have (listed
-in :data:`REQUIRES`) stops its page there with a skip naming the API, so that the guide can
-describe components installed separately; every other failure fails the test.
+Every block must run: a failure, a missing name included, fails the page's test.
 """
 from __future__ import annotations
 
-import importlib
 import os
 import re
 from pathlib import Path
@@ -24,16 +21,6 @@ PAGES = sorted(p.name for p in DOCS.glob("*.md"))
 LANGUAGES = {"python", "yade-python", "bash", "text"}
 #: pages whose blocks take more than a few seconds: run with ``-m slow``
 SLOW = {"fem.md", "yade.md", "openfoam.md", "periodic_triaxial.md"}
-#: (text in a block, module, attribute): the block needs ``module.attribute``
-REQUIRES = [
-    ("multigrain.params", "multigrain", "params"),
-    ("multigrain.output_dir", "multigrain", "output_dir"),
-    ("multigrain.result", "multigrain", "result"),
-    ("Recorder", "coupling.io", "Recorder"),
-    ("read_record", "coupling.io", "read_record"),
-    ("presets", "multigrain.presets", "dem_flow"),
-    ("render", "multigrain.render", "snapshot"),
-]
 
 _FENCE = re.compile(r"^```(.*)$")
 
@@ -54,20 +41,6 @@ def blocks(text: str):
     if lang is not None:
         raise ValueError(f"unclosed ``` block from line {start}")
     return out
-
-
-def _missing(code: str) -> str | None:
-    """The first API of :data:`REQUIRES` that ``code`` uses and this checkout lacks."""
-    for text, module, attribute in REQUIRES:
-        if text not in code:
-            continue
-        try:
-            mod = importlib.import_module(module)
-        except ImportError:
-            return f"{module} (for {text!r})"
-        if not hasattr(mod, attribute):
-            return f"{module}.{attribute} (for {text!r})"
-    return None
 
 
 def test_guide_has_pages_and_index_links_them():
@@ -110,9 +83,6 @@ def _run_page(page, tmp_path, monkeypatch):
     for lang, code, line in blocks((DOCS / page).read_text(encoding="utf-8")):
         if lang != "python":
             continue
-        missing = _missing(code)
-        if missing:
-            pytest.skip(f"{page} line {line}: needs {missing}, not in this checkout")
         exec(compile("\n" * line + code, str(DOCS / page), "exec"), namespace)   # page line numbers
 
 
