@@ -105,10 +105,13 @@ def test_energy_balance_damped_frictional_settling_under_gravity():
 def test_energy_balance_hertz_mindlin_restitution_gas(friction):
     """Hertz-Mindlin, restitution 0.8 (Tsuji damping): dashpots (and friction) dissipate
     nearly all the energy in 10^4 steps; the balance closes to 1 % at a tenth of the
-    Rayleigh step. The dashpot work uses the predicted mid-step velocity (second
+    Rayleigh step. The normal dashpot work uses the predicted mid-step velocity (second
     order in dt, as :meth:`Scene.energy` documents); at the default quarter of the
     Rayleigh step a soft Hertz contact lasts only ~10 steps and the balance is off
-    by ~3 % (measured), so energy studies with dashpots take dt <= 0.1 Rayleigh."""
+    by ~3 % (measured), so energy studies with dashpots take dt <= 0.1 Rayleigh.
+    With friction the tangential dashpot acts on the velocities ``v(t - dt/2)``
+    (stable for twice the step, see :func:`dem_core.kernels.forces.predicted_velocity`),
+    whose work is first order in dt: measured 1.03 % at 0.1 Rayleigh, hence 1.5 %."""
     fraction = 0.1
     material = Material(young=1e7, poisson=0.3, density=2500.0, friction=friction,
                         law="hertz_mindlin", restitution=0.8)
@@ -116,7 +119,8 @@ def test_energy_balance_hertz_mindlin_restitution_gas(friction):
     dt = fraction * s.critical_dt()
     e0, drift, e = energy_history(s, dt)
     assert e["dissipated_viscous"] > 0.3 * e0["total"]
-    assert np.max(np.abs(drift)) < 1e-2, f"max |balance error| = {np.max(np.abs(drift)):.3g}"
+    tolerance = 1e-2 if friction == 0.0 else 1.5e-2
+    assert np.max(np.abs(drift)) < tolerance, f"max |balance error| = {np.max(np.abs(drift)):.3g}"
 
 
 @pytest.mark.slow

@@ -53,8 +53,12 @@ def split_normal(vx, vy, vz, nx, ny, nz):
 def predicted_velocity(k, velocity, angular_velocity, force, torque, mass, inertia, blocked, gravity, dt):
     """``v(t) ~ v(t - dt/2) + dt/2 a(t - dt)`` of sphere ``k`` (blocked DOFs unchanged).
 
-    External forces are left out. The dashpots use it, which makes damped collisions second-order accurate in
-    ``dt`` (the spring increments use ``v(t - dt/2)``, which is exact for them).
+    External forces are left out. The normal dashpots use it, which makes damped collisions second-order
+    accurate in ``dt`` (the spring increments use ``v(t - dt/2)``, which is exact for them). The tangential
+    dashpots use ``v(t - dt/2)``: they also damp the spins, whose inertia is small (``r^2/I = 5/(2m)``), and
+    an explicit dashpot on predicted velocities is stable only for ``dt * sum(c_t r^2 / I) < 1`` over the
+    contacts of a sphere, on ``v(t - dt/2)`` for ``< 2`` (a soft Hertz bed at a quarter of the Rayleigh step
+    reaches about 1.1: with predicted velocities it chatters with a period of two steps and gains energy).
     """
     h = 0.5 * dt / mass[k]
     g = 0.5 * dt / inertia[k]
@@ -75,7 +79,8 @@ def touching_pair(laws, k, i, j, t, dx, dy, dz, d2, lvx, lvy, lvz, velocity, ang
     """One touching candidate ``k = (i, j)`` with branch vector ``d`` (``0 < d2 < (ri+rj)^2``).
 
     Contact law of the pair (:func:`~dem_core.kernels.contact_laws.law_force`) with the
-    rotated shear spring, rolling resistance and predicted-velocity dashpots;
+    rotated shear spring, rolling resistance and dashpots (normal: predicted velocity, see
+    :func:`predicted_velocity`);
     ``j`` moves with the extra velocity ``lv`` (the affine field ``L d`` of a
     periodic cell, 0 otherwise). Stores the spring and the pair force, adds force
     and torque to row ``t`` of the buffers and returns
@@ -111,19 +116,16 @@ def touching_pair(laws, k, i, j, t, dx, dy, dz, d2, lvx, lvy, lvz, velocity, ang
                                                     mass, inertia, blocked, gravity, dt)
         ux, uy, uz = relative_velocity(a0, a1, a2, a3, a4, a5, b0 + lvx, b1 + lvy, b2 + lvz, b3, b4, b5,
                                        nx, ny, nz, ai, aj)
-        un, utx, uty, utz = split_normal(ux, uy, uz, nx, ny, nz)
+        un = ux * nx + uy * ny + uz * nz
     else:
         un = vn
-        utx = vtx
-        uty = vty
-        utz = vtz
     twist = 0.5 * dt * ((wix + wjx) * nx + (wiy + wjy) * ny + (wiz + wjz) * nz)
     sx, sy, sz = rotate_spring(shear[k, 0], shear[k, 1], shear[k, 2], nx, ny, nz, twist)
     mi = mass[i]
     mj = mass[j]
     p = table[material[i], material[j]]
     fn, ftx, fty, ftz, sx, sy, sz, ks, en, es, df, dv = law_force(
-        laws, p, delta, vtx, vty, vtz, un, utx, uty, utz, ri, rj, ri * rj / rs,
+        laws, p, delta, vtx, vty, vtz, un, vtx, vty, vtz, ri, rj, ri * rj / rs,
         mi * mj / (mi + mj), sx, sy, sz, dt)
     shear[k, 0] = sx
     shear[k, 1] = sy
@@ -176,9 +178,10 @@ def sphere_sphere_forces(laws, position, velocity, angular_velocity, radius, mas
                          fast, scratch, selected):
     """Add sphere–sphere contact forces of all candidate pairs to the buffers.
 
-    ``predict`` (any law with dashpots): the dashpots see the predicted
+    ``predict`` (any law with dashpots): the normal dashpots see the predicted
     velocities of :func:`predicted_velocity`, computed from ``force, torque``
-    (the contact force and torque of the previous step).
+    (the contact force and torque of the previous step); the tangential ones
+    the mid-step velocities ``v(t - dt/2)`` (see there why).
 
     ``fast`` (one law that allows the block path, no rolling resistance, no
     dashpots, energies not tracked): run :func:`block_sphere_sphere_forces`
@@ -256,7 +259,7 @@ def sphere_body_contact(laws, k, i, nx, ny, nz, delta, arm, ubx, uby, ubz, obx, 
     ``delta`` is the overlap, the body surface moves there with velocity ``ub``
     and spins with ``ob``; the body is contact body ``j`` with infinite radius
     and mass (``R* = r``, ``m* = m``, pair parameters ``p``). Contact law with the
-    rotated shear spring and predicted-velocity dashpots, and rolling
+    rotated shear spring and dashpots (normal: predicted velocity), and rolling
     resistance against the body's spin; stores the springs. Returns
     ``(fx, fy, fz, mx, my, mz, en, es, df, dv)``: force and rolling moment on
     the sphere, elastic energies, friction and viscous dissipation.
@@ -272,16 +275,13 @@ def sphere_body_contact(laws, k, i, nx, ny, nz, delta, arm, ubx, uby, ubz, obx, 
                                                     mass, inertia, blocked, gravity, dt)
         ux, uy, uz = relative_velocity(a0, a1, a2, a3, a4, a5, ubx, uby, ubz, 0.0, 0.0, 0.0,
                                        nx, ny, nz, arm, 0.0)
-        un, utx, uty, utz = split_normal(ux, uy, uz, nx, ny, nz)
+        un = ux * nx + uy * ny + uz * nz
     else:
         un = vn
-        utx = vtx
-        uty = vty
-        utz = vtz
     twist = 0.5 * dt * ((wix + obx) * nx + (wiy + oby) * ny + (wiz + obz) * nz)
     sx, sy, sz = rotate_spring(shear[k, 0], shear[k, 1], shear[k, 2], nx, ny, nz, twist)
     fn, ftx, fty, ftz, sx, sy, sz, ks, en, es, df, dv = law_force(
-        laws, p, delta, vtx, vty, vtz, un, utx, uty, utz, ri, ri, ri, mass[i], sx, sy, sz, dt)
+        laws, p, delta, vtx, vty, vtz, un, vtx, vty, vtz, ri, ri, ri, mass[i], sx, sy, sz, dt)
     shear[k, 0] = sx
     shear[k, 1] = sy
     shear[k, 2] = sz

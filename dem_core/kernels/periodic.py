@@ -329,7 +329,7 @@ def periodic_forces(laws, position, velocity, angular_velocity, radius, mass, ma
                     pair_i, pair_j, pair_shift, h, vel_grad, shear, rolling, pair_force, use_rolling, dt,
                     fbuf, tbuf, predict, force, torque, inertia, blocked, gravity, acc, stiffness):
     """Any contact law (:func:`~dem_core.kernels.contact_laws.law_force`), rolling resistance
-    and predicted-velocity dashpots, as :func:`~dem_core.kernels.forces.sphere_sphere_forces`
+    and dashpots (normal: predicted velocity), as :func:`~dem_core.kernels.forces.sphere_sphere_forces`
     but across periodic images; fills ``acc`` (stiffness from ``fn/delta`` and ``ks``)."""
     n_threads = fbuf.shape[0]
     n_pairs = pair_i.shape[0]

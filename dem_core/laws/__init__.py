@@ -138,7 +138,7 @@ class ContactLaw:
         Fraction of :meth:`Scene.critical_dt` taken as the default time step.
     has_dashpots : callable
         ``has_dashpots(row) -> bool`` for one pair-table row: whether the
-        dashpots act (then the dashpots see predicted velocities).
+        dashpots act (then the normal dashpots see predicted velocities).
     elastic : callable
         ``elastic(row) -> row``: a copy of the row with the dashpots removed
         (elastic probes of the periodic cell).

@@ -40,7 +40,7 @@ Scenes (about 100–200 spheres, 300 steps each):
     blocked spheres, external forces and torques: the generic contact path
     and the energy terms of all but dashpots.
 ``hertz_walls``
-    Hertz–Mindlin with restitution 0.5 (dashpots with predicted velocities),
+    Hertz–Mindlin with restitution 0.5 (normal dashpots with predicted velocities),
     gravity, walls of a second Hertz material, external forces, energy
     tracking (viscous dissipation included).
 ``viscoelastic``
