@@ -12,7 +12,13 @@ incremental :math:`F_s \mathrel{+}= S_t v_t\,dt`, tangential damping
 restitution :math:`\min(e_a, e_b)` giving :math:`\gamma` (:func:`hertz_damping_factor`).
 Critical time step: the Rayleigh step :math:`\pi r\sqrt{\rho/G}/(0.1631\nu + 0.8766)`
 (Li et al. 2005); the default step is a quarter of it (the estimate ignores the
-stiffening of fast impacts).
+stiffening of fast impacts). With a restitution below 1 and friction, the
+tangential dashpot also bounds the step: it damps the spins (:math:`r^2/I = 5/(2m)`)
+and is stable for :math:`dt\sum_c c_t r^2/I < 2` over the contacts of a sphere
+(:func:`dem_core.kernels.forces.predicted_velocity`), which the Rayleigh step does
+not contain (:math:`c_t \propto \delta^{1/4}`). A settled bed of 1 mm spheres
+reaches about 1.1 at the default step with E = 1 MPa, 2.1 at half the Rayleigh
+step (unstable: it chatters and gains energy), 1.4 at half with E = 10 MPa.
 
 Columns: ``E*, G*, gamma``.
 
