@@ -262,7 +262,7 @@ def read_record(path) -> dict[str, np.ndarray]:
     dict
         ``{column name: ndarray (n_rows,) float64}`` in the order the columns
         appeared; NaN where a row has no value. Only the ``n_rows`` complete
-        rows: rows of a flush torn by a kill, or in progress, are left out.
+        rows: rows of a flush torn by a kill, or still being written, are left out.
 
     Raises
     ------

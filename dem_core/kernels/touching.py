@@ -7,6 +7,15 @@ from coupling._jit import JIT_VECTOR, njit
 
 
 @njit(**JIT_VECTOR)
+def _branch(position, radius, i, j):
+    """Branch vector ``x_j - x_i`` [m], the sum of the radii [m] and the squared distance [m²]."""
+    dx = position[j, 0] - position[i, 0]
+    dy = position[j, 1] - position[i, 1]
+    dz = position[j, 2] - position[i, 2]
+    return dx, dy, dz, radius[i] + radius[j], dx * dx + dy * dy + dz * dz
+
+
+@njit(**JIT_VECTOR)
 def touching_pairs(position, radius, pair_i, pair_j, pairs_out, overlap_out):
     """Fill the first ``k`` rows of ``pairs_out`` (int64, (p, 2)) and ``overlap_out`` [m]
     with the candidates whose spheres overlap, :math:`\\delta = r_i + r_j - |x_j - x_i| > 0`,
@@ -19,11 +28,7 @@ def touching_pairs(position, radius, pair_i, pair_j, pairs_out, overlap_out):
     for c in range(pair_i.shape[0]):
         i = pair_i[c]
         j = pair_j[c]
-        dx = position[j, 0] - position[i, 0]
-        dy = position[j, 1] - position[i, 1]
-        dz = position[j, 2] - position[i, 2]
-        s = radius[i] + radius[j]
-        d2 = dx * dx + dy * dy + dz * dz
+        dx, dy, dz, s, d2 = _branch(position, radius, i, j)
         flat[2 * k] = i
         flat[2 * k + 1] = j
         overlap_out[k] = s - np.sqrt(d2)
@@ -42,11 +47,7 @@ def touching_normal_forces(position, radius, pair_i, pair_j, pair_force, out):
     for c in range(pair_i.shape[0]):
         i = pair_i[c]
         j = pair_j[c]
-        dx = position[j, 0] - position[i, 0]
-        dy = position[j, 1] - position[i, 1]
-        dz = position[j, 2] - position[i, 2]
-        s = radius[i] + radius[j]
-        d2 = dx * dx + dy * dy + dz * dz
+        dx, dy, dz, s, d2 = _branch(position, radius, i, j)
         fn = pair_force[c, 0] * dx + pair_force[c, 1] * dy + pair_force[c, 2] * dz
         out[k] = abs(fn) / np.sqrt(d2) if d2 > 0.0 else 0.0
         k += d2 < s * s
