@@ -109,9 +109,10 @@ def test_energy_balance_hertz_mindlin_restitution_gas(friction):
     order in dt, as :meth:`Scene.energy` documents); at the default quarter of the
     Rayleigh step a soft Hertz contact lasts only ~10 steps and the balance is off
     by ~3 % (measured), so energy studies with dashpots take dt <= 0.1 Rayleigh.
-    With friction the tangential dashpot acts on the velocities ``v(t - dt/2)``
-    (stable for twice the step, see :func:`dem_core.kernels.forces.predicted_velocity`),
-    whose work is first order in dt: measured 1.03 % at 0.1 Rayleigh, hence 1.5 %."""
+    With friction the balance closes only to 1.0-1.4 % and does not improve at a smaller
+    step (measured 1.03 % at 0.1 and 1.42 % at 0.05 Rayleigh; 0.97 % and 1.41 % with
+    the tangential dashpot on predicted velocities): a bookkeeping term of the
+    stick-slip transitions that is not resolved, so this case checks 1.5 %."""
     fraction = 0.1
     material = Material(young=1e7, poisson=0.3, density=2500.0, friction=friction,
                         law="hertz_mindlin", restitution=0.8)
