@@ -1268,7 +1268,9 @@ class Scene(ExtensionsMixin):
         Accuracy (tests/test_energy.py): kinetic energy uses mid-step velocities,
         local damping and external work are exact for the leapfrog update, slip
         is integrated with the trapezoid rule and the springs of opening contacts
-        count as dissipated, dashpot work uses the velocities the dashpots see. The
+        count as dissipated, dashpot work uses the velocities the dashpots see, and
+        ``dissipated_friction`` includes the change of a Hertz–Mindlin tangential
+        spring's energy with its stiffness (the spring is incremental). The
         balance closes to < 0.1 % for an elastic gas and < 1 % with friction and
         damping at half the critical step; with Hertz–Mindlin dashpots use
         ``dt <= 0.1`` of the Rayleigh step for 1 %.

@@ -109,10 +109,11 @@ def test_energy_balance_hertz_mindlin_restitution_gas(friction):
     order in dt, as :meth:`Scene.energy` documents); at the default quarter of the
     Rayleigh step a soft Hertz contact lasts only ~10 steps and the balance is off
     by ~3 % (measured), so energy studies with dashpots take dt <= 0.1 Rayleigh.
-    With friction the balance closes only to 1.0-1.4 % and does not improve at a smaller
-    step (measured 1.03 % at 0.1 and 1.42 % at 0.05 Rayleigh; 0.97 % and 1.41 % with
-    the tangential dashpot on predicted velocities): a bookkeeping term of the
-    stick-slip transitions that is not resolved, so this case checks 1.5 %."""
+    With friction the tangential spring is incremental with a stiffness that follows
+    the overlap, so its stored energy changes without work while a contact loads or
+    unloads; that term is counted with friction (``coulomb_contact``, ``ks_old``) and
+    the balance closes to 0.06 % at 0.1 and 0.05 % at 0.05 Rayleigh (measured; without
+    the term 1.0 % and 1.4 %, not shrinking with dt), checked at 1 % here."""
     fraction = 0.1
     material = Material(young=1e7, poisson=0.3, density=2500.0, friction=friction,
                         law="hertz_mindlin", restitution=0.8)
@@ -120,8 +121,7 @@ def test_energy_balance_hertz_mindlin_restitution_gas(friction):
     dt = fraction * s.critical_dt()
     e0, drift, e = energy_history(s, dt)
     assert e["dissipated_viscous"] > 0.3 * e0["total"]
-    tolerance = 1e-2 if friction == 0.0 else 1.5e-2
-    assert np.max(np.abs(drift)) < tolerance, f"max |balance error| = {np.max(np.abs(drift)):.3g}"
+    assert np.max(np.abs(drift)) < 1e-2, f"max |balance error| = {np.max(np.abs(drift)):.3g}"
 
 
 @pytest.mark.slow

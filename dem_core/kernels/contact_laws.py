@@ -56,7 +56,7 @@ def rotate_spring(sx, sy, sz, nx, ny, nz, twist):
 
 @njit(**JIT_VECTOR)
 def coulomb_contact(mu, fel, e_n, cn, ct, clamp, ks, vn, vtx, vty, vtz, wtx, wty, wtz, sx, sy, sz, dt, energy,
-                    dashpots=True):
+                    dashpots=True, ks_old=0.0):
     r"""Normal dashpot, incremental tangential spring and Coulomb friction of one contact.
 
     .. math::
@@ -75,6 +75,15 @@ def coulomb_contact(mu, fel, e_n, cn, ct, clamp, ks, vn, vtx, vty, vtz, wtx, wty
     Without ``energy`` (the fast path, a constant ``False``: the terms are
     compiled away, which keeps its loop vectorisable) ``e_s, d_fric, d_visc`` are 0.
     ``dashpots=False`` (a law without any, a constant): ``cn, ct`` are not read.
+
+    ``ks_old`` (energy only): the tangential stiffness of the previous step, for
+    a law whose stiffness follows the overlap (0: the same as ``ks``). The
+    incremental spring keeps its force when the stiffness changes, so its
+    stored energy :math:`|s|^2/2k_s` changes by
+    :math:`\tfrac12|s|^2(1/k_s - 1/k_s^{old})` without any work: the spring is
+    hypoelastic, not path-independent (Mindlin & Deresiewicz 1953). That change
+    is counted in ``d_fric`` (positive while the contact loads, negative while
+    it unloads), so the energy balance closes at any time step.
     """
     fn = fel - cn * vn if dashpots else fel
     fn = 0.0 if clamp and fn < 0.0 else fn
@@ -98,6 +107,8 @@ def coulomb_contact(mu, fel, e_n, cn, ct, clamp, ks, vn, vtx, vty, vtz, wtx, wty
             d_fric = 0.5 * (s - fmax) * (fmax + (ox * sx + oy * sy + oz * sz) / s) / ks
         if dashpots and not slide:
             d_visc += ct * (wtx * wtx + wty * wty + wtz * wtz) * dt
+        if ks_old > 0.0 and ks > 0.0:
+            d_fric += 0.5 * (ox * ox + oy * oy + oz * oz) * (1.0 / ks_old - 1.0 / ks)
     scale = fmax / s if slide else 1.0
     sx *= scale
     sy *= scale

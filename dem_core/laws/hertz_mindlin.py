@@ -65,8 +65,11 @@ def force(P, base, stride, delta, vtx, vty, vtz, vn, wtx, wty, wtz, r1, r2, r_ef
     """One contact (see :func:`dem_core.kernels.contact_laws.coulomb_contact`)."""
     sn, ks, fel = stiffness(P, base, stride, delta, r1, r2, r_eff, m_eff)
     cn, ct = dashpots(P, base, stride, delta, sn, ks, r_eff, m_eff)
+    ks_old = 0.0
+    if energy:  # S_t of the previous step, at the overlap delta + vn dt
+        ks_old = 8.0 * P[base + 3 * stride] * math.sqrt(r_eff * max(delta + vn * dt, 0.0))
     return coulomb_contact(P[base + stride], fel, 0.4 * fel * delta, cn, ct, True, ks, vn,
-                           vtx, vty, vtz, wtx, wty, wtz, sx, sy, sz, dt, energy)
+                           vtx, vty, vtz, wtx, wty, wtz, sx, sy, sz, dt, energy, True, ks_old)
 
 
 def _restitution(name, value):
