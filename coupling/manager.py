@@ -174,6 +174,7 @@ class Coupling:
     mapping: Callable[[np.ndarray], np.ndarray] | None = None
 
     def label(self) -> str:
+        """``"source.field -> target.field"``, the name of the coupling in logs and errors."""
         return f"{self.source}.{self.source_field} -> {self.target}.{self.target_field}"
 
 
@@ -259,6 +260,7 @@ class HDF5Recorder:
         self.schedule = schedule
 
     def write(self, manager: "CouplingManager") -> None:
+        """Append one row (the window index, the recorded fields and scalars) to the file."""
         row, units = {"window": manager.window_index}, {}
         for pname, fname in self.fields:
             p = manager.participants[pname]
@@ -283,6 +285,7 @@ class VTKWriter:
         self.schedule = schedule
 
     def write(self, manager: "CouplingManager") -> None:
+        """Write each named participant's VTK output into its own sub-folder."""
         for name in self.names:
             sub = os.path.join(self.folder, name)
             os.makedirs(sub, exist_ok=True)
@@ -298,6 +301,7 @@ class CheckpointWriter:
         self.schedule = schedule
 
     def write(self, manager: "CouplingManager") -> None:
+        """Write a checkpoint of the manager under the pattern's file name for this window."""
         manager.checkpoint(self.pattern.format(window=manager.window_index, time=manager.time))
 
 

@@ -239,7 +239,7 @@ def gravity_deposition(scene, *, max_steps, dt=None, unbalanced=0.01, kinetic=1e
         Time step [s]; default the scene's default (``scene.dt`` or half the
         critical step).
     unbalanced : float
-        Threshold of :meth:`Scene.unbalanced_force`, > 0 (YADE's usual 0.01).
+        Threshold of :meth:`Scene.unbalanced_force` [-], > 0 (YADE's usual 0.01).
     kinetic : float
         Threshold of the kinetic energy ratio :math:`\kappa` below, > 0.
     check_every : int
@@ -385,7 +385,7 @@ def isotropic_compression(scene, pressure, *, box=0, rate=None, tolerance=0.01,
         Relative pressure tolerance, in (0, 1): converged needs
         :math:`|p_a - p^*| \le` ``tolerance`` :math:`p^*` on all axes.
     unbalanced : float
-        Threshold of :meth:`Scene.unbalanced_force`, > 0.
+        Threshold of :meth:`Scene.unbalanced_force` [-], > 0.
     max_steps : int
         Most steps to take, >= 1.
     dt : float, optional

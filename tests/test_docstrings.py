@@ -45,17 +45,6 @@ DIMENSIONLESS = ("ratio", "fraction", "factor", "coefficient", "porosity", "stra
                  "count", "index", "indices", "void ratio", "omega", "relaxation", "safety",
                  "damping", "efficiency", "fabric", "anisotropy", "quantile", "percentile")
 
-#: gaps in files that other work is changing at the same time, left to it (each entry must
-#: still be a gap: the test fails when one is documented, so that it leaves this list)
-KNOWN_GAPS = {
-    "coupling.manager.Coupling.label": "docstring",
-    "coupling.manager.HDF5Recorder.write": "docstring",
-    "coupling.manager.VTKWriter.write": "docstring",
-    "coupling.manager.CheckpointWriter.write": "docstring",
-    "dem_core.preparation.gravity_deposition": "unit",
-    "dem_core.preparation.isotropic_compression": "unit",
-}
-
 _SECTIONS = ("Parameters", "Other Parameters", "Returns")
 _DIM = r"(\d+|n|m|k|dim|n_\w+|\.\.\.)"
 _NUMERIC = re.compile(r"\b(float\w*|ndarray|array_like|array|number|real)\b"
@@ -249,16 +238,12 @@ def _gaps(module, kind):
     return out
 
 
-def _known(entry: str, kind: str) -> bool:
-    return KNOWN_GAPS.get(entry.split(":")[0]) == kind
-
-
 @pytest.mark.parametrize("module_name", MODULES)
 def test_public_names_have_docstrings(module_name):
     """Every public function, class, method and property of the module has a docstring."""
     module = _import(module_name)
     assert module.__doc__, f"module {module_name} has no docstring"
-    missing = [g for g in _gaps(module, "docstring") if not _known(g, "docstring")]
+    missing = [g for g in _gaps(module, "docstring")]
     assert not missing, "no docstring: " + ", ".join(missing)
 
 
@@ -266,23 +251,8 @@ def test_public_names_have_docstrings(module_name):
 def test_numerical_parameters_state_units(module_name):
     """Every numerical parameter and return value documented in the module states its unit."""
     module = _import(module_name)
-    bad = [g for g in _gaps(module, "unit") if not _known(g, "unit")]
+    bad = [g for g in _gaps(module, "unit")]
     assert not bad, "no unit in brackets (or [-]):\n  " + "\n  ".join(bad)
-
-
-def test_known_gaps_are_still_gaps():
-    """Each entry of :data:`KNOWN_GAPS` is still missing (a documented one leaves the list)."""
-    found = set()
-    for name in {label.rsplit(".", 2)[0] for label in KNOWN_GAPS} | {label.rsplit(".", 1)[0]
-                                                                    for label in KNOWN_GAPS}:
-        try:
-            module = importlib.import_module(name)
-        except ImportError:
-            continue
-        for kind in ("docstring", "unit"):
-            found |= {(g.split(":")[0], kind) for g in _gaps(module, kind)}
-    stale = [label for label, kind in KNOWN_GAPS.items() if (label, kind) not in found]
-    assert not stale, f"documented now, remove from KNOWN_GAPS: {stale}"
 
 
 @pytest.mark.parametrize("doc, expected", [
