@@ -393,6 +393,7 @@ def _info(render: bool = True) -> int:
     ]
     rows += [(name, _module_version(name)) for name in _DEPENDENCIES]
     try:
+        import coupling._jit  # noqa: F401  (sets the kernel cache folder)
         import numba
     except ImportError:
         rows.append(("numba threads", "numba not available"))

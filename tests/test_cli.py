@@ -122,7 +122,9 @@ def test_module_run_passes_later_threads_option_to_script(script, tmp_path):
 def test_module_info_exit_status():
     result = _run_module("info", "--no-render")
     assert result.returncode == 0, result.stderr
-    assert "numba cache dir" in result.stdout
+    from coupling import _jit    # the folder the kernels are cached in, in a fresh process too
+    assert re.search(rf"^numba cache dir\s+: {re.escape(str(_jit._CACHE_DIR))}$", result.stdout,
+                     re.MULTILINE), result.stdout
 
 
 COMPONENTS = ("scikit-fem", "dask / distributed", "foamlib", "OpenFOAM solvers", "CHOLMOD (scikit-sparse)",
