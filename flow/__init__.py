@@ -27,6 +27,7 @@ Modules
 ``terzaghi``       Terzaghi's 1D consolidation, the reference of oedometer runs
 ``engine``         :class:`FlowParticipant` for the coupling manager
 ``vtk``            the pore network as VTK for ParaView
+``two_phase``      quasi-static drainage and imbibition (MSP entry pressures, trapping)
 """
 
 from .engine import FlowParticipant
@@ -38,8 +39,9 @@ from . import terzaghi
 from .solver import StokesSolver
 from .transient import TransientSolver, VolumeRate, pore_volume_rate
 from .triangulation import FACES, Triangulation, regular_triangulation
+from .two_phase import CapillaryCurve, TwoPhaseState, drainage_curve
 from .validity import PackingWarning
 
-__all__ = ["FACES", "FlowParticipant", "Injection", "PackingWarning", "PoreNetwork", "StokesSolver",
-           "TransientSolver", "Triangulation", "VolumeRate", "fluid_forces", "laplacian",
+__all__ = ["CapillaryCurve", "FACES", "FlowParticipant", "Injection", "PackingWarning", "PoreNetwork", "StokesSolver",
+           "TransientSolver", "Triangulation", "TwoPhaseState", "VolumeRate", "drainage_curve", "fluid_forces", "laplacian",
            "permeability", "pore_volume_rate", "regular_triangulation"]
