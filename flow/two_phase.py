@@ -64,12 +64,16 @@ spheres (Apollonius). If :math:`F(r_{min}) \le 0` the throat is entered at
 :math:`r_{min}`, if :math:`F(r_{max}) \ge 0` at :math:`r_{max}`, otherwise at the
 root (Illinois regula falsi, relative tolerance 1e-12); :math:`P_e = \gamma/r`.
 
-*Wall throats* (a facet with a fictitious wall vertex: the section is bounded by
-two spheres and the wall line, or one sphere and two walls) get, as in YADE, the
-inscribed circle of the section, tangent to the spheres and the walls,
-:math:`P_e = \gamma\cos\theta / r_{ins}` (two touching spheres of radius
-:math:`R` on a wall: :math:`r_{ins} = R/4`; a sphere in a box corner touching both
-walls: :math:`(3 - 2\sqrt2) R`).
+*Wall throats* (a facet with one or two fictitious wall vertices) follow the
+default wall treatment of :class:`~flow.network.PoreNetwork` (``"symmetry"``):
+the walls are mirror planes. The section of a facet with real spheres ``a, b``
+and one wall is half of the quadrilateral ``a, b, b*, a*`` of the spheres and
+their mirror images across the wall; a facet with one sphere ``a`` and two walls
+is a quarter of the square ``a, a*1, a*12, a*2``. MSP is solved on that whole
+section (two triangles joined as in a pore group, below), so the wall carries
+no contact line: two touching spheres of radius :math:`R` resting on a wall make
+half of the square throat of four touching spheres, with its entry pressure.
+(YADE takes the inscribed circle of wall throats instead.)
 
 Degenerate packings (one pore of several cells)
 -----------------------------------------------
@@ -87,11 +91,15 @@ the square throat of four spheres. Random packings have no such groups.
 Imbibition threshold of a pore
 ------------------------------
 :math:`P_i = 2\gamma\cos\theta / r_{ins}` with :math:`r_{ins}` the radius of the
-sphere tangent to the cell's spheres and to its walls (3-D Apollonius: three
-linear equations from differences of the tangency conditions, then one
-quadratic; its smallest positive root). Cells of zero volume (flat
-tetrahedra of degenerate packings) have :math:`r_{ins} = 0`, :math:`P_i = \infty`:
-they refill as soon as the wetting phase reaches them.
+sphere tangent to the cell's spheres with its centre on the cell's walls (the
+walls are mirror planes, as for the throats: the sphere is tangent to the mirror
+images too); 3-D Apollonius: three linear equations from differences of the
+tangency conditions and the wall planes, then one quadratic, its smallest
+positive root. A pore group takes its largest member's. Cells of zero volume
+(flat tetrahedra of degenerate packings) have :math:`r_{ins} = 0`,
+:math:`P_i = \infty`: they refill as soon as the wetting phase reaches them. In
+the cubic lattice every pore, boundary pores included, has
+:math:`r_{ins} = (\sqrt3 - 1) R`.
 
 Displacement rules
 ------------------
@@ -114,9 +122,13 @@ non-wetting pore ``j`` adjacent to it (or touching the outlet face) if
 reservoir (the wetting phase from the outlet during drainage, the non-wetting
 phase from the inlet during imbibition) cannot be displaced. Each step runs the
 invasion without trapping and then, in reverse invasion order, adds the invaded
-pores back to a union-find of the defending phase (Wilkinson & Willemsen [5]_;
-Masson & Pride): a pore whose cluster did not reach the reservoir when it was
-invaded was trapped and keeps its phase. With ``trapping=False`` the defending
+pores back to a union-find of the defending phase (Wilkinson & Willemsen [5]_):
+a pore whose cluster did not reach the reservoir when it was invaded was
+trapped and keeps its phase. The pores invaded at one value of the running
+maximum of the threshold (a Haines jump and the cheaper pores it opens, or pores
+of equal thresholds) count as one event, displaced together: in the cubic
+lattice, where every throat has the same entry pressure, no wetting pore is
+trapped whatever the order within the event. With ``trapping=False`` the defending
 phase leaves any cluster (through films), so the drainage goes on to the pores
 the non-wetting phase can reach. Throats of infinite entry pressure (closed by
 overlapping spheres) connect neither phase.
@@ -261,7 +273,9 @@ def _bridge_radius(e, ri, rj, cos_t):
     """Smallest meniscus radius that bridges the gap of edge e: d_i + d_j = e."""
     if ri + rj >= e:
         return 0.0
-    lo, hi = 0.0, e
+    if cos_t == 1.0:
+        return 0.5 * (e - ri - rj)
+    lo, hi = 0.5 * (e - ri - rj), e
     for _ in range(60):
         m = 0.5 * (lo + hi)
         di = math.sqrt(ri * ri + m * m + 2.0 * ri * m * cos_t)
@@ -274,7 +288,7 @@ def _bridge_radius(e, ri, rj, cos_t):
 
 
 @njit(**JIT_GIL)
-def _msp_force(r, n_edges, ea, eb, elen, n_vert, vrad, valpha, area_void, cos_t, wet):
+def _msp_force(r, n_edges, ea, eb, elen, n_vert, vrad, valpha, area_void, cos_t, theta, wet):
     """F(r) = A_nw - r (L_nw + L_ns cos theta) of one throat section (module Notes)."""
     for v in range(n_vert):
         wet[v] = 0.0
@@ -291,16 +305,22 @@ def _msp_force(r, n_edges, ea, eb, elen, n_vert, vrad, valpha, area_void, cos_t,
             dj = math.sqrt(rj * rj + r * r + 2.0 * rj * r * cos_t)
         eps_i = _angle(di, e, dj)
         eps_j = _angle(dj, e, di)
-        del_i = _angle(ri, di, r)
-        del_j = _angle(rj, dj, r)
-        eta_i = _angle(r, di, ri)
-        eta_j = _angle(r, dj, rj)
-        omega = _angle(di, dj, e)
+        omega = math.pi - eps_i - eps_j
+        if cos_t == 1.0:
+            del_i = 0.0
+            del_j = 0.0
+            notch = 0.0
+        else:
+            # triangle (c_i, P_i, M): its angle at the contact point P_i is pi - theta
+            del_i = _angle(ri, di, r)
+            del_j = _angle(rj, dj, r)
+            notch = 0.5 * ri * di * math.sin(del_i) + 0.5 * rj * dj * math.sin(del_j)
+        eta_i = theta - del_i
+        eta_j = theta - del_j
         beta_i = eps_i - del_i
         beta_j = eps_j - del_j
         psi = omega - eta_i - eta_j
-        w_sum += (0.5 * e * di * math.sin(eps_i) - 0.5 * ri * di * math.sin(del_i)
-                  - 0.5 * rj * dj * math.sin(del_j)
+        w_sum += (0.5 * e * di * math.sin(eps_i) - notch
                   - 0.5 * (beta_i * ri * ri + beta_j * rj * rj + psi * r * r))
         l_nw += psi * r
         wet[i] += beta_i
@@ -357,10 +377,12 @@ def _smallest_positive_root(qa, qb, qc):
 
 
 @njit(**JIT_GIL)
-def _entry_radii(indptr, members, fpos, frad, fverts, cos_t, out_r):
+def _entry_radii(indptr, members, fpos, frad, fverts, theta, out_r):
     """MSP entry radius of every throat group (CSR ``indptr``/``members`` of triangles
     of real and mirrored spheres, ``fverts`` their sphere ids)."""
     n_groups = indptr.shape[0] - 1
+    cos_t = math.cos(theta)
+    local = np.empty(3, np.int64)
     cap = 3 * (indptr[1:] - indptr[:-1]).max() if n_groups > 0 else 3
     vid = np.empty(cap, np.int64)
     vrad = np.empty(cap)
@@ -380,7 +402,6 @@ def _entry_radii(indptr, members, fpos, frad, fverts, cos_t, out_r):
             rr = _facet_incircle(fpos[f], frad[f])
             if rr > rmax:
                 rmax = rr
-            local = np.empty(3, np.int64)
             for k in range(3):
                 s = fverts[f, k]
                 found = -1
@@ -453,12 +474,12 @@ def _entry_radii(indptr, members, fpos, frad, fverts, cos_t, out_r):
             out_r[g] = rmin if rmin > 0.0 else rmax
             continue
         lo = rmin if rmin > 0.0 else 1e-9 * rmax
-        f_lo = _msp_force(lo, nb, ea, eb, elen, nv, vrad, valpha, area_void, cos_t, wet)
+        f_lo = _msp_force(lo, nb, ea, eb, elen, nv, vrad, valpha, area_void, cos_t, theta, wet)
         if f_lo <= 0.0:
             out_r[g] = lo
             continue
         hi = rmax
-        f_hi = _msp_force(hi, nb, ea, eb, elen, nv, vrad, valpha, area_void, cos_t, wet)
+        f_hi = _msp_force(hi, nb, ea, eb, elen, nv, vrad, valpha, area_void, cos_t, theta, wet)
         if f_hi >= 0.0:
             out_r[g] = hi
             continue
@@ -466,7 +487,7 @@ def _entry_radii(indptr, members, fpos, frad, fverts, cos_t, out_r):
         x = hi
         for _ in range(200):                        # Illinois regula falsi
             x = (lo * f_hi - hi * f_lo) / (f_hi - f_lo)
-            fx = _msp_force(x, nb, ea, eb, elen, nv, vrad, valpha, area_void, cos_t, wet)
+            fx = _msp_force(x, nb, ea, eb, elen, nv, vrad, valpha, area_void, cos_t, theta, wet)
             if fx == 0.0 or hi - lo <= 1e-12 * rmax:
                 break
             if fx > 0.0:
@@ -598,8 +619,7 @@ def entry_radii(network, contact_angle=0.0):
     out_r = np.zeros(n_groups)
     if n_groups:
         _entry_radii(tri_indptr, tri_members, np.ascontiguousarray(pos),
-                     np.ascontiguousarray(rad), np.ascontiguousarray(ids), math.cos(theta),
-                     out_r)
+                     np.ascontiguousarray(rad), np.ascontiguousarray(ids), theta, out_r)
     radius = np.full(network.n_throats, np.inf)
     ext = of_throat >= 0
     radius[ext] = out_r[of_throat[ext]]
@@ -827,11 +847,12 @@ def _union(parent, a, b):
 
 @njit(**JIT_GIL)
 def _invade(indptr, nbr, thr, throat_cost, pore_cost, source, sink, phase, invader, level,
-            strict, trapping, scale):
+            strict, trapping, scale, order, level_of):
     """Invade `phase` with `invader` up to `level` (module Notes); returns the number of
     pores invaded. Cost of entering pore j through throat t: max(throat_cost[t],
     pore_cost[j]); from the reservoir (source pores): pore_cost[j]. Invade while
-    cost <= level (cost < level if `strict`)."""
+    cost <= level (cost < level if `strict`). ``order`` and ``level_of`` (n,) receive
+    the invaded pores in order and the running maximum of their costs."""
     n = phase.shape[0]
     defender = 1 - invader
     active = np.zeros(n, np.bool_)
@@ -864,9 +885,8 @@ def _invade(indptr, nbr, thr, throat_cost, pore_cost, source, sink, phase, invad
                     size = _heap_push(hq, hs, hp, hc, size, np.floor(c * inv_scale + 0.5),
                                       seq, j, c)
                     seq += 1
-    order = np.empty(n, np.int64)
-    level_of = np.empty(n)
     run_max = -np.inf
+    run_cost = -np.inf
     n_inv = 0
     while size > 0:
         c = hc[0]
@@ -881,8 +901,9 @@ def _invade(indptr, nbr, thr, throat_cost, pore_cost, source, sink, phase, invad
         phase[j] = invader
         if qj > run_max:
             run_max = qj
+            run_cost = c
         order[n_inv] = j
-        level_of[n_inv] = run_max
+        level_of[n_inv] = run_cost
         n_inv += 1
         for m in range(indptr[j], indptr[j + 1]):
             k = nbr[m]
@@ -1004,7 +1025,7 @@ class TwoPhaseState:
                                  self.imbibition_pressure[np.isfinite(self.imbibition_pressure)]])
         self._scale = float(finite.max()) if finite.size and finite.max() > 0 else 1.0
         self._phase = np.zeros(n, dtype=np.int8)
-        self._trapped = np.zeros(n, dtype=bool)
+        self._trapped = None
         self.capillary_pressure = 0.0
 
     # -- state -----------------------------------------------------------------------------
@@ -1015,15 +1036,23 @@ class TwoPhaseState:
 
     @property
     def trapped(self) -> np.ndarray:
-        """Pores cut off from the reservoir of their own phase (bool copy, (n_pores,))."""
+        """Pores cut off from the reservoir of their own phase (bool copy, (n_pores,)):
+        wetting pores with no wetting path to the outlet, non-wetting pores with no
+        non-wetting path to the inlet (evaluated when asked for)."""
+        if self._trapped is None:
+            w = np.zeros(self._phase.size, dtype=np.bool_)
+            nw = np.zeros(self._phase.size, dtype=np.bool_)
+            _connected(self._indptr, self._nbr, self._phase, WETTING, self._outlet_pores, w)
+            _connected(self._indptr, self._nbr, self._phase, NON_WETTING, self._inlet_pores, nw)
+            self._trapped = ~(w | nw)
         return self._trapped.copy()
 
     def _update_trapped(self):
-        w = np.zeros(self._phase.size, dtype=np.bool_)
-        nw = np.zeros(self._phase.size, dtype=np.bool_)
-        _connected(self._indptr, self._nbr, self._phase, WETTING, self._outlet_pores, w)
-        _connected(self._indptr, self._nbr, self._phase, NON_WETTING, self._inlet_pores, nw)
-        self._trapped = ~(w | nw)
+        self._trapped = None
+
+    def _work(self):
+        n = self.network.n_pores
+        return np.empty(n, np.int64), np.empty(n)
 
     def _level(self, pc, name):
         return real_number(pc, name, "Pa", nonnegative=True)
@@ -1037,7 +1066,7 @@ class TwoPhaseState:
                              f"{self.capillary_pressure:.6g} Pa, got pc={pc!r} Pa (use imbibe)")
         n = _invade(self._indptr, self._nbr, self._thr, self.entry_pressure,
                     self._drain_pore_cost, self._inlet_pores, self._outlet_pores, self._phase,
-                    NON_WETTING, pc, False, self.trapping, self._scale)
+                    NON_WETTING, pc, False, self.trapping, self._scale, *self._work())
         self.capillary_pressure = pc
         self._update_trapped()
         return int(n)
@@ -1051,7 +1080,7 @@ class TwoPhaseState:
                              f"{self.capillary_pressure:.6g} Pa, got pc={pc!r} Pa (use drain)")
         n = _invade(self._indptr, self._nbr, self._thr, self._imbibe_throat_cost,
                     self._imbibe_pore_cost, self._outlet_pores, self._inlet_pores, self._phase,
-                    WETTING, -pc, True, self.trapping, self._scale)
+                    WETTING, -pc, True, self.trapping, self._scale, *self._work())
         self.capillary_pressure = pc
         self._update_trapped()
         return int(n)
@@ -1152,7 +1181,8 @@ class TwoPhaseState:
 # ----------------------------------------------------------------------------- curve
 def _levels(state, levels):
     """Drainage levels [Pa]: ``levels`` values from 0.9 of the lowest threshold to 1.25
-    times the pressure at which a drainage without trapping fills 99 % of the void."""
+    times the pressure at which a drainage without trapping (one invasion to the end)
+    has invaded 99 % of the void."""
     if isinstance(levels, (bool, np.bool_)):
         raise TypeError(f"levels must be an int >= 2 or an increasing array of pressures [Pa], "
                         f"got {levels!r}")
@@ -1163,16 +1193,15 @@ def _levels(state, levels):
         pi = state.imbibition_pressure[np.isfinite(state.imbibition_pressure)]
         lows = [a.min() for a in (pe, pi) if a.size]
         lo = 0.9 * min(lows) if lows else 0.0
-        probe = TwoPhaseState(state.network, state.surface_tension, state.contact_angle,
-                              inlet=state.inlet, outlet=state.outlet, trapping=False)
-        top = np.concatenate([pe, pi[pi > 0]])
-        candidates = np.unique(np.quantile(top, np.linspace(0.0, 1.0, 41))) if top.size else [1.0]
-        hi = float(candidates[-1])
-        for p in candidates:
-            probe.drain(max(float(p), probe.capillary_pressure))
-            if probe.saturation() <= 0.01:
-                hi = float(p)
-                break
+        phase = np.zeros(state.network.n_pores, dtype=np.int8)
+        order, cost = state._work()
+        m = _invade(state._indptr, state._nbr, state._thr, state.entry_pressure,
+                    state._drain_pore_cost, state._inlet_pores, state._outlet_pores, phase,
+                    NON_WETTING, 1e300, False, False, state._scale, order, cost)
+        volume = np.cumsum(state.network.void_volume[order[:m]])
+        total = state.network.void_volume.sum()
+        k = int(np.searchsorted(volume, 0.99 * total)) if m else 0
+        hi = float(cost[min(k, m - 1)]) if m else max(lo, 1.0)
         return np.linspace(lo, 1.25 * hi, int(levels))
     values = np.asarray(levels, dtype=np.float64).reshape(-1)
     if values.size < 2 or not np.all(np.isfinite(values)) or np.any(values < 0) \
