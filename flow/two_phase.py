@@ -170,7 +170,7 @@ from .triangulation import FACE_NORMALS, FACES, face_index, face_plane_offsets
 logger = logging.getLogger("flow")
 
 __all__ = ["WETTING", "NON_WETTING", "MERGE_TOLERANCE", "CapillaryCurve", "TwoPhaseState",
-           "drainage_curve", "entry_pressures", "imbibition_pressures", "inscribed_radii",
+           "drainage_curve", "entry_pressures", "imbibition_pressures", "inscribed_radii", "msp_radius",
            "pore_groups"]
 
 WETTING, NON_WETTING = 0, 1
@@ -595,6 +595,43 @@ def _mirrored_triangles(tri, facets):
         ids += [np.stack([a, i1, i12], axis=1), np.stack([a, i12, i2], axis=1)]
     return (np.concatenate(owners).astype(np.int64), np.concatenate(positions),
             np.concatenate(radii), np.concatenate(ids).astype(np.int64))
+
+
+def msp_radius(position, radius, contact_angle=0.0) -> np.ndarray:
+    r"""MSP entry radius :math:`r` [m] of throat sections of three spheres each.
+
+    Parameters
+    ----------
+    position : array_like, shape (n, 3, 3)
+        Centres [m] of the three spheres of each section (they span its plane).
+    radius : array_like, shape (n, 3)
+        Their radii [m].
+    contact_angle : float
+        :math:`\theta` [rad] in [0, pi/2).
+
+    Returns
+    -------
+    ndarray, shape (n,)
+        The meniscus radius of the force balance of the module Notes
+        (:math:`P_e = \gamma / r`), YADE's ``getMSPRcByPosRadius`` at
+        :math:`\theta = 0`.
+    """
+    theta = real_number(contact_angle, "contact_angle", "rad")
+    if not 0.0 <= theta < 0.5 * math.pi:
+        raise ValueError(f"contact_angle must be in [0, pi/2) rad for the wetting phase, got "
+                         f"{theta!r} rad ({math.degrees(theta):.6g} degrees)")
+    pos = np.ascontiguousarray(np.asarray(position, dtype=np.float64).reshape(-1, 3, 3))
+    rad = np.ascontiguousarray(np.asarray(radius, dtype=np.float64).reshape(-1, 3))
+    if rad.shape[0] != pos.shape[0]:
+        raise ValueError(f"need three radii per section: {pos.shape[0]} sections, radius shape "
+                         f"{np.shape(radius)}")
+    n = pos.shape[0]
+    ids = np.ascontiguousarray(np.tile(np.arange(3, dtype=np.int64), (n, 1)))
+    out = np.zeros(n)
+    if n:
+        _entry_radii(np.arange(n + 1, dtype=np.int64), np.arange(n, dtype=np.int64), pos, rad,
+                     ids, theta, out)
+    return out
 
 
 def entry_radii(network, contact_angle=0.0):

@@ -232,3 +232,38 @@ def test_curve_files(curve, tmp_path):
     assert pvd.endswith("phase.pvd")
     assert len(list((tmp_path / "vtk").glob("phase_*.vtu"))) == len(curve)
     assert isinstance(curve, CapillaryCurve)
+
+
+def test_msp_radius_vs_yade():
+    """The MSP radius of 40 random three-sphere sections equals YADE's
+    ``getMSPRcByPosRadius`` (tests/data/yade/msp_throat_radius/) to YADE's bisection
+    tolerance, 1e-6 of the inscribed radius (2e-6 of it allowed)."""
+    import json
+    import pathlib
+
+    from flow.two_phase import msp_radius
+
+    rows = json.loads((pathlib.Path(__file__).parent / "data" / "yade" / "msp_throat_radius"
+                       / "results.json").read_text())
+    pos = np.array([[r["a"], r["b"], r["c"]] for r in rows])
+    rad = np.array([r["radii"] for r in rows])
+    yade = np.array([r["msp_radius"] for r in rows])
+    inscribed = np.array([r["inscribed_radius"] for r in rows])
+    ours = msp_radius(pos, rad)
+    assert np.all(np.abs(ours - yade) <= 2e-6 * inscribed)
+    # a rotated copy of the sections gives the same radii
+    q, _ = np.linalg.qr(np.random.default_rng(5).normal(size=(3, 3)))
+    np.testing.assert_allclose(msp_radius(pos @ q.T + 0.01, rad), ours, rtol=1e-9)
+
+
+def test_contact_angle_lowers_entry_and_imbibition_pressures(network):
+    """A larger contact angle lowers every MSP entry pressure (wider menisci, weaker
+    wetting films) and scales the imbibition thresholds by cos(theta) exactly."""
+    pe0 = entry_pressures(network, GAMMA, 0.0)
+    pe1 = entry_pressures(network, GAMMA, math.pi / 4)
+    finite = np.isfinite(pe0) & (pe0 > 0)
+    assert np.all(pe1[finite] <= pe0[finite] * (1 + 1e-12))
+    assert np.mean(pe1[finite] / pe0[finite]) < 0.95
+    np.testing.assert_allclose(imbibition_pressures(network, GAMMA, math.pi / 4),
+                               imbibition_pressures(network, GAMMA) * math.cos(math.pi / 4),
+                               rtol=1e-12)
