@@ -108,8 +108,8 @@ def run(n, repeat):
                 peak_rss_gb=resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1e6, **best)
 
 
-COLUMNS = ["n_spheres", "n_throats", "triangulate", "geometry", "entry", "choose_levels", "invasion",
-           "imbibition", "curve", "curve_with_network"]
+COLUMNS = ["n_spheres", "n_throats", "triangulate", "geometry", "entry", "choose_levels",
+           "invasion", "imbibition", "curve", "curve_with_network"]
 
 
 def table(rows):

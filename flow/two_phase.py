@@ -170,7 +170,8 @@ from .triangulation import FACE_NORMALS, FACES, face_index, face_plane_offsets
 logger = logging.getLogger("flow")
 
 __all__ = ["WETTING", "NON_WETTING", "MERGE_TOLERANCE", "CapillaryCurve", "TwoPhaseState",
-           "drainage_curve", "entry_pressures", "imbibition_pressures", "inscribed_radii", "msp_radius",
+           "drainage_curve", "entry_pressures", "imbibition_pressures", "inscribed_radii",
+           "msp_radius",
            "pore_groups"]
 
 WETTING, NON_WETTING = 0, 1
@@ -826,7 +827,8 @@ def _heap_pop(hq, hs, hp, hc, size):
             break
         best = left
         right = left + 1
-        if right < size and (hq[right] < hq[left] or (hq[right] == hq[left] and hs[right] < hs[left])):
+        if right < size and (hq[right] < hq[left]
+                             or (hq[right] == hq[left] and hs[right] < hs[left])):
             best = right
         if hq[i] < hq[best] or (hq[i] == hq[best] and hs[i] < hs[best]):
             break
@@ -1106,6 +1108,7 @@ class TwoPhaseState:
                     NON_WETTING, pc, False, self.trapping, self._scale, *self._work())
         self.capillary_pressure = pc
         self._update_trapped()
+        logger.debug("drainage to %.6g Pa: %d pores invaded", pc, n)
         return int(n)
 
     def imbibe(self, pc) -> int:
@@ -1120,6 +1123,7 @@ class TwoPhaseState:
                     WETTING, -pc, True, self.trapping, self._scale, *self._work())
         self.capillary_pressure = pc
         self._update_trapped()
+        logger.debug("imbibition to %.6g Pa: %d pores refilled", pc, n)
         return int(n)
 
     def _volume_mask(self, boundary):

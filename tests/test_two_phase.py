@@ -219,8 +219,10 @@ def test_state_roundtrip_and_carry_over(packing, network):
     check_tree(tree)
 
 
-def test_curve_files(curve, tmp_path):
+def test_curve_files(network, tmp_path):
     import h5py
+
+    curve = drainage_curve(network, GAMMA, levels=3)
 
     h5 = curve.write_hdf5(tmp_path / "curve.h5")
     with h5py.File(h5) as f:
