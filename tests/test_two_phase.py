@@ -269,3 +269,24 @@ def test_contact_angle_lowers_entry_and_imbibition_pressures(network):
     np.testing.assert_allclose(imbibition_pressures(network, GAMMA, math.pi / 4),
                                imbibition_pressures(network, GAMMA) * math.cos(math.pi / 4),
                                rtol=1e-12)
+
+
+def test_trapped_flags_and_carry_over_to_moved_packing(packing, network):
+    """After a full drainage the wetting pores left are cut off from the outlet (flagged
+    trapped) unless they are too tight to enter; moving the spheres by 1 % of a radius and
+    re-triangulating carries the phases over with Sw within 0.02 (pores are re-cut where
+    the triangulation changes)."""
+    state = TwoPhaseState(network, GAMMA)
+    state.drain(2000.0)
+    phase, trapped = state.phase, state.trapped
+    assert trapped.any()
+    assert np.all(phase[trapped] == WETTING)
+    free = TwoPhaseState(network, GAMMA, trapping=False)
+    free.drain(2000.0)
+    assert free.saturation() < state.saturation()
+    c, r, side = packing
+    shift = np.random.default_rng(2).normal(scale=0.005e-3, size=c.shape)
+    moved = PoreNetwork.from_packing(c + shift, r, (0, 0, 0), (side,) * 3)
+    carried = state.carry_over(moved)
+    assert carried.network is moved and carried.capillary_pressure == 2000.0
+    assert abs(carried.saturation() - state.saturation()) < 0.02
