@@ -1,0 +1,229 @@
+r"""One compiled entry point for every bridge model: :func:`bridge_lookup`.
+
+A model is packed into one 1-D float64 array (:data:`HEADER` slots, then the
+model's own data), so that a kernel takes any model as the same argument type:
+
+=====  ===============================================================
+slot   content
+=====  ===============================================================
+0      model code (:data:`LAPLACE_YOUNG`, :data:`WILLETT`, :data:`RABINOVICH`)
+1      mode code (:data:`SUCTION`: x is :math:`\Delta p^*`; :data:`VOLUME`: x is :math:`V^*`)
+2, 3   contact angle :math:`\theta` [rad], :math:`\cos\theta`
+4, 5   lowest and highest x the model covers
+6-8    table sizes :math:`n_\kappa, n_x, n_w` (Laplace-Young only; else 0)
+9-15   reserved (0)
+=====  ===============================================================
+
+A Laplace-Young table (:mod:`dem_core.capillary.tables`) follows: the axes
+:math:`\kappa` (:math:`n_\kappa`), :math:`\ln x` (:math:`n_x`, uniform) and
+:math:`w = \sqrt{1 - s^*/s^*_c}` (:math:`n_w`, from 0 at rupture to 1 at contact),
+then the scaled rupture separation :math:`\hat s_c(\kappa, x)` and the scaled force
+:math:`\hat F` and other variable :math:`\hat y` on :math:`(\kappa, x, w)`, each C-ordered;
+the scalings (:func:`unscale`) make all three smooth and of order one:
+
+* force :math:`F^* = 2\pi r_D \hat F` with :math:`r_D = 2/(1+\kappa)` (:math:`\hat F \to \cos\theta`
+  for a small bridge at contact);
+* suction mode: :math:`s_c^* = \hat s_c/\Delta p^*`, :math:`V^* = r_D\hat y/\Delta p^{*2}`;
+* volume mode: :math:`s_c^* = \hat s_c V^{*1/3}`, :math:`\Delta p^* = \hat y\sqrt{r_D/V^*}`.
+
+Interpolation is linear in :math:`\kappa` and :math:`\ln x` and cubic (Catmull-Rom on the
+uniform :math:`w` axis) in :math:`w`: the force-separation curve has a square-root end at
+rupture, which is smooth in :math:`w`.
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from coupling._jit import JIT, njit
+
+from .closed_forms import (derjaguin_radius, rabinovich_force, rupture_lian, thin_gap_rupture,
+                           thin_gap_suction, thin_gap_volume, willett_force)
+
+LAPLACE_YOUNG, WILLETT, RABINOVICH = 0, 1, 2
+SUCTION, VOLUME = 0, 1
+HEADER = 16
+MODEL_CODES = {"laplace_young": LAPLACE_YOUNG, "willett": WILLETT, "rabinovich": RABINOVICH}
+MODE_CODES = {"suction": SUCTION, "volume": VOLUME}
+
+
+def pack_header(model: int, mode: int, theta: float, x_lo: float, x_hi: float,
+                sizes=(0, 0, 0)) -> np.ndarray:
+    """The :data:`HEADER` slots of a packed model (module docstring)."""
+    head = np.zeros(HEADER)
+    head[:9] = (model, mode, theta, math.cos(theta), x_lo, x_hi, *sizes)
+    return head
+
+
+@njit(**JIT)
+def _closed_form(packed, s, x, ratio):
+    model = int(packed[0])
+    mode = int(packed[1])
+    theta = packed[2]
+    cos_theta = packed[3]
+    rd = derjaguin_radius(ratio)
+    if mode == SUCTION:
+        s_c = thin_gap_rupture(x, rd, theta, cos_theta)
+        if s >= s_c:
+            return 0.0, 0.0, s_c
+        volume = thin_gap_volume(s, x, rd, cos_theta)
+        y = volume
+    else:
+        volume = x
+        s_c = rupture_lian(volume, theta)
+        if s >= s_c:
+            return 0.0, 0.0, s_c
+        y = thin_gap_suction(s, volume, rd, cos_theta)
+    if model == WILLETT:
+        f = willett_force(s, volume, rd, theta)
+    else:
+        f = rabinovich_force(s, volume, rd, theta)
+    return f, y, s_c
+
+
+@njit(**JIT)
+def _bracket(axis, start, n, v):
+    """Index i of the cell [axis[start+i], axis[start+i+1]] holding v (clamped) and the
+    fraction t in [0, 1]."""
+    if v <= axis[start]:
+        return 0, 0.0
+    if v >= axis[start + n - 1]:
+        return n - 2, 1.0
+    lo = 0
+    hi = n - 1
+    while hi - lo > 1:
+        mid = (lo + hi) // 2
+        if axis[start + mid] <= v:
+            lo = mid
+        else:
+            hi = mid
+    a = axis[start + lo]
+    return lo, (v - a) / (axis[start + lo + 1] - a)
+
+
+@njit(**JIT)
+def _catmull_rom(packed, base, nw, stride, i, t):
+    """Cubic (Catmull-Rom) interpolation at i + t of the nw values packed[base + k*stride],
+    one-sided (quadratic end) at the ends."""
+    p1 = packed[base + i * stride]
+    p2 = packed[base + (i + 1) * stride]
+    p0 = packed[base + (i - 1) * stride] if i > 0 else 2.0 * p1 - p2
+    p3 = packed[base + (i + 2) * stride] if i + 2 < nw else 2.0 * p2 - p1
+    if i == 0 and nw > 2:
+        p0 = 3.0 * p1 - 3.0 * p2 + packed[base + (i + 2) * stride]
+    if i + 2 >= nw and nw > 2:
+        p3 = 3.0 * p2 - 3.0 * p1 + p0
+    t2 = t * t
+    return 0.5 * (2.0 * p1 + (p2 - p0) * t + (2.0 * p0 - 5.0 * p1 + 4.0 * p2 - p3) * t2
+                  + (3.0 * p1 - p0 - 3.0 * p2 + p3) * t2 * t)
+
+
+@njit(**JIT)
+def _table2(packed, start, nx, ik, tk, ix, tx):
+    """Bilinear in (kappa, ln x) of a (n_kappa, n_x) table at `start`."""
+    a = packed[start + ik * nx + ix]
+    b = packed[start + ik * nx + ix + 1]
+    c = packed[start + (ik + 1) * nx + ix]
+    d = packed[start + (ik + 1) * nx + ix + 1]
+    return (1.0 - tk) * ((1.0 - tx) * a + tx * b) + tk * ((1.0 - tx) * c + tx * d)
+
+
+@njit(**JIT)
+def _table3(packed, start, nx, nw, ik, tk, ix, tx, iw, tw):
+    """Linear in (kappa, ln x), cubic in w, of a (n_kappa, n_x, n_w) table at `start`."""
+    v00 = _catmull_rom(packed, start + (ik * nx + ix) * nw, nw, 1, iw, tw)
+    v01 = _catmull_rom(packed, start + (ik * nx + ix + 1) * nw, nw, 1, iw, tw)
+    v10 = _catmull_rom(packed, start + ((ik + 1) * nx + ix) * nw, nw, 1, iw, tw)
+    v11 = _catmull_rom(packed, start + ((ik + 1) * nx + ix + 1) * nw, nw, 1, iw, tw)
+    return (1.0 - tk) * ((1.0 - tx) * v00 + tx * v01) + tk * ((1.0 - tx) * v10 + tx * v11)
+
+
+@njit(**JIT)
+def _laplace_young(packed, s, x, ratio):
+    mode = int(packed[1])
+    nk = int(packed[6])
+    nx = int(packed[7])
+    nw = int(packed[8])
+    k0 = HEADER
+    x0 = k0 + nk
+    w0 = x0 + nx
+    sc0 = w0 + nw
+    f0 = sc0 + nk * nx
+    y0 = f0 + nk * nx * nw
+    ik, tk = _bracket(packed, k0, nk, ratio)
+    lx = math.log(x)
+    dx = (packed[x0 + nx - 1] - packed[x0]) / (nx - 1)
+    fx = (lx - packed[x0]) / dx
+    ix = min(max(int(math.floor(fx)), 0), nx - 2)
+    tx = min(max(fx - ix, 0.0), 1.0)
+    sc_hat = _table2(packed, sc0, nx, ik, tk, ix, tx)
+    if mode == SUCTION:
+        s_c = sc_hat / x
+    else:
+        s_c = sc_hat * x ** (1.0 / 3.0)
+    if s >= s_c:
+        return 0.0, 0.0, s_c
+    w = math.sqrt(1.0 - s / s_c) if s > 0.0 else 1.0
+    fw = w * (nw - 1)
+    iw = min(max(int(math.floor(fw)), 0), nw - 2)
+    tw = min(max(fw - iw, 0.0), 1.0)
+    rd = derjaguin_radius(ratio)
+    f = 2.0 * math.pi * rd * _table3(packed, f0, nx, nw, ik, tk, ix, tx, iw, tw)
+    y_hat = _table3(packed, y0, nx, nw, ik, tk, ix, tx, iw, tw)
+    if mode == SUCTION:
+        y = rd * y_hat / (x * x)
+    else:
+        y = y_hat * math.sqrt(rd / x)
+    return max(f, 0.0), y, s_c
+
+
+@njit(**JIT)
+def bridge_lookup(packed, s, x, ratio):
+    r"""Force of one capillary bridge from a packed model.
+
+    Parameters
+    ----------
+    packed : ndarray of float64, 1-D
+        A packed model (:attr:`BridgeModel.packed`, layout in the module docstring).
+    s : float
+        Separation :math:`s^* = s/R_1` (gap between the surfaces over the smaller
+        radius); :math:`s^* \le 0` (touching) is evaluated at 0.
+    x : float
+        :math:`\Delta p^* = P_c R_1/\gamma` (suction mode) or :math:`V^* = V/R_1^3`
+        (volume mode).
+    ratio : float
+        :math:`\kappa = R_1/R_2` in [0, 1] (0: a sphere and a plane); clamped to [0, 1].
+
+    Returns
+    -------
+    f : float
+        Attractive force :math:`F^* = F/(\gamma R_1) \ge 0`.
+    y : float
+        The other variable: :math:`V^*` (suction mode) or :math:`\Delta p^*` (volume mode).
+    s_rupture : float
+        Rupture separation :math:`s^*_c` for this x and ratio: the bridge exists for
+        :math:`s^* < s^*_c`; at :math:`s^* \ge s^*_c` the result is ``(0.0, 0.0, s_c)``.
+
+    Notes
+    -----
+    x outside the model's range (or nan): ``(0.0, 0.0, -1.0)``; never nan.
+    """
+    if not (x >= packed[4] and x <= packed[5]):
+        return 0.0, 0.0, -1.0
+    if not (ratio > 0.0):      # also nan
+        ratio = 0.0
+    elif ratio > 1.0:
+        ratio = 1.0
+    if not (s > 0.0):
+        s = 0.0
+    if int(packed[0]) == LAPLACE_YOUNG:
+        return _laplace_young(packed, s, x, ratio)
+    return _closed_form(packed, s, x, ratio)
+
+
+@njit(**JIT)
+def lookup_many(packed, s, x, ratio, f, y, s_c):
+    """:func:`bridge_lookup` over equal-length 1-D arrays, into `f`, `y`, `s_c`."""
+    for k in range(s.size):
+        f[k], y[k], s_c[k] = bridge_lookup(packed, s[k], x[k], ratio[k])
