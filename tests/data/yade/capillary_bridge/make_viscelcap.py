@@ -16,7 +16,7 @@ R1 = 1.0e-3             # smaller radius [m]
 TYPES = ["Willett_numeric", "Willett_analytic", "Rabinovich", "Lambert", "Weigert", "Soulie"]
 THETAS_DEG = [0.0, 30.0]
 VSTARS = [1e-3, 1e-2, 5e-2]            # V / R1^3
-CASES = [("sphere_sphere", 1.0), ("sphere_sphere", 0.5), ("sphere_wall", 0.0)]  # (geometry, R1/R2)
+CASES = [("sphere_sphere", 1.0), ("sphere_sphere", 0.5), ("sphere_sphere", 1e-4), ("sphere_wall", 0.0)]  # (geometry, R1/R2)
 FRACS = [1e-6, 0.01, 0.02, 0.05, 0.1, 0.2, 0.3, 0.4, 0.5, 0.6, 0.7, 0.8, 0.9, 0.95, 0.99, 1.01]
 
 
