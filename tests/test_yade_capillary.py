@@ -1,0 +1,90 @@
+"""Capillary bridge models (dem_core.capillary) against YADE 2023.02a
+(tests/data/yade/capillary_bridge: the ViscElCap contact law and YADE's Laplace-Young
+example solver).
+
+References: Willett et al. (2000) Langmuir 16, 9396; Rabinovich et al. (2005) Langmuir 21,
+10992; Lian et al. (1993) J. Colloid Interface Sci. 161, 138; Duriez & Wan (2017) Acta
+Geotech. 12 (YADE's solveLiqBridge.py).
+"""
+import math
+import pathlib
+
+import numpy as np
+import pytest
+
+from dem_core.capillary import bridge_model, rupture_distance_lian
+
+DATA = pathlib.Path(__file__).parent / "data" / "yade" / "capillary_bridge"
+#: YADE's name and ours of the closed forms that are the same formulas
+SAME_FORMS = {"Willett_analytic": "willett", "Rabinovich": "rabinovich"}
+#: ours and YADE's evaluate the same closed form in double precision; the CSV keeps
+#: 12 significant digits, so 1e-9 is round-off with a wide margin
+ROUND_OFF = 1e-9
+
+
+def viscelcap():
+    return np.genfromtxt(DATA / "viscelcap.csv", delimiter=",", names=True, dtype=None,
+                         encoding="utf-8", skip_header=1)
+
+
+def rows(d, model, theta_deg, geometry="sphere_sphere", ratio=None):
+    sel = (d["model"] == model) & (d["theta_deg"] == theta_deg) & (d["geometry"] == geometry)
+    if ratio is not None:
+        sel &= d["ratio"] == ratio
+    return d[sel & (d["exists"] == 1)]
+
+
+@pytest.mark.parametrize("yade_name", sorted(SAME_FORMS))
+@pytest.mark.parametrize("theta_deg", [0.0, 30.0])
+@pytest.mark.parametrize("ratio", [1.0, 0.5, 1e-4])
+def test_closed_forms_match_yade_viscelcap(yade_name, theta_deg, ratio):
+    """Willett's eq. 12 and Rabinovich's eqs. 19-20 between two spheres: YADE applies both
+    with the Derjaguin radius 2 R1 R2 / (R1 + R2), as ours, so the forces agree to round-off
+    wherever both bridges exist (V* = 1e-3, 1e-2, 5e-2; 16 separations up to YADE's rupture)."""
+    d = rows(viscelcap(), yade_name, theta_deg, ratio=ratio)
+    model = bridge_model(SAME_FORMS[yade_name], contact_angle=math.radians(theta_deg), mode="volume")
+    f, _, s_c = model.force(d["separation_star"], d["volume_star"], ratio)
+    both = d["separation_star"] < s_c
+    assert both.sum() >= 40                    # 45 YADE rows; ours break a little earlier
+    np.testing.assert_allclose(f[both], d["force_star"][both], rtol=ROUND_OFF)
+
+
+@pytest.mark.parametrize("theta_deg", [0.0, 30.0])
+def test_rupture_distance_is_lian_plus_willett_second_term(theta_deg):
+    """YADE breaks every ViscElCap bridge at Willett's eq. 15,
+    s_c = (1 + θ/2)(V^(1/3) + 0.1 V^(2/3)/R_D), R_D = 2 R1 R2/(R1 + R2) (R1 for a wall);
+    ours is Lian's (1 + θ/2) V^(1/3). Removing the second term from YADE's value gives ours
+    to round-off; the term adds 0.1 (V/R_D³)^(1/3) relative (1-4 % here)."""
+    d = viscelcap()
+    theta = math.radians(theta_deg)
+    sel = (d["model"] == "Willett_analytic") & (d["theta_deg"] == theta_deg)
+    for v, rd, s_yade, geometry in {(float(a), float(b), float(c), str(g)) for a, b, c, g in zip(
+            d["volume_star"][sel], d["R_yade_star"][sel], d["s_crit_star"][sel], d["geometry"][sel])}:
+        second = (1.0 + 0.5 * theta) * 0.1 * (v / rd ** 3) ** (2.0 / 3.0) * rd
+        assert s_yade - second == pytest.approx(rupture_distance_lian(v, theta), rel=ROUND_OFF), geometry
+        assert 0.004 < second / (s_yade - second) < 0.04
+
+
+@pytest.mark.parametrize("theta_deg", [0.0, 30.0])
+@pytest.mark.parametrize("yade_name", sorted(SAME_FORMS))
+def test_yade_sphere_wall_is_the_equal_sphere_force(yade_name, theta_deg):
+    """Sphere–wall: YADE's ViscElCap takes R = R1 (the sphere radius), so its wall force is
+    its equal-sphere force, bit for bit; ours takes the Derjaguin limit R_D = 2 R1 of a plane
+    (touching force 4π R1 γ cos θ, Israelachvili 2011, 17.7), which YADE's sphere pair
+    with R2 = 1e4 R1 reproduces to 1e-4 (the ratio; 2e-4 allowed). Willett's touching
+    force on a plane is so twice YADE's wall force."""
+    d = viscelcap()
+    wall = rows(d, yade_name, theta_deg, "sphere_wall")
+    equal = rows(d, yade_name, theta_deg, ratio=1.0)
+    np.testing.assert_array_equal(wall["force_star"], equal["force_star"])
+    near_plane = rows(d, yade_name, theta_deg, ratio=1e-4)
+    model = bridge_model(SAME_FORMS[yade_name], contact_angle=math.radians(theta_deg), mode="volume")
+    f, _, s_c = model.force(near_plane["separation_star"], near_plane["volume_star"], 0.0)
+    both = near_plane["separation_star"] < s_c
+    np.testing.assert_allclose(f[both], near_plane["force_star"][both], rtol=2e-4)
+    if yade_name == "Willett_analytic":
+        # touching: 2 pi R_D gamma cos(theta), so ours on a plane is twice YADE's wall
+        # (YADE's smallest separation is 1e-6 of its rupture distance: 1e-6 relative)
+        touch = wall["separation_star"] < 1e-5
+        f0, _, _ = model.force(0.0, wall["volume_star"][touch], 0.0)
+        np.testing.assert_allclose(f0 / wall["force_star"][touch], 2.0, rtol=1e-5)
