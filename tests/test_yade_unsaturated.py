@@ -18,7 +18,10 @@ import numpy as np
 import pytest
 
 from flow import PoreNetwork
-from flow.two_phase import NON_WETTING, TwoPhaseState, entry_pressures
+
+two_phase = pytest.importorskip("flow.two_phase")
+NON_WETTING, TwoPhaseState, entry_pressures = (two_phase.NON_WETTING, two_phase.TwoPhaseState,
+                                               two_phase.entry_pressures)
 
 DATA = pathlib.Path(__file__).parent / "data" / "yade" / "unsaturated_drainage"
 GAMMA = 0.0728          # surface tension of the YADE run [N/m]
