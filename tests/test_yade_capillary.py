@@ -88,3 +88,59 @@ def test_yade_sphere_wall_is_the_equal_sphere_force(yade_name, theta_deg):
         touch = wall["separation_star"] < 1e-5
         f0, _, _ = model.force(0.0, wall["volume_star"][touch], 0.0)
         np.testing.assert_allclose(f0 / wall["force_star"][touch], 2.0, rtol=1e-5)
+
+
+# --- Laplace-Young: our tables against YADE's example solver (solveLaplace_uc.py) ---------
+
+#: YADE's profile integration (Lian's finite differences, deltaZ = 2e-6 of R2, halved until
+#: the neck is reached) is accurate to well below 1e-3 on these bridges; the issue asks for 1 %
+LY_TOLERANCE = 0.01
+
+
+def laplace_young_rows():
+    return np.genfromtxt(DATA / "laplace_young.csv", delimiter=",", names=True, skip_header=2)
+
+
+def laplace_young(theta_deg, mode):
+    try:
+        return bridge_model("laplace_young", contact_angle=math.radians(theta_deg), mode=mode)
+    except (ImportError, NotImplementedError) as error:     # tables not built in this checkout
+        pytest.skip(f"laplace_young model not available: {error}")
+
+
+def in_range(model, x):
+    lo, hi = model.x_range
+    return (x >= lo) & (x <= hi)
+
+
+@pytest.mark.parametrize("theta_deg", [0.0, 30.0])
+@pytest.mark.parametrize("r_ratio", [1.0, 2.0])
+def test_laplace_young_suction_mode_matches_yade_solver(theta_deg, r_ratio):
+    """At YADE's stable bridges (given suction Δp* and separation s*), our tabulated
+    Laplace–Young force F* and volume V* agree with YADE's solver within 1 %, wherever the
+    suction is in our table's range and the bridge exists in both."""
+    model = laplace_young(theta_deg, "suction")
+    d = laplace_young_rows()
+    d = d[(d["theta_deg"] == theta_deg) & (d["rRatio"] == r_ratio)]
+    d = d[in_range(model, d["dp_star"])]
+    f, v, s_c = model.force(d["s_star"], d["dp_star"], 1.0 / r_ratio)
+    both = d["s_star"] < s_c
+    assert both.sum() >= 20
+    np.testing.assert_allclose(f[both], d["F_star"][both], rtol=LY_TOLERANCE)
+    np.testing.assert_allclose(v[both], d["V_star"][both], rtol=LY_TOLERANCE)
+
+
+@pytest.mark.parametrize("theta_deg", [0.0, 30.0])
+@pytest.mark.parametrize("r_ratio", [1.0, 2.0])
+def test_laplace_young_volume_mode_matches_yade_solver(theta_deg, r_ratio):
+    """The same bridges given by their volume V* and separation s*: our F* and Δp* within
+    1 % of YADE's."""
+    model = laplace_young(theta_deg, "volume")
+    d = laplace_young_rows()
+    d = d[(d["theta_deg"] == theta_deg) & (d["rRatio"] == r_ratio)]
+    d = d[in_range(model, d["V_star"])]
+    f, dp, s_c = model.force(d["s_star"], d["V_star"], 1.0 / r_ratio)
+    both = d["s_star"] < s_c
+    assert both.sum() >= 20
+    np.testing.assert_allclose(f[both], d["F_star"][both], rtol=LY_TOLERANCE)
+    np.testing.assert_allclose(dp[both], d["dp_star"][both], rtol=LY_TOLERANCE)
