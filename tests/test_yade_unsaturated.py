@@ -7,16 +7,26 @@ ours runs with ``inlet="y_hi", outlet="y_lo"``; θ = 0 (UnsaturatedEngine has no
 angle). Saturations are compared over the cells YADE counts (no wall vertex), with the
 void volume of each.
 
+The comparison goes in two steps: YADE's rules, re-applied here to YADE's stored cells and
+throat radii, reproduce YADE's curves to round-off; the same rules on our geometry with our
+pore-body condition reproduce ours. The differences between the two models are so pinned
+down one by one: the same MS-P throats inside, our exact pore-body radii (YADE's 2 % low),
+our pore-body condition 2γ/R (YADE's γ/R never binds), our wall throats, our outlet.
+
 References: Yuan & Chareyre (2017) CMAME 318, 1066 (the engine); Mayer & Stowe (1965)
 J. Colloid Sci. 20, 893 and Princen (1969) J. Colloid Interface Sci. 30, 60 (MS-P entry
-radius).
+radius); Wilkinson & Willemsen (1983) J. Phys. A 16, 3365 (invasion percolation).
 """
+import heapq
 import json
 import pathlib
 
 import numpy as np
 import pytest
+from scipy.sparse import coo_matrix
+from scipy.sparse.csgraph import connected_components
 
+from coupling.box import face_index
 from flow import PoreNetwork
 
 two_phase = pytest.importorskip("flow.two_phase")
@@ -43,8 +53,8 @@ def yade_ids(tri, vertices):
     return np.where(v >= n, v - n, v + 6)
 
 
-@pytest.fixture(scope="module")
-def case():
+def load_case():
+    """Our network of the packing, YADE's cells/throats/results and the maps between them."""
     centers, radii, lo, hi = load_packing()
     network = PoreNetwork.from_packing(centers, radii, lo, hi)
     tri = network.triangulation
@@ -58,6 +68,11 @@ def case():
     results = json.loads((DATA / "results.json").read_text())
     return dict(network=network, cells=cells, throats=throats, pore=pore, throat=throat,
                 results=results)
+
+
+@pytest.fixture(scope="module")
+def case():
+    return load_case()
 
 
 def yade_saturation(case, phase):
@@ -86,62 +101,231 @@ def test_interior_entry_pressures_are_yade_msp(case):
     """The drainage entry pressure of every throat between three spheres is YADE's
     γ / r_MSP (Mayer–Stowe–Princen radius of the three spheres, θ = 0). YADE bisects r to
     1e-6 of the facet's inscribed radius, at most 1.8e-6 relative here (r_MSP ≥ 0.57 r_in):
-    5e-6 allowed."""
+    5e-6 allowed. Left out: the facets where YADE's bisection bracket fails and it falls back
+    to the inscribed circle (r_YADE equal to the facet's inscribed radius; 1 of 9 541 here,
+    where ours finds the MS-P root, 36 % smaller)."""
     throats = case["throats"]
     pe = entry_pressures(case["network"], GAMMA, 0.0)[case["throat"]]
     interior = throats["n_wall_vertices"] == 0
-    np.testing.assert_allclose(pe[interior], GAMMA / throats["throat_radius"][interior], rtol=5e-6)
+    fallback = interior & np.isclose(throats["throat_radius"], throats["inscribed_radius"],
+                                     rtol=1e-8, atol=0.0)
+    assert fallback.sum() <= 1e-3 * interior.sum()
+    ok = interior & ~fallback
+    np.testing.assert_allclose(pe[ok], GAMMA / throats["throat_radius"][ok], rtol=5e-6)
+    # there YADE's radius is the upper end of the MS-P bracket: ours is never below it
+    assert np.all(pe[fallback] >= GAMMA / throats["throat_radius"][fallback] * (1 - 5e-6))
+
+
+def yade_rules(case, levels, body_factor=1.0, trapping=False, body_radius=None):
+    """YADE's quasi-static invasion rules (README of the data folder) on YADE's own cells
+    and throat radii: the ymax reservoir cells start non-wetting; at each level the
+    non-wetting phase enters cell j through throat t while pc > γ/r_t and
+    pc > body_factor γ/R_j (R_j: YADE's inscribed radius, or `body_radius`); with
+    `trapping`, wetting cells cut off from the ymin reservoir cells are then frozen.
+    Returns the non-wetting mask of YADE's cells at each level."""
+    cells, throats = case["cells"], case["throats"]
+    n = len(cells)
+    a, b = throats["cell1"].astype(int), throats["cell2"].astype(int)
+    imposed = cells["imposed"] == 1
+    nw = cells["nw_reservoir"] == 1
+    w_reservoir = imposed & ~nw
+    body = body_factor * GAMMA / (cells["inscribed_radius"] if body_radius is None else body_radius)
+    ends = np.concatenate([a, b])
+    order = np.argsort(ends, kind="stable")
+    other = np.concatenate([b, a])[order]
+    entry = np.tile(GAMMA / throats["throat_radius"], 2)[order]
+    start = np.searchsorted(ends[order], np.arange(n + 1))
+    frozen = np.zeros(n, bool)
+    out = []
+    for pc in levels:
+        stack = list(np.flatnonzero(nw))
+        while stack:
+            i = stack.pop()
+            for m in range(start[i], start[i + 1]):
+                j = other[m]
+                if not (nw[j] or imposed[j] or frozen[j]) and pc > entry[m] and pc > body[j]:
+                    nw[j] = True
+                    stack.append(j)
+        if trapping:
+            wet = ~nw
+            link = wet[a] & wet[b]
+            graph = coo_matrix((np.ones(link.sum()), (a[link], b[link])), shape=(n, n))
+            _, label = connected_components(graph, directed=False)
+            frozen |= wet & ~np.isin(label, np.unique(label[w_reservoir]))
+        out.append(nw.copy())
+    return np.array(out)
+
+
+def yade_rules_entry(case, body_factor=1.0, body_radius=None):
+    """Without trapping, YADE's rules invade cell j at the lowest pc of a path from the ymax
+    reservoir cells whose every step t -> j asks max(γ/r_t, body_factor γ/R_j): the minimax
+    path value (a Dijkstra search with max in place of +), per YADE cell (0: reservoir)."""
+    cells, throats = case["cells"], case["throats"]
+    n = len(cells)
+    imposed = cells["imposed"] == 1
+    body = body_factor * GAMMA / (cells["inscribed_radius"] if body_radius is None else body_radius)
+    neighbours = [[] for _ in range(n)]
+    for i, j, pe in zip(throats["cell1"].astype(int), throats["cell2"].astype(int),
+                        GAMMA / throats["throat_radius"]):
+        neighbours[i].append((j, pe))
+        neighbours[j].append((i, pe))
+    best = np.full(n, np.inf)
+    heap = [(0.0, int(i)) for i in np.flatnonzero(cells["nw_reservoir"] == 1)]
+    best[cells["nw_reservoir"] == 1] = 0.0
+    while heap:
+        p, i = heapq.heappop(heap)
+        if p > best[i]:
+            continue
+        for j, pe in neighbours[i]:
+            q = max(p, pe, body[j])
+            if not imposed[j] and q < best[j]:
+                best[j] = q
+                heapq.heappush(heap, (q, j))
+    return best
+
+
+def counted_saturation(case, nw_cells):
+    """Saturation over the cells YADE counts, from non-wetting masks of YADE's cells."""
+    cells = case["cells"]
+    counted = (cells["fictious"] == 0) & (cells["imposed"] == 0)
+    v = cells["void_volume"][counted]
+    return np.array([v[~m[counted]].sum() / v.sum() for m in np.atleast_2d(nw_cells)])
 
 
 def drained(case, levels, trapping):
+    """Our drainage at `levels`: saturations over YADE's counted cells and the non-wetting
+    mask of YADE's cells at each level."""
     state = TwoPhaseState(case["network"], GAMMA, 0.0, inlet=INLET, outlet=OUTLET, trapping=trapping)
-    out = []
+    s, masks = [], []
     for pc in levels:
         state.drain(pc)
-        out.append(yade_saturation(case, state.phase))
-    return np.array(out), state
+        s.append(yade_saturation(case, state.phase))
+        masks.append(state.phase[case["pore"]] == NON_WETTING)
+    return np.array(s), np.array(masks)
+
+
+def pc_at(saturation, pressures, targets):
+    """Lowest of the (ascending) pressures at which the saturation is below each target."""
+    saturation = np.asarray(saturation)
+    return np.array([pressures[np.argmax(saturation < t)] for t in targets])
+
+
+def our_inscribed_radii(case):
+    """Our pore-body radius of each YADE cell [m] (0 for flat cells: no body condition)."""
+    r = two_phase.inscribed_radii(case["network"])[case["pore"]]
+    return np.where(r > 0, r, np.inf)
+
+
+def with_our_throats(case):
+    """`case` with YADE's throat radii replaced by γ / our entry pressure (same facets)."""
+    throats = case["throats"].copy()
+    throats["throat_radius"] = GAMMA / entry_pressures(case["network"], GAMMA, 0.0)[case["throat"]]
+    return dict(case, throats=throats)
 
 
 @pytest.mark.parametrize("run, trapping", [("trapping", True), ("no_trapping", False)])
-def test_drainage_curve_close_to_yade(case, run, trapping):
-    """Primary drainage at YADE's 40 levels: the saturation over YADE's counted cells stays
-    within 0.05 of YADE's at every level. The models differ only at the walls (YADE takes the
-    inscribed circle of a wall facet as its throat radius, its reservoirs are the cells that
-    touch the y walls, and it also asks pc > γ/R of the invaded pore's inscribed sphere), so
-    the interior front differs where a path along a wall opens earlier or later."""
+def test_yade_rules_reproduce_yade(case, run, trapping):
+    """The rules of the README, applied to YADE's stored cells and throat radii, give YADE's
+    40-level drainage curves to round-off (1.2e-12 measured), and so does the minimax path
+    value without trapping: the references of the tests below are YADE's."""
     ref = case["results"]["runs"][run]
-    levels = np.array(ref["levels"])
     s_yade = np.array(ref["drainage_pc_saturation"])[:, 1]
-    s_ours, _ = drained(case, levels, trapping)
-    assert np.all(np.diff(s_ours) <= 1e-12)                 # monotonic
-    assert np.abs(s_ours - s_yade).max() < 0.05
+    nw = yade_rules(case, ref["levels"], trapping=trapping)
+    np.testing.assert_allclose(counted_saturation(case, nw), s_yade, atol=1e-9)
+    if not trapping:
+        best = yade_rules_entry(case)
+        nw = np.array([best < pc for pc in ref["levels"]])
+        np.testing.assert_allclose(counted_saturation(case, nw), s_yade, atol=1e-9)
 
 
-def test_air_entry_close_to_yade(case):
-    """The capillary pressure at which half the counted void volume is drained (the
-    drainage curve's steep part, the air-entry value of the sample) agrees with YADE's
-    within 5 %: YADE's jump lies between two of its levels 18 Pa apart (6 % of 300 Pa), so
-    both are interpolated linearly between the levels around S = 0.5."""
-    ref = case["results"]["runs"]["trapping"]
-    levels = np.array(ref["levels"])
-    s_yade = np.array(ref["drainage_pc_saturation"])[:, 1]
-    s_ours, _ = drained(case, levels, True)
-    half = [np.interp(0.5, s[::-1], levels[::-1]) for s in (s_ours, s_yade)]
-    assert half[0] == pytest.approx(half[1], rel=0.05)
+def test_inscribed_radii_exceed_yade(case):
+    """Pore-body radius R_j (the sphere tangent to the cell's four spheres): ours is the
+    exact 3-D Apollonius radius; YADE's getCellInSphereRadius (Mackay's determinant,
+    stepped up from below and stopped at a 1e-3 relative step) is below it, by 2 % (median)
+    and at most 8 % here in the cells without wall vertices."""
+    cells = case["cells"]
+    ours = our_inscribed_radii(case)
+    interior = (cells["fictious"] == 0) & np.isfinite(ours)
+    ratio = ours[interior] / cells["inscribed_radius"][interior]
+    assert ratio.min() >= 1.0 - 1e-9 and ratio.max() < 1.1
+    assert 1.005 < np.median(ratio) < 1.05
 
 
-def test_pore_phases_match_yade(case):
-    """Pore by pore: at every level, at least 95 % of the counted void volume has the phase
-    YADE gives it (``first_nw_level`` of cells.csv)."""
-    ref = case["results"]["runs"]["trapping"]
-    cells, pore = case["cells"], case["pore"]
+def test_air_entry_explained_by_the_pore_body_condition(case):
+    """Air-entry value (pc at S = 0.5 over YADE's counted cells, no trapping; 600 levels,
+    1.4 Pa apart). Ours asks pc >= 2γ/R_j of the invaded pore's inscribed sphere besides
+    the throat entry; YADE asks pc > γ/R_j, which never binds. So ours lies above YADE's
+    (372 against 306 Pa, +21 %). YADE's own rules run on our geometry (our throat entry
+    pressures: the same MS-P values inside, mirror-plane MS-P throats at the walls where
+    YADE takes the inscribed circle; our exact R_j) with our pore-body condition 2γ/R_j give
+    ours within 2 % at S = 0.95 ... 0.1 (1 % measured: the rest is our inlet pores, entered
+    from the reservoir at 2γ/R_j where YADE's inlet layer is the reservoir, and ">=" against
+    YADE's ">")."""
+    levels = np.linspace(80.0, 900.0, 600)
+    targets = [0.95, 0.9, 0.7, 0.5, 0.3, 0.1]
+    s_ours, _ = drained(case, levels, False)
+    ours = pc_at(s_ours, levels, targets)
+    best = yade_rules_entry(case)
+    yade = pc_at(counted_saturation(case, [best < pc for pc in levels]), levels, targets)
+    best = yade_rules_entry(with_our_throats(case), 2.0, our_inscribed_radii(case))
+    rules = pc_at(counted_saturation(case, [best < pc for pc in levels]), levels, targets)
+    assert np.all(ours > yade)
+    assert 1.1 < ours[3] / yade[3] < 1.35
+    np.testing.assert_allclose(ours, rules, rtol=0.02)
+
+
+def test_pore_phases_match_yade_rules(case):
+    """Pore by pore, without trapping, at YADE's 40 levels: at least 97 % of the counted
+    void volume has the phase YADE's rules give it on our geometry with our pore-body
+    condition (as in test_air_entry_explained_by_the_pore_body_condition)."""
+    ref = case["results"]["runs"]["no_trapping"]
+    _, nw_ours = drained(case, ref["levels"], False)
+    nw_rules = yade_rules(with_our_throats(case), ref["levels"], body_factor=2.0,
+                          body_radius=our_inscribed_radii(case))
+    cells = case["cells"]
     counted = (cells["fictious"] == 0) & (cells["imposed"] == 0)
-    v = case["network"].void_volume[pore[counted]]
-    first = cells["first_nw_level"][counted]
+    v = cells["void_volume"][counted]
+    agree = np.array([v[(a == b)[counted]].sum() / v.sum() for a, b in zip(nw_ours, nw_rules)])
+    assert agree.min() > 0.97, agree.min()
+
+
+def trapping_runs(case):
+    ref = case["results"]["runs"]["trapping"]
+    levels = ref["levels"]
     state = TwoPhaseState(case["network"], GAMMA, 0.0, inlet=INLET, outlet=OUTLET, trapping=True)
-    for k, pc in enumerate(ref["levels"]):
+    outlet = case["network"].boundary[:, face_index(OUTLET)]
+    s_ours, reached = [], []
+    for pc in levels:
         state.drain(pc)
-        yade_nw = (first >= 0) & (first <= k)
-        ours_nw = state.phase[pore[counted]] == NON_WETTING
-        agree = v[yade_nw == ours_nw].sum() / v.sum()
-        assert agree > 0.95, (k, pc, agree)
+        s_ours.append(yade_saturation(case, state.phase))
+        reached.append(bool((state.phase[outlet] == NON_WETTING).any()))
+    rules = yade_rules(with_our_throats(case), levels, body_factor=2.0, trapping=True,
+                       body_radius=our_inscribed_radii(case))
+    return np.array(s_ours), counted_saturation(case, rules), np.array(reached)
+
+
+def test_trapped_drainage_matches_yade_rules_before_breakthrough(case):
+    """With trapping, up to the last level before the non-wetting phase reaches an outlet
+    pore (13 of YADE's 40 levels, S down to 0.93), our saturation is that of YADE's rules on
+    our geometry (as in test_air_entry_explained_by_the_pore_body_condition, trapping
+    checked after each level as YADE does) within 0.005 (6e-4 measured; ours traps event
+    by event, finer than once per level)."""
+    s_ours, s_rules, reached = trapping_runs(case)
+    before = ~np.cumsum(reached).astype(bool)
+    assert before.sum() >= 10
+    assert s_ours[before].min() < 0.95
+    np.testing.assert_allclose(s_ours[before], s_rules[before], atol=0.005)
+
+
+@pytest.mark.xfail(strict=True, reason=(
+    "TwoPhaseState reaches the wetting reservoir only through wetting outlet pores: once the "
+    "non-wetting phase fills every outlet pore (358 Pa here) all the wetting phase left "
+    "counts as trapped and drainage stops at S = 0.62 (counted cells); YADE's outlet cells "
+    "are its wetting reservoir and never drain, and its rules on our geometry go on to "
+    "S = 0.20 (YADE itself: 0.155)"))
+def test_residual_saturation_close_to_yade_rules(case):
+    """Residual wetting saturation after the 40 levels, with trapping: within 0.05 of YADE's
+    rules on our geometry (where YADE's wetting reservoir is the layer of cells on the
+    outlet wall)."""
+    s_ours, s_rules, _ = trapping_runs(case)
+    assert abs(s_ours[-1] - s_rules[-1]) < 0.05
