@@ -26,9 +26,9 @@ the scalings (:func:`unscale`) make all three smooth and of order one:
 * suction mode: :math:`s_c^* = \hat s_c/\Delta p^*`, :math:`V^* = r_D\hat y/\Delta p^{*2}`;
 * volume mode: :math:`s_c^* = \hat s_c V^{*1/3}`, :math:`\Delta p^* = \hat y\sqrt{r_D/V^*}`.
 
-Interpolation is linear in :math:`\kappa` and :math:`\ln x` and cubic (Catmull-Rom on the
-uniform :math:`w` axis) in :math:`w`: the force-separation curve has a square-root end at
-rupture, which is smooth in :math:`w`.
+Interpolation is linear in :math:`\kappa` and cubic (Catmull-Rom) on the uniform axes of
+:math:`\ln x` and :math:`w` (32 table values per variable and lookup): the force-separation
+curve has a square-root end at rupture, which is smooth in :math:`w`.
 """
 from __future__ import annotations
 
@@ -103,40 +103,50 @@ def _bracket(axis, start, n, v):
 
 
 @njit(**JIT)
-def _catmull_rom(packed, base, nw, stride, i, t):
-    """Cubic (Catmull-Rom) interpolation at i + t of the nw values packed[base + k*stride],
-    one-sided (quadratic end) at the ends."""
-    p1 = packed[base + i * stride]
-    p2 = packed[base + (i + 1) * stride]
-    p0 = packed[base + (i - 1) * stride] if i > 0 else 2.0 * p1 - p2
-    p3 = packed[base + (i + 2) * stride] if i + 2 < nw else 2.0 * p2 - p1
-    if i == 0 and nw > 2:
-        p0 = 3.0 * p1 - 3.0 * p2 + packed[base + (i + 2) * stride]
-    if i + 2 >= nw and nw > 2:
-        p3 = 3.0 * p2 - 3.0 * p1 + p0
+def _cubic(f, n):
+    """Catmull-Rom weights at position ``f`` (in index units, clamped to [0, n-1]) on a
+    uniform axis of ``n >= 4`` points: the first index ``i0`` of four consecutive points and
+    their weights. At the ends the missing point is the quadratic extrapolation of the
+    three nearest (so the weights fold onto three points)."""
+    i = min(max(int(math.floor(f)), 0), n - 2)
+    t = min(max(f - i, 0.0), 1.0)
     t2 = t * t
-    return 0.5 * (2.0 * p1 + (p2 - p0) * t + (2.0 * p0 - 5.0 * p1 + 4.0 * p2 - p3) * t2
-                  + (3.0 * p1 - p0 - 3.0 * p2 + p3) * t2 * t)
+    t3 = t2 * t
+    wm = 0.5 * (-t + 2.0 * t2 - t3)
+    w0 = 0.5 * (2.0 - 5.0 * t2 + 3.0 * t3)
+    w1 = 0.5 * (t + 4.0 * t2 - 3.0 * t3)
+    w2 = 0.5 * (t3 - t2)
+    if i == 0:
+        return 0, w0 + 3.0 * wm, w1 - 3.0 * wm, w2 + wm, 0.0
+    if i == n - 2:
+        return n - 4, 0.0, wm + w2, w0 - 3.0 * w2, w1 + 3.0 * w2
+    return i - 1, wm, w0, w1, w2
 
 
 @njit(**JIT)
-def _table2(packed, start, nx, ik, tk, ix, tx):
-    """Bilinear in (kappa, ln x) of a (n_kappa, n_x) table at `start`."""
-    a = packed[start + ik * nx + ix]
-    b = packed[start + ik * nx + ix + 1]
-    c = packed[start + (ik + 1) * nx + ix]
-    d = packed[start + (ik + 1) * nx + ix + 1]
-    return (1.0 - tk) * ((1.0 - tx) * a + tx * b) + tk * ((1.0 - tx) * c + tx * d)
+def _interp2(packed, start, nx, ik, tk, jx, ax0, ax1, ax2, ax3):
+    """Linear in kappa, cubic in ln x, of a (n_kappa, n_x) table at `start`."""
+    total = 0.0
+    for dk in range(2):
+        wk = tk if dk == 1 else 1.0 - tk
+        base = start + (ik + dk) * nx + jx
+        total += wk * (ax0 * packed[base] + ax1 * packed[base + 1] + ax2 * packed[base + 2]
+                       + ax3 * packed[base + 3])
+    return total
 
 
 @njit(**JIT)
-def _table3(packed, start, nx, nw, ik, tk, ix, tx, iw, tw):
-    """Linear in (kappa, ln x), cubic in w, of a (n_kappa, n_x, n_w) table at `start`."""
-    v00 = _catmull_rom(packed, start + (ik * nx + ix) * nw, nw, 1, iw, tw)
-    v01 = _catmull_rom(packed, start + (ik * nx + ix + 1) * nw, nw, 1, iw, tw)
-    v10 = _catmull_rom(packed, start + ((ik + 1) * nx + ix) * nw, nw, 1, iw, tw)
-    v11 = _catmull_rom(packed, start + ((ik + 1) * nx + ix + 1) * nw, nw, 1, iw, tw)
-    return (1.0 - tk) * ((1.0 - tx) * v00 + tx * v01) + tk * ((1.0 - tx) * v10 + tx * v11)
+def _interp3(packed, start, nx, nw, ik, tk, jx, ax0, ax1, ax2, ax3, jw, aw0, aw1, aw2, aw3):
+    """Linear in kappa, cubic in ln x and in w, of a (n_kappa, n_x, n_w) table at `start`."""
+    total = 0.0
+    for dk in range(2):
+        wk = tk if dk == 1 else 1.0 - tk
+        for dx in range(4):
+            wx = ax0 if dx == 0 else (ax1 if dx == 1 else (ax2 if dx == 2 else ax3))
+            base = start + ((ik + dk) * nx + jx + dx) * nw + jw
+            total += wk * wx * (aw0 * packed[base] + aw1 * packed[base + 1]
+                                + aw2 * packed[base + 2] + aw3 * packed[base + 3])
+    return total
 
 
 @njit(**JIT)
@@ -152,12 +162,9 @@ def _laplace_young(packed, s, x, ratio):
     f0 = sc0 + nk * nx
     y0 = f0 + nk * nx * nw
     ik, tk = _bracket(packed, k0, nk, ratio)
-    lx = math.log(x)
-    dx = (packed[x0 + nx - 1] - packed[x0]) / (nx - 1)
-    fx = (lx - packed[x0]) / dx
-    ix = min(max(int(math.floor(fx)), 0), nx - 2)
-    tx = min(max(fx - ix, 0.0), 1.0)
-    sc_hat = _table2(packed, sc0, nx, ik, tk, ix, tx)
+    fx = (math.log(x) - packed[x0]) * (nx - 1) / (packed[x0 + nx - 1] - packed[x0])
+    jx, ax0, ax1, ax2, ax3 = _cubic(fx, nx)
+    sc_hat = _interp2(packed, sc0, nx, ik, tk, jx, ax0, ax1, ax2, ax3)
     if mode == SUCTION:
         s_c = sc_hat / x
     else:
@@ -165,12 +172,11 @@ def _laplace_young(packed, s, x, ratio):
     if s >= s_c:
         return 0.0, 0.0, s_c
     w = math.sqrt(1.0 - s / s_c) if s > 0.0 else 1.0
-    fw = w * (nw - 1)
-    iw = min(max(int(math.floor(fw)), 0), nw - 2)
-    tw = min(max(fw - iw, 0.0), 1.0)
+    jw, aw0, aw1, aw2, aw3 = _cubic(w * (nw - 1), nw)
     rd = derjaguin_radius(ratio)
-    f = 2.0 * math.pi * rd * _table3(packed, f0, nx, nw, ik, tk, ix, tx, iw, tw)
-    y_hat = _table3(packed, y0, nx, nw, ik, tk, ix, tx, iw, tw)
+    f = 2.0 * math.pi * rd * _interp3(packed, f0, nx, nw, ik, tk, jx, ax0, ax1, ax2, ax3,
+                                      jw, aw0, aw1, aw2, aw3)
+    y_hat = _interp3(packed, y0, nx, nw, ik, tk, jx, ax0, ax1, ax2, ax3, jw, aw0, aw1, aw2, aw3)
     if mode == SUCTION:
         y = rd * y_hat / (x * x)
     else:
