@@ -329,3 +329,62 @@ def test_residual_saturation_close_to_yade_rules(case):
     outlet wall)."""
     s_ours, s_rules, _ = trapping_runs(case)
     assert abs(s_ours[-1] - s_rules[-1]) < 0.05
+
+
+def yade_imbibition_rules(case, levels):
+    """YADE's imbibition without trapping (README): from the fully drained state of
+    `yade_rules` at the top level, pc lowered through `levels` in reverse; the wetting
+    phase refills non-wetting cell j next to a wetting cell through throat t while
+    pc < γ/R_j and pc < γ/r_t. Returns the non-wetting mask of YADE's cells at each level."""
+    cells, throats = case["cells"], case["throats"]
+    n = len(cells)
+    a, b = throats["cell1"].astype(int), throats["cell2"].astype(int)
+    imposed = cells["imposed"] == 1
+    nw = yade_rules(case, levels)[-1]
+    body = GAMMA / cells["inscribed_radius"]
+    ends = np.concatenate([a, b])
+    order = np.argsort(ends, kind="stable")
+    other = np.concatenate([b, a])[order]
+    entry = np.tile(GAMMA / throats["throat_radius"], 2)[order]
+    start = np.searchsorted(ends[order], np.arange(n + 1))
+    out = []
+    for pc in list(levels)[::-1]:
+        stack = list(np.flatnonzero(~nw))
+        while stack:
+            i = stack.pop()
+            for m in range(start[i], start[i + 1]):
+                j = other[m]
+                if nw[j] and not imposed[j] and pc < body[j] and pc < entry[m]:
+                    nw[j] = False
+                    stack.append(j)
+        out.append(nw.copy())
+    return np.array(out)
+
+
+def test_yade_imbibition_rules_reproduce_yade(case):
+    """YADE refills a pore when pc < γ/R_j (and < γ/r_t): these rules on YADE's data give
+    its imbibition curve without trapping to round-off (1.2e-12 measured)."""
+    ref = case["results"]["runs"]["no_trapping"]
+    s_yade = np.array(ref["imbibition_pc_saturation"])[:, 1]
+    nw = yade_imbibition_rules(case, ref["levels"])
+    np.testing.assert_allclose(counted_saturation(case, nw), s_yade, atol=1e-9)
+
+
+def test_imbibition_refills_earlier_than_yade(case):
+    """Imbibition without trapping, back down YADE's 40 levels: ours refills pore j below
+    2γ/R_j (the sphere inscribed in the pore, Haines), YADE below γ/R_j with its R_j up to
+    8 % smaller, so ours is at least as wet as YADE at every level and passes S = 0.5 at a
+    higher capillary pressure (YADE: S = 0.60 at the level where ours is 0.99)."""
+    ref = case["results"]["runs"]["no_trapping"]
+    levels = ref["levels"]
+    s_yade = np.array(ref["imbibition_pc_saturation"])[:, 1]
+    state = TwoPhaseState(case["network"], GAMMA, 0.0, inlet=INLET, outlet=OUTLET, trapping=False)
+    for pc in levels:
+        state.drain(pc)
+    s_ours = []
+    for pc in levels[::-1]:
+        state.imbibe(pc)
+        s_ours.append(yade_saturation(case, state.phase))
+    s_ours = np.array(s_ours)
+    assert np.all(s_ours >= s_yade - 1e-9)
+    assert np.argmax(s_ours > 0.5) < np.argmax(s_yade > 0.5)
