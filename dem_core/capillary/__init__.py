@@ -178,7 +178,7 @@ def _closed_form_model(name, theta, mode):
 
 
 def bridge_model(name="laplace_young", *, contact_angle=0.0, mode="suction", **options) -> BridgeModel:
-    """A capillary bridge model by name.
+    r"""A capillary bridge model by name.
 
     Parameters
     ----------
@@ -193,6 +193,9 @@ def bridge_model(name="laplace_young", *, contact_angle=0.0, mode="suction", **o
     **options
         ``"laplace_young"`` only: ``cache`` (bool, default True: read and write the
         table in the cache folder, :func:`dem_core.capillary.tables.cache_folder`).
+        Its table covers :math:`\Delta p^*` in [1, 1e4] or :math:`V^*` in [1e-8, 0.1]
+        (:attr:`BridgeModel.x_range`); a first build takes about a second per contact
+        angle and mode (plus the first compilation of the solver).
 
     Returns
     -------
@@ -202,7 +205,9 @@ def bridge_model(name="laplace_young", *, contact_angle=0.0, mode="suction", **o
     ------
     ValueError
         An unknown name or mode (the message lists the valid ones), a contact angle
-        outside [0, pi/2), an unknown option.
+        outside [0, pi/2), an unknown option; ``"laplace_young"`` in volume mode at a
+        contact angle where the table cannot be built (the touching bridges of the
+        largest volumes are not found above about 70 degrees).
     """
     if name not in MODELS:
         raise ValueError(f"name must be one of {', '.join(map(repr, MODELS))}, got {checks.show(name)}")
@@ -211,6 +216,10 @@ def bridge_model(name="laplace_young", *, contact_angle=0.0, mode="suction", **o
     theta = check_contact_angle(contact_angle)
     if name == "laplace_young":
         from .tables import laplace_young_model
+        unknown = sorted(set(options) - {"cache"})
+        if unknown:
+            raise ValueError(f"unknown option {unknown[0]!r} of the 'laplace_young' model; "
+                             "valid: 'cache'")
         return laplace_young_model(theta, mode, **options)
     if options:
         raise ValueError(f"the {name!r} model takes no options, got {', '.join(map(repr, options))}")

@@ -16,7 +16,11 @@ slot   content
 
 A Laplace-Young table (:mod:`dem_core.capillary.tables`) follows: the axes
 :math:`\kappa` (:math:`n_\kappa`), :math:`\ln x` (:math:`n_x`, uniform) and
-:math:`w = \sqrt{1 - s^*/s^*_c}` (:math:`n_w`, from 0 at rupture to 1 at contact),
+:math:`w = \sqrt{1 - \eta}` (:math:`n_w`, uniform from 0 at rupture to 1 at contact), where
+:math:`\eta = s^*/s^*_c` at constant suction and :math:`\eta = \ln(1 + s^*/a)/\ln(1 + s^*_c/a)`,
+:math:`a = 0.1\sqrt{V^*/r_D}`, at constant volume (:func:`separation_coordinate`: the force
+of a small bridge of given volume falls over separations of order :math:`\sqrt{V/R}`
+(Willett et al. 2000), much shorter than its rupture distance :math:`V^{1/3}`),
 then the scaled rupture separation :math:`\hat s_c(\kappa, x)` and the scaled force
 :math:`\hat F` and other variable :math:`\hat y` on :math:`(\kappa, x, w)`, each C-ordered;
 the scalings (:func:`unscale`) make all three smooth and of order one:
@@ -150,6 +154,21 @@ def _interp3(packed, start, nx, nw, ik, tk, jx, ax0, ax1, ax2, ax3, jw, aw0, aw1
 
 
 @njit(**JIT)
+def separation_coordinate(mode, s, s_c, x, rd):
+    r"""The table coordinate :math:`w \in [0, 1]` of separation `s` (module docstring):
+    :math:`w = \sqrt{1 - \eta}` with :math:`\eta = s/s_c` (suction mode) or
+    :math:`\eta = \ln(1 + s/a)/\ln(1 + s_c/a)`, :math:`a = 0.1\sqrt{V^*/r_D}` (volume mode)."""
+    if s <= 0.0:
+        return 1.0
+    if mode == SUCTION:
+        eta = s / s_c
+    else:
+        a = 0.1 * math.sqrt(x / rd)
+        eta = math.log1p(s / a) / math.log1p(s_c / a)
+    return math.sqrt(max(1.0 - eta, 0.0))
+
+
+@njit(**JIT)
 def _laplace_young(packed, s, x, ratio):
     mode = int(packed[1])
     nk = int(packed[6])
@@ -171,9 +190,9 @@ def _laplace_young(packed, s, x, ratio):
         s_c = sc_hat * x ** (1.0 / 3.0)
     if s >= s_c:
         return 0.0, 0.0, s_c
-    w = math.sqrt(1.0 - s / s_c) if s > 0.0 else 1.0
-    jw, aw0, aw1, aw2, aw3 = _cubic(w * (nw - 1), nw)
     rd = derjaguin_radius(ratio)
+    w = separation_coordinate(mode, s, s_c, x, rd)
+    jw, aw0, aw1, aw2, aw3 = _cubic(w * (nw - 1), nw)
     f = 2.0 * math.pi * rd * _interp3(packed, f0, nx, nw, ik, tk, jx, ax0, ax1, ax2, ax3,
                                       jw, aw0, aw1, aw2, aw3)
     y_hat = _interp3(packed, y0, nx, nw, ik, tk, jx, ax0, ax1, ax2, ax3, jw, aw0, aw1, aw2, aw3)

@@ -8,7 +8,8 @@ values), the family of bridges at that suction or volume is followed from touchi
 bodies past its rupture (:func:`~dem_core.capillary.young_laplace.follow_branch`, then once
 more with an eighth of the step around the largest separation, whose maximum a parabola
 gives: :math:`s^*_c`). Force and the other variable on the stable side are interpolated
-(cubic spline) to :data:`N_W` uniform nodes of :math:`w = \sqrt{1 - s^*/s^*_c}`. The scaled
+(cubic spline) to :data:`N_W` uniform nodes of the separation coordinate :math:`w`
+(:func:`~dem_core.capillary.lookup.separation_coordinate`). The scaled
 values and the layout of the packed array are those of :mod:`dem_core.capillary.lookup`.
 
 Cache
@@ -33,7 +34,7 @@ from scipy.interpolate import CubicSpline
 from coupling.io.atomic import atomic_write
 
 from . import young_laplace as yl
-from .lookup import HEADER, LAPLACE_YOUNG, MODE_CODES, pack_header
+from .lookup import HEADER, LAPLACE_YOUNG, MODE_CODES, pack_header, separation_coordinate
 
 logger = logging.getLogger("dem_core")
 
@@ -46,12 +47,12 @@ VOLUME_RANGE = (1e-8, 0.1)
 #: points of the ln x axis
 N_X = 21
 #: nodes of w = sqrt(1 - s/s_c) in [0, 1]
-N_W = 17
+N_W = 25
 #: continuation step (in the unknowns of follow_branch) and its refinement at the fold
 STEP = 0.1
 FOLD_REFINEMENT = 8
 #: bump when the table layout or grid changes (part of the cache file name)
-TABLE_VERSION = 1
+TABLE_VERSION = 3
 
 _MEMORY: dict = {}
 
@@ -153,7 +154,7 @@ def _scaled_branch(theta, mode, kappa, x, w_nodes):
     s_c, rows = branch(theta, mode, kappa, x)
     rd = 2.0 / (1.0 + kappa)
     s = rows[:, yl.SEPARATION]
-    w = np.sqrt(np.clip(1.0 - s / s_c, 0.0, 1.0))
+    w = np.array([separation_coordinate(MODE_CODES[mode], si, s_c, x, rd) for si in s])
     w[0] = 1.0
     w[-1] = 0.0
     order = np.argsort(w)
@@ -183,8 +184,8 @@ def build_table(theta: float, mode: str) -> np.ndarray:
     for a, kappa in enumerate(KAPPA):
         for b, x in enumerate(xs):
             sc[a, b], f[a, b], y[a, b] = _scaled_branch(theta, mode, float(kappa), float(x), w_nodes)
-    head = pack_header(LAPLACE_YOUNG, MODE_CODES[mode], theta, float(xs[0]), float(xs[-1]),
-                       (nk, N_X, N_W))
+    lo, hi = SUCTION_RANGE if mode == "suction" else VOLUME_RANGE
+    head = pack_header(LAPLACE_YOUNG, MODE_CODES[mode], theta, lo, hi, (nk, N_X, N_W))
     return np.concatenate([head, KAPPA, np.log(xs), w_nodes, sc.ravel(), f.ravel(), y.ravel()])
 
 
@@ -235,5 +236,10 @@ def laplace_young_model(theta: float, mode: str, cache: bool = True):
     from . import BridgeModel
     if not isinstance(cache, (bool, np.bool_)):
         raise TypeError(f"cache must be True or False, got {cache!r}")
-    packed = packed_table(theta, mode, bool(cache))
+    try:
+        packed = packed_table(theta, mode, bool(cache))
+    except RuntimeError as error:
+        raise ValueError(f"contact_angle {theta!r} rad ({math.degrees(theta):.4g} deg): the "
+                         f"Laplace-Young table in {mode!r} mode cannot be built ({error}); "
+                         "the closed forms 'willett' and 'rabinovich' cover it") from None
     return BridgeModel("laplace_young", mode, theta, packed, (float(packed[4]), float(packed[5])))

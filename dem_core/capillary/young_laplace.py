@@ -45,18 +45,22 @@ surface tension plus pressure on the wetted cap), at the neck (:math:`\psi = 0`,
 method) and at sphere 2: :func:`bridge_profile` returns it at both contact lines, so their
 difference is the integration error.
 
-Integration is classical fourth-order Runge-Kutta with the step limited by the
-curvature, :math:`h = 0.004/(|\Delta p^*| + 1/r)` (a turn of at most 0.004 rad per step):
-tiny and large bridges take about the same number of steps, and the force and volume agree
-with an independent solution to about 1e-8 relative.
+Integration is classical fourth-order Runge-Kutta on :math:`(z, r, \cos\psi, \sin\psi, V)`
+(no trigonometry in the steps). :func:`bridge_profile` limits the step by the curvature,
+:math:`h = 0.02/(|\Delta p^*| + 1/r)` (a turn of at most 0.02 rad per step), so tiny and large
+bridges take about the same number of steps; the force, volume and separation agree with
+those at a 40 times smaller turn to about 2e-9 relative. :func:`profile_to`, which the
+continuation uses, takes :data:`N_STEPS` uniform steps (1e-7 relative on the rupture
+separation against 600 steps).
 
 Rupture
 -------
 For a given :math:`\Delta p^*` (constant suction) or :math:`V^*` (constant volume) the solutions
-form a one-parameter family in :math:`\beta_1`; the separation has a maximum along it, the
-rupture separation :math:`s^*_c` beyond which no bridge exists (Lian et al. 1993;
-Scholtès et al. 2009). Of the two bridges at a smaller separation the one of larger
-:math:`\beta_1` is the stable one (:func:`suction_branch`, :func:`volume_branch`).
+form a one-parameter family; the separation has a maximum along it, the rupture separation
+:math:`s^*_c` beyond which no bridge exists (Lian et al. 1993; Scholtès et al. 2009). Of the
+two bridges at a smaller separation the one on the side of touching bodies is the stable
+one. :func:`follow_branch` follows the family from touching bodies (:func:`suction_touching`,
+:func:`volume_touching`) past the maximum by pseudo-arclength continuation.
 
 References
 ----------
