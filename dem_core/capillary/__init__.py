@@ -112,13 +112,13 @@ class BridgeModel:
             what = "suction Pc R1/gamma" if self.mode == "suction" else "volume V/R1^3"
             raise ValueError(
                 f"x ({what}) must lie in [{lo:.6g}, {hi:.6g}] for the {self.name!r} model in "
-                f"{self.mode!r} mode, got {x_[bad][0]!r}: a liquid "
+                f"{self.mode!r} mode, got {checks.show(x_[bad][0])}: a liquid "
                 f"{'suction' if self.mode == 'suction' else 'volume'} that cannot form a "
                 "pendular bridge here")
         bad = ~((r_ >= 0.0) & (r_ <= 1.0))
         if bad.any():
             raise ValueError(f"ratio (R1/R2 of the smaller over the larger radius) must lie in "
-                             f"[0, 1], got {r_[bad][0]!r}")
+                             f"[0, 1], got {checks.show(r_[bad][0])}")
         f = np.empty_like(s_)
         y = np.empty_like(s_)
         s_c = np.empty_like(s_)
