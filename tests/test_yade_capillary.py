@@ -147,27 +147,13 @@ def test_laplace_young_suction_mode_matches_yade_solver(theta_deg, r_ratio):
 
 @pytest.mark.parametrize("theta_deg", [0.0, 30.0])
 @pytest.mark.parametrize("r_ratio", [1.0, 2.0])
-def test_laplace_young_volume_mode_force_matches_yade_solver(theta_deg, r_ratio):
-    """The same bridges given by their volume V* >= 1e-3 and separation s*: our F* within
-    1 % of YADE's (0.7 % measured)."""
-    d, f, _ = compared(theta_deg, r_ratio, "volume", volume_min=1e-3)
-    assert len(d) >= 70
+def test_laplace_young_volume_mode_matches_yade_solver(theta_deg, r_ratio):
+    """The same bridges given by their volume V* and separation s*: our F* and Δp* within
+    1 % of YADE's, away from the fold (0.7 % and 0.5 % measured)."""
+    d, f, dp = compared(theta_deg, r_ratio, "volume")
+    assert len(d) >= 200
     np.testing.assert_allclose(f, d["F_star"], rtol=LY_TOLERANCE)
-
-
-@pytest.mark.xfail(strict=True, reason=(
-    "volume-mode laplace_young table: F* within 1 % of YADE's solver only for V* >= 1e-3 "
-    "(up to 14-35 % off at V* ~ 1e-6, half the bridges below 1e-3 off by more than 1 %), "
-    "and its suction output 1-7 % off at every volume, where the suction-mode table is "
-    "within 0.8 % on the same bridges"))
-@pytest.mark.parametrize("theta_deg", [0.0, 30.0])
-def test_laplace_young_volume_mode_matches_yade_solver_everywhere(theta_deg):
-    """All the bridges in the volume-mode range (V* >= 1e-8), both ratios: F* and Δp*
-    within 1 % of YADE's."""
-    for r_ratio in (1.0, 2.0):
-        d, f, dp = compared(theta_deg, r_ratio, "volume")
-        np.testing.assert_allclose(f, d["F_star"], rtol=LY_TOLERANCE)
-        np.testing.assert_allclose(dp, d["dp_star"], rtol=LY_TOLERANCE)
+    np.testing.assert_allclose(dp, d["dp_star"], rtol=LY_TOLERANCE)
 
 
 @pytest.mark.parametrize("theta_deg", [0.0, 30.0])
