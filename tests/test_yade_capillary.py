@@ -108,10 +108,7 @@ def laplace_young_rows(theta_deg, r_ratio):
 
 
 def laplace_young(theta_deg, mode):
-    try:
-        return bridge_model("laplace_young", contact_angle=math.radians(theta_deg), mode=mode)
-    except (ImportError, NotImplementedError) as error:     # tables not built in this checkout
-        pytest.skip(f"laplace_young model not available: {error}")
+    return bridge_model("laplace_young", contact_angle=math.radians(theta_deg), mode=mode)
 
 
 #: bridges closer than this fraction of their constant-suction rupture separation are left

@@ -27,11 +27,8 @@ from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import connected_components
 
 from coupling.box import face_index
-from flow import PoreNetwork
-
-two_phase = pytest.importorskip("flow.two_phase")
-NON_WETTING, TwoPhaseState, entry_pressures = (two_phase.NON_WETTING, two_phase.TwoPhaseState,
-                                               two_phase.entry_pressures)
+from flow import PoreNetwork, two_phase
+from flow.two_phase import NON_WETTING, TwoPhaseState, entry_pressures
 
 DATA = pathlib.Path(__file__).parent / "data" / "yade" / "unsaturated_drainage"
 GAMMA = 0.0728          # surface tension of the YADE run [N/m]
