@@ -259,3 +259,40 @@ def test_lookup_out_of_range_and_beyond_rupture():
     assert bridge_lookup(model.packed, 0.0, float("nan"), 1.0) == (0.0, 0.0, -1.0)
     f, y, s_c = bridge_lookup(model.packed, 1.0, 0.01, 1.0)
     assert (f, y) == (0.0, 0.0) and s_c == pytest.approx(0.01 ** (1 / 3))
+
+
+@pytest.mark.parametrize("name, theta_deg, tolerance", [
+    ("willett", 0.0, 0.04), ("willett", 30.0, 0.04),
+    ("rabinovich", 0.0, 0.04), ("rabinovich", 30.0, 0.07)])
+def test_closed_forms_vs_laplace_young_table(name, theta_deg, tolerance):
+    """Within their range (small bridges, theta < 50 degrees; separations up to
+    S+ = (s/2) sqrt(R_D/V) = 0.5, where the force has fallen to about a third) the closed
+    forms follow our Laplace-Young table for every ratio: measured Willett within 3 %,
+    Rabinovich within 2.5 % at theta = 0 and 6 % at 30 degrees, where its filling-angle term
+    2 pi R sin(alpha) sin(theta + alpha) overshoots (both err by a few % at contact from
+    V* = 1e-5, neglecting the fall of the touching force with the filling angle)."""
+    theta = math.radians(theta_deg)
+    table = bridge_model("laplace_young", contact_angle=theta, mode="volume")
+    closed = bridge_model(name, contact_angle=theta, mode="volume")
+    for volume in (1e-7, 1e-6, 1e-5):
+        for kappa in (1.0, 0.5, 0.0):
+            s = 2.0 * np.array([0.0, 0.1, 0.25, 0.5]) * math.sqrt(volume * (1.0 + kappa) / 2.0)
+            np.testing.assert_allclose(closed.force(s, volume, kappa)[0],
+                                       table.force(s, volume, kappa)[0], rtol=tolerance)
+
+
+@pytest.mark.parametrize("name", CLOSED)
+def test_closed_forms_suction_mode_thin_gap_volume(name):
+    """At constant suction a closed form holds the thin-gap volume
+    V = (pi R_D / 2)(4 cos^2(theta)/dp^2 - s^2) and breaks where Lian's criterion meets it."""
+    theta = math.radians(20.0)
+    model = bridge_model(name, contact_angle=theta, mode="suction")
+    for kappa in (1.0, 0.3, 0.0):
+        rd = 2.0 / (1.0 + kappa)
+        f, v, s_c = model.force([0.0, 0.01], 30.0, kappa)
+        expected = 0.5 * math.pi * rd * (4.0 * math.cos(theta) ** 2 / 900.0 - np.array([0.0, 1e-4]))
+        np.testing.assert_allclose(v, expected, rtol=1e-12)
+        v_c = 0.5 * math.pi * rd * (4.0 * math.cos(theta) ** 2 / 900.0 - s_c[0] ** 2)
+        assert s_c[0] == pytest.approx(rupture_distance_lian(v_c, theta), rel=1e-9)
+        volume_model = bridge_model(name, contact_angle=theta, mode="volume")
+        np.testing.assert_allclose(f, volume_model.force([0.0, 0.01], v, kappa)[0], rtol=1e-12)
