@@ -155,11 +155,6 @@ def test_laplace_young_volume_mode_force_matches_yade_solver(theta_deg, r_ratio)
     np.testing.assert_allclose(f, d["F_star"], rtol=LY_TOLERANCE)
 
 
-@pytest.mark.xfail(strict=True, reason=(
-    "volume-mode laplace_young table: F* within 1 % of YADE's solver only for V* >= 1e-3 "
-    "(up to 14-35 % off at V* ~ 1e-6, half the bridges below 1e-3 off by more than 1 %), "
-    "and its suction output 1-7 % off at every volume, where the suction-mode table is "
-    "within 0.8 % on the same bridges"))
 @pytest.mark.parametrize("theta_deg", [0.0, 30.0])
 def test_laplace_young_volume_mode_matches_yade_solver_everywhere(theta_deg):
     """All the bridges in the volume-mode range (V* >= 1e-8), both ratios: F* and Δp*
