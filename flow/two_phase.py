@@ -120,7 +120,13 @@ non-wetting pore ``j`` adjacent to it (or touching the outlet face) if
 
 *Trapping* (``trapping=True``): a defending cluster cut off from its own
 reservoir (the wetting phase from the outlet during drainage, the non-wetting
-phase from the inlet during imbibition) cannot be displaced. Each step runs the
+phase from the inlet during imbibition) cannot be displaced. A cluster of the invading
+phase that was cut off before (wetting phase trapped by the drainage, met again by the
+imbibition) joins the invasion as soon as the invasion reaches it, and the pores around
+it are then open to the same step, so one call reaches the equilibrium of its pressure.
+The pores touching the
+outlet face are the wetting reservoir's layer and never drain (``reservoir_layer``,
+default True, as YADE), so the reservoir is reached through them. Each step runs the
 invasion without trapping and then, in reverse invasion order, adds the invaded
 pores back to a union-find of the defending phase (Wilkinson & Willemsen [5]_):
 a pore whose cluster did not reach the reservoir when it was invaded was
@@ -924,6 +930,7 @@ def _invade(indptr, nbr, thr, throat_cost, pore_cost, source, sink, phase, invad
                     size = _heap_push(hq, hs, hp, hc, size, np.floor(c * inv_scale + 0.5),
                                       seq, j, c)
                     seq += 1
+    stack = np.empty(n, np.int64)
     run_max = -np.inf
     run_cost = -np.inf
     n_inv = 0
@@ -944,15 +951,29 @@ def _invade(indptr, nbr, thr, throat_cost, pore_cost, source, sink, phase, invad
         order[n_inv] = j
         level_of[n_inv] = run_cost
         n_inv += 1
-        for m in range(indptr[j], indptr[j + 1]):
-            k = nbr[m]
-            if free[k] and phase[k] == defender:
-                if size >= cap:
-                    continue        # cannot happen: at most one push per half-throat
-                ck = max(throat_cost[thr[m]], pore_cost[k])
-                size = _heap_push(hq, hs, hp, hc, size, np.floor(ck * inv_scale + 0.5),
-                                  seq, k, ck)
-                seq += 1
+        active[j] = True
+        # j's neighbours, and the invader's clusters j joins to the reservoir (a cluster
+        # cut off before, e.g. a wetting phase trapped by the drainage, now reached)
+        top = 0
+        stack[top] = j
+        top += 1
+        while top > 0:
+            top -= 1
+            i = stack[top]
+            for m in range(indptr[i], indptr[i + 1]):
+                k = nbr[m]
+                if phase[k] == invader:
+                    if not active[k]:
+                        active[k] = True
+                        stack[top] = k
+                        top += 1
+                elif free[k]:
+                    if size >= cap:
+                        continue    # cannot happen: each pore sends its half-throats once
+                    ck = max(throat_cost[thr[m]], pore_cost[k])
+                    size = _heap_push(hq, hs, hp, hc, size, np.floor(ck * inv_scale + 0.5),
+                                      seq, k, ck)
+                    seq += 1
     if not trapping or n_inv == 0:
         return n_inv
     # reverse invasion order: was the defender's cluster joined to its reservoir?
@@ -1022,10 +1043,19 @@ class TwoPhaseState:
         the wetting reservoirs lie; different faces.
     trapping : bool
         Whether a phase cut off from its reservoir stays (module Notes).
+    reservoir_layer : bool
+        Whether the pores touching the outlet face belong to the wetting reservoir
+        (default True): they are never drained, as YADE's reservoir cells, so the
+        wetting phase of the sample stays connected to the reservoir through
+        them (a porous plate wetted by its reservoir). False: they drain like any
+        pore, and once every outlet pore is non-wetting the remaining wetting
+        phase is trapped (with ``trapping``): in a random packing of 1 000
+        spheres that stops the drainage at about 0.4 saturation
+        (tests/test_yade_unsaturated.py).
 
     Attributes
     ----------
-    network, surface_tension, contact_angle, trapping
+    network, surface_tension, contact_angle, trapping, reservoir_layer
         As given; ``inlet`` and ``outlet`` as face indices 0..5.
     entry_pressure : ndarray, shape (n_throats,)
         :func:`entry_pressures` [Pa].
@@ -1036,13 +1066,16 @@ class TwoPhaseState:
     """
 
     def __init__(self, network, surface_tension, contact_angle=0.0, *, inlet="z_hi",
-                 outlet="z_lo", trapping=True):
+                 outlet="z_lo", trapping=True, reservoir_layer=True):
         self.network = _check_network(network)
         self.surface_tension, self.contact_angle = _check_fluids(surface_tension, contact_angle)
         self.inlet, self.outlet = _check_faces(inlet, outlet)
         if not isinstance(trapping, (bool, np.bool_)):
             raise TypeError(f"trapping must be True or False, got {trapping!r}")
         self.trapping = bool(trapping)
+        if not isinstance(reservoir_layer, (bool, np.bool_)):
+            raise TypeError(f"reservoir_layer must be True or False, got {reservoir_layer!r}")
+        self.reservoir_layer = bool(reservoir_layer)
         self.entry_pressure = entry_pressures(network, self.surface_tension, self.contact_angle)
         self.imbibition_pressure = imbibition_pressures(network, self.surface_tension,
                                                         self.contact_angle)
@@ -1058,6 +1091,8 @@ class TwoPhaseState:
         self._thr = np.ascontiguousarray(np.flatnonzero(open_)[local])
         flat = _flat_cells(network)
         self._drain_pore_cost = np.where(flat, 0.0, self.imbibition_pressure)
+        if self.reservoir_layer:
+            self._drain_pore_cost[self._outlet_pores] = np.inf
         self._imbibe_pore_cost = -self.imbibition_pressure
         self._imbibe_throat_cost = np.full(network.n_throats, -np.inf)
         finite = np.concatenate([self.entry_pressure[np.isfinite(self.entry_pressure)],
@@ -1170,7 +1205,8 @@ class TwoPhaseState:
         from scipy.spatial import cKDTree
 
         new = TwoPhaseState(network, self.surface_tension, self.contact_angle,
-                            inlet=self.inlet, outlet=self.outlet, trapping=self.trapping)
+                            inlet=self.inlet, outlet=self.outlet, trapping=self.trapping,
+                            reservoir_layer=self.reservoir_layer)
         old_centre = self.network.geometry["centre"][self.network.cells]
         new_centre = network.geometry["centre"][network.cells]
         if old_centre.shape[0] and new_centre.shape[0]:
@@ -1185,6 +1221,7 @@ class TwoPhaseState:
         return dict(phase=self._phase.copy(), capillary_pressure=float(self.capillary_pressure),
                     surface_tension=self.surface_tension, contact_angle=self.contact_angle,
                     inlet=FACES[self.inlet], outlet=FACES[self.outlet], trapping=self.trapping,
+                    reservoir_layer=self.reservoir_layer,
                     n_pores=int(self.network.n_pores))
 
     def load_state(self, state) -> None:
@@ -1209,7 +1246,8 @@ class TwoPhaseState:
             raise ValueError("state phase must hold only WETTING (0) and NON_WETTING (1)")
         for key, mine in (("surface_tension", self.surface_tension),
                           ("contact_angle", self.contact_angle),
-                          ("inlet", FACES[self.inlet]), ("outlet", FACES[self.outlet])):
+                          ("inlet", FACES[self.inlet]), ("outlet", FACES[self.outlet]),
+                          ("reservoir_layer", self.reservoir_layer)):
             if key in state and state[key] != mine:
                 raise ValueError(f"state {key}={state[key]!r} differs from this state's {mine!r}")
         pc = real_number(state["capillary_pressure"], "capillary_pressure", "Pa",
@@ -1223,7 +1261,7 @@ class TwoPhaseState:
 def _levels(state, levels):
     """Drainage levels [Pa]: ``levels`` values from 0.9 of the lowest threshold to 1.25
     times the pressure at which a drainage without trapping (one invasion to the end)
-    has invaded 99 % of the void."""
+    has invaded 99 % of the void it can reach."""
     if isinstance(levels, (bool, np.bool_)):
         raise TypeError(f"levels must be an int >= 2 or an increasing array of pressures [Pa], "
                         f"got {levels!r}")
@@ -1240,8 +1278,7 @@ def _levels(state, levels):
                     state._drain_pore_cost, state._inlet_pores, state._outlet_pores, phase,
                     NON_WETTING, 1e300, False, False, state._scale, order, cost)
         volume = np.cumsum(state.network.void_volume[order[:m]])
-        total = state.network.void_volume.sum()
-        k = int(np.searchsorted(volume, 0.99 * total)) if m else 0
+        k = int(np.searchsorted(volume, 0.99 * volume[-1])) if m else 0
         hi = float(cost[min(k, m - 1)]) if m else max(lo, 1.0)
         return np.linspace(lo, 1.25 * hi, int(levels))
     values = np.asarray(levels, dtype=np.float64).reshape(-1)
@@ -1369,7 +1406,8 @@ class CapillaryCurve:
 
 
 def drainage_curve(network, surface_tension, contact_angle=0.0, *, levels=50, inlet="z_hi",
-                   outlet="z_lo", trapping=True, imbibition=True) -> CapillaryCurve:
+                   outlet="z_lo", trapping=True, reservoir_layer=True,
+                   imbibition=True) -> CapillaryCurve:
     r"""Primary drainage (and imbibition back) of a network at a series of :math:`P_c`.
 
     Parameters
@@ -1380,8 +1418,9 @@ def drainage_curve(network, surface_tension, contact_angle=0.0, *, levels=50, in
     levels : int or array_like
         Number of drainage levels (default 50), spread evenly from 0.9 times the
         lowest threshold to 1.25 times the pressure at which a drainage without
-        trapping leaves 1 % of the void wetting; or the increasing pressures [Pa].
-    inlet, outlet, trapping
+        trapping leaves 1 % of the void it can reach wetting; or the increasing
+        pressures [Pa].
+    inlet, outlet, trapping, reservoir_layer
         As :class:`TwoPhaseState`.
     imbibition : bool
         Follow the drainage with an imbibition through the same levels in
@@ -1392,7 +1431,7 @@ def drainage_curve(network, surface_tension, contact_angle=0.0, *, levels=50, in
     CapillaryCurve
     """
     state = TwoPhaseState(network, surface_tension, contact_angle, inlet=inlet, outlet=outlet,
-                          trapping=trapping)
+                          trapping=trapping, reservoir_layer=reservoir_layer)
     if not isinstance(imbibition, (bool, np.bool_)):
         raise TypeError(f"imbibition must be True or False, got {imbibition!r}")
     values = _levels(state, levels)

@@ -73,6 +73,7 @@ def test_drain_lower_and_imbibe_higher(network):
 
 @pytest.mark.parametrize("bad, error, pattern", [
     (dict(trapping="yes"), TypeError, r"trapping.*'yes'"),
+    (dict(reservoir_layer=1), TypeError, r"reservoir_layer.*1"),
     (dict(levels=1), ValueError, r"levels.*1"),
     (dict(levels=[3.0, 2.0]), ValueError, r"levels.*increasing"),
     (dict(imbibition=None), TypeError, r"imbibition.*None"),

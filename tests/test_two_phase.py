@@ -111,9 +111,15 @@ def test_lattice_entry_pressure_vs_square_msp(lattice, theta):
 @pytest.mark.parametrize("theta", [0.0, math.pi / 3])
 def test_lattice_drains_at_entry_pressure(lattice, theta):
     """Sw of the interior pores is 1 at 0.99 Pe; the whole lattice is drained at 1.01 Pe
-    (Sw <= 1 %) with trapping on."""
+    (Sw <= 1 %) with trapping on, the outlet layer too when it is not the reservoir's
+    (``reservoir_layer=False``); by default every pore but that layer drains."""
     pe = GAMMA / square_msp_radius(theta, R)
-    state = TwoPhaseState(lattice, GAMMA, theta)
+    default = TwoPhaseState(lattice, GAMMA, theta)
+    default.drain(1.01 * pe)
+    outlet = lattice.boundary[:, default.outlet]
+    assert np.all(default.phase[outlet] == WETTING)
+    assert np.all(default.phase[~outlet] == NON_WETTING)
+    state = TwoPhaseState(lattice, GAMMA, theta, reservoir_layer=False)
     state.drain(0.99 * pe)
     assert state.saturation(boundary=False) == 1.0
     state.drain(1.01 * pe)
@@ -290,3 +296,25 @@ def test_trapped_flags_and_carry_over_to_moved_packing(packing, network):
     carried = state.carry_over(moved)
     assert carried.network is moved and carried.capillary_pressure == 2000.0
     assert abs(carried.saturation() - state.saturation()) < 0.02
+
+
+def test_state_at_a_level_is_reached_in_one_call(network):
+    """Drain, imbibe and drain again with trapping: a second call at the same pressure moves
+    no pore, on every branch. A wetting cluster that the drainage trapped is joined to the
+    reservoir when the imbibition reaches it (and a trapped non-wetting one on the
+    secondary drainage), so the pores behind it are invaded in the same call."""
+    state = TwoPhaseState(network, GAMMA)
+    curve_levels = np.linspace(0.0, 1.0, 25)[1:]
+    top = 1.5 * float(np.max(state.imbibition_pressure[np.isfinite(state.imbibition_pressure)]))
+    moved = []
+    for pc in top * curve_levels:
+        state.drain(pc)
+        moved.append(state.drain(pc))
+    for pc in top * curve_levels[::-1]:
+        state.imbibe(pc)
+        moved.append(state.imbibe(pc))
+    assert state.trapped.any()                      # trapping took part
+    for pc in top * curve_levels:
+        state.drain(pc)
+        moved.append(state.drain(pc))
+    assert moved == [0] * len(moved)

@@ -290,20 +290,27 @@ def trapping_runs(case):
     ref = case["results"]["runs"]["trapping"]
     levels = ref["levels"]
     state = TwoPhaseState(case["network"], GAMMA, 0.0, inlet=INLET, outlet=OUTLET, trapping=True)
-    outlet = case["network"].boundary[:, face_index(OUTLET)]
+    network = case["network"]
+    outlet = network.boundary[:, face_index(OUTLET)]
+    # the pores next to the outlet layer (which never drains, reservoir_layer=True)
+    t = network.throats
+    near = np.zeros(network.n_pores, dtype=bool)
+    near[t[outlet[t[:, 0]], 1]] = True
+    near[t[outlet[t[:, 1]], 0]] = True
+    near &= ~outlet
     s_ours, reached = [], []
     for pc in levels:
         state.drain(pc)
         s_ours.append(yade_saturation(case, state.phase))
-        reached.append(bool((state.phase[outlet] == NON_WETTING).any()))
+        reached.append(bool((state.phase[near] == NON_WETTING).any()))
     rules = yade_rules(with_our_throats(case), levels, body_factor=2.0, trapping=True,
                        body_radius=our_inscribed_radii(case))
     return np.array(s_ours), counted_saturation(case, rules), np.array(reached)
 
 
 def test_trapped_drainage_matches_yade_rules_before_breakthrough(case):
-    """With trapping, up to the last level before the non-wetting phase reaches an outlet
-    pore (13 of YADE's 40 levels, S down to 0.93), our saturation is that of YADE's rules on
+    """With trapping, up to the last level before the non-wetting phase reaches a pore next
+    to the outlet layer (13 of YADE's 40 levels, S down to 0.93), our saturation is that of YADE's rules on
     our geometry (as in test_air_entry_explained_by_the_pore_body_condition, trapping
     checked after each level as YADE does) within 0.005 (6e-4 measured; ours traps event
     by event, finer than once per level)."""
@@ -314,16 +321,11 @@ def test_trapped_drainage_matches_yade_rules_before_breakthrough(case):
     np.testing.assert_allclose(s_ours[before], s_rules[before], atol=0.005)
 
 
-@pytest.mark.xfail(strict=True, reason=(
-    "TwoPhaseState reaches the wetting reservoir only through wetting outlet pores: once the "
-    "non-wetting phase fills every outlet pore (358 Pa here) all the wetting phase left "
-    "counts as trapped and drainage stops at S = 0.62 (counted cells); YADE's outlet cells "
-    "are its wetting reservoir and never drain, and its rules on our geometry go on to "
-    "S = 0.20 (YADE itself: 0.155)"))
 def test_residual_saturation_close_to_yade_rules(case):
     """Residual wetting saturation after the 40 levels, with trapping: within 0.05 of YADE's
-    rules on our geometry (where YADE's wetting reservoir is the layer of cells on the
-    outlet wall)."""
+    rules on our geometry. Both keep the layer of pores on the outlet wall as the wetting
+    reservoir (``reservoir_layer=True``); with ``reservoir_layer=False`` the drainage stops
+    at S = 0.62 of the counted cells, once every outlet pore is non-wetting."""
     s_ours, s_rules, _ = trapping_runs(case)
     assert abs(s_ours[-1] - s_rules[-1]) < 0.05
 
