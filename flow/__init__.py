@@ -26,6 +26,7 @@ Modules
 ``forces``         fluid forces on the spheres (pressure + throat shear)
 ``terzaghi``       Terzaghi's 1D consolidation, the reference of oedometer runs
 ``engine``         :class:`FlowParticipant` for the coupling manager
+``unsaturated``    static two-phase forces on the spheres; :class:`UnsaturatedFlowParticipant`
 ``vtk``            the pore network as VTK for ParaView
 ``two_phase``      quasi-static drainage and imbibition (MSP entry pressures, trapping)
 """
@@ -40,8 +41,10 @@ from .solver import StokesSolver
 from .transient import TransientSolver, VolumeRate, pore_volume_rate
 from .triangulation import FACES, Triangulation, regular_triangulation
 from .two_phase import CapillaryCurve, TwoPhaseState, drainage_curve
+from .unsaturated import UnsaturatedFlowParticipant, capillary_forces
 from .validity import PackingWarning
 
 __all__ = ["CapillaryCurve", "FACES", "FlowParticipant", "Injection", "PackingWarning", "PoreNetwork", "StokesSolver",
-           "TransientSolver", "Triangulation", "TwoPhaseState", "VolumeRate", "drainage_curve", "fluid_forces", "laplacian",
+           "TransientSolver", "Triangulation", "TwoPhaseState", "UnsaturatedFlowParticipant", "VolumeRate",
+           "capillary_forces", "drainage_curve", "fluid_forces", "laplacian",
            "permeability", "pore_volume_rate", "regular_triangulation"]

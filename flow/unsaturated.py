@@ -95,16 +95,30 @@ References
 
 from __future__ import annotations
 
+import math
+import numbers
+import os
+import warnings
+from functools import partial
+
 import numpy as np
 
-from ._checks import real_number
+from coupling.exchange import Exchange
+from coupling.field import Field
+
+from ._checks import real_array, real_number
+from .engine import _FIELDS as _PARTICLE_FIELDS, _check_box_corner, _check_radius, \
+    _float_copy, _require, _same_triangulation, _triangulation_of, _triangulation_tree
 from .forces import _force_areas, facet_solid_areas
-from .triangulation import FACE_NORMALS, FACES, face_index
+from .network import PoreNetwork
+from .triangulation import (FACE_NORMALS, FACES, face_index, regular_triangulation,
+                            validate_packing)
+from .two_phase import NON_WETTING, WETTING, TwoPhaseState
+from .validity import PackingWarning, porosity_message
 
-__all__ = ["capillary_forces", "drained_spheres"]
+__all__ = ["UnsaturatedFlowParticipant", "capillary_forces", "drained_spheres"]
 
-#: phase codes (equal to flow.two_phase.WETTING, NON_WETTING)
-_WETTING, _NON_WETTING = 0, 1
+_WETTING, _NON_WETTING = WETTING, NON_WETTING
 
 
 def _check_phase(network, phase):
@@ -121,8 +135,15 @@ def _check_phase(network, phase):
     return arr.astype(np.int8)
 
 
+def _face(what, value):
+    try:
+        return face_index(value)
+    except (TypeError, ValueError) as error:
+        raise type(error)(f"{what}: {error}") from None
+
+
 def _reservoir_faces(inlet, outlet):
-    f_in, f_out = face_index(inlet), face_index(outlet)
+    f_in, f_out = _face("inlet", inlet), _face("outlet", outlet)
     if f_in == f_out:
         raise ValueError(f"inlet and outlet must be different faces, got {FACES[f_in]!r} twice")
     return f_in, f_out
@@ -257,3 +278,448 @@ def drained_spheres(network, phase):
     wet_pore = np.repeat(phase == _WETTING, 4)
     wet[flat[ok & wet_pore]] = True
     return seen & ~wet
+
+
+# -- the coupling participant -----------------------------------------------------------------
+
+#: the pore network and its two-phase state, behind getters (read only)
+_STATE_FIELDS = (
+    Field("network_version", "network", (), "", False, "r", np.int64),
+    Field("capillary_pressure", "network", (), "Pa", False, "r"),
+    Field("saturation", "network", (), "", False, "r"),
+    Field("pore_phase", "pores", (), "", False, "r", np.int64),
+    Field("pore_centre", "pores", (3,), "m", False, "r"),
+    Field("wall_fluid_force", "faces", (3,), "N", True, "r"),
+)
+
+#: what UnsaturatedFlowParticipant.save_state holds
+_STATE_KEYS = ("exchange", "triangulation", "two_phase", "capillary_pressure", "branch",
+               "network_version", "reference_position", "reference_radius", "reference_box",
+               "counters", "box")
+
+#: directions of the last capillary pressure change
+BRANCHES = ("drainage", "imbibition")
+
+
+def _check_contact_angle(value):
+    theta = real_number(value, "contact_angle", "rad")
+    if not 0.0 <= theta < 0.5 * math.pi:
+        raise ValueError(f"contact_angle must be in [0, pi/2) rad for the wetting phase, got "
+                         f"{theta!r} rad ({math.degrees(theta):.4g} deg)")
+    return theta
+
+
+def _check_flag(what, value):
+    if not isinstance(value, (bool, np.bool_)):
+        raise TypeError(f"{what} must be True or False, got {value!r}")
+    return bool(value)
+
+
+class UnsaturatedFlowParticipant:
+    r"""Quasi-static two-phase pore state and its forces on the spheres of a coupled DEM.
+
+    The DEM writes the sphere centres and radii (and the box, when its walls move); the
+    participant holds a :class:`~flow.two_phase.TwoPhaseState` on the pore network of the
+    current packing, at the capillary pressure set by :meth:`set_capillary_pressure`, and
+    publishes :func:`capillary_forces` as ``fluid_force`` [N].
+
+    Parameters
+    ----------
+    centers : array_like, shape (n, 3)
+        Initial sphere centres [m] (also the exchange's ``position``).
+    radii : array_like, shape (n,)
+        Sphere radii [m].
+    lo, hi : array_like, shape (3,)
+        Box of the flow domain [m] (usually the DEM box).
+    surface_tension : float
+        :math:`\gamma` [N/m], > 0.
+    contact_angle : float
+        :math:`\theta` [rad] of the wetting phase, in [0, π/2).
+    inlet, outlet : str or int
+        Faces of the non-wetting and wetting reservoirs (:class:`~flow.two_phase.TwoPhaseState`).
+    trapping : bool
+        Trapping of the defending phase (:class:`~flow.two_phase.TwoPhaseState`).
+    retriangulate_every : int or None
+        Re-triangulate at least every this many steps (windows); None: only on displacement.
+    nonwetting_pressure : float
+        :math:`p_n` [Pa], the datum of the pore pressures (the sphere forces do not depend
+        on it).
+    displacement_tolerance : float or None
+        Re-triangulate when a sphere (or the box) moved more than this [m] since the last
+        triangulation; default 0.1 × the smallest radius; ``math.inf``: never.
+    name : str
+        Participant name (default ``"unsaturated"``).
+
+    Attributes
+    ----------
+    network : PoreNetwork or None
+        The current (frozen) network; None before the first step.
+    state : TwoPhaseState or None
+        The phases on ``network``.
+    capillary_pressure : float
+        The imposed :math:`P_c` [Pa] (reached by the state at the next step if no network yet).
+    branch : str
+        ``"drainage"`` or ``"imbibition"``: the direction of the last change of :math:`P_c`.
+    network_version, n_triangulations, step_count : int
+    time : float
+        [s], the sum of the steps.
+
+    Notes
+    -----
+    Exchanged fields: those of :class:`flow.engine.FlowParticipant` (``position``,
+    ``velocity``, ``radius``, ``fluid_force``, ``box_corner``, ``box_velocity``; the
+    velocities are accepted and unused: the fluids are static), and, read only,
+    ``network_version``, ``capillary_pressure`` [Pa], ``saturation`` (location
+    ``"network"``), ``pore_phase`` (0 wetting, 1 non-wetting) and ``pore_centre`` [m]
+    (``"pores"``, the current network) and ``wall_fluid_force`` [N] (``"faces"``, 6 items
+    in the order of :data:`flow.triangulation.FACES`: the force of the fluids on each box
+    face, which no route of :mod:`flow.routes` hands to the DEM walls).
+
+    One step::
+
+        read position, radius (and box)
+        if no network, or steps since the last triangulation >= retriangulate_every,
+           or max |x - x_ref| > displacement_tolerance, or a radius changed,
+           or the box moved by more than displacement_tolerance:
+            triangulate, new PoreNetwork;
+            first network: TwoPhaseState (all wetting), drained to capillary_pressure;
+            later: TwoPhaseState.carry_over(new network), then re-equilibrated at the same
+            capillary_pressure along the current branch (drain, resp. imbibe, to it: a
+            throat whose new geometry lets the invading phase pass does so)
+            fluid_force = capillary_forces(network, phase, Pc)
+        (between triangulations the forces are those of the frozen network, as for the
+        PFV participant; set_capillary_pressure updates them at once)
+
+    :meth:`max_dt` is ``inf``: the state is quasi-static (each change of :math:`P_c` is
+    an equilibrium); the DEM decides how fast the packing follows.
+    """
+
+    def __init__(self, centers, radii, lo, hi, surface_tension, contact_angle=0.0, *,
+                 inlet="z_hi", outlet="z_lo", trapping=True, retriangulate_every=None,
+                 nonwetting_pressure=0.0, displacement_tolerance=None, name="unsaturated"):
+        centers, radii, lo, hi = validate_packing(centers, radii, lo, hi)
+        self.surface_tension = real_number(surface_tension, "surface_tension", "N/m",
+                                           positive=True)
+        self.contact_angle = _check_contact_angle(contact_angle)
+        self.inlet, self.outlet = _reservoir_faces(inlet, outlet)
+        self.trapping = _check_flag("trapping", trapping)
+        if retriangulate_every is not None:
+            if isinstance(retriangulate_every, (bool, np.bool_)) \
+                    or not isinstance(retriangulate_every, numbers.Integral) \
+                    or retriangulate_every < 1:
+                raise ValueError("retriangulate_every must be an int >= 1 or None, "
+                                 f"got {retriangulate_every!r}")
+            retriangulate_every = int(retriangulate_every)
+        self.retriangulate_every = retriangulate_every
+        self.nonwetting_pressure = real_number(nonwetting_pressure, "nonwetting_pressure", "Pa")
+        if displacement_tolerance is None:
+            displacement_tolerance = 0.1 * float(radii.min())
+        self.displacement_tolerance = real_number(displacement_tolerance,
+                                                  "displacement_tolerance", "m", positive=True,
+                                                  finite=False)
+        if not isinstance(name, str) or not name:
+            raise TypeError(f"name must be a non-empty str, got {name!r}")
+        self.name = name
+        self.network = None
+        self.state = None
+        self.capillary_pressure = 0.0
+        self.branch = "drainage"
+        self.network_version = 0
+        self.n_triangulations = 0
+        self.step_count = 0
+        self.time = 0.0
+        self._steps_since = 0
+        self._revision = 0
+        self._field_cache = {}
+        self._wall_force = np.zeros((6, 3))
+        self._reference_position = self._reference_radius = self._reference_box = None
+        self._box_changed = False
+        self._porosity_warned = False
+        self._vtk_series = None
+        counts = {"particles": centers.shape[0], "box": 2, "faces": 6, "network": 1,
+                  "pores": self._n_pores}
+        get = {f.name: partial(self._state_field, f.name) for f in _STATE_FIELDS}
+        versions = {f.name: self._revision_of for f in _STATE_FIELDS}
+        self.exchange = Exchange(_PARTICLE_FIELDS + _STATE_FIELDS, counts, get=get,
+                                 versions=versions,
+                                 check={"radius": _check_radius, "box_corner": _check_box_corner})
+        self.exchange.set("position", centers)
+        self.exchange.set("radius", radii)
+        self.exchange.set("box_corner", np.stack([lo, hi]))
+
+    # -- the capillary pressure ------------------------------------------------------------
+    def set_capillary_pressure(self, pc):
+        """Drain (``pc`` above the current level) or imbibe (below) the network to ``pc``
+        [Pa] (>= 0) and update ``fluid_force``; before the first step, the first network is
+        drained to it."""
+        pc = real_number(pc, "capillary_pressure", "Pa")
+        if pc < 0.0:
+            raise ValueError(f"capillary_pressure must be >= 0 Pa (p_n - p_w), got {pc!r}")
+        if pc != self.capillary_pressure:
+            self.branch = "drainage" if pc > self.capillary_pressure else "imbibition"
+        self.capillary_pressure = pc
+        if self.state is not None:
+            self._equilibrate()
+            self._update_forces()
+
+    def _equilibrate(self):
+        """Bring the state to ``capillary_pressure`` along the current branch."""
+        pc = self.capillary_pressure
+        if self.branch == "drainage" and pc >= self.state.capillary_pressure:
+            self.state.drain(pc)
+        elif pc <= self.state.capillary_pressure:
+            self.state.imbibe(pc)
+        else:
+            self.state.drain(pc)
+        self._revision += 1
+
+    def _update_forces(self):
+        force, parts = capillary_forces(self.network, self.state.phase,
+                                        self.state.capillary_pressure, inlet=self.inlet,
+                                        outlet=self.outlet,
+                                        nonwetting_pressure=self.nonwetting_pressure,
+                                        full_output=True)
+        self.exchange.set("fluid_force", force)
+        self._wall_force = parts["wall"]
+        self._revision += 1
+
+    def saturation(self) -> float:
+        """Wetting void volume / void volume of the current network (1 before the first step)."""
+        return 1.0 if self.state is None else float(self.state.saturation())
+
+    def drained_spheres(self) -> np.ndarray:
+        """Spheres all of whose pores are non-wetting, (n_spheres,) bool (:func:`drained_spheres`;
+        where pendular bridges of the DEM's capillary law belong); all False before the
+        first step."""
+        if self.state is None:
+            return np.zeros(self.exchange.count("particles"), dtype=bool)
+        return drained_spheres(self.network, self.state.phase)
+
+    def wall_forces(self) -> np.ndarray:
+        """Force of the fluids on each box face [N], shape (6, 3) (:func:`capillary_forces`)."""
+        return self._wall_force.copy()
+
+    # -- protocol --------------------------------------------------------------------------
+    @property
+    def lo(self) -> np.ndarray:
+        """Lower box corner [m] (exchange ``box_corner[0]``)."""
+        return self.exchange.array("box_corner")[0]
+
+    @property
+    def hi(self) -> np.ndarray:
+        """Upper box corner [m] (exchange ``box_corner[1]``)."""
+        return self.exchange.array("box_corner")[1]
+
+    def set_box(self, lo, hi):
+        """Move the flow domain to ``[lo, hi]`` [m]; the next :meth:`step` re-triangulates."""
+        lo = real_array(lo, "lo").reshape(-1)
+        hi = real_array(hi, "hi").reshape(-1)
+        if lo.shape != (3,) or hi.shape != (3,) or not np.all(lo < hi):
+            raise ValueError(f"box needs lo < hi with 3 components, got lo={lo}, hi={hi}")
+        self.exchange.set("box_corner", np.stack([lo, hi]))
+        self._box_changed = True
+
+    def max_dt(self) -> float:
+        """No stability limit (``math.inf``): the state is quasi-static."""
+        return math.inf
+
+    def needs_triangulation(self) -> bool:
+        """Whether the next :meth:`step` re-triangulates (class Notes)."""
+        if self.network is None or self._box_changed:
+            return True
+        if self.retriangulate_every is not None and self._steps_since >= self.retriangulate_every:
+            return True
+        if np.any(self.exchange.array("radius") != self._reference_radius):
+            return True
+        if self.displacement_tolerance == math.inf:
+            return False
+        x = self.exchange.array("position")
+        moved = np.sqrt(((x - self._reference_position) ** 2).sum(axis=1)).max()
+        box = np.abs(self.exchange.array("box_corner") - self._reference_box).max()
+        return bool(max(moved, box) > self.displacement_tolerance)
+
+    def triangulate(self):
+        """Triangulate the current packing, carry the phases over and re-equilibrate them
+        (class Notes); updates ``fluid_force``."""
+        x = self.exchange.read("position")
+        r = self.exchange.read("radius")
+        network = PoreNetwork(regular_triangulation(x, r, self.lo, self.hi))
+        if not self._porosity_warned:
+            message = porosity_message(network.porosity())[0]
+            if message is not None:
+                self._porosity_warned = True
+                warnings.warn(f"{self.name}: at step {self.step_count}, {message}",
+                              PackingWarning, stacklevel=3)
+        if self.state is None:
+            self.state = TwoPhaseState(network, self.surface_tension, self.contact_angle,
+                                       inlet=self.inlet, outlet=self.outlet,
+                                       trapping=self.trapping)
+        else:
+            self.state = self.state.carry_over(network)
+        self.network = network
+        self.network_version += 1
+        self._equilibrate()
+        self._update_forces()
+        self._reference_position = x
+        self._reference_radius = r
+        self._reference_box = self.exchange.read("box_corner")
+        self._steps_since = 0
+        self._box_changed = False
+        self.n_triangulations += 1
+
+    def step(self, dt):
+        """Re-triangulate if due (class Notes); ``fluid_force`` holds the forces of the
+        current state. Precondition: ``dt > 0`` [s]."""
+        dt = real_number(dt, "dt", "s", positive=True)
+        if self.needs_triangulation():
+            self.triangulate()
+        self._steps_since += 1
+        self.step_count += 1
+        self.time += dt
+
+    # -- exchange getters ------------------------------------------------------------------
+    def _n_pores(self):
+        return 0 if self.network is None else self.network.n_pores
+
+    def _revision_of(self):
+        return self._revision
+
+    def _state_field(self, name):
+        hit = self._field_cache.get(name)
+        if hit is not None and hit[0] == self._revision:
+            return hit[1]
+        value = np.ascontiguousarray(self._compute_field(name),
+                                     dtype=self.exchange.fields[name].dtype)
+        value.setflags(write=False)
+        self._field_cache[name] = (self._revision, value)
+        return value
+
+    def _compute_field(self, name):
+        if name == "network_version":
+            return np.array([self.network_version])
+        if name == "capillary_pressure":
+            return np.array([self.capillary_pressure])
+        if name == "saturation":
+            return np.array([self.saturation()])
+        if name == "wall_fluid_force":
+            return self._wall_force.copy()
+        if self.network is None:
+            return np.zeros((0, *self.exchange.fields[name].shape))
+        if name == "pore_phase":
+            return self.state.phase
+        return self.network.geometry["centre"][self.network.cells]
+
+    # -- restart ---------------------------------------------------------------------------
+    def save_state(self) -> dict:
+        """The state to continue from, as a state tree (:mod:`coupling.io.checkpoint`).
+
+        Returns
+        -------
+        dict
+            ``exchange`` (copies of the stored fields, ``fluid_force`` included),
+            ``triangulation`` (the arrays of the current network's triangulation, shared:
+            never modified; None before the first step), ``two_phase``
+            (:meth:`flow.two_phase.TwoPhaseState.save_state`, or None),
+            ``capillary_pressure`` [Pa], ``branch``, ``network_version``, the reference
+            positions of the re-triangulation test (``reference_position``,
+            ``reference_radius``, ``reference_box`` [m]), ``counters`` (time [s], step
+            count, triangulations, steps since the last triangulation) and ``box``
+            (a :meth:`set_box` pending).
+        """
+        return dict(exchange=self.exchange.snapshot(),
+                    triangulation=None if self.network is None
+                    else _triangulation_tree(self.network.triangulation),
+                    two_phase=None if self.state is None else self.state.save_state(),
+                    capillary_pressure=float(self.capillary_pressure),
+                    branch=self.branch,
+                    network_version=int(self.network_version),
+                    reference_position=_float_copy(self._reference_position),
+                    reference_radius=_float_copy(self._reference_radius),
+                    reference_box=_float_copy(self._reference_box),
+                    counters=(float(self.time), int(self.step_count), int(self.n_triangulations),
+                              int(self._steps_since)),
+                    box=bool(self._box_changed))
+
+    def load_state(self, s: dict) -> None:
+        """Restore :meth:`save_state` (or the tree :func:`coupling.io.read_checkpoint`
+        gives back). The current network is kept if its triangulation is the saved one,
+        else rebuilt from the saved triangulation; the phases are the saved ones.
+
+        Raises
+        ------
+        ValueError
+            If `s` is not a state of an :class:`UnsaturatedFlowParticipant` (names the
+            missing or malformed item), or its triangulation is not one of this
+            participant's spheres.
+        """
+        if not isinstance(s, dict):
+            raise ValueError(f"state must be a dict from UnsaturatedFlowParticipant.save_state(), "
+                             f"got {type(s).__name__}")
+        _require(s, _STATE_KEYS, "state from UnsaturatedFlowParticipant.save_state()")
+        tri = s["triangulation"]
+        n = self.exchange.count("particles")
+        if tri is not None:
+            if not isinstance(tri, dict):
+                raise ValueError(f"state item 'triangulation' must be a dict of arrays or None, "
+                                 f"got {type(tri).__name__}")
+            centers = np.asarray(tri.get("centers", np.zeros((0, 3))))
+            if centers.shape != (n, 3):
+                raise ValueError(f"state item 'triangulation/centers' has shape {centers.shape}, "
+                                 f"expected ({n}, 3) for this participant's spheres")
+            if not isinstance(s["two_phase"], dict):
+                raise ValueError("state item 'two_phase' must be the dict of "
+                                 f"TwoPhaseState.save_state(), got {type(s['two_phase']).__name__}")
+        if s["branch"] not in BRANCHES:
+            raise ValueError(f"state item 'branch' must be one of {BRANCHES}, got {s['branch']!r}")
+        if len(s["counters"]) != 4:
+            raise ValueError(f"state item 'counters' must hold 4 numbers, got {s['counters']!r}")
+        self.exchange.restore(s["exchange"])
+        if tri is None:
+            self.network = self.state = None
+        else:
+            if self.network is None or not _same_triangulation(self.network.triangulation, tri):
+                self.network = PoreNetwork(_triangulation_of(tri))
+                self.state = TwoPhaseState(self.network, self.surface_tension, self.contact_angle,
+                                           inlet=self.inlet, outlet=self.outlet,
+                                           trapping=self.trapping)
+            self.state.load_state(s["two_phase"])
+        self.capillary_pressure = float(s["capillary_pressure"])
+        self.branch = str(s["branch"])
+        self.network_version = int(s["network_version"])
+        self._reference_position = _float_copy(s["reference_position"])
+        self._reference_radius = _float_copy(s["reference_radius"])
+        self._reference_box = _float_copy(s["reference_box"])
+        time, step_count, n_triangulations, steps_since = s["counters"]
+        self.time = float(time)
+        self.step_count, self.n_triangulations = int(step_count), int(n_triangulations)
+        self._steps_since = int(steps_since)
+        self._box_changed = bool(s["box"])
+        self._wall_force = (np.zeros((6, 3)) if self.state is None else
+                            capillary_forces(self.network, self.state.phase,
+                                             self.state.capillary_pressure, inlet=self.inlet,
+                                             outlet=self.outlet,
+                                             nonwetting_pressure=self.nonwetting_pressure,
+                                             full_output=True)[1]["wall"])
+        self._revision += 1
+
+    def write_vtk(self, folder):
+        """Append the pore network with its phases to the ``.pvd`` series in ``folder``
+        (:class:`flow.vtk.NetworkSeries`, stem ``network``: pore fields ``pressure`` (the
+        pressure of each pore's phase [Pa]), ``phase`` (0 wetting, 1 non-wetting) and
+        ``trapped``; throat flux 0: static fluids). Returns the pore file, or None before
+        the first step."""
+        if self.network is None:
+            return None
+        from .vtk import NetworkSeries
+
+        folder = os.fspath(folder)
+        if self._vtk_series is None or self._vtk_series.folder != folder:
+            self._vtk_series = NetworkSeries(folder, "network")
+        phase = self.state.phase
+        pn = self.nonwetting_pressure
+        pressure = np.where(phase == NON_WETTING, pn, pn - self.state.capillary_pressure)
+        return self._vtk_series.write(self.time, self.network, pressure,
+                                      np.zeros(self.network.n_throats),
+                                      pore_data={"phase": phase.astype(np.float64),
+                                                 "trapped": np.asarray(self.state.trapped,
+                                                                       dtype=np.float64)})

@@ -85,3 +85,178 @@ def test_drained_spheres_are_those_of_nonwetting_pores_only(network):
     dry = drained_spheres(network, phase)
     vert = network.triangulation.tetra[network.cells[0]]
     assert not dry[vert[vert < n]].any() and dry.sum() == visible.sum() - (vert < n).sum()
+
+
+# -- the coupled participant ------------------------------------------------------------------
+#
+# * Oedometric drainage (Yuan & Chareyre 2017, sec. 5): the YADE-made 300-sphere packing of
+#   tests/data/yade/permeability_walls, scaled to grains of 0.1 mm (Hertz equilibria are
+#   scale-free), frictional, lateral and bottom walls fixed, the top wall servo-held at
+#   SIGMA0. Below the air entry, the wetting region is pulled together by the inlet and
+#   interface menisci: Bishop's effective stress sigma' = sigma + chi Pc with chi ~ S_w ~ 1,
+#   so the vertical strain grows by about S_w dPc / M (M: the dry oedometric modulus, measured
+#   on the same packing). Decided on: each suction step compresses by more than 20 times the
+#   creep of the settled sample over the same number of steps (a margin any CPU keeps: the
+#   creep is ~1e-9, the steps ~1e-4), and the first step within a factor 2 of S_w dPc / M
+#   (measured: 0.84)
+#   (an order-of-magnitude check: invaded boundary pores, rattlers and the frozen network
+#   between re-triangulations move it by tens of percent).
+# * Restart: a checkpointed coupled run continues bit for bit (same packing, same phases).
+# * Carry-over: re-triangulating an unchanged packing keeps every phase and force.
+
+import math
+import os
+
+from coupling import CouplingManager
+from dem_core import Material, Scene
+from dem_core.servo import BoxServo
+from flow.routes import routes_with_dem
+from flow.two_phase import TwoPhaseState
+from flow.unsaturated import UnsaturatedFlowParticipant
+
+PACKING = os.path.join(os.path.dirname(__file__), "data", "yade", "permeability_walls",
+                       "packing_N300.txt")
+SCALE = 0.1                 # grains of ~0.1 mm
+SIDE = 0.016589693756499324 * SCALE
+YOUNG, POISSON, DENSITY, FRICTION = 5e7, 0.3, 2600.0, 0.3
+SIGMA0 = 1e4                # [Pa] on the top wall
+GAMMA = 0.073               # [N/m]
+SUBSTEPS = 5                # DEM steps per window
+WINDOWS = 200               # windows per suction level
+TOP, BOTTOM = 5, 4
+
+
+def yade_packing():
+    data = np.loadtxt(PACKING)
+    return data[:, :3] * SCALE, data[:, 3] * SCALE
+
+
+def scene_of(centers, radii):
+    scene = Scene(gravity=(0.0, 0.0, 0.0), damping=0.4)
+    scene.add_spheres(centers, radii, Material(YOUNG, POISSON, DENSITY, FRICTION))
+    walls = scene.add_box((0, 0, 0), (SIDE,) * 3,
+                          Material(YOUNG, POISSON, DENSITY, 0.0, name="walls"))
+    scene.dt = scene.max_dt()
+    return scene, walls
+
+
+def coupled(scene, walls, **kw):
+    lo, hi = scene.box_bounds()
+    u = UnsaturatedFlowParticipant(scene.particles.position, scene.particles.radius, lo, hi,
+                                   GAMMA, **kw)
+    m = CouplingManager([scene, u], routes_with_dem("dem", "unsaturated", velocity=False,
+                                                    walls=walls),
+                        window=SUBSTEPS * scene.dt, scheme="serial", substeps={"dem": SUBSTEPS})
+    return u, m
+
+
+def height(scene):
+    return scene.walls.point[TOP, 2] - scene.walls.point[BOTTOM, 2]
+
+
+def air_entry(network):
+    """Lowest of 40 levels at which the frozen network drains below S = 0.5 [Pa]."""
+    state = TwoPhaseState(network, GAMMA)
+    for pc in np.linspace(0.0, 2e4, 41)[1:]:
+        state.drain(pc)
+        if state.saturation() < 0.5:
+            return pc
+    raise AssertionError("the packing does not drain below 20 kPa")
+
+
+@pytest.fixture(scope="module")
+def oedometer():
+    scene, walls = scene_of(*yade_packing())
+    servo = BoxServo(scene, gain=0.3, stiffness_every=1)
+    servo.fix("x")
+    servo.fix("y")
+    servo.fix("z_lo")
+    servo.set_pressure("z_hi", SIGMA0)
+    servo.attach(every=1)
+    for _ in range(WINDOWS * SUBSTEPS):
+        scene.step()
+    return scene, walls, servo
+
+
+def test_oedometric_drainage_shrinks_with_suction_yuan_chareyre_2017(oedometer):
+    scene, walls, servo = oedometer
+    state = scene.save_state()
+    # dry oedometric modulus of the same packing: a load step of DSIGMA
+    dsigma = 2e3
+    h0 = height(scene)
+    servo.set_pressure("z_hi", SIGMA0 + dsigma)
+    for _ in range(WINDOWS * SUBSTEPS):
+        scene.step()
+    modulus = dsigma / ((h0 - height(scene)) / h0)
+    servo.set_pressure("z_hi", SIGMA0)
+    scene.load_state(state)
+    u, m = coupled(scene, walls)
+    m.run(n_windows=1, progress=False)
+    entry = air_entry(u.network)
+    h = []
+    for _ in range(WINDOWS):                    # creep of the settled, saturated sample
+        m.run(n_windows=1, progress=False)
+        h.append(height(scene))
+    creep = abs(h[-1] - h[0]) / h[0]
+    strain, saturation = [0.0], [1.0]
+    levels = entry * np.array([0.0, 0.25, 0.5, 0.75])
+    for pc in levels[1:]:
+        u.set_capillary_pressure(pc)
+        m.run(n_windows=WINDOWS, progress=False)
+        strain.append((h[-1] - height(scene)) / h[-1])
+        saturation.append(u.saturation())
+    steps = np.diff(strain)
+    assert np.all(steps > 20.0 * creep + 1e-9), (strain, creep)
+    assert min(saturation) > 0.5                 # below the air entry
+    bishop = saturation[1] * levels[1] / modulus
+    assert bishop / 2.0 < strain[1] < 2.0 * bishop, (strain[1], bishop, modulus)
+    # the fluid forces on the spheres balance those on the box faces
+    force = u.exchange.read("fluid_force")
+    wall = u.exchange.read("wall_fluid_force")
+    assert np.allclose(force.sum(axis=0) + wall.sum(axis=0), 0.0, rtol=0,
+                       atol=1e-9 * levels[-1] * SIDE ** 2)
+    servo.detach()
+
+
+def test_carry_over_of_an_unchanged_packing_keeps_every_phase():
+    centers, radii = yade_packing()
+    u = UnsaturatedFlowParticipant(centers, radii, np.zeros(3), np.full(3, SIDE), GAMMA,
+                                   retriangulate_every=1)
+    u.step(1e-6)
+    u.set_capillary_pressure(0.9 * air_entry(u.network))
+    phase, force = u.state.phase, u.exchange.read("fluid_force")
+    assert 0 < phase.sum() < phase.size                 # partly drained: interfaces
+    u.step(1e-6)
+    assert u.needs_triangulation()
+    u.step(1e-6)
+    assert u.n_triangulations == 3 and u.network_version == 3
+    assert np.array_equal(u.state.phase, phase)
+    assert np.array_equal(u.exchange.read("fluid_force"), force)
+
+
+def test_checkpointed_coupled_drainage_continues_bit_for_bit(tmp_path):
+    from coupling.io import check_tree
+
+    def build():
+        scene, walls = scene_of(*yade_packing())
+        u, m = coupled(scene, walls, displacement_tolerance=1e-6)
+        return scene, u, m
+
+    scene, u, m = build()
+    m.run(n_windows=1, progress=False)
+    u.set_capillary_pressure(0.8 * air_entry(u.network))
+    m.run(n_windows=10, progress=False)
+    check_tree(u.save_state())
+    m.checkpoint(tmp_path / "wet.h5")
+    m.run(n_windows=20, progress=False)
+    assert u.n_triangulations > 1                        # the carry-over path is replayed too
+    scene2, u2, m2 = build()
+    m2.restore(tmp_path / "wet.h5")
+    m2.run(n_windows=20, progress=False)
+    for k, v in scene.particles.arrays().items():
+        assert np.array_equal(v, scene2.particles.arrays()[k]), k
+    assert np.array_equal(u.state.phase, u2.state.phase)
+    assert np.array_equal(u.exchange.read("fluid_force"), u2.exchange.read("fluid_force"))
+    assert u2.n_triangulations == u.n_triangulations
+    first = u.write_vtk(tmp_path / "vtk")
+    assert os.path.exists(first) and "phase" in open(first).read()
