@@ -28,10 +28,21 @@ runs, wall seconds, after one untimed run that compiles or loads the kernels):
   full drainage curve (50 capillary pressure levels) of a 10 000-sphere packing,
   frozen, in under 5 s on one thread"); ``curve_with_network`` adds
   ``triangulate`` and ``geometry`` (the packing's network built from scratch).
+
+Coupled part (:func:`coupled_run`, ``--coupled-n``, default 4000 spheres; 0 skips it): on one
+packing, a window (one DEM step, :class:`coupling.CouplingManager`) of DEM +
+:class:`flow.UnsaturatedFlowParticipant` (drained to the level where S_w first falls below
+0.5) against DEM + transient PFV (:class:`flow.FlowParticipant` with ``bulk_modulus``), both
+between re-triangulations (``*_step``: the participant's share of the window), and one
+re-triangulation of each (``*_retriangulate``); ``unsaturated_drain_increment`` is one 1 %
+rise of the capillary pressure (invasion and forces). Target: ``step_ratio`` =
+unsaturated / transient step <= 1 ("with the DEM coupled, the drainage step costs no more
+than a transient PFV step").
 """
 
 import argparse
 import json
+import math
 import os
 import platform
 import resource
@@ -129,27 +140,161 @@ def main(argv=None):
     p.add_argument("--n", type=int, nargs="*", default=list(SIZES))
     p.add_argument("--repeat", type=int, default=3)
     p.add_argument("--out", default=DEFAULT_OUT)
+    p.add_argument("--coupled-n", type=int, nargs="*", default=list(COUPLED_SIZES))
+    p.add_argument("--coupled-windows", type=int, default=50)
     args = p.parse_args(argv)
     numba.set_num_threads(1)
     rows = []
+    coupled = [coupled_run(n, args.coupled_windows, args.repeat) for n in args.coupled_n if n > 0]
     for n in args.n:
         rows.append(run(n, args.repeat))
         doc = dict(meta=dict(machine=platform.machine(), python=platform.python_version(),
                              numpy=np.__version__, numba=numba.__version__,
                              load_1min=os.getloadavg()[0],
                              time=time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime())),
-                   units="seconds (best of repeat), Pa, GB", runs=rows)
+                   units="seconds (best of repeat), Pa, GB", runs=rows, coupled=coupled)
         os.makedirs(os.path.dirname(os.path.abspath(args.out)), exist_ok=True)
         with atomic_write(args.out) as tmp:
             with open(tmp, "w") as f:
                 json.dump(doc, f, indent=1)
     print(table(rows))
+    if coupled:
+        print(coupled_table(coupled))
     for r in rows:
         print(f"n={r['n_spheres']}: drainage curve of {LEVELS} levels {r['curve']:.2f} s "
               f"(target < {TARGET:g} s, triangulation and geometry excluded; "
               f"{r['curve_with_network']:.2f} s with them), residual Sw "
               f"{r['residual_saturation']:.3f}, air entry {r['air_entry_pa']:.0f} Pa")
+    for r in coupled:
+        print(f"n={r['n_spheres']} coupled: unsaturated step {r['unsaturated_step']:.3g} s, "
+              f"transient PFV step {r['transient_step']:.3g} s (ratio {r['step_ratio']:.3g}, "
+              f"target <= 1); re-triangulation {r['unsaturated_retriangulate']:.3g} s vs "
+              f"{r['transient_retriangulate']:.3g} s; drainage increment "
+              f"{r['unsaturated_drain_increment']:.3g} s")
     return 0
+
+# -- coupled part: DEM + unsaturated participant against DEM + transient PFV ------------------
+
+COUPLED_SIZES = (4000,)
+
+
+def coupled_packing(n, seed=1):
+    """Loose polydisperse cloud (r in [0.8, 1.2] mm, porosity 0.7) of ``n`` spheres in a cube,
+    as ``bench/flow.py`` (the coupled timings depend on the numbers of spheres and pores)."""
+    from dem_core.packing import random_cloud
+
+    r0 = 1e-3
+    side = (n * 4.0 / 3.0 * np.pi * r0 ** 3 / (1.0 - 0.7)) ** (1.0 / 3.0)
+    centers, radii = random_cloud((0, 0, 0), (side,) * 3, n=n, radius_range=(0.8 * r0, 1.2 * r0),
+                                  seed=seed)
+    return centers, radii, np.zeros(3), np.full(3, side)
+
+
+def _coupled_window(centers, radii, lo, hi, participant, n_windows):
+    """Mean wall seconds per window (one DEM step + one step of ``participant``) after 20
+    warm-up windows, split by participant; the participant's re-triangulation is off
+    (``displacement_tolerance=inf``: the steady state between triangulations)."""
+    import warnings
+
+    from coupling import CouplingManager
+    from dem_core import Material, Scene
+    from flow.routes import routes_with_dem
+
+    scene = Scene(gravity=(0.0, 0.0, -9.81))
+    scene.add_spheres(centers, radii, Material(1e8, 0.3, 2600.0, 0.5))
+    scene.add_box(lo, hi, Material(1e8, 0.3, 2600.0, 0.5))
+    scene.dt = scene.max_dt()
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")              # a loose cloud: PackingWarning
+        m = CouplingManager([scene, participant], routes_with_dem("dem", participant.name,
+                                                                  radius=False),
+                            window=scene.dt)
+        m.run(n_windows=1, progress=False)          # triangulation, state, factor
+        m.run(n_windows=20, progress=False)
+    before = {k: v["wall_time"] for k, v in m.timing.items()}
+    t0 = time.perf_counter()
+    m.run(n_windows=n_windows, progress=False)
+    total = (time.perf_counter() - t0) / n_windows
+    after = m.timing
+    out = {"window": total}
+    out.update({("flow" if k == participant.name else k):
+                (after[k]["wall_time"] - before.get(k, 0.0)) / n_windows for k in after})
+    return out
+
+
+def coupled_run(n, n_windows=50, repeat=3, seed=1):
+    """Coupled timings of ``n`` spheres: the unsaturated participant (drained to the level
+    where its saturation first falls below 0.5, many interfaces) and a transient PFV
+    participant (water, K_f = 2.2 GPa, p = 0 on z_hi) on the same packing; per window and
+    per re-triangulation (best of ``repeat``: triangulation, network, and the carried-over
+    and re-equilibrated phases, resp. the carried-over pressure; the transient factor is
+    built at its next step) and per drainage increment (a 1 % rise of the capillary
+    pressure: invasion and forces)."""
+    import warnings
+
+    from flow import FlowParticipant, UnsaturatedFlowParticipant
+    from flow.two_phase import TwoPhaseState
+
+    centers, radii, lo, hi = coupled_packing(n, seed)
+    gamma = 0.0728
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        unsat = UnsaturatedFlowParticipant(centers, radii, lo, hi, gamma,
+                                           displacement_tolerance=math.inf)
+        unsat.step(1.0)
+        probe = TwoPhaseState(unsat.network, gamma)
+        pc = 0.0
+        for pc in np.linspace(0.0, 4.0 * gamma / radii.min(), 51)[1:]:
+            probe.drain(pc)
+            if probe.saturation() < 0.5:
+                break
+        unsat.set_capillary_pressure(pc)
+        flow = FlowParticipant(centers, radii, lo, hi, viscosity=1e-3, bulk_modulus=2.2e9,
+                               displacement_tolerance=math.inf)
+        flow.set_face_pressure("z_hi", 0.0)
+        flow.step(1e-6)
+    out = dict(n_spheres=n, n_pores=int(unsat.network.n_pores), capillary_pressure=float(pc),
+               saturation=float(unsat.saturation()),
+               n_interfaces=int(unsat.state.interfaces().size))
+    best = {}
+    for _ in range(repeat):
+        for label, participant in (("unsaturated", unsat), ("transient", flow)):
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore")
+                t0 = time.perf_counter()
+                participant.triangulate()
+                t = time.perf_counter() - t0
+            best[f"{label}_retriangulate"] = min(best.get(f"{label}_retriangulate", np.inf), t)
+    out.update(best)
+    level = pc
+    t0 = time.perf_counter()
+    for _ in range(5):                               # five drainage increments of 1 %
+        level *= 1.01
+        unsat.set_capillary_pressure(level)
+    out["unsaturated_drain_increment"] = (time.perf_counter() - t0) / 5
+    for label, participant in (("unsaturated", unsat), ("transient", flow)):
+        res = _coupled_window(centers, radii, lo, hi, participant, n_windows)
+        out[f"{label}_window"] = res["window"]
+        out[f"{label}_step"] = res["flow"]
+        out[f"{label}_dem"] = res["dem"]
+    out["step_ratio"] = out["unsaturated_step"] / out["transient_step"]
+    out["retriangulate_ratio"] = out["unsaturated_retriangulate"] / out["transient_retriangulate"]
+    return out
+
+
+COUPLED_COLUMNS = ("n_spheres", "n_pores", "n_interfaces", "unsaturated_step", "transient_step",
+                   "step_ratio", "unsaturated_drain_increment", "unsaturated_retriangulate",
+                   "transient_retriangulate", "retriangulate_ratio", "unsaturated_dem")
+
+
+def coupled_table(rows):
+    """Text table of :func:`coupled_run` rows (seconds; ratios unsaturated / transient)."""
+    width = {c: max(10, len(c)) for c in COUPLED_COLUMNS}
+    lines = ["  ".join(f"{c:>{width[c]}}" for c in COUPLED_COLUMNS)]
+    for r in rows:
+        lines.append("  ".join(f"{r[c]:>{width[c]}d}" if isinstance(r[c], int)
+                               else f"{r[c]:>{width[c]}.4g}" for c in COUPLED_COLUMNS))
+    return "\n".join(lines)
 
 
 if __name__ == "__main__":
