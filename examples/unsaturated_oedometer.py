@@ -19,7 +19,9 @@ region carries no suction in this network model (the pendular bridges left at it
 are the DEM's capillary law, not included here: see :mod:`flow.unsaturated`), so the sample
 swells back as ``S_w Pc`` falls.
 
-Prints the table of ``Pc``, ``S_w``, the vertical strain and ``S_w Pc / M``; writes
+Prints the table of ``Pc``, ``S_w``, the vertical strain and ``S_w Pc / M`` and the range of
+their ratio (a full run: 0.91-0.97 while S_w > 0.9, 0.91-1.30 over the whole curve, the
+drained part stiffer on unloading); writes
 ``results/unsaturated_oedometer/strain_suction.png`` and the pore phases as a ParaView series
 ``results/unsaturated_oedometer/vtk/network.pvd`` (one frame per level).
 """
@@ -149,6 +151,14 @@ def main():
         print(f"{pc:9.4g} {s_w:6.3f} {strain:11.3e} {bishop:11.3e} {ratio}")
     if SMOKE:
         print("smoke run: 100 spheres and few steps per level; the strains are not equilibrated")
+    else:
+        rows = res["rows"]
+        wet = rows[(rows[:, 0] > 0) & (rows[:, 1] > 0.9)]
+        ratio = wet[:, 2] / wet[:, 3]
+        print(f"Bishop check (chi = S_w) where S_w > 0.9: strain / (S_w Pc / M) in "
+              f"[{ratio.min():.2f}, {ratio.max():.2f}] (error up to "
+              f"{100 * np.abs(ratio - 1).max():.0f} %); all levels: "
+              f"[{(rows[1:, 2] / rows[1:, 3]).min():.2f}, {(rows[1:, 2] / rows[1:, 3]).max():.2f}]")
     print(f"re-triangulations: {res['unsat'].n_triangulations}")
     os.makedirs(OUT, exist_ok=True)
     import matplotlib

@@ -102,7 +102,8 @@ def test_drained_spheres_are_those_of_nonwetting_pores_only(network):
 #   (an order-of-magnitude check: invaded boundary pores, rattlers and the frozen network
 #   between re-triangulations move it by tens of percent).
 # * Restart: a checkpointed coupled run continues bit for bit (same packing, same phases).
-# * Carry-over: re-triangulating an unchanged packing keeps every phase and force.
+# * Carry-over: re-triangulating an unchanged packing keeps every phase and force, on the
+#   drainage and on the imbibition branch.
 
 import math
 import os
@@ -232,6 +233,15 @@ def test_carry_over_of_an_unchanged_packing_keeps_every_phase():
     assert u.n_triangulations == 3 and u.network_version == 3
     assert np.array_equal(u.state.phase, phase)
     assert np.array_equal(u.exchange.read("fluid_force"), force)
+    # on the imbibition branch too (re-equilibrated by imbibe, not drain)
+    entry = air_entry(u.network)
+    u.set_capillary_pressure(1.5 * entry)
+    drained = u.saturation()
+    u.set_capillary_pressure(0.5 * entry)
+    assert u.branch == "imbibition" and u.saturation() > drained
+    phase = u.state.phase
+    u.step(1e-6)
+    assert u.n_triangulations == 4 and np.array_equal(u.state.phase, phase)
 
 
 def test_checkpointed_coupled_drainage_continues_bit_for_bit(tmp_path):
