@@ -116,7 +116,8 @@ from .triangulation import (FACE_NORMALS, FACES, face_index, regular_triangulati
 from .two_phase import NON_WETTING, WETTING, TwoPhaseState
 from .validity import PackingWarning, porosity_message
 
-__all__ = ["UnsaturatedFlowParticipant", "capillary_forces", "drained_spheres"]
+__all__ = ["UnsaturatedFlowParticipant", "capillary_force_operators", "capillary_forces",
+           "drained_spheres"]
 
 _WETTING, _NON_WETTING = WETTING, NON_WETTING
 
@@ -242,15 +243,13 @@ def capillary_forces(network, phase, capillary_pressure, *, inlet="z_hi", outlet
     f_pressure = gather(idx, dp[:, None] * solid[inter], nrm, keep)
     f_meniscus = gather(idx, (dp * fluid_area[inter])[:, None] * share[inter], nrm, keep)
     # reservoir faces closed by a meniscus: the pores of the other phase on them
-    wall = (network.wall_area * p[:, None]).sum(axis=0)[:, None] * FACE_NORMALS
+    wall = _wall_forces(network, p, phase, f_in, f_out, pn, pw)   # p_res on the menisci
     vert, real, vshare = _pore_vertices(network)
     for face, p_res, other in ((f_in, pn, _WETTING), (f_out, pw, _NON_WETTING)):
         pores = np.flatnonzero((phase == other) & (network.wall_area[:, face] > 0.0))
         if pores.size == 0:
             continue
-        area = network.wall_area[pores, face]
-        jump = (p[pores] - p_res) * area                        # [N] along n_w
-        wall[face] -= jump.sum() * FACE_NORMALS[face]           # the face takes p_res there
+        jump = (p[pores] - p_res) * network.wall_area[pores, face]      # [N] along n_w
         coef = jump[:, None] * vshare[pores]
         f_meniscus += gather(vert[pores].reshape(-1), coef, FACE_NORMALS[face][None, None, :],
                              real[pores].reshape(-1))
@@ -258,6 +257,70 @@ def capillary_forces(network, phase, capillary_pressure, *, inlet="z_hi", outlet
     if full_output:
         return force, dict(pressure=f_pressure, meniscus=f_meniscus, wall=wall, pore_pressure=p)
     return force
+
+
+def _wall_forces(network, p, phase, f_in, f_out, pn, pw):
+    """Force of the fluids on each box face [N], (6, 3) (:func:`capillary_forces`)."""
+    wall_area = network.wall_area
+    wall = (wall_area * p[:, None]).sum(axis=0)[:, None] * FACE_NORMALS
+    for face, p_res, other in ((f_in, pn, _WETTING), (f_out, pw, _NON_WETTING)):
+        on = phase == other
+        wall[face] -= ((p[on] - p_res) * wall_area[on, face]).sum() * FACE_NORMALS[face]
+    return wall
+
+
+def capillary_force_operators(network, inlet="z_hi", outlet="z_lo"):
+    r"""Sparse matrices giving :func:`capillary_forces` as products, cached on ``network``.
+
+    Returns
+    -------
+    throat, inlet_pores, outlet_pores : scipy.sparse.csr_matrix
+        ``throat`` (3 n_spheres, n_throats) [m²]: column :math:`f` holds
+        :math:`(A^s_{k,f} + A^{fl}_f L_{k,f}/\sum_l L_{l,f})\, n_f` in the rows of the
+        facet's spheres; ``inlet_pores`` and ``outlet_pores`` (3 n_spheres, n_pores) [m²]:
+        column :math:`i` holds :math:`A_{w,i} n_w / m_i` in the rows of the :math:`m_i`
+        real spheres of pore :math:`i`, for the inlet, resp. outlet face :math:`w`. Then
+
+        .. math:: F = \mathsf T\,(p_a - p_b) + \mathsf R_{in}\,[(p - p_n)\,w]
+                      + \mathsf R_{out}\,[(p - p_w)\,(1 - w)],
+
+        :math:`p_a - p_b` the pressure difference of every throat (zero but at the
+        interfaces) and :math:`w` 1 for a wetting pore (module Notes): one product per
+        change of the phases, whatever the number of interfaces.
+    """
+    import scipy.sparse as sp
+
+    f_in, f_out = _reservoir_faces(inlet, outlet)
+    cache = network.__dict__.setdefault("_capillary_operators", {})
+    key = (f_in, f_out)
+    if key in cache:
+        return cache[key]
+    tri = network.triangulation
+    n = tri.n_spheres
+    normal, solid, _ = _force_areas(network)
+    area = solid + network.geometry["fluid_area"][:, None] * _contact_line_shares(network)
+    keep = tri.facets < n
+    rows = 3 * np.where(keep, tri.facets, 0)[:, :, None] + np.arange(3)
+    cols = np.broadcast_to(np.arange(tri.facets.shape[0])[:, None, None], rows.shape)
+    vals = area[:, :, None] * normal[:, None, :]
+    mask = np.broadcast_to(keep[:, :, None], rows.shape)
+    throat = sp.csr_matrix((vals[mask], (rows[mask], cols[mask])),
+                           shape=(3 * n, network.n_throats))
+    vert, real, share = _pore_vertices(network)
+    out = [throat]
+    for face in (f_in, f_out):
+        rows = 3 * np.where(real, vert, 0)[:, :, None] + np.arange(3)
+        cols = np.broadcast_to(np.arange(network.n_pores)[:, None, None], rows.shape)
+        vals = (share * network.wall_area[:, face][:, None])[:, :, None] \
+            * FACE_NORMALS[face][None, None, :]
+        mask = np.broadcast_to((real & (network.wall_area[:, face] > 0.0)[:, None])[:, :, None],
+                               rows.shape)
+        out.append(sp.csr_matrix((vals[mask], (rows[mask], cols[mask])),
+                                 shape=(3 * n, network.n_pores)))
+    for m in out:
+        m.sum_duplicates()
+    cache[key] = tuple(out)
+    return cache[key]
 
 
 def drained_spheres(network, phase):
@@ -480,14 +543,24 @@ class UnsaturatedFlowParticipant:
             self.state.drain(pc)
         self._revision += 1
 
+    def _forces(self):
+        """:func:`capillary_forces` (n_spheres, 3) and the face forces (6, 3) [N] of the
+        current state, by the cached operators (:func:`capillary_force_operators`)."""
+        throat, inlet, outlet = capillary_force_operators(self.network, self.inlet, self.outlet)
+        phase = self.state.phase
+        pn = self.nonwetting_pressure
+        pw = pn - self.state.capillary_pressure
+        p = np.where(phase == _NON_WETTING, pn, pw)
+        t = self.network.throats
+        wet = phase == _WETTING
+        force = throat @ (p[t[:, 0]] - p[t[:, 1]]) + inlet @ np.where(wet, p - pn, 0.0) \
+            + outlet @ np.where(wet, 0.0, p - pw)
+        return force.reshape(-1, 3), _wall_forces(self.network, p, phase, self.inlet,
+                                                  self.outlet, pn, pw)
+
     def _update_forces(self):
-        force, parts = capillary_forces(self.network, self.state.phase,
-                                        self.state.capillary_pressure, inlet=self.inlet,
-                                        outlet=self.outlet,
-                                        nonwetting_pressure=self.nonwetting_pressure,
-                                        full_output=True)
+        force, self._wall_force = self._forces()
         self.exchange.set("fluid_force", force)
-        self._wall_force = parts["wall"]
         self._revision += 1
 
     def saturation(self) -> float:
@@ -701,12 +774,7 @@ class UnsaturatedFlowParticipant:
         self.step_count, self.n_triangulations = int(step_count), int(n_triangulations)
         self._steps_since = int(steps_since)
         self._box_changed = bool(s["box"])
-        self._wall_force = (np.zeros((6, 3)) if self.state is None else
-                            capillary_forces(self.network, self.state.phase,
-                                             self.state.capillary_pressure, inlet=self.inlet,
-                                             outlet=self.outlet,
-                                             nonwetting_pressure=self.nonwetting_pressure,
-                                             full_output=True)[1]["wall"])
+        self._wall_force = np.zeros((6, 3)) if self.state is None else self._forces()[1]
         self._revision += 1
 
     def write_vtk(self, folder):

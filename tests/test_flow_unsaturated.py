@@ -74,6 +74,26 @@ def test_forces_linear_in_pc_and_independent_of_datum(network):
     assert np.all(capillary_forces(network, phase, 0.0) == 0.0)
 
 
+@pytest.mark.parametrize("inlet, outlet", [("z_hi", "z_lo"), ("y_lo", "x_hi")])
+def test_force_operators_equal_capillary_forces(network, inlet, outlet):
+    """The participant's products (capillary_force_operators) are capillary_forces, to
+    round-off (another summation order): 1e-12 of the largest force."""
+    from flow.unsaturated import capillary_force_operators
+
+    phase = np.random.default_rng(7).integers(0, 2, network.n_pores)
+    pn = 2e3
+    force, parts = capillary_forces(network, phase, PC, inlet=inlet, outlet=outlet,
+                                    nonwetting_pressure=pn, full_output=True)
+    throat, r_in, r_out = capillary_force_operators(network, inlet, outlet)
+    p = parts["pore_pressure"]
+    t = network.throats
+    wet = phase == 0
+    product = (throat @ (p[t[:, 0]] - p[t[:, 1]]) + r_in @ np.where(wet, p - pn, 0.0)
+               + r_out @ np.where(wet, 0.0, p - (pn - PC))).reshape(-1, 3)
+    assert np.allclose(product, force, rtol=0, atol=1e-12 * np.abs(force).max())
+    assert capillary_force_operators(network, inlet, outlet)[0] is throat      # cached
+
+
 def test_drained_spheres_are_those_of_nonwetting_pores_only(network):
     n = network.triangulation.n_spheres
     assert not drained_spheres(network, np.zeros(network.n_pores, dtype=int)).any()
