@@ -290,3 +290,47 @@ def test_checkpointed_coupled_drainage_continues_bit_for_bit(tmp_path):
     assert u2.n_triangulations == u.n_triangulations
     first = u.write_vtk(tmp_path / "vtk")
     assert os.path.exists(first) and "phase" in open(first).read()
+
+
+@pytest.mark.slow
+def test_drainage_past_the_air_entry_follows_bishop_chi_equal_saturation():
+    """Past the air entry the drained region carries no suction in the network model (no
+    pendular bridges), so the strain follows S_w Pc / M down again (Bishop, chi = S_w; Yuan
+    & Chareyre 2017 relate the effective stress to S_w the same way). Decided on: at every
+    level, the strain within a factor 2 of S_w Pc / M (the drained part unloads along a
+    stiffer path than it loaded: the ratio rises to ~1.3 in the 1000-sphere example), and
+    the strain falls by more than 10 % once S_w drops below 0.5 (measured: 24 %)."""
+    scene, walls = scene_of(*yade_packing())
+    servo = BoxServo(scene, gain=0.3, stiffness_every=1)
+    servo.fix("x")
+    servo.fix("y")
+    servo.fix("z_lo")
+    servo.set_pressure("z_hi", SIGMA0)
+    servo.attach(every=1)
+    for _ in range(WINDOWS * SUBSTEPS):
+        scene.step()
+    state = scene.save_state()
+    h0 = height(scene)
+    servo.set_pressure("z_hi", SIGMA0 + 2e3)
+    for _ in range(WINDOWS * SUBSTEPS):
+        scene.step()
+    modulus = 2e3 * h0 / (h0 - height(scene))
+    servo.set_pressure("z_hi", SIGMA0)
+    scene.load_state(state)
+    u, m = coupled(scene, walls)
+    m.run(n_windows=1, progress=False)
+    entry = air_entry(u.network)
+    h0 = height(scene)
+    rows = []
+    for fraction in (0.4, 0.8, 1.0, 1.2, 1.5):
+        u.set_capillary_pressure(fraction * entry)
+        m.run(n_windows=WINDOWS, progress=False)
+        rows.append((u.saturation(), (h0 - height(scene)) / h0,
+                     u.saturation() * fraction * entry / modulus))
+    servo.detach()
+    rows = np.array(rows)
+    ratio = rows[:, 1] / rows[:, 2]
+    assert np.all((ratio > 0.5) & (ratio < 2.0)), rows
+    first_dry = int(np.argmax(rows[:, 0] < 0.5))
+    assert rows[first_dry, 0] < 0.5 and first_dry > 0, rows
+    assert rows[first_dry, 1] < 0.9 * rows[:first_dry, 1].max(), rows
