@@ -65,7 +65,15 @@ together by the inlet menisci: the skeleton carries :math:`\sigma' = \sigma + P_
 (Terzaghi; compression positive). Once the non-wetting phase invades, only the menisci at
 the interfaces around the wetting region pull, and the drained region carries no suction
 (see Pendular bridges): on average :math:`\sigma' \approx \sigma + S_w P_c`, Bishop's
-effective stress with :math:`\chi \approx S_w`.
+effective stress with :math:`\chi \approx S_w`. In an oedometer (lateral walls fixed, top
+wall at constant load) the vertical strain is then about :math:`S_w P_c / M`, with :math:`M`
+the dry oedometric modulus: 0.91-0.97 times it while :math:`S_w > 0.9`, 0.91-1.3 times it
+over the whole drainage (the drained part unloads along a stiffer path) for the
+1000-sphere packing of ``examples/unsaturated_oedometer.py``.
+
+For a coupled run the forces are sparse products (:func:`capillary_force_operators`, built
+once per network): a new phase field costs three products, whatever its number of
+interfaces.
 
 Pendular bridges
 ----------------
@@ -73,16 +81,20 @@ The wetting liquid left in drained pores as pendular rings at the grain contacts
 part of this network model: :func:`capillary_forces` gives no force inside a drained
 region. Their cohesion is the DEM's capillary law (:class:`dem_core.CapillaryParameters`,
 ``scene.add_capillary``, ``scene.set_suction``). To combine the two, follow the suction of
-the participant in the DEM and restrict the bridges to the drained spheres::
+the participant in the DEM and wet only the drained spheres, after each level::
 
-    scene.add_capillary(CapillaryParameters(gamma, theta, mode="suction", suction=pc),
-                        ids=np.flatnonzero(participant.drained_spheres()))
-    participant.set_capillary_pressure(pc); scene.set_suction(pc)
+    participant.set_capillary_pressure(pc)
+    scene.set_suction(pc)
+    dry = participant.drained_spheres()
+    if dry.any():                         # the same parameters at every call
+        scene.add_capillary(parameters, ids=dry)
 
 (:meth:`UnsaturatedFlowParticipant.drained_spheres`: the spheres all of whose pores are
-non-wetting, so their contacts are inside the drained region). A bridge between two
-spheres of the saturated region would count the suction twice (the menisci of the network
-already carry it there).
+non-wetting, so their contacts are inside the drained region; ``parameters`` a
+``CapillaryParameters(gamma, theta, mode="suction", ...)``). The set grows as the drainage
+proceeds; a sphere once wet stays wet in the DEM, so an imbibition keeps its bridges. A
+bridge between two spheres of the saturated region would count the suction twice (the
+menisci of the network already carry it there).
 
 References
 ----------
