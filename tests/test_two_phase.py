@@ -219,8 +219,10 @@ def test_state_roundtrip_and_carry_over(packing, network):
     check_tree(tree)
 
 
-def test_curve_files(curve, tmp_path):
+def test_curve_files(network, tmp_path):
     import h5py
+
+    curve = drainage_curve(network, GAMMA, levels=3)
 
     h5 = curve.write_hdf5(tmp_path / "curve.h5")
     with h5py.File(h5) as f:
@@ -232,3 +234,59 @@ def test_curve_files(curve, tmp_path):
     assert pvd.endswith("phase.pvd")
     assert len(list((tmp_path / "vtk").glob("phase_*.vtu"))) == len(curve)
     assert isinstance(curve, CapillaryCurve)
+
+
+def test_msp_radius_vs_yade():
+    """The MSP radius of 40 random three-sphere sections equals YADE's
+    ``getMSPRcByPosRadius`` (tests/data/yade/msp_throat_radius/) to YADE's bisection
+    tolerance, 1e-6 of the inscribed radius (2e-6 of it allowed)."""
+    import json
+    import pathlib
+
+    from flow.two_phase import msp_radius
+
+    rows = json.loads((pathlib.Path(__file__).parent / "data" / "yade" / "msp_throat_radius"
+                       / "results.json").read_text())
+    pos = np.array([[r["a"], r["b"], r["c"]] for r in rows])
+    rad = np.array([r["radii"] for r in rows])
+    yade = np.array([r["msp_radius"] for r in rows])
+    inscribed = np.array([r["inscribed_radius"] for r in rows])
+    ours = msp_radius(pos, rad)
+    assert np.all(np.abs(ours - yade) <= 2e-6 * inscribed)
+    # a rotated copy of the sections gives the same radii
+    q, _ = np.linalg.qr(np.random.default_rng(5).normal(size=(3, 3)))
+    np.testing.assert_allclose(msp_radius(pos @ q.T + 0.01, rad), ours, rtol=1e-9)
+
+
+def test_contact_angle_lowers_entry_and_imbibition_pressures(network):
+    """A larger contact angle lowers every MSP entry pressure (wider menisci, weaker
+    wetting films) and scales the imbibition thresholds by cos(theta) exactly."""
+    pe0 = entry_pressures(network, GAMMA, 0.0)
+    pe1 = entry_pressures(network, GAMMA, math.pi / 4)
+    finite = np.isfinite(pe0) & (pe0 > 0)
+    assert np.all(pe1[finite] <= pe0[finite] * (1 + 1e-12))
+    assert np.mean(pe1[finite] / pe0[finite]) < 0.95
+    np.testing.assert_allclose(imbibition_pressures(network, GAMMA, math.pi / 4),
+                               imbibition_pressures(network, GAMMA) * math.cos(math.pi / 4),
+                               rtol=1e-12)
+
+
+def test_trapped_flags_and_carry_over_to_moved_packing(packing, network):
+    """After a full drainage the wetting pores left are cut off from the outlet (flagged
+    trapped) unless they are too tight to enter; moving the spheres by 1 % of a radius and
+    re-triangulating carries the phases over with Sw within 0.02 (pores are re-cut where
+    the triangulation changes)."""
+    state = TwoPhaseState(network, GAMMA)
+    state.drain(2000.0)
+    phase, trapped = state.phase, state.trapped
+    assert trapped.any()
+    assert np.all(phase[trapped] == WETTING)
+    free = TwoPhaseState(network, GAMMA, trapping=False)
+    free.drain(2000.0)
+    assert free.saturation() < state.saturation()
+    c, r, side = packing
+    shift = np.random.default_rng(2).normal(scale=0.005e-3, size=c.shape)
+    moved = PoreNetwork.from_packing(c + shift, r, (0, 0, 0), (side,) * 3)
+    carried = state.carry_over(moved)
+    assert carried.network is moved and carried.capillary_pressure == 2000.0
+    assert abs(carried.saturation() - state.saturation()) < 0.02
