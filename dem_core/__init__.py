@@ -10,7 +10,8 @@ from coupling.exchange import Exchange
 from coupling.field import Field
 
 from .bonds import BondParameters
+from .capillary_bridges import CapillaryParameters
 from .materials import Material
 from .scene import NonFiniteStateError, Scene
 
-__all__ = ["BondParameters", "Exchange", "Field", "Material", "NonFiniteStateError", "Scene"]
+__all__ = ["BondParameters", "CapillaryParameters", "Exchange", "Field", "Material", "NonFiniteStateError", "Scene"]

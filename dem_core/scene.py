@@ -50,6 +50,7 @@ from coupling.progress import bar as _progress_bar
 
 from . import _checks as chk
 from . import materials as mat
+from .capillary_bridges import CAPILLARY_STATE, CapillaryMixin
 from .kernels import containers as ct
 from .kernels import forces, neighbors, stepper
 from .kernels.entry import ResolvedKernel
@@ -209,7 +210,7 @@ def _from_version_1(tree: dict, where: str) -> dict:
     return out
 
 
-class Scene(ExtensionsMixin):
+class Scene(ExtensionsMixin, CapillaryMixin):
     """A DEM scene of spheres and planar walls.
 
     Parameters
@@ -240,6 +241,7 @@ class Scene(ExtensionsMixin):
         self.contacts = ContactState()
         self.boxes: list[list[int]] = []
         self._init_extensions()  # bonds, clumps, facets (scene_extensions.py)
+        self._init_capillary()   # capillary bridges (capillary_bridges.py)
         self.time = 0.0
         self.step_count = 0
         self.dt: float | None = None
@@ -969,6 +971,9 @@ class Scene(ExtensionsMixin):
         if self.track_energy and self.clumps.n and np.any(self.particles.blocked[self.clumps.members]):
             raise ValueError("energy tracking needs clump members without blocked DOFs "
                              "(blocking a member has no effect on the clump)")
+        if self.track_energy and self._capillary_parameters:
+            raise ValueError("energy tracking does not include the work of capillary bridges; set "
+                             "track_energy=False in a scene with capillary bridges")
         use_rolling = bool(np.any(self._table[..., mat.C_ROLL_K] > 0))
         predict = self._has_dashpots()
         fast = self._fast_path(use_rolling, predict)
@@ -1039,7 +1044,8 @@ class Scene(ExtensionsMixin):
             laws, int(n_steps), self._bodies(), self._pairs(),
             _new(ct.Walls, (ws.point, ws.normal, ws.velocity, ws.material, ws.force, cs.wall_particle,
                             cs.wall_index, cs.wall_shear, cs.wall_rolling, cs.wall_force, self._wall_reference)),
-            bonds, facets, clumps, self._settings(dt, clock, use_rolling, predict, fast), self._work(b))
+            bonds, facets, clumps, self._settings(dt, clock, use_rolling, predict, fast), self._work(b),
+            self._bridges_container())
 
     def _bodies(self) -> ct.Bodies:
         ps = self.particles
@@ -1419,6 +1425,7 @@ class Scene(ExtensionsMixin):
                                {"normal_force": fn, "force": f})
         pvd["contacts"].add(self.time, cname)
         self._write_extensions_vtk(folder, pvd, k)  # facets, bonds
+        self._write_capillary_vtk(folder, pvd, k)   # capillary bridges
         return os.path.join(folder, name)
 
     # ------------------------------------------------------------------ state
@@ -1430,6 +1437,7 @@ class Scene(ExtensionsMixin):
         StateEntry("walls", "arrays", WallState),
         StateEntry("contacts", "arrays", ContactState),
         *EXTENSION_STATE,
+        *CAPILLARY_STATE,
         StateEntry("materials", "materials"),
         StateEntry("boxes", "rows", shape=(None, 6)),
         StateEntry("gravity", "array", dtype=np.float64, shape=(3,)),
@@ -1465,6 +1473,8 @@ class Scene(ExtensionsMixin):
         "_normal_force_cache": "derived, cached: their normal forces",
         "_write_snapshot": "exchange writes since the last step; a restored state has none",
         "_writes": "count of exchange writes, a cache key",
+        "_capillary_object": "derived, cached: the CapillaryParameters of _capillary_parameters",
+        "_capillary_work": "scratch of the capillary stepper (candidate marks, migration sums)",
     }
     #: ``kind`` of the checkpoint files :meth:`save` writes
     CHECKPOINT_KIND = "dem.scene"
@@ -1606,7 +1616,8 @@ class Scene(ExtensionsMixin):
         self._critical_dt = None
         self._bufs = None  # scratch and per-thread accumulators restart from zero
         self._external_dirty = True
-        for key in ("_vtk_series", "_touching_cache", "_normal_force_cache", "_write_snapshot"):
+        for key in ("_vtk_series", "_touching_cache", "_normal_force_cache", "_write_snapshot",
+                    "_capillary_object", "_capillary_work"):
             self.__dict__.pop(key, None)  # the next write_vtk resumes its .pvd, dropping later frames
 
     def _check_state(self, v: dict, where: str) -> None:
@@ -1682,6 +1693,7 @@ class Scene(ExtensionsMixin):
             if v[attr] < 0:
                 raise CheckpointError(f"{where}: {attr} must be an int >= 0, got {v[attr]!r}")
         self._check_extension_state(v, where)
+        self._check_capillary_state(v, where)
 
     def __repr__(self) -> str:
         return (f"Scene(n_particles={self.particles.n}, n_walls={self.walls.n}, "

@@ -18,7 +18,7 @@ import numpy as np
 import pytest
 
 from coupling.io.checkpoint import check_tree, read_checkpoint
-from dem_core import BondParameters, Material, Scene
+from dem_core import BondParameters, CapillaryParameters, Material, Scene
 from dem_core.cell import PeriodicScene
 from dem_core.state import encode_state
 
@@ -59,7 +59,24 @@ def periodic():
     return s
 
 
-SCENES = {"everything": everything, "periodic": periodic}
+def wet():
+    """Eight touching spheres in a box with capillary bridges at constant volume (and films)."""
+    s = Scene(gravity=(0.0, 0.0, -9.81), damping=0.05)
+    s.add_box((-0.0022, -0.0022, 0.0), (0.0022, 0.0022, 0.01), MAT)
+    x = np.array([-1.0, 1.0]) * R * 0.9999
+    s.add_spheres([[a, b, R * (1.9999 + 2 * h)] for a in x for b in x for h in range(2)], R, MAT,
+                  velocity=np.random.default_rng(3).normal(0.0, 0.05, (8, 3)))
+    s.add_capillary(CapillaryParameters(0.072, 0.1, model="willett", mode="volume", liquid_volume=1e-11,
+                                        film_volume=2e-12))
+    return s
+
+
+SCENES = {"everything": everything, "periodic": periodic, "wet": wet}
+#: state entries a scene of each kind leaves empty (another kind covers them)
+EMPTY = {"everything": {"capillary", "capillary_parameters"},
+         "periodic": {"walls", "bonds", "clumps", "facets", "boxes", "wall_reference", "wall_start", "capillary",
+                      "capillary_parameters"},
+         "wet": {"bonds", "clumps", "facets"}}
 
 
 def stepped(kind, steps=30):
@@ -131,7 +148,8 @@ def mutate(scene, entry):
         setattr(scene, entry.attr, {k: float(np.nextafter(v, np.inf)) for k, v in value.items()})
     elif kind == "record":
         setattr(scene, entry.attr, {k: _mutated_array(v) if isinstance(v, np.ndarray)
-                                    else float(np.nextafter(v, 0.0)) for k, v in value.items()})
+                                    else float(np.nextafter(v, 0.0)) if isinstance(v, float) else v
+                                    for k, v in value.items()})
     else:
         raise AssertionError(f"no mutation for the state kind {kind!r} of {entry.attr!r}: add one here")
 
@@ -147,8 +165,7 @@ def test_every_state_attribute_round_trips(kind, tmp_path):
         mutate(s, entry)
     expected = encode_state(s._STATE, s)
     # a periodic cell has no walls, bonds, clumps or facets: the scene "everything" covers them
-    empty = {"walls", "bonds", "clumps", "facets", "boxes", "wall_reference", "wall_start"} \
-        if kind == "periodic" else set()
+    empty = EMPTY[kind]
     unchanged = [e.key for e in s._STATE if same(before[e.key], expected[e.key]) and e.key not in empty]
     assert not unchanged, f"the mutations left {unchanged} unchanged: the test would not see them"
 
@@ -273,7 +290,7 @@ def write_version_1(path, s):
                 f[f"{group}/{name}"] = array
 
 
-@pytest.mark.parametrize("kind", sorted(SCENES))
+@pytest.mark.parametrize("kind", sorted(set(SCENES) - {"wet"}))   # version 1 had no capillary bridges
 def test_version_1_checkpoint_loads_and_continues_bit_for_bit(kind, tmp_path):
     a = stepped(kind, steps=20)
     path = tmp_path / "v1.h5"

@@ -20,6 +20,10 @@ empty bond arrays).
     :class:`~dem_core.bonds.BondState`, :class:`~dem_core.facets.FacetState`,
     :class:`~dem_core.clumps.ClumpState` (``member_before``: scratch of the
     members' state for the energy terms).
+``Bridges``
+    capillary bridges (:class:`~dem_core.capillary_bridges.CapillaryState`, the bridge
+    model's ``packed`` array and ``setting`` scalars, the candidates' row starts and
+    marks, scratch).
 ``Cell``
     the periodic cell: image shifts of the candidates, cell matrix ``h``, its
     inverse at the last rebuild, velocity gradient and stress servo, and the
@@ -53,6 +57,9 @@ Facets = collections.namedtuple("Facets", [
 Clumps = collections.namedtuple("Clumps", [
     "position", "velocity", "angular_momentum", "angular_velocity", "orientation", "mass", "inertia", "force",
     "torque", "member_start", "members", "member_offset", "member_orientation", "member_before"])
+Bridges = collections.namedtuple("Bridges", [
+    "packed", "setting", "wet", "film", "bridge_i", "bridge_j", "bridge_wall", "volume", "force", "broken",
+    "n_bridges", "events", "pair_start", "wall_start", "pair_bridge", "wall_bridge", "count", "gift"])
 Cell = collections.namedtuple("Cell", [
     "pair_shift", "h", "h_ref_inv", "vel_grad", "control", "target", "gain", "max_rate", "r_max", "acc", "sums"])
 Settings = collections.namedtuple("Settings", [

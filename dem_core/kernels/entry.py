@@ -23,8 +23,8 @@ import inspect
 from . import containers as _ct
 
 #: argument types held by their items (the containers), not whole
-_CONTAINERS = frozenset(getattr(_ct, name) for name in ("Bodies", "Pairs", "Walls", "Bonds", "Facets", "Clumps",
-                                                         "Cell", "Settings", "Work"))
+_CONTAINERS = frozenset(getattr(_ct, name) for name in ("Bodies", "Pairs", "Walls", "Bonds", "Bridges", "Facets",
+                                                         "Clumps", "Cell", "Settings", "Work"))
 
 #: Numba types of the law tuples (typing their functions is the slow part), by ``id``, with
 #: the tuple held so that the id stays its own

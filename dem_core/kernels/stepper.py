@@ -7,14 +7,15 @@ kernels instead of the Python dispatch. One step::
 
     sphere-sphere, sphere-wall contact forces           -> per-thread buffers
     bond forces (cohesion.bond_forces)                  -> buffers row 0
+    capillary bridges (capillary.capillary_step)        -> per-thread buffers
     sphere-facet forces (facets.sphere_facet_forces)    -> buffers row 0
     leapfrog of all spheres
     clumps: member forces -> rigid bodies, members placed (clumps.integrate_clumps)
     walls move; meshes move (facets.move_meshes)
     Verlet check: spheres, clump members, walls and facet vertices
 
-Bonds, facets and clumps are switched off by ``None`` (a specialisation of
-the stepper without their terms) or by empty arrays. The call also stops right after a
+Bonds, capillary bridges, facets and clumps are switched off by ``None`` (a
+specialisation of the stepper without their terms) or by empty arrays. The call also stops right after a
 bond broke (the pair then needs an ordinary contact candidate).
 """
 from __future__ import annotations
@@ -22,6 +23,7 @@ from __future__ import annotations
 import math
 
 from coupling._jit import JIT, kernel, njit
+from .capillary import capillary_step
 from .clumps import integrate_clumps
 from .cohesion import bond_forces
 from .facets import move_meshes, sphere_facet_forces
@@ -94,6 +96,18 @@ def _bond_term(bonds, position, velocity, angular_velocity, radius, time, dt, fb
                        time, dt, fbuf, tbuf, ec)
 
 
+@njit(**JIT)
+def _bridge_term(bridges, pairs, walls, position, radius, fbuf, wbuf):
+    """Capillary bridges (``bridges`` None: none); returns the number of bridges broken."""
+    if bridges is None:
+        return 0
+    c = bridges
+    return capillary_step(c.packed, c.setting, position, radius, walls[0], walls[1], c.pair_start, pairs[1],
+                          pairs[2], c.wall_start, walls[5], walls[6], c.wet, c.film, c.bridge_i, c.bridge_j,
+                          c.bridge_wall, c.volume, c.force, c.broken, c.n_bridges, c.events, c.pair_bridge,
+                          c.wall_bridge, c.count, c.gift, fbuf, wbuf)
+
+
 @kernel(**JIT)
 def _facet_term(laws, facets, position, velocity, angular_velocity, radius, mass, material, table, use_rolling,
                 dt, fbuf, tbuf, ec, work_walls, predict, force, torque, inertia, blocked, gravity):
@@ -154,13 +168,15 @@ def _move_meshes(facets, wdisp, dt):
 
 
 @kernel(**JIT)
-def advance(laws, n_steps, bodies, pairs, walls, bonds, facets, clumps, settings, work):
+def advance(laws, n_steps, bodies, pairs, walls, bonds, facets, clumps, settings, work, bridges):
     """Advance up to ``n_steps`` steps; returns ``(steps_done, needs_rebuild, bonds_broken)``.
 
     ``laws``: the scene's :class:`~dem_core.laws.SceneLaws`; the state in the
     containers of :mod:`~dem_core.kernels.containers`, ``bonds``, ``facets`` and
     ``clumps`` ``None`` for a scene without them (a specialisation without
-    their terms). ``settings.clock = [time, step_count]`` is updated in place;
+    their terms), likewise ``bridges`` (capillary bridges,
+    :class:`~dem_core.kernels.containers.Bridges`). ``settings.clock = [time,
+    step_count]`` is updated in place;
     ``work.work_walls[0]`` accumulates the work done by moving walls and facets
     on the spheres [J]; ``settings.fast``, ``work.scratch, work.selected``: the
     block fast path of :func:`~dem_core.kernels.forces.sphere_sphere_forces`
@@ -181,6 +197,7 @@ def advance(laws, n_steps, bodies, pairs, walls, bonds, facets, clumps, settings
                        use_rolling, dt, fbuf, tbuf, wbuf, ec, predict, force, torque, inertia,
                        blocked, gravity, fast, scratch, selected)
         broken += _bond_term(bonds, position, velocity, angular_velocity, radius, clock[0], dt, fbuf, tbuf, ec)
+        _bridge_term(bridges, pairs, walls, position, radius, fbuf, wbuf)
         _facet_term(laws, facets, position, velocity, angular_velocity, radius, mass, material, table,
                     use_rolling, dt, fbuf, tbuf, ec, work_walls, predict, force, torque, inertia, blocked,
                     gravity)
