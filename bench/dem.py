@@ -5,6 +5,7 @@ Usage::
     python bench/dem.py                         # full matrix + one 10^6-sphere memory run
     python bench/dem.py --scenario dense --n 8000 --threads 2 --steps 500
     python bench/dem.py --out bench/results/mine.json
+    python bench/dem.py --scenario dense --n 8000 --threads 1 --capillary
 
 Unset dimensions take the matrix values: scenarios {settle, dense} x n {1000,
 8000, 64000} x threads {1, 2}. Without any of ``--scenario/--n/--threads`` the
@@ -75,6 +76,14 @@ warm-up steps and times ``steps`` steps of ``Scene.run``. Recorded per run:
   small n. ``None`` when the kernels cannot be matched to the stepper's
   arguments (the engine changed).
 
+``--capillary`` (``dense`` only): after the timed run, the scene is restored to
+its state before it, every sphere is made wet (:meth:`Scene.add_capillary`,
+``CAPILLARY_MODEL`` at a suction of ``CAPILLARY_SUCTION``, water) and the same
+steps are timed again; ``capillary`` records the wall time per step and per
+touching contact of both runs (same spheres, contacts and steps) and their ratio
+``cost_ratio_per_contact`` (target: at most ``CAPILLARY_TARGET``), and the number of
+bridges.
+
 Targets (printed and marked in the table): Cundall number >= 6e6 with 1 thread
 and >= 1e7 with 2 threads at n = 8000 and 64000; < 1 KB per particle.
 Results are also written as JSON (default ``bench/results/dem.json``, atomic
@@ -116,6 +125,11 @@ MEMORY_TARGET = 1024
 MEMORY_TARGET_MIN_N = 64000
 
 WARMUP_STEPS = 10
+#: --capillary: bridge model, suction [Pa] (Pc R/gamma ~ 28 for r = 1 mm, water) and the target
+#: cost ratio per contact of linear + capillary bridges over linear alone
+CAPILLARY_MODEL = "willett"
+CAPILLARY_SUCTION = 2000.0
+CAPILLARY_TARGET = 1.5
 #: the timed steps run as this many equal ``Scene.run`` calls (for cundall_best_chunk)
 TIMING_CHUNKS = 5
 
@@ -491,6 +505,7 @@ def child(args) -> dict:
     baseline = psutil.Process().memory_info().rss
 
     t_build = time.perf_counter()
+    before = None
     if args.scenario == "triaxial":
         cell = triaxial_cell(args.n)
         scene = cell.scene
@@ -507,6 +522,8 @@ def child(args) -> dict:
     dt = 0.5 * scene.critical_dt()
     runner(WARMUP_STEPS, dt)
     t_build = time.perf_counter() - t_build
+    if getattr(args, "capillary", False):
+        before = scene.save_state()
 
     timers = _Timers()
     timers.install(type(scene))
@@ -542,6 +559,9 @@ def child(args) -> dict:
                       stepper_other_share=(timers.advance_s - f - i) / wall_s)
         per_step = {f"{k}_ms": 1e3 * v for k, v in breakdown.items()}
         per_step["stepper_ms"] = 1e3 * timers.advance_s / args.steps
+    capillary = None                  # after the shares: the timers see this run too
+    if before is not None:
+        capillary = _capillary_run(scene, before, runner, dt, args.steps, wall_s, z)
     return dict(
         scenario=args.scenario, n_particles=n, threads=threads, steps=args.steps,
         wall_s=wall_s, cundall_number=n * args.steps / wall_s,
@@ -551,8 +571,32 @@ def child(args) -> dict:
         rss_per_particle_bytes=(peak - baseline) / n, rebuilds=timers.rebuilds,
         rebuild_s=timers.rebuild_s, **shares, kernel_ms_per_call=per_step, dt=dt,
         setup_s=t_build, loadavg_before=load0, loadavg_after=load1,
-        extra=_scenario_extra(args.scenario, scene, locals().get("cell")),
+        extra=_scenario_extra(args.scenario, scene, locals().get("cell")), capillary=capillary,
     )
+
+
+def _capillary_run(scene, before, runner, dt, steps, wall_s, z) -> dict:
+    """The timed steps again from the state ``before`` with every sphere wet (``--capillary``)."""
+    from dem_core import CapillaryParameters
+
+    n = scene.particles.n
+    contacts = 0.5 * z * n
+    scene.load_state(before)
+    scene.add_capillary(CapillaryParameters(0.072, model=CAPILLARY_MODEL, mode="suction",
+                                            suction=CAPILLARY_SUCTION))
+    runner(WARMUP_STEPS, dt)
+    t0 = time.perf_counter()
+    runner(steps, dt)
+    wall_c = time.perf_counter() - t0
+    contacts_c = 0.5 * scene.coordination_number() * n
+    per_lin = wall_s / steps / max(contacts, 1.0)
+    per_cap = wall_c / steps / max(contacts_c, 1.0)
+    return dict(model=CAPILLARY_MODEL, suction=CAPILLARY_SUCTION, wall_s=wall_c,
+                linear_step_ms=1e3 * wall_s / steps, capillary_step_ms=1e3 * wall_c / steps,
+                linear_ns_per_contact=1e9 * per_lin, capillary_ns_per_contact=1e9 * per_cap,
+                bridges=int(scene.capillary.n), contacts=contacts_c,
+                cost_ratio_per_contact=per_cap / per_lin,
+                target_pass=bool(per_cap / per_lin <= CAPILLARY_TARGET))
 
 
 def _scenario_extra(scenario, scene, cell) -> dict:
@@ -720,6 +764,8 @@ def parse(argv=None):
                    help="threads of the (untimed) dense preparation (default 1: on a loaded "
                         "2-core machine 2 threads were slower)")
     p.add_argument("--timeout", type=float, default=3600.0, help="seconds per run")
+    p.add_argument("--capillary", action="store_true",
+                   help="dense: time the same steps again with capillary bridges (cost per contact)")
     p.add_argument("--child-out", help=argparse.SUPPRESS)
     p.add_argument("--prepare", action="store_true", help=argparse.SUPPRESS)
     p.add_argument("--prepare-periodic", action="store_true", help=argparse.SUPPRESS)
@@ -769,7 +815,8 @@ def main(argv=None) -> int:
                 if key not in preparation:
                     preparation[key] = ensure_periodic_cache(spec["n"], args.prep_threads)
             res = _subprocess(["--scenario", spec["scenario"], "--n", str(spec["n"]),
-                               "--threads", str(spec["threads"]), "--steps", str(spec["steps"])],
+                               "--threads", str(spec["threads"]), "--steps", str(spec["steps"])]
+                              + (["--capillary"] if args.capillary and spec["scenario"] == "dense" else []),
                               spec["threads"], args.timeout)
         except (RuntimeError, subprocess.TimeoutExpired) as err:
             failures.append(f"{spec}: {err}")
@@ -781,6 +828,12 @@ def main(argv=None) -> int:
               f"steps={res['steps']:>4d}  {res['wall_s']:8.3f} s  Cundall {res['cundall_number']:.3g}  "
               f"z={res['contacts_per_particle']:.2f}  {res['rss_per_particle_bytes']:.0f} B/particle",
               flush=True)
+        cap = res.get("capillary")
+        if cap:
+            print(f"    + capillary bridges ({cap['model']}, {cap['bridges']} bridges): "
+                  f"{cap['linear_ns_per_contact']:.1f} -> {cap['capillary_ns_per_contact']:.1f} ns per contact "
+                  f"and step, ratio {cap['cost_ratio_per_contact']:.3f} (target <= {CAPILLARY_TARGET}: "
+                  f"{'pass' if cap['target_pass'] else 'FAIL'})", flush=True)
         write_json(args.out, meta, runs, preparation)
     meta["loadavg_end"] = os.getloadavg()
     if runs:

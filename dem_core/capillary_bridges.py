@@ -374,7 +374,7 @@ class CapillaryMixin:
         cap.n_bridges[0] = kcap.form_bridges(
             setting_packed(self), setting, ps.position, ps.radius, ws.point, ws.normal, cs.pair_i, cs.pair_j,
             cs.wall_particle, cs.wall_index, cap.wet, film, cap.bridge_i, cap.bridge_j, cap.bridge_wall,
-            cap.volume, cap.force, n_b, pair_bridge, wall_bridge)
+            cap.volume, cap.force, np.full((cap.bridge_i.shape[0], 5), np.nan), n_b, pair_bridge, wall_bridge)
 
     def _capillary_setting(self) -> np.ndarray:
         rec = self._capillary_parameters
@@ -440,7 +440,8 @@ class CapillaryMixin:
         if work is None or work["shape"] != cand:
             work = self.__dict__["_capillary_work"] = dict(
                 shape=cand, pair_bridge=np.zeros(cand[0], np.uint8), wall_bridge=np.zeros(cand[1], np.uint8),
-                broken=np.zeros(cand[2], np.uint8), count=np.zeros(n, np.int32), gift=np.zeros(n))
+                broken=np.zeros(cand[2], np.uint8), count=np.zeros(n, np.int32), gift=np.zeros(n),
+                cache=np.full((cand[2], 5), np.nan))
         setting = work.get("setting")
         values = self._capillary_setting()
         if setting is None:
@@ -457,8 +458,8 @@ class CapillaryMixin:
             work["marked"] = marked
         return tuple.__new__(ct.Bridges, (
             packed, setting, cap.wet, cap.film, cap.bridge_i, cap.bridge_j, cap.bridge_wall, cap.volume,
-            cap.force, work["broken"], cap.n_bridges, cap.events, self._pair_start, self._wall_start, work["pair_bridge"],
-            work["wall_bridge"], work["count"], work["gift"]))
+            cap.force, work["broken"], work["cache"], cap.n_bridges, cap.events, self._pair_start,
+            self._wall_start, work["pair_bridge"], work["wall_bridge"], work["count"], work["gift"]))
 
     def _check_capillary_state(self, v: dict, where: str) -> None:
         """Refuse decoded capillary state (in the values `v` of ``Scene._check_state``) that

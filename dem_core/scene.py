@@ -1474,7 +1474,8 @@ class Scene(ExtensionsMixin, CapillaryMixin):
         "_write_snapshot": "exchange writes since the last step; a restored state has none",
         "_writes": "count of exchange writes, a cache key",
         "_capillary_object": "derived, cached: the CapillaryParameters of _capillary_parameters",
-        "_capillary_work": "scratch of the capillary stepper (candidate marks, migration sums)",
+        "_capillary_work": "scratch of the capillary stepper (candidate marks, migration sums, model values "
+                           "at contact)",
     }
     #: ``kind`` of the checkpoint files :meth:`save` writes
     CHECKPOINT_KIND = "dem.scene"

@@ -80,7 +80,7 @@ def bridge_x(setting, volume, r1):
 
 @njit(**JIT)
 def _force_chunk(b0, b1, t, packed, setting, position, radius, wall_point, wall_normal, bridge_i, bridge_j,
-                 bridge_wall, volume, force, broken, fbuf, wbuf):
+                 bridge_wall, volume, force, broken, cache, fbuf, wbuf):
     """Bridges ``b0 <= b < b1`` into row ``t`` of the buffers; marks ruptures in ``broken``."""
     gamma = setting[S_GAMMA]
     volume_mode = setting[S_VOLUME_MODE] != 0.0
@@ -88,8 +88,22 @@ def _force_chunk(b0, b1, t, packed, setting, position, radius, wall_point, wall_
         s, r1, ratio, nx, ny, nz = bridge_geometry(b, position, radius, wall_point, wall_normal, bridge_i,
                                                    bridge_j, bridge_wall)
         x = bridge_x(setting, volume[b], r1)
-        sstar = max(s, 0.0) / r1
-        f, y, sc = bridge_lookup(packed, sstar, x, ratio)
+        if s > 0.0:
+            sstar = s / r1
+            f, y, sc = bridge_lookup(packed, sstar, x, ratio)
+        else:                               # touching: the model at s* = 0, kept per bridge
+            sstar = 0.0
+            if cache[b, 0] == x and cache[b, 1] == ratio:
+                f = cache[b, 2]
+                y = cache[b, 3]
+                sc = cache[b, 4]
+            else:
+                f, y, sc = bridge_lookup(packed, 0.0, x, ratio)
+                cache[b, 0] = x
+                cache[b, 1] = ratio
+                cache[b, 2] = f
+                cache[b, 3] = y
+                cache[b, 4] = sc
         if sstar >= sc:
             broken[b] = 1
             force[b] = 0.0
@@ -116,20 +130,26 @@ def _force_chunk(b0, b1, t, packed, setting, position, radius, wall_point, wall_
 
 @njit(**JIT_PARALLEL)
 def bridge_forces(packed, setting, position, radius, wall_point, wall_normal, bridge_i, bridge_j, bridge_wall,
-                  volume, force, broken, n_bridges, fbuf, wbuf):
+                  volume, force, broken, cache, n_bridges, fbuf, wbuf):
     """Forces of bridges ``0..n_bridges-1`` added to the buffers ``fbuf`` (spheres) and ``wbuf``
     (walls), one contiguous chunk per thread (row ``t``), as the contact kernels: 1- and
     2-thread results agree to round-off. ``force`` gets each bridge's force magnitude [N],
-    ``volume`` (suction mode) its volume [m^3]; ``broken[b] = 1`` marks a rupture (no force)."""
+    ``volume`` (suction mode) its volume [m^3]; ``broken[b] = 1`` marks a rupture (no force).
+
+    ``cache`` (rows of the bridges, 5 columns: x, ratio, F*, y, s*_c) keeps the model's
+    values at contact (``s* = 0``) for each bridge: touching bridges, most of those of
+    a dense packing, look the model up only when their x or ratio changed (a row with
+    NaN is empty). The values are those of the lookup: results do not depend on it."""
     n_threads = fbuf.shape[0]
     chunk = (n_bridges + n_threads - 1) // n_threads
     for t in prange(n_threads):
         _force_chunk(t * chunk, min(n_bridges, (t + 1) * chunk), t, packed, setting, position, radius,
-                     wall_point, wall_normal, bridge_i, bridge_j, bridge_wall, volume, force, broken, fbuf, wbuf)
+                     wall_point, wall_normal, bridge_i, bridge_j, bridge_wall, volume, force, broken, cache, fbuf,
+                     wbuf)
 
 
 @njit(**JIT)
-def rupture_bridges(setting, bridge_i, bridge_j, bridge_wall, volume, force, broken, n_bridges, film, count,
+def rupture_bridges(setting, bridge_i, bridge_j, bridge_wall, volume, force, broken, cache, n_bridges, film, count,
                     gift):
     """Remove the broken bridges (order of the others kept); returns the new number of bridges.
 
@@ -175,6 +195,8 @@ def rupture_bridges(setting, bridge_i, bridge_j, bridge_wall, volume, force, bro
             bridge_wall[m] = bridge_wall[b]
             volume[m] = volume[b]
             force[m] = force[b]
+            for q in range(5):
+                cache[m, q] = cache[b, q]
         broken[m] = 0
         m += 1
     return m
@@ -210,7 +232,8 @@ def _take(setting, film, i, j, r1, is_wall):
 
 
 @njit(**JIT)
-def _new_bridge(packed, setting, n, i, j, is_wall, r1, ratio, film, bridge_i, bridge_j, bridge_wall, volume, force):
+def _new_bridge(packed, setting, n, i, j, is_wall, r1, ratio, film, bridge_i, bridge_j, bridge_wall, volume, force,
+                cache):
     """Append a bridge at contact; returns the new count (unchanged if none forms)."""
     if setting[S_VOLUME_MODE] != 0.0:
         v = _take(setting, film, i, j, r1, is_wall)
@@ -226,12 +249,13 @@ def _new_bridge(packed, setting, n, i, j, is_wall, r1, ratio, film, bridge_i, br
     bridge_wall[n] = 1 if is_wall else 0
     volume[n] = v
     force[n] = 0.0
+    cache[n, 0] = math.nan
     return n + 1
 
 
 @njit(**JIT)
 def form_bridges(packed, setting, position, radius, wall_point, wall_normal, pair_i, pair_j, wall_particle,
-                 wall_index, wet, film, bridge_i, bridge_j, bridge_wall, volume, force, n_bridges,
+                 wall_index, wet, film, bridge_i, bridge_j, bridge_wall, volume, force, cache, n_bridges,
                  pair_bridge, wall_bridge):
     """New bridges at the touching candidates of two wet bodies without one (walls are
     wet); ``pair_bridge``/``wall_bridge`` (per candidate: 1 if it has a bridge) are updated.
@@ -254,7 +278,7 @@ def form_bridges(packed, setting, position, radius, wall_point, wall_normal, pai
         if dx * dx + dy * dy + dz * dz >= rs * rs:
             continue
         m = _new_bridge(packed, setting, n, i, j, False, min(ri, rj), min(ri, rj) / max(ri, rj), film,
-                        bridge_i, bridge_j, bridge_wall, volume, force)
+                        bridge_i, bridge_j, bridge_wall, volume, force, cache)
         if m > n:
             pair_bridge[k] = 1
             n = m
@@ -271,7 +295,7 @@ def form_bridges(packed, setting, position, radius, wall_point, wall_normal, pai
         if dist >= radius[i] or dist <= -radius[i]:
             continue
         m = _new_bridge(packed, setting, n, i, w, True, radius[i], 0.0, film, bridge_i, bridge_j, bridge_wall,
-                        volume, force)
+                        volume, force, cache)
         if m > n:
             wall_bridge[k] = 1
             n = m
@@ -313,7 +337,7 @@ def mark_bridged(pair_start, pair_j, wall_start, wall_index, bridge_i, bridge_j,
 @njit(**JIT)
 def capillary_step(packed, setting, position, radius, wall_point, wall_normal, pair_start, pair_i, pair_j,
                    wall_start, wall_particle, wall_index, wet, film, bridge_i, bridge_j, bridge_wall, volume,
-                   force, broken, n_bridges, events, pair_bridge, wall_bridge, count, gift, fbuf, wbuf):
+                   force, broken, cache, n_bridges, events, pair_bridge, wall_bridge, count, gift, fbuf, wbuf):
     """One step of the bridges (module docstring): forces, ruptures, formation.
 
     ``n_bridges`` is a (1,) int64 array, updated, ``events`` (2,) int64 the counts of
@@ -324,13 +348,14 @@ def capillary_step(packed, setting, position, radius, wall_point, wall_normal, p
     """
     nb = n_bridges[0]
     bridge_forces(packed, setting, position, radius, wall_point, wall_normal, bridge_i, bridge_j, bridge_wall,
-                  volume, force, broken, nb, fbuf, wbuf)
-    m = rupture_bridges(setting, bridge_i, bridge_j, bridge_wall, volume, force, broken, nb, film, count, gift)
+                  volume, force, broken, cache, nb, fbuf, wbuf)
+    m = rupture_bridges(setting, bridge_i, bridge_j, bridge_wall, volume, force, broken, cache, nb, film, count,
+                        gift)
     if m < nb:
         mark_bridged(pair_start, pair_j, wall_start, wall_index, bridge_i, bridge_j, bridge_wall, m,
                      pair_bridge, wall_bridge)
     n = form_bridges(packed, setting, position, radius, wall_point, wall_normal, pair_i, pair_j, wall_particle,
-                     wall_index, wet, film, bridge_i, bridge_j, bridge_wall, volume, force, m, pair_bridge,
+                     wall_index, wet, film, bridge_i, bridge_j, bridge_wall, volume, force, cache, m, pair_bridge,
                      wall_bridge)
     n_bridges[0] = n
     events[0] += n - m

@@ -58,7 +58,7 @@ Clumps = collections.namedtuple("Clumps", [
     "position", "velocity", "angular_momentum", "angular_velocity", "orientation", "mass", "inertia", "force",
     "torque", "member_start", "members", "member_offset", "member_orientation", "member_before"])
 Bridges = collections.namedtuple("Bridges", [
-    "packed", "setting", "wet", "film", "bridge_i", "bridge_j", "bridge_wall", "volume", "force", "broken",
+    "packed", "setting", "wet", "film", "bridge_i", "bridge_j", "bridge_wall", "volume", "force", "broken", "cache",
     "n_bridges", "events", "pair_start", "wall_start", "pair_bridge", "wall_bridge", "count", "gift"])
 Cell = collections.namedtuple("Cell", [
     "pair_shift", "h", "h_ref_inv", "vel_grad", "control", "target", "gain", "max_rate", "r_max", "acc", "sums"])

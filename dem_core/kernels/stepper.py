@@ -104,7 +104,7 @@ def _bridge_term(bridges, pairs, walls, position, radius, fbuf, wbuf):
     c = bridges
     return capillary_step(c.packed, c.setting, position, radius, walls[0], walls[1], c.pair_start, pairs[1],
                           pairs[2], c.wall_start, walls[5], walls[6], c.wet, c.film, c.bridge_i, c.bridge_j,
-                          c.bridge_wall, c.volume, c.force, c.broken, c.n_bridges, c.events, c.pair_bridge,
+                          c.bridge_wall, c.volume, c.force, c.broken, c.cache, c.n_bridges, c.events, c.pair_bridge,
                           c.wall_bridge, c.count, c.gift, fbuf, wbuf)
 
 
