@@ -79,8 +79,9 @@ warm-up steps and times ``steps`` steps of ``Scene.run``. Recorded per run:
 ``--capillary`` (``dense`` only): after the timed run, the scene is restored to
 its state before it, every sphere is made wet (:meth:`Scene.add_capillary`,
 ``CAPILLARY_MODEL`` at a suction of ``CAPILLARY_SUCTION``, water) and the same
-steps are timed again; ``capillary`` records the wall time per step and per
-touching contact of both runs (same spheres, contacts and steps) and their ratio
+steps are timed again, alternating with dry runs from the same state
+(``CAPILLARY_ROUNDS`` of each, the fastest counts); ``capillary`` records the wall
+time per step and per touching contact of both (same spheres and steps) and their ratio
 ``cost_ratio_per_contact`` (target: at most ``CAPILLARY_TARGET``), and the number of
 bridges.
 
@@ -130,6 +131,8 @@ WARMUP_STEPS = 10
 CAPILLARY_MODEL = "willett"
 CAPILLARY_SUCTION = 2000.0
 CAPILLARY_TARGET = 1.5
+#: --capillary: wet and dry runs alternated this many times (best of each: a shared machine is noisy)
+CAPILLARY_ROUNDS = 3
 #: the timed steps run as this many equal ``Scene.run`` calls (for cundall_best_chunk)
 TIMING_CHUNKS = 5
 
@@ -576,25 +579,33 @@ def child(args) -> dict:
 
 
 def _capillary_run(scene, before, runner, dt, steps, wall_s, z) -> dict:
-    """The timed steps again from the state ``before`` with every sphere wet (``--capillary``)."""
+    """The timed steps again from the state ``before``, dry and with every sphere wet
+    (``--capillary``), alternated ``CAPILLARY_ROUNDS`` times; the fastest run of each counts."""
     from dem_core import CapillaryParameters
 
     n = scene.particles.n
-    contacts = 0.5 * z * n
-    scene.load_state(before)
-    scene.add_capillary(CapillaryParameters(0.072, model=CAPILLARY_MODEL, mode="suction",
-                                            suction=CAPILLARY_SUCTION))
-    runner(WARMUP_STEPS, dt)
-    t0 = time.perf_counter()
-    runner(steps, dt)
-    wall_c = time.perf_counter() - t0
-    contacts_c = 0.5 * scene.coordination_number() * n
-    per_lin = wall_s / steps / max(contacts, 1.0)
-    per_cap = wall_c / steps / max(contacts_c, 1.0)
-    return dict(model=CAPILLARY_MODEL, suction=CAPILLARY_SUCTION, wall_s=wall_c,
-                linear_step_ms=1e3 * wall_s / steps, capillary_step_ms=1e3 * wall_c / steps,
-                linear_ns_per_contact=1e9 * per_lin, capillary_ns_per_contact=1e9 * per_cap,
-                bridges=int(scene.capillary.n), contacts=contacts_c,
+    times = {False: [wall_s], True: []}
+    contacts = {False: 0.5 * z * n}
+    for _ in range(CAPILLARY_ROUNDS):
+        for wet in (True, False):
+            scene.load_state(before)
+            if wet:
+                scene.add_capillary(CapillaryParameters(0.072, model=CAPILLARY_MODEL, mode="suction",
+                                                        suction=CAPILLARY_SUCTION))
+            runner(WARMUP_STEPS, dt)
+            t0 = time.perf_counter()
+            runner(steps, dt)
+            times[wet].append(time.perf_counter() - t0)
+            contacts[wet] = 0.5 * scene.coordination_number() * n
+            if wet:
+                bridges = int(scene.capillary.n)
+    wall_l, wall_c = min(times[False]), min(times[True])
+    per_lin = wall_l / steps / max(contacts[False], 1.0)
+    per_cap = wall_c / steps / max(contacts[True], 1.0)
+    return dict(model=CAPILLARY_MODEL, suction=CAPILLARY_SUCTION, linear_wall_s=times[False],
+                capillary_wall_s=times[True], linear_step_ms=1e3 * wall_l / steps,
+                capillary_step_ms=1e3 * wall_c / steps, linear_ns_per_contact=1e9 * per_lin,
+                capillary_ns_per_contact=1e9 * per_cap, bridges=bridges, contacts=contacts[True],
                 cost_ratio_per_contact=per_cap / per_lin,
                 target_pass=bool(per_cap / per_lin <= CAPILLARY_TARGET))
 

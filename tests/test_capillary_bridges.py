@@ -268,3 +268,32 @@ def test_wet_strength_exceeds_dry_strength():
         assert suction is None or u.capillary.n > 100
     assert peaks[2000.0] > 1.25 * peaks[None], peaks
     assert peaks[8000.0] > 1.25 * peaks[None], peaks
+
+
+@pytest.mark.parametrize("law", [dict(law="linear"), dict(law="hertz_mindlin", restitution=0.5),
+                                 pytest.param(dict(law="viscoelastic", contact_time=1e-4, restitution=0.5),
+                                              marks=pytest.mark.slow)])   # one more stepper to compile
+def test_bridge_force_adds_to_any_contact_law(law):
+    """A touching wet pair feels the force of its contact law (the same as the dry pair's,
+    to round-off) plus the bridge force along the centre line, whatever the law."""
+    mat = Material(young=1e7, poisson=0.3, density=2500.0, friction=0.3, **law)
+    out = []
+    for wet in (False, True):
+        s = Scene(gravity=(0.0, 0.0, 0.0))
+        s.add_spheres([[0.0, 0.0, 0.0], [1.999 * R, 0.0, 0.0]], R, mat)
+        s.block([0], "xyz")                                    # the same path, wet or dry
+        s.block([1], "xyz", velocity=(-0.01, 0.002, 0.0))   # closing: the dashpots push too
+        if wet:
+            s.add_capillary(CapillaryParameters(GAMMA, THETA, model="willett", mode="volume",
+                                                liquid_volume=0.01 * R ** 3))
+        s.run(3, 1e-7, progress=False)
+        x = s.particles.position.copy()                        # where the forces of the step act
+        s.step(1e-7)
+        out.append((x, s.particles.force.copy(),
+                    s.capillary_bridges()["force"]))
+    (x0, f_dry, _), (x1, f_wet, fb) = out
+    assert fb.size == 1 and fb[0] > 0
+    n = (x1[1] - x1[0]) / np.linalg.norm(x1[1] - x1[0])
+    assert x0.tobytes() == x1.tobytes()
+    np.testing.assert_allclose(f_wet[0] - fb[0] * n, f_dry[0], rtol=0, atol=1e-12 * np.abs(f_dry).max())
+    np.testing.assert_allclose(f_wet[1] + fb[0] * n, f_dry[1], rtol=0, atol=1e-12 * np.abs(f_dry).max())
