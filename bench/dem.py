@@ -5,7 +5,7 @@ Usage::
     python bench/dem.py                         # full matrix + one 10^6-sphere memory run
     python bench/dem.py --scenario dense --n 8000 --threads 2 --steps 500
     python bench/dem.py --out bench/results/mine.json
-    python bench/dem.py --scenario dense --n 8000 --threads 1 --capillary
+    python bench/dem.py --scenario dense --n 8000 --threads 1 --capillary          # or --capillary willett
 
 Unset dimensions take the matrix values: scenarios {settle, dense} x n {1000,
 8000, 64000} x threads {1, 2}. Without any of ``--scenario/--n/--threads`` the
@@ -77,8 +77,8 @@ warm-up steps and times ``steps`` steps of ``Scene.run``. Recorded per run:
   arguments (the engine changed).
 
 ``--capillary`` (``dense`` only): after the timed run, the scene is restored to
-its state before it, every sphere is made wet (:meth:`Scene.add_capillary`,
-``CAPILLARY_MODEL`` at a suction of ``CAPILLARY_SUCTION``, water) and the same
+its state before it, every sphere is made wet (:meth:`Scene.add_capillary`, the
+model named, default ``laplace_young``, at a suction of ``CAPILLARY_SUCTION``, water) and the same
 steps are timed again, alternating with dry runs from the same state
 (``CAPILLARY_ROUNDS`` of each, the fastest counts); ``capillary`` records the wall
 time per step and per touching contact of both (same spheres and steps) and their ratio
@@ -126,9 +126,8 @@ MEMORY_TARGET = 1024
 MEMORY_TARGET_MIN_N = 64000
 
 WARMUP_STEPS = 10
-#: --capillary: bridge model, suction [Pa] (Pc R/gamma ~ 28 for r = 1 mm, water) and the target
-#: cost ratio per contact of linear + capillary bridges over linear alone
-CAPILLARY_MODEL = "willett"
+#: --capillary: suction [Pa] (Pc R/gamma ~ 28 for r = 1 mm, water) and the target cost ratio per
+#: contact of linear + capillary bridges over linear alone
 CAPILLARY_SUCTION = 2000.0
 CAPILLARY_TARGET = 1.5
 #: --capillary: wet and dry runs alternated this many times (best of each: a shared machine is noisy)
@@ -509,6 +508,8 @@ def child(args) -> dict:
 
     t_build = time.perf_counter()
     before = None
+    if args.capillary and args.scenario != "dense":
+        raise RuntimeError(f"--capillary times the dense scenario only, got --scenario {args.scenario}")
     if args.scenario == "triaxial":
         cell = triaxial_cell(args.n)
         scene = cell.scene
@@ -564,7 +565,7 @@ def child(args) -> dict:
         per_step["stepper_ms"] = 1e3 * timers.advance_s / args.steps
     capillary = None                  # after the shares: the timers see this run too
     if before is not None:
-        capillary = _capillary_run(scene, before, runner, dt, args.steps, wall_s, z)
+        capillary = _capillary_run(scene, before, runner, dt, args.steps, wall_s, z, args.capillary)
     return dict(
         scenario=args.scenario, n_particles=n, threads=threads, steps=args.steps,
         wall_s=wall_s, cundall_number=n * args.steps / wall_s,
@@ -578,7 +579,7 @@ def child(args) -> dict:
     )
 
 
-def _capillary_run(scene, before, runner, dt, steps, wall_s, z) -> dict:
+def _capillary_run(scene, before, runner, dt, steps, wall_s, z, model) -> dict:
     """The timed steps again from the state ``before``, dry and with every sphere wet
     (``--capillary``), alternated ``CAPILLARY_ROUNDS`` times; the fastest run of each counts."""
     from dem_core import CapillaryParameters
@@ -590,7 +591,7 @@ def _capillary_run(scene, before, runner, dt, steps, wall_s, z) -> dict:
         for wet in (True, False):
             scene.load_state(before)
             if wet:
-                scene.add_capillary(CapillaryParameters(0.072, model=CAPILLARY_MODEL, mode="suction",
+                scene.add_capillary(CapillaryParameters(0.072, model=model, mode="suction",
                                                         suction=CAPILLARY_SUCTION))
             runner(WARMUP_STEPS, dt)
             t0 = time.perf_counter()
@@ -602,7 +603,7 @@ def _capillary_run(scene, before, runner, dt, steps, wall_s, z) -> dict:
     wall_l, wall_c = min(times[False]), min(times[True])
     per_lin = wall_l / steps / max(contacts[False], 1.0)
     per_cap = wall_c / steps / max(contacts[True], 1.0)
-    return dict(model=CAPILLARY_MODEL, suction=CAPILLARY_SUCTION, linear_wall_s=times[False],
+    return dict(model=model, suction=CAPILLARY_SUCTION, linear_wall_s=times[False],
                 capillary_wall_s=times[True], linear_step_ms=1e3 * wall_l / steps,
                 capillary_step_ms=1e3 * wall_c / steps, linear_ns_per_contact=1e9 * per_lin,
                 capillary_ns_per_contact=1e9 * per_cap, bridges=bridges, contacts=contacts[True],
@@ -775,8 +776,9 @@ def parse(argv=None):
                    help="threads of the (untimed) dense preparation (default 1: on a loaded "
                         "2-core machine 2 threads were slower)")
     p.add_argument("--timeout", type=float, default=3600.0, help="seconds per run")
-    p.add_argument("--capillary", action="store_true",
-                   help="dense: time the same steps again with capillary bridges (cost per contact)")
+    p.add_argument("--capillary", nargs="?", const="laplace_young", default=None, metavar="MODEL",
+                   help="dense: time the same steps again with capillary bridges of this model "
+                        "(default laplace_young; cost per contact)")
     p.add_argument("--child-out", help=argparse.SUPPRESS)
     p.add_argument("--prepare", action="store_true", help=argparse.SUPPRESS)
     p.add_argument("--prepare-periodic", action="store_true", help=argparse.SUPPRESS)
@@ -827,7 +829,8 @@ def main(argv=None) -> int:
                     preparation[key] = ensure_periodic_cache(spec["n"], args.prep_threads)
             res = _subprocess(["--scenario", spec["scenario"], "--n", str(spec["n"]),
                                "--threads", str(spec["threads"]), "--steps", str(spec["steps"])]
-                              + (["--capillary"] if args.capillary and spec["scenario"] == "dense" else []),
+                              + (["--capillary", args.capillary] if args.capillary and spec["scenario"] == "dense"
+                                 else []),
                               spec["threads"], args.timeout)
         except (RuntimeError, subprocess.TimeoutExpired) as err:
             failures.append(f"{spec}: {err}")

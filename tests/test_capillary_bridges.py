@@ -43,16 +43,17 @@ def pull(s, speed, n_steps, dt=4e-6):
     return np.array(out)
 
 
-@pytest.mark.parametrize("mode", ["volume", "suction"])
-def test_pull_apart_follows_willett_and_ruptures_at_lian(mode):
+@pytest.mark.parametrize("mode, model", [("volume", "willett"), ("suction", "willett"),
+                                         ("volume", "laplace_young")])
+def test_pull_apart_follows_the_model_and_ruptures(mode, model):
     """Two spheres pulled apart at constant speed: the bridge force of every step is the
     model's F*(s/R1, x, R1/R2) gamma R1 at that step's gap (the same lookup: 1e-12), the
     force on the sphere is minus it once the spheres are apart, and it drops to 0 at the
     rupture distance (within the 8e-8 m the sphere moves per step; at constant volume
-    Lian's (1 + theta/2) V^(1/3)). Re-approach: no force until contact, then a new bridge
+    Lian's (1 + theta/2) V^(1/3) for Willett's form). Re-approach: no force until contact, then a new bridge
     (at constant volume with the liquid of the old one: liquid conserved)."""
     v0 = 0.01 * R ** 3
-    p = CapillaryParameters(GAMMA, THETA, model="willett", mode=mode, liquid_volume=v0, suction=2000.0)
+    p = CapillaryParameters(GAMMA, THETA, model=model, mode=mode, liquid_volume=v0, suction=2000.0)
     s = pair()
     s.add_capillary(p)
     liquid = s.liquid_volume()
@@ -72,7 +73,8 @@ def test_pull_apart_follows_willett_and_ruptures_at_lian(mode):
     s_c = sc[0] * R
     assert gap[last] < s_c <= gap[last + 1] + 1e-15
     if mode == "volume":
-        assert s_c == pytest.approx((1.0 + THETA / 2.0) * v0 ** (1.0 / 3.0), rel=1e-12)
+        if model == "willett":
+            assert s_c == pytest.approx((1.0 + THETA / 2.0) * v0 ** (1.0 / 3.0), rel=1e-12)
         assert np.all(volume[:last + 1] == v0)
     else:
         np.testing.assert_allclose(volume[:last + 1], y * R ** 3, rtol=1e-12)
