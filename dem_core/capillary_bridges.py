@@ -37,8 +37,9 @@ Modes
       that step, or, if it has none, added to its film;
     * a new bridge takes ``min(film_i, V0/2) + min(film_j, V0/2)`` from the
       films of its spheres (``min(film_i, V0)`` for a sphere–wall bridge); it
-      forms only if that volume is within the model's range at ``R1``,
-      otherwise the films are left as they are and the pair stays dry;
+      forms only if that volume is positive and at least the model's smallest
+      volume at ``R1``, otherwise the films are left as they are and the pair
+      stays dry;
     * the force and rupture distance of a bridge whose volume grew beyond the
       model's range are those of the largest volume of the range (its liquid is
       kept).
