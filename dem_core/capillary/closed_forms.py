@@ -50,7 +50,7 @@ from __future__ import annotations
 
 import math
 
-from coupling._jit import JIT, njit
+from coupling._jit import JIT_VECTOR as JIT, njit
 
 
 @njit(**JIT)
@@ -120,17 +120,18 @@ def thin_gap_suction(s, volume_star, rd, cos_theta):
 
 @njit(**JIT)
 def thin_gap_rupture(suction_star, rd, theta, cos_theta):
-    """Separation where Lian's criterion meets the thin-gap volume at this suction
-    (bisection on a monotonic function, to round-off)."""
-    lo = 0.0
-    hi = 2.0 * cos_theta / suction_star
-    for _ in range(200):
-        mid = 0.5 * (lo + hi)
-        if mid <= lo or mid >= hi:
+    r"""Separation where Lian's criterion meets the thin-gap volume at this suction: the
+    root of :math:`s^3 + A s^2 - A h^2 = 0`, :math:`A = (1 + \theta/2)^3 \pi r_D/2`,
+    :math:`h = 2\cos\theta/\Delta p^*` (increasing and convex for :math:`s > 0`: Newton from
+    :math:`s = h` converges from above, to round-off in a few steps)."""
+    h = 2.0 * cos_theta / suction_star
+    c = 1.0 + 0.5 * theta
+    a = c * c * c * 0.5 * math.pi * rd
+    s = h
+    for _ in range(60):
+        f = s * s * s + a * s * s - a * h * h
+        step = f / (3.0 * s * s + 2.0 * a * s)
+        s -= step
+        if step <= 1e-15 * s:
             break
-        v = thin_gap_volume(mid, suction_star, rd, cos_theta)
-        if v > 0.0 and mid < rupture_lian(v, theta):
-            lo = mid
-        else:
-            hi = mid
-    return 0.5 * (lo + hi)
+    return s

@@ -33,6 +33,9 @@ the scalings (:func:`unscale`) make all three smooth and of order one:
 Interpolation is linear in :math:`\kappa` and cubic (Catmull-Rom) on the uniform axes of
 :math:`\ln x` and :math:`w` (32 table values per variable and lookup): the force-separation
 curve has a square-root end at rupture, which is smooth in :math:`w`.
+
+The functions here are compiled with ``JIT_VECTOR`` (no division traps): every division
+is by a quantity the code has checked to be positive.
 """
 from __future__ import annotations
 
@@ -40,7 +43,7 @@ import math
 
 import numpy as np
 
-from coupling._jit import JIT, njit
+from coupling._jit import JIT_VECTOR as JIT, njit
 
 from .closed_forms import (derjaguin_radius, rabinovich_force, rupture_lian, thin_gap_rupture,
                            thin_gap_suction, thin_gap_volume, willett_force)
@@ -128,15 +131,16 @@ def _cubic(f, n):
 
 
 @njit(**JIT)
+def _row4(packed, base, a0, a1, a2, a3):
+    return a0 * packed[base] + a1 * packed[base + 1] + a2 * packed[base + 2] + a3 * packed[base + 3]
+
+
+@njit(**JIT)
 def _interp2(packed, start, nx, ik, tk, jx, ax0, ax1, ax2, ax3):
     """Linear in kappa, cubic in ln x, of a (n_kappa, n_x) table at `start`."""
-    total = 0.0
-    for dk in range(2):
-        wk = tk if dk == 1 else 1.0 - tk
-        base = start + (ik + dk) * nx + jx
-        total += wk * (ax0 * packed[base] + ax1 * packed[base + 1] + ax2 * packed[base + 2]
-                       + ax3 * packed[base + 3])
-    return total
+    base = start + ik * nx + jx
+    return ((1.0 - tk) * _row4(packed, base, ax0, ax1, ax2, ax3)
+            + tk * _row4(packed, base + nx, ax0, ax1, ax2, ax3))
 
 
 @njit(**JIT)
@@ -144,12 +148,12 @@ def _interp3(packed, start, nx, nw, ik, tk, jx, ax0, ax1, ax2, ax3, jw, aw0, aw1
     """Linear in kappa, cubic in ln x and in w, of a (n_kappa, n_x, n_w) table at `start`."""
     total = 0.0
     for dk in range(2):
-        wk = tk if dk == 1 else 1.0 - tk
-        for dx in range(4):
-            wx = ax0 if dx == 0 else (ax1 if dx == 1 else (ax2 if dx == 2 else ax3))
-            base = start + ((ik + dk) * nx + jx + dx) * nw + jw
-            total += wk * wx * (aw0 * packed[base] + aw1 * packed[base + 1]
-                                + aw2 * packed[base + 2] + aw3 * packed[base + 3])
+        base = start + ((ik + dk) * nx + jx) * nw + jw
+        v = (ax0 * _row4(packed, base, aw0, aw1, aw2, aw3)
+             + ax1 * _row4(packed, base + nw, aw0, aw1, aw2, aw3)
+             + ax2 * _row4(packed, base + 2 * nw, aw0, aw1, aw2, aw3)
+             + ax3 * _row4(packed, base + 3 * nw, aw0, aw1, aw2, aw3))
+        total += (tk if dk == 1 else 1.0 - tk) * v
     return total
 
 
@@ -181,13 +185,14 @@ def _laplace_young(packed, s, x, ratio):
     f0 = sc0 + nk * nx
     y0 = f0 + nk * nx * nw
     ik, tk = _bracket(packed, k0, nk, ratio)
-    fx = (math.log(x) - packed[x0]) * (nx - 1) / (packed[x0 + nx - 1] - packed[x0])
+    lx = math.log(x)
+    fx = (lx - packed[x0]) * (nx - 1) / (packed[x0 + nx - 1] - packed[x0])
     jx, ax0, ax1, ax2, ax3 = _cubic(fx, nx)
     sc_hat = _interp2(packed, sc0, nx, ik, tk, jx, ax0, ax1, ax2, ax3)
     if mode == SUCTION:
         s_c = sc_hat / x
     else:
-        s_c = sc_hat * x ** (1.0 / 3.0)
+        s_c = sc_hat * math.exp(lx / 3.0)
     if s >= s_c:
         return 0.0, 0.0, s_c
     rd = derjaguin_radius(ratio)
