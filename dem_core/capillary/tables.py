@@ -51,6 +51,10 @@ N_W = 25
 #: continuation step (in the unknowns of follow_branch) and its refinement at the fold
 STEP = 0.1
 FOLD_REFINEMENT = 8
+#: largest contact angle of the volume-mode table [rad]: above it the touching bridges of
+#: the largest volumes (bulging, negative suction) are not found reliably (suction-mode
+#: tables build at any contact angle below pi/2)
+VOLUME_MAX_CONTACT_ANGLE = math.radians(70.0)
 #: bump when the table layout or grid changes (part of the cache file name)
 TABLE_VERSION = 3
 
@@ -236,6 +240,11 @@ def laplace_young_model(theta: float, mode: str, cache: bool = True):
     from . import BridgeModel
     if not isinstance(cache, (bool, np.bool_)):
         raise TypeError(f"cache must be True or False, got {cache!r}")
+    if mode == "volume" and theta > VOLUME_MAX_CONTACT_ANGLE:
+        raise ValueError(f"contact_angle must be <= {VOLUME_MAX_CONTACT_ANGLE:.6g} rad (70 deg) for "
+                         f"the 'laplace_young' model in 'volume' mode, got {theta!r} rad "
+                         f"({math.degrees(theta):.4g} deg); its 'suction' mode and the closed "
+                         "forms 'willett' and 'rabinovich' cover it")
     try:
         packed = packed_table(theta, mode, bool(cache))
     except RuntimeError as error:
