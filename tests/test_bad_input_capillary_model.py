@@ -104,9 +104,3 @@ def test_cache_option_not_a_bool():
     with pytest.raises(TypeError, match=r"cache must be True or False, got 'yes'"):
         bridge_model("laplace_young", mode="volume", cache="yes")
 
-
-@pytest.mark.parametrize("theta_deg", [71.0, 89.0])
-def test_laplace_young_volume_mode_above_its_contact_angles(theta_deg):
-    with pytest.raises(ValueError, match=r"contact_angle must be <= 1\.22173 rad \(70 deg\) for the "
-                                         rf"'laplace_young' model in 'volume' mode, got .*{theta_deg:.4g} deg"):
-        bridge_model("laplace_young", contact_angle=math.radians(theta_deg), mode="volume")

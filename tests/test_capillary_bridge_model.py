@@ -142,10 +142,10 @@ def test_laplace_young_tables_vs_independent_integration_wetting(theta_deg, kapp
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("kappa, dp, frac", [(1.0, 3.0, 0.5), (0.5, 50.0, 0.5), (1.0, 500.0, 0.0)])
-def test_laplace_young_suction_table_vs_independent_integration_80_degrees(kappa, dp, frac):
-    """The suction-mode table at a contact angle of 80 degrees (bridges far thinner than
-    their spheres; measured within 0.2 %), within 1 %."""
+@pytest.mark.parametrize("kappa, dp, frac", [(1.0, 3.0, 0.5), (0.5, 50.0, 0.9), (1.0, 500.0, 0.0)])
+def test_laplace_young_tables_vs_independent_integration_80_degrees(kappa, dp, frac):
+    """Both tables at a contact angle of 80 degrees (thin bridges, negative suction at
+    constant volume near rupture; measured within 0.3 %), within 1 %."""
     theta = math.radians(80.0)
     model = bridge_model("laplace_young", contact_angle=theta, mode="suction")
     s = frac * float(model.force(0.0, dp, kappa)[2])
@@ -153,6 +153,10 @@ def test_laplace_young_suction_table_vs_independent_integration_80_degrees(kappa
     f_ref, v_ref = stable_bridge(dp, s, theta, kappa)
     assert float(f) == pytest.approx(f_ref, rel=0.01)
     assert float(v) == pytest.approx(v_ref, rel=0.01)
+    f, dp_table, _ = bridge_model("laplace_young", contact_angle=theta, mode="volume").force(
+        s, v_ref, kappa)
+    assert float(f) == pytest.approx(f_ref, rel=0.01)
+    assert float(dp_table) == pytest.approx(dp, rel=0.01)
 
 
 @pytest.mark.parametrize("theta_deg", [0.0, 30.0, 60.0])

@@ -205,9 +205,8 @@ def bridge_model(name="laplace_young", *, contact_angle=0.0, mode="suction", **o
     ------
     ValueError
         An unknown name or mode (the message lists the valid ones), a contact angle
-        outside [0, pi/2), an unknown option; ``"laplace_young"`` in volume mode above
-        70 degrees (:data:`dem_core.capillary.tables.VOLUME_MAX_CONTACT_ANGLE`: the
-        touching bridges of the largest volumes are not found reliably there).
+        outside [0, pi/2), an unknown option; ``"laplace_young"`` at a contact angle
+        where its table cannot be built (none known: built every 3 degrees from 0 to 89).
     """
     if name not in MODELS:
         raise ValueError(f"name must be one of {', '.join(map(repr, MODELS))}, got {checks.show(name)}")

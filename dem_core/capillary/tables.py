@@ -7,7 +7,10 @@ and every x of a log-uniform axis (:data:`SUCTION_RANGE` or :data:`VOLUME_RANGE`
 values), the family of bridges at that suction or volume is followed from touching
 bodies past its rupture (:func:`~dem_core.capillary.young_laplace.follow_branch`, then once
 more with an eighth of the step around the largest separation, whose maximum a parabola
-gives: :math:`s^*_c`). Force and the other variable on the stable side are interpolated
+gives: :math:`s^*_c`). At constant volume the family starts from the touching bridge of
+that volume (:func:`~dem_core.capillary.young_laplace.volume_touching`, or, where its
+first-contact shooting fails, as at large contact angles and volumes, by following the
+touching bridges from a small one: :func:`_touching_by_continuation`). Force and the other variable on the stable side are interpolated
 (cubic spline) to :data:`N_W` uniform nodes of the separation coordinate :math:`w`
 (:func:`~dem_core.capillary.lookup.separation_coordinate`). The scaled
 values and the layout of the packed array are those of :mod:`dem_core.capillary.lookup`.
@@ -51,12 +54,8 @@ N_W = 25
 #: continuation step (in the unknowns of follow_branch) and its refinement at the fold
 STEP = 0.1
 FOLD_REFINEMENT = 8
-#: largest contact angle of the volume-mode table [rad]: above it the touching bridges of
-#: the largest volumes (bulging, negative suction) are not found reliably (suction-mode
-#: tables build at any contact angle below pi/2)
-VOLUME_MAX_CONTACT_ANGLE = math.radians(70.0)
 #: bump when the table layout or grid changes (part of the cache file name)
-TABLE_VERSION = 3
+TABLE_VERSION = 4
 
 _MEMORY: dict = {}
 
@@ -97,6 +96,28 @@ def _arc(rows) -> np.ndarray:
     return np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(u, axis=0), axis=1))])
 
 
+def _touching_by_continuation(volume, theta, kappa):
+    """(beta, dp, length) of the touching bridge of `volume`, reached along the touching
+    bridges from a small one (:data:`~dem_core.capillary.young_laplace.TOUCHING`); nans if
+    not found."""
+    small = min(volume, VOLUME_RANGE[0])
+    beta0, dp0 = yl.volume_touching(small, theta, kappa)
+    if not math.isfinite(beta0):
+        return math.nan, math.nan, math.nan
+    length0 = yl.bridge_profile(dp0, beta0, theta, kappa, yl.S_GIVE_UP)[7]
+    out = np.zeros((4000, yl.N_COLUMNS))
+    n = yl.follow_branch(yl.TOUCHING, volume, theta, kappa, beta0, dp0, length0,
+                         np.array([math.log(beta0), dp0 * beta0 * beta0, 0.0]),
+                         np.array([1.0, 0.0, 0.0]), STEP, out)
+    v = out[:n, yl.VOLUME]
+    if n < 2 or v[-1] < volume or np.any(np.diff(v) <= 0.0):
+        return math.nan, math.nan, math.nan
+    j = int(np.searchsorted(v, volume))
+    ua, ub = out[j - 1, yl.U0:yl.U0 + 3], out[j, yl.U0:yl.U0 + 3]
+    t = (math.log(volume) - math.log(v[j - 1])) / (math.log(v[j]) - math.log(v[j - 1]))
+    return yl.touching_at_volume(volume, theta, kappa, beta0, dp0, length0, ua + t * (ub - ua))
+
+
 def branch(theta: float, mode: str, kappa: float, x: float):
     """Stable bridges of one family and its rupture.
 
@@ -115,13 +136,17 @@ def branch(theta: float, mode: str, kappa: float, x: float):
     """
     volume_mode = mode == "volume"
     where = f"contact angle {theta!r} rad, ratio {kappa}, {mode} {x!r}"
+    length0 = math.nan
     if volume_mode:
         beta0, dp0 = yl.volume_touching(x, theta, kappa)
+        if not math.isfinite(beta0):
+            beta0, dp0, length0 = _touching_by_continuation(x, theta, kappa)
     else:
         beta0, dp0 = yl.suction_touching(x, theta, kappa), x
     if not math.isfinite(beta0):
         raise RuntimeError(f"no Laplace-Young bridge between touching bodies at {where}")
-    length0 = yl.bridge_profile(dp0, beta0, theta, kappa, yl.S_GIVE_UP)[7]
+    if not math.isfinite(length0):
+        length0 = yl.bridge_profile(dp0, beta0, theta, kappa, yl.S_GIVE_UP)[7]
     out = np.zeros((4000, yl.N_COLUMNS))
     u0 = np.array([math.log(beta0), dp0 * beta0 * beta0, 0.0])
     args = (volume_mode, x, theta, kappa, beta0, dp0, length0)
@@ -240,11 +265,6 @@ def laplace_young_model(theta: float, mode: str, cache: bool = True):
     from . import BridgeModel
     if not isinstance(cache, (bool, np.bool_)):
         raise TypeError(f"cache must be True or False, got {cache!r}")
-    if mode == "volume" and theta > VOLUME_MAX_CONTACT_ANGLE:
-        raise ValueError(f"contact_angle must be <= {VOLUME_MAX_CONTACT_ANGLE:.6g} rad (70 deg) for "
-                         f"the 'laplace_young' model in 'volume' mode, got {theta!r} rad "
-                         f"({math.degrees(theta):.4g} deg); its 'suction' mode and the closed "
-                         "forms 'willett' and 'rabinovich' cover it")
     try:
         packed = packed_table(theta, mode, bool(cache))
     except RuntimeError as error:

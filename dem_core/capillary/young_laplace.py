@@ -53,6 +53,10 @@ those at a 40 times smaller turn to about 2e-9 relative. :func:`profile_to`, whi
 continuation uses, takes :data:`N_STEPS` uniform steps (1e-7 relative on the rupture
 separation against 600 steps).
 
+The functions here are compiled with ``JIT_VECTOR`` (no division traps): a Runge-Kutta
+stage that reaches the axis gives inf or nan, which the radius check after each step
+turns into a failed profile.
+
 Rupture
 -------
 For a given :math:`\Delta p^*` (constant suction) or :math:`V^*` (constant volume) the solutions
@@ -82,7 +86,7 @@ import math
 
 import numpy as np
 
-from coupling._jit import JIT, njit
+from coupling._jit import JIT_VECTOR as JIT, njit
 
 #: largest turn of the tangent per Runge-Kutta step [rad]
 TURN_PER_STEP = 0.02
@@ -466,7 +470,12 @@ def _residuals(u, volume_mode, x, scale, length0, theta, kappa):
     ok, g, s, v, f, f_end, beta2 = profile_to(dp, beta, math.exp(u[2]) * length0, theta, kappa)
     if not (ok and v > 0.0):
         return False, math.nan, math.nan, math.nan, math.nan, math.nan
-    e2 = math.log(v / x) if volume_mode else (dp - x) * scale
+    if volume_mode == TOUCHING:
+        e2 = s / scale
+    elif volume_mode:
+        e2 = math.log(v / x)
+    else:
+        e2 = (dp - x) * scale
     return True, g, e2, s, v, f
 
 
@@ -491,6 +500,10 @@ def _solve3(a, b):
         y[c] = _det3(m) / det
     return y
 
+
+#: third family of :func:`follow_branch` (besides suction, 0, and volume, 1): bridges
+#: between touching bodies, followed towards larger volumes up to `x`
+TOUCHING = 2
 
 #: columns of a branch row: filling angle, suction, separation, volume, force, the
 #: continuation unknowns u (3) and the tangent (3)
@@ -526,11 +539,17 @@ def follow_branch(volume_mode, x, theta, kappa, beta0, dp0, length0, u_start, t_
     contact angles the contact line becomes the second root of `g`); this curve does.
     It is followed while the separation rises and three steps beyond its maximum.
 
+    With ``volume_mode`` :data:`TOUCHING` the curve is that of the bridges between
+    touching bodies (:math:`s^* = 0` instead of the held variable), followed until the
+    volume reaches `x`: the way to the touching bridges of large volumes at large contact
+    angles, where :func:`volume_touching` (first contact along the profile) fails.
+
     Parameters
     ----------
     u_start, t_start : ndarray, shape (3,)
         Start point (the touching bridge: ``(ln beta0, dp0 beta0**2, 0)``) and direction
-        (from touching bodies: ``(-1, 0, 0)``, towards smaller filling angles).
+        (from touching bodies: ``(-1, 0, 0)``, towards smaller filling angles; along the
+        touching bridges: ``(1, 0, 0)``).
     out : ndarray, shape (m, N_COLUMNS)
         Filled with rows (:data:`BETA`, :data:`SUCTION`, ... :data:`T0`).
 
@@ -619,7 +638,10 @@ def follow_branch(volume_mode, x, theta, kappa, beta0, dp0, length0, u_start, t_
         e1, e2 = q1, q2
         tangent_prev = tangent
         _record(out, j, u, tangent, scale, sp, vp, fp)
-        if sp > s_max:
+        if volume_mode == TOUCHING:
+            if vp >= x:
+                return j + 1
+        elif sp > s_max:
             s_max = sp
             i_max = j
         elif j >= i_max + 3:
@@ -627,3 +649,44 @@ def follow_branch(volume_mode, x, theta, kappa, beta0, dp0, length0, u_start, t_
         j += 1
         step = min(2.0 * step, h)
     return j
+
+
+@njit(**JIT)
+def touching_at_volume(v_target, theta, kappa, beta0, dp0, length0, u_guess):
+    r"""The touching bridge of volume `v_target` near `u_guess` (unknowns of
+    :func:`follow_branch` with the scales of `beta0`, `length0`): Newton on the contact angle,
+    :math:`s^* = 0` and :math:`\ln(V/V^*) = 0` with a finite-difference Jacobian.
+
+    Returns
+    -------
+    beta, dp, length : float
+        The bridge (nan when Newton fails).
+    """
+    scale = beta0 * beta0
+    u = u_guess.copy()
+    jac = np.empty((3, 3))
+    res = np.empty(3)
+    delta = 1e-7
+    for _ in range(30):
+        ok, e1, e2, s, v, f = _residuals(u, TOUCHING, 0.0, scale, length0, theta, kappa)
+        if not ok:
+            break
+        res[0] = e1
+        res[1] = e2
+        res[2] = math.log(v / v_target)
+        if abs(res[0]) < 1e-11 and abs(res[1]) < 1e-11 and abs(res[2]) < 1e-11:
+            return math.exp(u[0]), u[1] / scale, math.exp(u[2]) * length0
+        for c in range(3):
+            w = u.copy()
+            w[c] += delta
+            okc, a1, a2, _s, vc, _f = _residuals(w, TOUCHING, 0.0, scale, length0, theta, kappa)
+            if not okc:
+                return math.nan, math.nan, math.nan
+            jac[0, c] = (a1 - res[0]) / delta
+            jac[1, c] = (a2 - res[1]) / delta
+            jac[2, c] = (math.log(vc / v_target) - res[2]) / delta
+        dy = _solve3(jac, -res)
+        if not np.all(np.isfinite(dy)):
+            break
+        u = u + dy
+    return math.nan, math.nan, math.nan
