@@ -31,8 +31,11 @@ through the profile point :math:`(z, r)` meets the profile there at the filling 
 
 .. math:: g(\sigma) = \psi + \theta + \arcsin(\kappa r) - \frac{\pi}{2} = 0 ,
 
-so the profile is integrated from sphere 1 until `g` changes sign (the first contact line
-the second sphere can have) and the root is refined there. That fixes sphere 2, hence the
+so :func:`bridge_profile` integrates the profile from sphere 1 until `g` changes sign (the
+first root that leaves liquid between the bodies, :math:`V > 0`) and refines the root there;
+:func:`profile_to` instead integrates to a prescribed arc length, for the continuation, which
+solves :math:`g = 0` itself (the contact line is then not always the first root). The root
+fixes sphere 2, hence the
 separation :math:`s^* = z - 1 - (1 - \cos\beta_2)/\kappa` (a plane at :math:`z - 1`), and the
 volume :math:`V^*` (the volume of revolution minus the two spherical caps inside the spheres).
 
