@@ -103,3 +103,4 @@ def test_negative_surface_tension(gamma, match):
 def test_cache_option_not_a_bool():
     with pytest.raises(TypeError, match=r"cache must be True or False, got 'yes'"):
         bridge_model("laplace_young", mode="volume", cache="yes")
+
