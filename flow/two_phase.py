@@ -1321,11 +1321,21 @@ class CapillaryCurve:
     def __len__(self):
         return self.capillary_pressure.size
 
+    def interfaces(self, level) -> np.ndarray:
+        """Throats with a wetting and a non-wetting pore (the menisci) at level
+        ``level`` (an index of the curve), int64 array."""
+        if isinstance(level, (bool, np.bool_)) or not isinstance(level, numbers.Integral) \
+                or not -len(self) <= level < len(self):
+            raise ValueError(f"level must be an index of the {len(self)} levels, got {level!r}")
+        t = self.network.throats
+        phase = self.phase[int(level)]
+        return np.flatnonzero(phase[t[:, 0]] != phase[t[:, 1]]).astype(np.int64)
+
     def write_hdf5(self, path) -> str:
         """Write the curve (and the phases) to an HDF5 file, atomically; returns the path.
 
-        Datasets ``capillary_pressure`` [Pa], ``saturation``, ``branch``, ``phase``;
-        attributes ``surface_tension`` [N/m], ``contact_angle`` [rad].
+        Datasets ``capillary_pressure`` [Pa], ``saturation``, ``branch``, ``phase``,
+        ``interface_count`` (menisci at each level); attributes ``surface_tension`` [N/m], ``contact_angle`` [rad].
         """
         import h5py
 
@@ -1339,6 +1349,9 @@ class CapillaryCurve:
                 f.create_dataset("saturation", data=self.saturation)
                 f.create_dataset("branch", data=self.branch)
                 f.create_dataset("phase", data=self.phase, compression="gzip")
+                f.create_dataset("interface_count",
+                                 data=np.array([self.interfaces(k).size for k in range(len(self))],
+                                               dtype=np.int64))
                 f.attrs["surface_tension"] = self.surface_tension
                 f.attrs["contact_angle"] = self.contact_angle
         return path
@@ -1372,13 +1385,16 @@ class CapillaryCurve:
         return path
 
     def write_vtk(self, folder) -> str:
-        """One ``.vtu`` of the pores per level (cell data ``phase``, ``level``) and a
-        ``phase.pvd`` series (time: the level index); returns the ``.pvd`` path."""
+        """One ``.vtu`` of the pores per level (cell data ``phase``, ``pore``) and a
+        ``phase.pvd`` series (time: the level index), and the menisci: one ``.vtu`` of
+        the interface throats per level (their facets as polygons, cell data
+        ``throat``, ``entry_pressure`` [Pa]) in ``interfaces.pvd``; returns the path of
+        ``phase.pvd``."""
         import meshio
 
         from coupling.io.pvd import PVDSeries, write_vtu
 
-        from .vtk import pore_cells
+        from .vtk import facet_polygons, pore_cells
 
         folder = os.fspath(folder)
         os.makedirs(folder, exist_ok=True)
@@ -1402,6 +1418,27 @@ class CapillaryCurve:
             name = f"phase_{level:06d}.vtu"
             write_vtu(os.path.join(folder, name), mesh)
             series.add(float(level), name)
+        entry = entry_pressures(net, self.surface_tension, self.contact_angle)
+        menisci = PVDSeries(os.path.join(folder, "interfaces.pvd"))
+        menisci.rewind(0.0)
+        for level in range(len(self)):
+            throats = self.interfaces(level)
+            pts, cells, data_t, start = [np.zeros((0, 3))], [], [], 0
+            for kind, sel, poly in facet_polygons(net.triangulation, net.triangulation.facets[throats]):
+                m, nv = poly.shape[:2]
+                pts.append(poly.reshape(-1, 3))
+                cells.append((kind, start + np.arange(m * nv, dtype=np.int64).reshape(m, nv)))
+                data_t.append(throats[sel])
+                start += m * nv
+            if not cells:       # no meniscus: an empty polygon block keeps the file valid
+                cells, data_t = [("triangle", np.zeros((0, 3), dtype=np.int64))], [throats]
+            mesh = meshio.Mesh(np.concatenate(pts), cells,
+                               cell_data=dict(throat=[t.astype(np.int64) for t in data_t],
+                                              entry_pressure=[entry[t] for t in data_t]))
+            mesh.field_data = {}
+            name = f"interfaces_{level:06d}.vtu"
+            write_vtu(os.path.join(folder, name), mesh)
+            menisci.add(float(level), name)
         return series.path
 
 

@@ -167,6 +167,46 @@ def facet_centroids(tri: Triangulation, facets=None):
     return out
 
 
+def facet_polygons(tri: Triangulation, facets=None):
+    """The box part of each facet as a polygon, for VTK (see :func:`facet_centroids`).
+
+    Returns
+    -------
+    list of (str, ndarray, ndarray)
+        ``(cell_type, selection, points)`` per group: ``"triangle"`` for facets of
+        three spheres, ``"quad"`` for facets with one or two wall vertices (the
+        quadrilateral down to the wall, the rectangle to the box edge), the
+        positions in `facets` of the members and their vertices ``(m, 3 | 4, 3)`` [m].
+    """
+    facets = tri.facets if facets is None else np.asarray(facets, dtype=np.int64).reshape(-1, 3)
+    n = tri.n_spheres
+    offsets = face_plane_offsets(tri.lo, tri.hi)
+    fict = facets >= n
+    v = np.take_along_axis(facets, np.argsort(fict, axis=1, kind="stable"), axis=1)
+    m = fict.sum(axis=1)
+    groups = []
+    sel = np.flatnonzero(m == 0)
+    if sel.size:
+        groups.append(("triangle", sel, tri.centers[v[sel]]))
+    quads, pts = [], []
+    sel = np.flatnonzero(m == 1)
+    if sel.size:
+        a, b = tri.centers[v[sel, 0]], tri.centers[v[sel, 1]]
+        w = v[sel, 2] - n
+        quads.append(sel)
+        pts.append(np.stack([a, b, _project(b, w, offsets), _project(a, w, offsets)], axis=1))
+    sel = np.flatnonzero(m == 2)
+    if sel.size:
+        a = tri.centers[v[sel, 0]]
+        w1, w2 = v[sel, 1] - n, v[sel, 2] - n
+        a1 = _project(a, w1, offsets)
+        quads.append(sel)
+        pts.append(np.stack([a, a1, _project(a1, w2, offsets), _project(a, w2, offsets)], axis=1))
+    if quads:
+        groups.append(("quad", np.concatenate(quads), np.concatenate(pts)))
+    return groups
+
+
 def pore_velocity(network, flux, inflow, wall_centroid):
     r"""Mean interstitial velocity of each pore [m/s], shape (n_pores, 3) (module Notes).
 

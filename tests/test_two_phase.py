@@ -240,6 +240,21 @@ def test_curve_files(network, tmp_path):
     assert pvd.endswith("phase.pvd")
     assert len(list((tmp_path / "vtk").glob("phase_*.vtu"))) == len(curve)
     assert isinstance(curve, CapillaryCurve)
+    # the menisci: one file per level, the interface throats of that level's phases
+    import meshio
+    with h5py.File(h5) as f:
+        counts = f["interface_count"][()]
+    assert counts.max() > 0
+    for level in range(len(curve)):
+        path = tmp_path / "vtk" / f"interfaces_{level:06d}.vtu"
+        assert path.exists()
+        if counts[level] == 0:
+            continue            # an empty grid (meshio does not read those back)
+        mesh = meshio.read(path)
+        throats = np.concatenate(mesh.cell_data["throat"])
+        assert sorted(throats.tolist()) == sorted(curve.interfaces(level).tolist())
+        assert throats.size == counts[level]
+    assert (tmp_path / "vtk" / "interfaces.pvd").exists()
 
 
 def test_msp_radius_vs_yade():
