@@ -1358,15 +1358,16 @@ class CapillaryCurve:
 
     def plot(self, path) -> str:
         """Draw :math:`P_c` against :math:`S_w` (drainage and imbibition) to a picture."""
-        import matplotlib
-
-        matplotlib.use("Agg", force=False)
-        import matplotlib.pyplot as plt
+        # a Figure with its own Agg canvas: no pyplot, the process's backend is left alone
+        from matplotlib.backends.backend_agg import FigureCanvasAgg
+        from matplotlib.figure import Figure
 
         from coupling.io.recorder import check_picture_path
 
         path = check_picture_path(path)
-        fig, ax = plt.subplots(figsize=(5, 4))
+        fig = Figure(figsize=(5, 4))
+        FigureCanvasAgg(fig)
+        ax = fig.subplots()
         for b, label in ((0, "drainage"), (1, "imbibition")):
             sel = self.branch == b
             if sel.any():
@@ -1381,7 +1382,6 @@ class CapillaryCurve:
 
         with atomic_write(path, keep_extension=True) as tmp:
             fig.savefig(tmp)
-        plt.close(fig)
         return path
 
     def write_vtk(self, folder) -> str:

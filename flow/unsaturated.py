@@ -538,19 +538,14 @@ class UnsaturatedFlowParticipant:
             self._update_forces()
 
     def _equilibrate(self):
-        """Bring the state to ``capillary_pressure`` along the current branch.
-
-        An imbibition is repeated at the same level until it refills no pore (with
-        trapping, one pass of :meth:`~flow.two_phase.TwoPhaseState.imbibe` can leave pores
-        that a second pass refills), so that re-equilibrating an unchanged network
-        changes nothing."""
+        """Bring the state to ``capillary_pressure`` along the current branch (one call of
+        :meth:`~flow.two_phase.TwoPhaseState.drain` or ``imbibe`` reaches the equilibrium
+        of a level, so re-equilibrating an unchanged network changes nothing)."""
         pc = self.capillary_pressure
         if self.branch == "drainage" and pc >= self.state.capillary_pressure:
             self.state.drain(pc)
         elif pc <= self.state.capillary_pressure:
-            for _ in range(self.state.network.n_pores + 1):
-                if self.state.imbibe(pc) == 0:
-                    break
+            self.state.imbibe(pc)
         else:
             self.state.drain(pc)
         self._revision += 1

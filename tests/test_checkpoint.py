@@ -47,7 +47,9 @@ def make_scene(material, seed=0):
     s.set_wall_velocity(ids[1], [-0.05, 0.0, 0.0])
     s.exchange.write("external_force", [1e-6, 0.0, 0.0])
     s.block([0], "xyz", velocity=[0.0, 0.01, 0.0])
-    s.dt = 0.4 * s.critical_dt()
+    # 0.4 of the critical step; a quarter for Hertz-Mindlin with dashpots, whose tangential
+    # dashpots are unstable near half the Rayleigh step (dem_core.laws.hertz_mindlin)
+    s.dt = (0.25 if material.law == "hertz_mindlin" else 0.4) * s.critical_dt()
     return s
 
 

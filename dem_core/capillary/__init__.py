@@ -65,7 +65,7 @@ class BridgeModel:
     contact_angle : float
         Contact angle :math:`\\theta` [rad].
     packed : ndarray of float64, 1-D
-        Everything :func:`bridge_lookup` needs (layout in :mod:`dem_core.capillary.lookup`).
+        Everything :func:`bridge_lookup` needs, dimensionless [-] (layout in :mod:`dem_core.capillary.lookup`).
     x_range : tuple of float
         ``(lo, hi)``: the x the model covers (inclusive), checked by :meth:`force`,
         not by the kernel.
@@ -82,16 +82,16 @@ class BridgeModel:
         Parameters
         ----------
         s : array_like
-            Separation :math:`s^*` (<= 0: touching).
+            Separation :math:`s^*` [-] (<= 0: touching).
         x : array_like
-            :math:`\\Delta p^*` or :math:`V^*` (see :attr:`mode`), within :attr:`x_range`.
+            :math:`\\Delta p^*` or :math:`V^*` [-] (see :attr:`mode`), within :attr:`x_range`.
         ratio : array_like
-            :math:`\\kappa = R_1/R_2` in [0, 1].
+            :math:`\\kappa = R_1/R_2` [-] in [0, 1].
 
         Returns
         -------
         f, y, s_rupture : ndarray
-            Force :math:`F^*`, the other variable (:math:`V^*` in suction mode,
+            Force :math:`F^*` [-], the other variable (:math:`V^*` in suction mode,
             :math:`\\Delta p^*` in volume mode) and the rupture separation :math:`s^*_c`;
             f and y are 0 where :math:`s^* \\ge s^*_c`.
 
@@ -146,14 +146,14 @@ def rupture_distance_lian(volume_star, contact_angle) -> float:
     Parameters
     ----------
     volume_star : float
-        :math:`V^* = V/R_1^3`, > 0.
+        :math:`V^* = V/R_1^3` [-], > 0.
     contact_angle : float
         :math:`\theta` [rad] in [0, pi/2).
 
     Returns
     -------
     float
-        :math:`s_c^* = (1 + \theta/2)\, V^{*1/3}` (in units of :math:`R_1`; the
+        :math:`s_c^* = (1 + \theta/2)\, V^{*1/3}` [-] (in units of :math:`R_1`; the
         dimensional :math:`s_c = (1 + \theta/2) V^{1/3}` depends on no radius).
 
     References

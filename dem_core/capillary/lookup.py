@@ -215,22 +215,22 @@ def bridge_lookup(packed, s, x, ratio):
     Parameters
     ----------
     packed : ndarray of float64, 1-D
-        A packed model (:attr:`BridgeModel.packed`, layout in the module docstring).
+        A packed model [-] (:attr:`BridgeModel.packed`, layout in the module docstring).
     s : float
-        Separation :math:`s^* = s/R_1` (gap between the surfaces over the smaller
+        Separation :math:`s^* = s/R_1` [-] (gap between the surfaces over the smaller
         radius); :math:`s^* \le 0` (touching) is evaluated at 0.
     x : float
-        :math:`\Delta p^* = P_c R_1/\gamma` (suction mode) or :math:`V^* = V/R_1^3`
+        :math:`\Delta p^* = P_c R_1/\gamma` (suction mode) or :math:`V^* = V/R_1^3` [-]
         (volume mode).
     ratio : float
-        :math:`\kappa = R_1/R_2` in [0, 1] (0: a sphere and a plane); clamped to [0, 1].
+        :math:`\kappa = R_1/R_2` [-] in [0, 1] (0: a sphere and a plane); clamped to [0, 1].
 
     Returns
     -------
     f : float
-        Attractive force :math:`F^* = F/(\gamma R_1) \ge 0`.
+        Attractive force :math:`F^* = F/(\gamma R_1) \ge 0` [-].
     y : float
-        The other variable: :math:`V^*` (suction mode) or :math:`\Delta p^*` (volume mode).
+        The other variable [-]: :math:`V^*` (suction mode) or :math:`\Delta p^*` (volume mode).
     s_rupture : float
         Rupture separation :math:`s^*_c` for this x and ratio: the bridge exists for
         :math:`s^* < s^*_c`; at :math:`s^* \ge s^*_c` the result is ``(0.0, 0.0, s_c)``.

@@ -124,9 +124,9 @@ def branch(theta: float, mode: str, kappa: float, x: float):
     Returns
     -------
     s_c : float
-        Rupture separation :math:`s^*_c`.
+        Rupture separation :math:`s^*_c` [-].
     rows : ndarray, shape (n, N_COLUMNS)
-        Bridges from touching bodies to the rupture (the last row, at the parabola's
+        Bridges [-] from touching bodies to the rupture (the last row, at the parabola's
         vertex, holds interpolated values), separation increasing.
 
     Raises

@@ -135,15 +135,15 @@ def bridge_profile(dp, beta1, theta, kappa, s_max):
     Parameters
     ----------
     dp : float
-        Suction :math:`\Delta p^*` (any sign).
+        Suction :math:`\Delta p^*` [-] (any sign).
     beta1 : float
         Filling angle on sphere 1 [rad], in (0, pi/2).
     theta : float
         Contact angle [rad], in [0, pi/2).
     kappa : float
-        :math:`R_1/R_2` in [0, 1].
+        :math:`R_1/R_2` [-] in [0, 1].
     s_max : float
-        Give up once the profile is further than this separation from sphere 1.
+        Give up once the profile is further than this separation [-] from sphere 1.
 
     Returns
     -------
@@ -420,9 +420,9 @@ def profile_to(dp, beta1, length, theta, kappa):
     ok : bool
         The profile stays off the axis and does not enter sphere 2 before its end.
     g : float
-        Contact-angle mismatch at the end (module docstring; 0 for a bridge).
+        Contact-angle mismatch [-] at the end (module docstring; 0 for a bridge).
     s, volume, force, force_end, beta2 : float
-        As :func:`bridge_profile`, for sphere 2 through the end point.
+        As :func:`bridge_profile` [-], for sphere 2 through the end point.
     """
     nan = math.nan
     r = math.sin(beta1)
@@ -550,11 +550,11 @@ def follow_branch(volume_mode, x, theta, kappa, beta0, dp0, length0, u_start, t_
     Parameters
     ----------
     u_start, t_start : ndarray, shape (3,)
-        Start point (the touching bridge: ``(ln beta0, dp0 beta0**2, 0)``) and direction
+        Start point [-] (the touching bridge: ``(ln beta0, dp0 beta0**2, 0)``) and direction
         (from touching bodies: ``(-1, 0, 0)``, towards smaller filling angles; along the
         touching bridges: ``(1, 0, 0)``).
     out : ndarray, shape (m, N_COLUMNS)
-        Filled with rows (:data:`BETA`, :data:`SUCTION`, ... :data:`T0`).
+        Filled with rows [-] (:data:`BETA`, :data:`SUCTION`, ... :data:`T0`).
 
     Returns
     -------
@@ -663,7 +663,7 @@ def touching_at_volume(v_target, theta, kappa, beta0, dp0, length0, u_guess):
     Returns
     -------
     beta, dp, length : float
-        The bridge (nan when Newton fails).
+        The bridge [-] (nan when Newton fails).
     """
     scale = beta0 * beta0
     u = u_guess.copy()
