@@ -916,29 +916,30 @@ def _invade(indptr, nbr, thr, throat_cost, pore_cost, source, sink, phase, invad
     size = 0
     seq = 0
     inv_scale = 1.0 / (TIE_TOLERANCE * scale)
+    # only entries this level can take go into the heap (the others would never be popped)
     for i in range(n):
         if source[i] and free[i]:
             c = pore_cost[i]
-            size = _heap_push(hq, hs, hp, hc, size, np.floor(c * inv_scale + 0.5), seq, i, c)
-            seq += 1
+            if c < level or (c == level and not strict):
+                size = _heap_push(hq, hs, hp, hc, size, np.floor(c * inv_scale + 0.5), seq, i,
+                                  c)
+                seq += 1
     for i in range(n):
         if active[i]:
             for m in range(indptr[i], indptr[i + 1]):
                 j = nbr[m]
                 if free[j]:
                     c = max(throat_cost[thr[m]], pore_cost[j])
-                    size = _heap_push(hq, hs, hp, hc, size, np.floor(c * inv_scale + 0.5),
-                                      seq, j, c)
-                    seq += 1
+                    if c < level or (c == level and not strict):
+                        size = _heap_push(hq, hs, hp, hc, size, np.floor(c * inv_scale + 0.5),
+                                          seq, j, c)
+                        seq += 1
     stack = np.empty(n, np.int64)
     run_max = -np.inf
     run_cost = -np.inf
     n_inv = 0
     while size > 0:
         c = hc[0]
-        if c > level or (strict and c >= level):
-            # the tie bin may hold a cheaper entry behind this one: look no further
-            break
         j = hp[0]
         qj = hq[0]
         size = _heap_pop(hq, hs, hp, hc, size)
@@ -971,9 +972,10 @@ def _invade(indptr, nbr, thr, throat_cost, pore_cost, source, sink, phase, invad
                     if size >= cap:
                         continue    # cannot happen: each pore sends its half-throats once
                     ck = max(throat_cost[thr[m]], pore_cost[k])
-                    size = _heap_push(hq, hs, hp, hc, size, np.floor(ck * inv_scale + 0.5),
-                                      seq, k, ck)
-                    seq += 1
+                    if ck < level or (ck == level and not strict):
+                        size = _heap_push(hq, hs, hp, hc, size, np.floor(ck * inv_scale + 0.5),
+                                          seq, k, ck)
+                        seq += 1
     if not trapping or n_inv == 0:
         return n_inv
     # reverse invasion order: was the defender's cluster joined to its reservoir?

@@ -274,10 +274,10 @@ def capillary_forces(network, phase, capillary_pressure, *, inlet="z_hi", outlet
 def _wall_forces(network, p, phase, f_in, f_out, pn, pw):
     """Force of the fluids on each box face [N], (6, 3) (:func:`capillary_forces`)."""
     wall_area = network.wall_area
-    wall = (wall_area * p[:, None]).sum(axis=0)[:, None] * FACE_NORMALS
+    wall = (p @ wall_area)[:, None] * FACE_NORMALS
     for face, p_res, other in ((f_in, pn, _WETTING), (f_out, pw, _NON_WETTING)):
-        on = phase == other
-        wall[face] -= ((p[on] - p_res) * wall_area[on, face]).sum() * FACE_NORMALS[face]
+        excess = np.where(phase == other, p - p_res, 0.0)
+        wall[face] -= float(excess @ wall_area[:, face]) * FACE_NORMALS[face]
     return wall
 
 
