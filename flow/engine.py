@@ -415,7 +415,72 @@ def _check_state(s, n_particles) -> None:
                          f"{s['counters']!r}, {s['bc']!r}")
 
 
-class FlowParticipant:
+class RetriangulationSchedule:
+    """When a pore-network participant re-triangulates, and its flow box (a mixin).
+
+    The participant holds the exchange fields ``position``, ``radius`` and
+    ``box_corner`` and the attributes ``network`` (None before the first
+    triangulation), ``retriangulate_every``, ``displacement_tolerance`` [m] and
+    ``n_triangulations``; its ``triangulate`` calls :meth:`_remember_packing` once
+    the new network is installed.
+    """
+
+    def _init_schedule(self):
+        self._steps_since = 0
+        self._reference_position = None
+        self._reference_radius = None
+        self._reference_box = None
+        self._box_changed = False
+
+    @property
+    def lo(self) -> np.ndarray:
+        """Lower box corner [m] (exchange ``box_corner[0]``)."""
+        return self.exchange.array("box_corner")[0]
+
+    @property
+    def hi(self) -> np.ndarray:
+        """Upper box corner [m] (exchange ``box_corner[1]``)."""
+        return self.exchange.array("box_corner")[1]
+
+    def set_box(self, lo, hi):
+        """Move the walls of the flow domain to ``[lo, hi]`` [m] (e.g. a moving DEM
+        box); the next :meth:`step` re-triangulates. Spheres must stay inside."""
+        lo = real_array(lo, "lo", finite=False).reshape(-1)
+        hi = real_array(hi, "hi", finite=False).reshape(-1)
+        if lo.shape != (3,) or hi.shape != (3,) or not np.all(np.isfinite(lo)) \
+                or not np.all(np.isfinite(hi)) or not np.all(lo < hi):
+            raise ValueError(f"box needs finite lo < hi with 3 components, got lo={lo}, hi={hi}")
+        self.exchange.set("box_corner", np.stack([lo, hi]))
+        self._box_changed = True
+
+    def needs_triangulation(self) -> bool:
+        """Whether the next :meth:`step` re-triangulates: no network yet, the box was
+        set, ``retriangulate_every`` steps since the last one, a radius changed, or a
+        sphere or a box corner moved more than ``displacement_tolerance`` [m]."""
+        if self.network is None or self._box_changed:
+            return True
+        if self.retriangulate_every is not None and self._steps_since >= self.retriangulate_every:
+            return True
+        if np.any(self.exchange.array("radius") != self._reference_radius):
+            return True
+        if self.displacement_tolerance == math.inf:
+            return False
+        x = self.exchange.array("position")
+        moved = np.sqrt(((x - self._reference_position) ** 2).sum(axis=1)).max()
+        box = np.abs(self.exchange.array("box_corner") - self._reference_box).max()
+        return bool(max(moved, box) > self.displacement_tolerance)
+
+    def _remember_packing(self, x, r):
+        """The packing ``x`` [m], ``r`` [m] and box the new network was built from."""
+        self._reference_position = x
+        self._reference_radius = r
+        self._reference_box = self.exchange.read("box_corner")
+        self._steps_since = 0
+        self._box_changed = False
+        self.n_triangulations += 1
+
+
+class FlowParticipant(RetriangulationSchedule):
     """Quasi-static PFV pressure and fluid forces for a coupled DEM.
 
     Parameters
@@ -544,37 +609,12 @@ class FlowParticipant:
         self.n_triangulations = 0
         self.n_solves = 0
         self._factorizations_before = 0
-        self._steps_since = 0
-        self._reference_position = None
-        self._reference_radius = None
-        self._reference_box = None
-        self._box_changed = False
+        self._init_schedule()
         self._volume_rate = None
         self._force_operator = None
         self._porosity_warned = False
 
-    def set_box(self, lo, hi):
-        """Move the walls of the flow domain to ``[lo, hi]`` [m] (e.g. a moving DEM
-        box); the next :meth:`step` re-triangulates. Spheres must stay inside."""
-        lo = real_array(lo, "lo", finite=False).reshape(-1)
-        hi = real_array(hi, "hi", finite=False).reshape(-1)
-        if lo.shape != (3,) or hi.shape != (3,) or not np.all(np.isfinite(lo)) \
-                or not np.all(np.isfinite(hi)) or not np.all(lo < hi):
-            raise ValueError(f"box needs finite lo < hi with 3 components, got lo={lo}, hi={hi}")
-        self.exchange.set("box_corner", np.stack([lo, hi]))
-        self._box_changed = True
-
     # -- boundary conditions (mirror flow.solver.StokesSolver) ---------------------------
-    @property
-    def lo(self) -> np.ndarray:
-        """Lower box corner [m] (exchange ``box_corner[0]``)."""
-        return self.exchange.array("box_corner")[0]
-
-    @property
-    def hi(self) -> np.ndarray:
-        """Upper box corner [m] (exchange ``box_corner[1]``)."""
-        return self.exchange.array("box_corner")[1]
-
     def set_face_pressure(self, face, pressure):
         """Impose ``pressure`` [Pa] on every pore touching ``face`` (name or 0..5)."""
         f = face_index(face)
@@ -620,21 +660,6 @@ class FlowParticipant:
         coupled consolidation is set by the window (see the coupling manager's substeps)."""
         return math.inf
 
-    def needs_triangulation(self) -> bool:
-        """Whether the next :meth:`step` re-triangulates (see the module docstring)."""
-        if self.network is None or self._box_changed:
-            return True
-        if self.retriangulate_every is not None and self._steps_since >= self.retriangulate_every:
-            return True
-        x = self.exchange.array("position")
-        if np.any(self.exchange.array("radius") != self._reference_radius):
-            return True
-        if self.displacement_tolerance == math.inf:
-            return False
-        moved = np.sqrt(((x - self._reference_position) ** 2).sum(axis=1)).max()
-        box = np.abs(self.exchange.array("box_corner") - self._reference_box).max()
-        return bool(max(moved, box) > self.displacement_tolerance)
-
     def triangulate(self):
         """Triangulate the current positions and radii; carry the pressure over."""
         x = self.exchange.read("position")
@@ -656,12 +681,7 @@ class FlowParticipant:
                 warnings.warn(f"{self.name}: at step {self.step_count}, {message}",
                               PackingWarning, stacklevel=3)
         self._install(network)
-        self._reference_position = x
-        self._reference_radius = r
-        self._reference_box = self.exchange.read("box_corner")
-        self._steps_since = 0
-        self._box_changed = False
-        self.n_triangulations += 1
+        self._remember_packing(x, r)
 
     def _install(self, network, pressure=None):
         old_net, old_p = self.network, self.pressure

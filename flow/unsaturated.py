@@ -118,9 +118,10 @@ import numpy as np
 from coupling.exchange import Exchange
 from coupling.field import Field
 
-from ._checks import real_array, real_number
-from .engine import _FIELDS as _PARTICLE_FIELDS, _check_box_corner, _check_radius, \
-    _float_copy, _require, _same_triangulation, _triangulation_of, _triangulation_tree
+from ._checks import real_number
+from .engine import _FIELDS as _PARTICLE_FIELDS, RetriangulationSchedule, _check_box_corner, \
+    _check_radius, _float_copy, _require, _same_triangulation, _triangulation_of, \
+    _triangulation_tree
 from .forces import _force_areas, facet_solid_areas
 from .network import PoreNetwork
 from .triangulation import (FACE_NORMALS, FACES, face_index, regular_triangulation,
@@ -390,7 +391,7 @@ def _check_flag(what, value):
     return bool(value)
 
 
-class UnsaturatedFlowParticipant:
+class UnsaturatedFlowParticipant(RetriangulationSchedule):
     r"""Quasi-static two-phase pore state and its forces on the spheres of a coupled DEM.
 
     The DEM writes the sphere centres and radii (and the box, when its walls move); the
@@ -503,12 +504,10 @@ class UnsaturatedFlowParticipant:
         self.n_triangulations = 0
         self.step_count = 0
         self.time = 0.0
-        self._steps_since = 0
+        self._init_schedule()
         self._revision = 0
         self._field_cache = {}
         self._wall_force = np.zeros((6, 3))
-        self._reference_position = self._reference_radius = self._reference_box = None
-        self._box_changed = False
         self._porosity_warned = False
         self._vtk_series = None
         counts = {"particles": centers.shape[0], "box": 2, "faces": 6, "network": 1,
@@ -587,43 +586,9 @@ class UnsaturatedFlowParticipant:
         return self._wall_force.copy()
 
     # -- protocol --------------------------------------------------------------------------
-    @property
-    def lo(self) -> np.ndarray:
-        """Lower box corner [m] (exchange ``box_corner[0]``)."""
-        return self.exchange.array("box_corner")[0]
-
-    @property
-    def hi(self) -> np.ndarray:
-        """Upper box corner [m] (exchange ``box_corner[1]``)."""
-        return self.exchange.array("box_corner")[1]
-
-    def set_box(self, lo, hi):
-        """Move the flow domain to ``[lo, hi]`` [m]; the next :meth:`step` re-triangulates."""
-        lo = real_array(lo, "lo").reshape(-1)
-        hi = real_array(hi, "hi").reshape(-1)
-        if lo.shape != (3,) or hi.shape != (3,) or not np.all(lo < hi):
-            raise ValueError(f"box needs lo < hi with 3 components, got lo={lo}, hi={hi}")
-        self.exchange.set("box_corner", np.stack([lo, hi]))
-        self._box_changed = True
-
     def max_dt(self) -> float:
         """No stability limit (``math.inf``): the state is quasi-static."""
         return math.inf
-
-    def needs_triangulation(self) -> bool:
-        """Whether the next :meth:`step` re-triangulates (class Notes)."""
-        if self.network is None or self._box_changed:
-            return True
-        if self.retriangulate_every is not None and self._steps_since >= self.retriangulate_every:
-            return True
-        if np.any(self.exchange.array("radius") != self._reference_radius):
-            return True
-        if self.displacement_tolerance == math.inf:
-            return False
-        x = self.exchange.array("position")
-        moved = np.sqrt(((x - self._reference_position) ** 2).sum(axis=1)).max()
-        box = np.abs(self.exchange.array("box_corner") - self._reference_box).max()
-        return bool(max(moved, box) > self.displacement_tolerance)
 
     def triangulate(self):
         """Triangulate the current packing, carry the phases over and re-equilibrate them
@@ -647,12 +612,7 @@ class UnsaturatedFlowParticipant:
         self.network_version += 1
         self._equilibrate()
         self._update_forces()
-        self._reference_position = x
-        self._reference_radius = r
-        self._reference_box = self.exchange.read("box_corner")
-        self._steps_since = 0
-        self._box_changed = False
-        self.n_triangulations += 1
+        self._remember_packing(x, r)
 
     def step(self, dt):
         """Re-triangulate if due (class Notes); ``fluid_force`` holds the forces of the
