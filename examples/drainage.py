@@ -9,20 +9,20 @@ section, every pore's imbibition threshold from its inscribed sphere
 air-entry value, the residual (trapped) water saturation with and without
 trapping, and the physics check: a simple cubic lattice of touching spheres,
 whose every throat is the square section of four spheres, drains entirely at
-that square's MSP entry pressure, solved here from its closed-form equation.
+that square's MSP entry pressure, the root of its force balance written out in
+:func:`multigrain.validation.unsaturated_cases.square_throat_entry_radius`.
 
 Writes ``results/drainage/curve.h5`` (the curve and the phase of every pore at every
 level), ``results/drainage/curve.png`` and ``results/drainage/vtk/phase.pvd`` (one
 ``.vtu`` per level: open it in ParaView and colour by ``phase``, 0 water, 1 air).
 """
-import math
 import os
 
 import numpy as np
-from scipy.optimize import brentq
 
 from dem_core.packing import random_cloud
 from flow import PoreNetwork, TwoPhaseState, drainage_curve
+from multigrain.validation.unsaturated_cases import square_throat_entry_radius
 
 SMOKE = os.environ.get("MULTIGRAIN_SMOKE") == "1"
 
@@ -38,27 +38,6 @@ LATTICE_R = 1e-3                       # [m]
 OUT = os.path.join("results", "drainage")
 
 
-def square_msp_radius(theta, radius):
-    """MSP meniscus radius of the square throat of four touching spheres [m]:
-    A_nw(r) = r (L_nw + L_ns cos theta) with the corner menisci centred at
-    d = sqrt(R^2 + r^2 + 2 R r cos theta) from both spheres (tests/test_two_phase.py)."""
-    def ac(x):
-        return math.acos(max(-1.0, min(1.0, x)))
-
-    def force(r):
-        d = math.sqrt(radius ** 2 + r * r + 2 * radius * r * math.cos(theta))
-        h = math.sqrt(d * d - radius ** 2)
-        eps = ac(radius / d)
-        delta = ac((radius ** 2 + d * d - r * r) / (2 * radius * d))
-        eta = ac((r * r + d * d - radius ** 2) / (2 * r * d))
-        beta, psi = eps - delta, math.pi - 2 * eps - 2 * eta
-        w = radius * h - radius * d * math.sin(delta) - radius ** 2 * beta - 0.5 * psi * r * r
-        return ((4 - math.pi) * radius ** 2 - 4 * w
-                - r * (4 * r * psi + 4 * radius * (math.pi / 2 - 2 * beta) * math.cos(theta)))
-
-    return brentq(force, 1e-6 * radius, (math.sqrt(2) - 1) * radius, xtol=1e-15)
-
-
 def lattice_check():
     """Drain a cubic lattice at 0.99 and 1.01 times the square's MSP entry pressure."""
     g = (np.arange(LATTICE_N) + 0.5) * 2 * LATTICE_R
@@ -66,7 +45,7 @@ def lattice_check():
     net = PoreNetwork.from_packing(c, np.full(len(c), LATTICE_R), (0, 0, 0),
                                    (2 * LATTICE_R * LATTICE_N,) * 3)
     state = TwoPhaseState(net, SURFACE_TENSION, CONTACT_ANGLE)
-    reference = SURFACE_TENSION / square_msp_radius(CONTACT_ANGLE, LATTICE_R)
+    reference = SURFACE_TENSION / square_throat_entry_radius(CONTACT_ANGLE, LATTICE_R)
     ours = state.entry_pressure[state.entry_pressure > 0]
     state.drain(0.99 * reference)
     before = state.saturation(boundary=False)
