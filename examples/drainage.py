@@ -50,12 +50,14 @@ def lattice_check():
     state.drain(0.99 * reference)
     before = state.saturation(boundary=False)
     state.drain(1.01 * reference)
-    after = state.saturation()
+    sample = ~net.boundary[:, state.outlet]           # the outlet layer is the water reservoir's
+    volume = net.void_volume[sample]
+    after = volume[state.phase[sample] == 0].sum() / volume.sum()
     print(f"check: {LATTICE_N}^3 cubic lattice of touching spheres (R = {LATTICE_R * 1e3:g} mm)")
     print(f"  MSP entry pressure of the square throat: reference {reference:.6g} Pa, ours "
           f"{ours.min():.6g}..{ours.max():.6g} Pa (error {abs(ours / reference - 1).max():.1e})")
-    print(f"  Sw of the interior pores at 0.99 Pe: {before:.4f} (expected 1); Sw at 1.01 Pe: "
-          f"{after:.4f} (expected 0)")
+    print(f"  Sw of the interior pores at 0.99 Pe: {before:.4f} (expected 1); Sw above the "
+          f"outlet layer at 1.01 Pe: {after:.4f} (expected 0)")
 
 
 def main():
