@@ -52,8 +52,8 @@ Limitations (checked): not in a :class:`~dem_core.cell.PeriodicScene`; energy
 tracking (``track_energy=True``) is refused (the capillary work is not one of
 the energy terms); bridges form with spheres and walls only (not facets);
 spheres added after :meth:`~CapillaryMixin.add_capillary` are dry.
-:meth:`Scene.stress` counts contact forces only; wall forces include the
-bridges to walls.
+:meth:`Scene.stress` counts the bridges between spheres with the contacts (the
+bridges to walls are in the wall forces).
 
 References
 ----------

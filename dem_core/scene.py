@@ -1304,13 +1304,16 @@ class Scene(ExtensionsMixin, CapillaryMixin):
         .. math:: \sigma = \frac1V\Big(\sum_c f^c \otimes l^c - \sum_p m_p v_p\otimes v_p\Big)
 
         with :math:`f^c` the force on ``i`` and :math:`l^c = x_j - x_i` the branch
-        vector of each sphere–sphere contact; ``V`` defaults to the volume of the
-        first box. Compression gives negative normal stresses (YADE's sign).
+        vector of each sphere–sphere contact and of each capillary bridge between
+        two spheres (its attractive force, along the branch: the capillary stress
+        of Scholtès et al. 2009, tension positive); ``V`` defaults to the volume of
+        the first box. Compression gives negative normal stresses (YADE's sign).
 
         References
         ----------
         .. [1] Love (1927), A Treatise on the Mathematical Theory of Elasticity.
         .. [2] Weber (1966), Bull. Liaison P. et Ch. 20:1.
+        .. [3] Scholtès, Chareyre, Nicot, Darve (2009), Int. J. Eng. Sci. 47:64.
         """
         if volume is None:
             lo, hi = self.box_bounds()
@@ -1320,6 +1323,12 @@ class Scene(ExtensionsMixin, CapillaryMixin):
         ps, cs = self.particles, self.contacts
         l = ps.position[cs.pair_j] - ps.position[cs.pair_i]
         s = np.einsum("ka,kb->ab", cs.pair_force, l)
+        if self._capillary_parameters:
+            b = self.capillary_bridges()
+            keep = ~b["wall"]
+            lb = ps.position[b["j"][keep]] - ps.position[b["i"][keep]]
+            f = b["force"][keep] / np.linalg.norm(lb, axis=1)
+            s += np.einsum("k,ka,kb->ab", f, lb, lb)
         if kinetic:
             s -= np.einsum("k,ka,kb->ab", ps.mass, ps.velocity, ps.velocity)
         return s / volume

@@ -299,3 +299,22 @@ def test_bridge_force_adds_to_any_contact_law(law):
     assert x0.tobytes() == x1.tobytes()
     np.testing.assert_allclose(f_wet[0] - fb[0] * n, f_dry[0], rtol=0, atol=1e-12 * np.abs(f_dry).max())
     np.testing.assert_allclose(f_wet[1] + fb[0] * n, f_dry[1], rtol=0, atol=1e-12 * np.abs(f_dry).max())
+
+
+def test_stress_counts_the_bridges():
+    """Love-Weber stress of two spheres held apart by a bridge and nothing else: the
+    bridge's attractive force F along the branch l gives sigma_xx = F |l| / V (tension
+    positive, Scholtès et al. 2009), the other components 0 (to round-off); a wall bridge
+    is in the wall force, not in the stress."""
+    s = pair(r2=R, gap=-1e-6 * R)
+    s.add_capillary(CapillaryParameters(GAMMA, THETA, model="willett", mode="volume",
+                                        liquid_volume=0.01 * R ** 3))
+    pull(s, 0.02, 200)                                      # apart now, the bridge holds
+    b = s.capillary_bridges()
+    x = s.particles.position
+    d = float(np.linalg.norm(x[1] - x[0]))
+    assert b["i"].size == 1 and d > 2 * R and s.contact_mask().sum() == 0
+    sigma = s.stress(volume=1.0, kinetic=False)
+    assert sigma[0, 0] == pytest.approx(float(b["force"][0]) * d, rel=1e-12)
+    assert sigma[0, 0] > 0.0
+    np.testing.assert_allclose(np.delete(sigma.ravel(), 0), 0.0, atol=1e-12 * sigma[0, 0])
