@@ -60,6 +60,7 @@ import numpy as np
 HERE = os.path.dirname(os.path.abspath(__file__))
 sys.path.insert(0, os.path.dirname(HERE))
 
+from _table import numeric_table                     # noqa: E402
 from coupling.io.atomic import atomic_write          # noqa: E402
 from dem_core.packing import random_cloud            # noqa: E402
 from flow import FlowParticipant, PoreNetwork, StokesSolver, regular_triangulation   # noqa: E402
@@ -168,15 +169,7 @@ def run(n, repeat, direct_limit, coupled_windows=20):
 def table(rows):
     cols = ["n_spheres", "n_pores", "triangulate", "geometry", "factorize", "solve", "resolve",
             "cg", "total_direct", "total_cg", "coupled_step", "coupled_flow", "coupled_step_1_thread", "peak_rss_gb"]
-    lines = ["  ".join(f"{c:>12}" for c in cols)]
-    for r in rows:
-        cells = []
-        for c in cols:
-            v = r.get(c)
-            cells.append(f"{'-':>12}" if v is None else
-                         f"{v:>12d}" if isinstance(v, int) else f"{v:>12.4f}")
-        lines.append("  ".join(cells))
-    return "\n".join(lines)
+    return numeric_table(rows, cols)
 
 
 def main(argv=None):

@@ -55,6 +55,7 @@ import numpy as np
 HERE = os.path.dirname(os.path.abspath(__file__))
 sys.path.insert(0, os.path.dirname(HERE))
 
+from _table import numeric_table                     # noqa: E402
 from coupling.io.atomic import atomic_write          # noqa: E402
 from dem_core.packing import random_cloud            # noqa: E402
 from flow import PoreNetwork, TwoPhaseState, regular_triangulation   # noqa: E402
@@ -124,15 +125,8 @@ COLUMNS = ["n_spheres", "n_throats", "triangulate", "geometry", "entry", "choose
 
 
 def table(rows):
-    lines = ["  ".join(f"{c:>18}" for c in COLUMNS)]
-    for r in rows:
-        cells = []
-        for c in COLUMNS:
-            v = r.get(c)
-            cells.append(f"{'-':>18}" if v is None else
-                         f"{v:>18d}" if isinstance(v, int) else f"{v:>18.4f}")
-        lines.append("  ".join(cells))
-    return "\n".join(lines)
+    """Text table of the frozen-packing rows [s]."""
+    return numeric_table(rows, COLUMNS, width=18)
 
 
 def main(argv=None):
@@ -289,12 +283,7 @@ COUPLED_COLUMNS = ("n_spheres", "n_pores", "n_interfaces", "unsaturated_step", "
 
 def coupled_table(rows):
     """Text table of :func:`coupled_run` rows (seconds; ratios unsaturated / transient)."""
-    width = {c: max(10, len(c)) for c in COUPLED_COLUMNS}
-    lines = ["  ".join(f"{c:>{width[c]}}" for c in COUPLED_COLUMNS)]
-    for r in rows:
-        lines.append("  ".join(f"{r[c]:>{width[c]}d}" if isinstance(r[c], int)
-                               else f"{r[c]:>{width[c]}.4g}" for c in COUPLED_COLUMNS))
-    return "\n".join(lines)
+    return numeric_table(rows, COUPLED_COLUMNS, width=10, digits=".4g")
 
 
 if __name__ == "__main__":
