@@ -1,4 +1,5 @@
-"""The linear-law fast path gives the trajectory of the generic contact kernel.
+"""The fast path (linear law, elastic Hertz-Mindlin) gives the trajectory of the generic
+contact kernel.
 
 Reference: the same run with the generic sphere–sphere kernel
 (:func:`dem_core.kernels.forces.sphere_sphere_forces` with ``fast_linear`` off,
@@ -28,11 +29,11 @@ RTOL = 1e-12
 N_STEPS = 100
 
 
-def _packing(two_materials: bool):
+def _packing(two_materials: bool, law: str = "linear"):
     """~630 spheres settled under gravity, a lid moving down onto them, random spins."""
     lo, hi = np.zeros(3), np.array([0.015, 0.015, 0.04])
     centers, radii = random_cloud(lo, hi, porosity=0.7, radius_range=(0.8e-3, 1.2e-3), seed=5)
-    soft = Material(young=1e6, poisson=0.3, density=2500.0, friction=0.4)
+    soft = Material(young=1e6, poisson=0.3, density=2500.0, friction=0.4, law=law)
     s = Scene(gravity=(0.0, 0.0, -9.81), damping=0.2)
     if two_materials:
         hard = Material(young=3e6, poisson=0.2, density=2000.0, friction=0.2, stiffness_ratio=0.5)
@@ -41,7 +42,7 @@ def _packing(two_materials: bool):
         s.add_spheres(centers[half:], radii[half:], hard)
     else:
         s.add_spheres(centers, radii, soft)
-    wall = Material(young=1e6, poisson=0.3, density=2500.0, friction=0.3)
+    wall = Material(young=1e6, poisson=0.3, density=2500.0, friction=0.3, law=law)
     ids = s.add_box(lo, hi, wall)
     s.parallel_threshold = 0
     dt = 0.5 * s.critical_dt()
@@ -72,10 +73,15 @@ def _gas():
     return s, dt
 
 
-@pytest.fixture(scope="module", params=["one_material", "two_materials", "gas"])
+@pytest.fixture(scope="module", params=["one_material", "two_materials", "gas", "hertz_elastic"])
 def packing(request):
     before = numba.get_num_threads()
-    scene = _gas() if request.param == "gas" else _packing(request.param == "two_materials")
+    if request.param == "gas":
+        scene = _gas()
+    elif request.param == "hertz_elastic":       # Hertz-Mindlin without dashpots
+        scene = _packing(False, law="hertz_mindlin")
+    else:
+        scene = _packing(request.param == "two_materials")
     numba.set_num_threads(before)
     return scene
 
@@ -124,17 +130,23 @@ def test_fast_path_matches_generic_kernel(packing, n_threads, restore_threads, m
         assert err <= RTOL, f"{name}: max |generic - fast| / max|generic| = {err:.3g}"
 
 
-def test_fast_path_only_for_plain_linear_scenes():
-    """Energy tracking, rolling resistance and other laws keep the generic kernel."""
+def test_fast_path_only_for_scenes_without_dashpots_rolling_or_energy():
+    """Energy tracking, rolling resistance, dashpots and laws without a block path keep the
+    generic kernel; the linear law and the elastic Hertz-Mindlin law take the fast path."""
     m = Material(young=1e6, poisson=0.3, density=2500.0, friction=0.4)
     s = Scene(track_energy=True)
     s.add_spheres(np.zeros((1, 3)), 1e-3, m)
     assert not s._fast_path(False, False)
     s = Scene()
     s.add_spheres(np.zeros((1, 3)), 1e-3, Material(young=1e6, poisson=0.3, density=2500.0, friction=0.4,
+                                                    law="hertz_mindlin", restitution=0.5))
+    s.rebuild()
+    assert not s._fast_path(False, s._has_dashpots())       # dashpots: the generic loop
+    s = Scene()
+    s.add_spheres(np.zeros((1, 3)), 1e-3, Material(young=1e6, poisson=0.3, density=2500.0, friction=0.4,
                                                     law="hertz_mindlin"))
     s.rebuild()
-    assert not s._fast_path(False, False)
+    assert s._fast_path(False, s._has_dashpots())            # elastic Hertz: the block path
     s = Scene()
     s.add_spheres(np.zeros((1, 3)), 1e-3, m)
     s.rebuild()

@@ -22,6 +22,10 @@ step (unstable: it chatters and gains energy), 1.4 at half with E = 10 MPa.
 
 Columns: ``E*, G*, gamma``.
 
+Without dashpots (restitution 1) the law runs on the vectorised block path of the
+force loop, as the linear law does (its dashpots return before reading ``m*``
+when ``gamma`` is 0); with dashpots the generic loop runs (predicted velocities).
+
 References
 ----------
 .. [1] Mindlin, R. D., Deresiewicz, H. (1953). J. Appl. Mech. 20, 327–344.
@@ -168,5 +172,5 @@ def elastic(row):
 LAW = register(ContactLaw(
     name="hertz_mindlin", columns=("e_star", "g_star", "gamma"), mix=mix, critical_dt=critical_dt,
     kernels=LawKernels(force, stiffness, dashpots), material_parameters=frozenset({"restitution"}),
-    dt_fraction=0.25, has_dashpots=has_dashpots, elastic=elastic,
+    dt_fraction=0.25, has_dashpots=has_dashpots, elastic=elastic, block=True,
     description="Mindlin & Deresiewicz (1953), Tsuji et al. (1992)"))
