@@ -60,28 +60,13 @@ import numpy as np
 HERE = os.path.dirname(os.path.abspath(__file__))
 sys.path.insert(0, os.path.dirname(HERE))
 
-from _table import numeric_table                     # noqa: E402
+from _common import clock, numeric_table, packing        # noqa: E402
 from coupling.io.atomic import atomic_write          # noqa: E402
-from dem_core.packing import random_cloud            # noqa: E402
 from flow import FlowParticipant, PoreNetwork, StokesSolver, regular_triangulation   # noqa: E402
 from flow.solver import cholmod_available                                 # noqa: E402
 
 DEFAULT_OUT = os.path.join(HERE, "results", "flow.json")
 SIZES = (1000, 10000, 100000)
-R0 = 1e-3
-
-
-def packing(n, seed=1):
-    side = (n * 4.0 / 3.0 * np.pi * R0 ** 3 / (1.0 - 0.7)) ** (1.0 / 3.0)
-    centers, radii = random_cloud((0, 0, 0), (side,) * 3, n=n, radius_range=(0.8 * R0, 1.2 * R0),
-                                  seed=seed)
-    return centers, radii, np.zeros(3), np.full(3, side)
-
-
-def clock(fn):
-    t = time.perf_counter()
-    out = fn()
-    return time.perf_counter() - t, out
 
 
 def coupled_step(centers, radii, lo, hi, n_windows):

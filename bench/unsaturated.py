@@ -55,31 +55,16 @@ import numpy as np
 HERE = os.path.dirname(os.path.abspath(__file__))
 sys.path.insert(0, os.path.dirname(HERE))
 
-from _table import numeric_table                     # noqa: E402
+from _common import clock, numeric_table, packing        # noqa: E402
 from coupling.io.atomic import atomic_write          # noqa: E402
-from dem_core.packing import random_cloud            # noqa: E402
 from flow import PoreNetwork, TwoPhaseState, regular_triangulation   # noqa: E402
 from flow.two_phase import _levels, entry_pressures, imbibition_pressures   # noqa: E402
 
 DEFAULT_OUT = os.path.join(HERE, "results", "unsaturated.json")
 SIZES = (10000,)
-R0 = 1e-3
 GAMMA = 0.072
 LEVELS = 50
 TARGET = 5.0
-
-
-def packing(n, seed=1):
-    side = (n * 4.0 / 3.0 * np.pi * R0 ** 3 / (1.0 - 0.7)) ** (1.0 / 3.0)
-    centers, radii = random_cloud((0, 0, 0), (side,) * 3, n=n, radius_range=(0.8 * R0, 1.2 * R0),
-                                  seed=seed)
-    return centers, radii, np.zeros(3), np.full(3, side)
-
-
-def clock(fn):
-    t = time.perf_counter()
-    out = fn()
-    return time.perf_counter() - t, out
 
 
 def run(n, repeat):
@@ -172,18 +157,6 @@ def main(argv=None):
 COUPLED_SIZES = (4000,)
 
 
-def coupled_packing(n, seed=1):
-    """Loose polydisperse cloud (r in [0.8, 1.2] mm, porosity 0.7) of ``n`` spheres in a cube,
-    as ``bench/flow.py`` (the coupled timings depend on the numbers of spheres and pores)."""
-    from dem_core.packing import random_cloud
-
-    r0 = 1e-3
-    side = (n * 4.0 / 3.0 * np.pi * r0 ** 3 / (1.0 - 0.7)) ** (1.0 / 3.0)
-    centers, radii = random_cloud((0, 0, 0), (side,) * 3, n=n, radius_range=(0.8 * r0, 1.2 * r0),
-                                  seed=seed)
-    return centers, radii, np.zeros(3), np.full(3, side)
-
-
 def _coupled_window(centers, radii, lo, hi, participant, n_windows):
     """Mean wall seconds per window (one DEM step + one step of ``participant``) after 20
     warm-up windows, split by participant; the participant's re-triangulation is off
@@ -229,7 +202,7 @@ def coupled_run(n, n_windows=50, repeat=3, seed=1):
     from flow import FlowParticipant, UnsaturatedFlowParticipant
     from flow.two_phase import TwoPhaseState
 
-    centers, radii, lo, hi = coupled_packing(n, seed)
+    centers, radii, lo, hi = packing(n, seed)
     gamma = 0.0728
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
