@@ -1,0 +1,362 @@
+r"""Iterative solve of the reduced pressure system: conjugate gradients preconditioned
+by an incomplete Cholesky factorisation.
+
+:func:`solve_iterative` solves :math:`\mathsf{L}_{uu} x = b` for the symmetric positive
+definite reduced Laplacian of :mod:`flow.solver` when its direct factor would not fit in
+memory. It needs about 40 bytes per stored entry of the lower triangle plus 7 vectors,
+against ~8 x 25-40 bytes per unknown of fill for a Cholesky factor at 1e5-1e6 spheres.
+
+Method
+------
+The matrix is reordered by reverse Cuthill-McKee (locality of the sweeps), its lower
+triangle is kept once (CSC, int64 indices) and serves both the symmetric product and the
+incomplete factor, which has the same pattern (IC(0), [1]_): for the M-matrix of a
+conductance Laplacian it exists [1]_; a pivot lost to rounding is retried with the
+diagonal shifted by :data:`SHIFTS` (Manteuffel's shifted IC). Conjugate gradients [2]_ run
+in one Numba kernel.
+
+Why IC(0): measured on the reduced Laplacians of ``bench/flow.py``'s packings
+(conductances spanning ~1e6 after clamping), one thread: to a residual of 1e-14,
+Jacobi CG took 1905 iterations at 1e4 spheres, IC(0)-CG 373 (1e4) and 737-844 (1e5);
+pyamg 5.4.1 smoothed aggregation (symmetric strength 0.02, energy-minimised
+prolongation, symmetric Gauss-Seidel, as a CG preconditioner) 48 (1e4) and 76 (1e5)
+iterations but 6 s setup and 0.43 s per iteration at 1e5: slower overall than IC(0)
+and an extra dependency, so it is not used. Modified IC (row sums kept) broke down or
+converged slower on these heterogeneous conductances.
+
+Stopping test
+-------------
+:math:`\sqrt{r^\mathsf{T} M^{-1} r} \le \mathrm{rtol}\,\sqrt{b^\mathsf{T} M^{-1} b}` (the
+preconditioned residual, free in PCG; less dominated by the highest conductances than
+:math:`\lVert r\rVert_2`).
+
+References
+----------
+.. [1] Meijerink, J. A. & van der Vorst, H. A. (1977). An iterative solution method for
+   linear systems of which the coefficient matrix is a symmetric M-matrix. Math. Comp.
+   31, 148-162.
+.. [2] Hestenes, M. R. & Stiefel, E. (1952). Methods of conjugate gradients for solving
+   linear systems. J. Res. Nat. Bur. Stand. 49, 409-436.
+"""
+
+from __future__ import annotations
+
+import logging
+import time
+
+import numpy as np
+import scipy.sparse as sp
+from scipy.sparse.csgraph import reverse_cuthill_mckee
+
+from coupling._jit import JIT, njit
+
+logger = logging.getLogger(__name__)
+
+#: diagonal shifts (relative) tried in turn when an IC(0) pivot is not positive
+SHIFTS = (0.0, 1e-3, 1e-2, 1e-1)
+
+
+@njit(**JIT)
+def ic0_factor(n, indptr, indices, lower, out):
+    """IC(0) of the matrix whose lower triangle is the CSC ``(indptr, indices, lower)``
+    (rows sorted, the diagonal first in each column): fills ``out`` (same pattern) with
+    the factor :math:`\\tilde L`, :math:`\\tilde L \\tilde L^T \\approx A`. Returns -1, or
+    the column whose pivot was not positive."""
+    diag = np.empty(n)
+    for p in range(indptr[n]):
+        out[p] = lower[p]
+    for j in range(n):
+        diag[j] = lower[indptr[j]]
+    for k in range(n):
+        dk = diag[k]
+        if not dk > 0.0:
+            return k
+        lkk = np.sqrt(dk)
+        start, end = indptr[k] + 1, indptr[k + 1]
+        out[indptr[k]] = lkk
+        for p in range(start, end):
+            out[p] /= lkk
+        for p in range(start, end):
+            j = indices[p]
+            ljk = out[p]
+            diag[j] -= ljk * ljk
+            q0, q1 = indptr[j] + 1, indptr[j + 1]
+            for pp in range(p + 1, end):         # rows i > j of column k: entry (i, j)
+                i = indices[pp]
+                lo, hi = q0, q1
+                while lo < hi:
+                    mid = (lo + hi) >> 1
+                    if indices[mid] < i:
+                        lo = mid + 1
+                    else:
+                        hi = mid
+                if lo < q1 and indices[lo] == i:
+                    out[lo] -= out[pp] * ljk
+                    q0 = lo + 1                  # rows ascend: search on from here
+    return -1
+
+
+@njit(**JIT)
+def _precondition(n, indptr, indices, factor, r, z):
+    """z = (L L^T)^{-1} r for the CSC lower factor L."""
+    for i in range(n):
+        z[i] = r[i]
+    for j in range(n):
+        s = indptr[j]
+        x = z[j] / factor[s]
+        z[j] = x
+        for p in range(s + 1, indptr[j + 1]):
+            z[indices[p]] -= factor[p] * x
+    for j in range(n - 1, -1, -1):
+        s = indptr[j]
+        acc = z[j]
+        for p in range(s + 1, indptr[j + 1]):
+            acc -= factor[p] * z[indices[p]]
+        z[j] = acc / factor[s]
+
+
+@njit(**JIT)
+def _symmetric_product(n, indptr, indices, lower, x, y):
+    """y = A x for A given by its lower triangle (CSC, diagonal first)."""
+    for i in range(n):
+        y[i] = 0.0
+    for j in range(n):
+        s = indptr[j]
+        xj = x[j]
+        acc = lower[s] * xj
+        for p in range(s + 1, indptr[j + 1]):
+            i = indices[p]
+            v = lower[p]
+            acc += v * x[i]
+            y[i] += v * xj
+        y[j] += acc
+
+
+@njit(**JIT)
+def pcg(n, indptr, indices, lower, factor, b, x, rtol, maxiter, out):
+    """Preconditioned conjugate gradients on A x = b, x holding the start (overwritten).
+
+    Stops when the preconditioned residual norm is at most ``rtol`` times that of ``b``.
+    Fills ``out[0]`` = iterations, ``out[1]`` = relative preconditioned residual,
+    ``out[2]`` = relative 2-norm residual; returns True when converged."""
+    r = np.empty(n)
+    z = np.empty(n)
+    p = np.empty(n)
+    q = np.empty(n)
+    _precondition(n, indptr, indices, factor, b, z)
+    bnorm = 0.0
+    bb = 0.0
+    for i in range(n):
+        bnorm += b[i] * z[i]
+        bb += b[i] * b[i]
+    _symmetric_product(n, indptr, indices, lower, x, q)
+    for i in range(n):
+        r[i] = b[i] - q[i]
+    _precondition(n, indptr, indices, factor, r, z)
+    rz = 0.0
+    for i in range(n):
+        rz += r[i] * z[i]
+        p[i] = z[i]
+    out[0] = 0.0
+    if bnorm <= 0.0:                            # b = 0: x = 0 is the solution
+        for i in range(n):
+            x[i] = 0.0
+        out[1] = 0.0
+        out[2] = 0.0
+        return True
+    target = rtol * rtol * bnorm
+    it = 0
+    converged = rz <= target
+    while not converged and it < maxiter:
+        _symmetric_product(n, indptr, indices, lower, p, q)
+        pq = 0.0
+        for i in range(n):
+            pq += p[i] * q[i]
+        if not pq > 0.0:                        # lost positive definiteness to rounding
+            break
+        alpha = rz / pq
+        for i in range(n):
+            x[i] += alpha * p[i]
+            r[i] -= alpha * q[i]
+        _precondition(n, indptr, indices, factor, r, z)
+        rz_new = 0.0
+        for i in range(n):
+            rz_new += r[i] * z[i]
+        it += 1
+        beta = rz_new / rz
+        rz = rz_new
+        for i in range(n):
+            p[i] = z[i] + beta * p[i]
+        converged = rz <= target
+    rr = 0.0
+    for i in range(n):
+        rr += r[i] * r[i]
+    out[0] = it
+    out[1] = np.sqrt(max(rz, 0.0) / bnorm)
+    out[2] = np.sqrt(rr / bb) if bb > 0.0 else 0.0
+    return converged
+
+
+class IncompleteCholesky:
+    """The reordered lower triangle of a matrix and its IC(0) factor.
+
+    Parameters
+    ----------
+    matrix : sparse matrix, shape (n, n)
+        Symmetric positive definite (only the lower triangle is read) [any unit].
+
+    Attributes
+    ----------
+    perm : ndarray of int64
+        Reverse Cuthill-McKee order: row ``k`` of the stored matrix is ``perm[k]``.
+    shift : float
+        Relative diagonal shift the factor needed (0 for an M-matrix in practice).
+    """
+
+    def __init__(self, matrix):
+        matrix = sp.csr_matrix(matrix)
+        n = matrix.shape[0]
+        self.n = n
+        self.perm = reverse_cuthill_mckee(matrix, symmetric_mode=True).astype(np.int64)
+        # the lower triangle of P A P^T in CSC = the upper triangle in CSR, transposed
+        inverse = np.empty(n, dtype=np.int64)
+        inverse[self.perm] = np.arange(n)
+        coo = matrix.tocoo()
+        rows, cols = inverse[coo.row], inverse[coo.col]
+        keep = rows >= cols
+        low = sp.csc_matrix((coo.data[keep], (rows[keep], cols[keep])), shape=(n, n))
+        del coo, rows, cols, keep
+        low.sum_duplicates()
+        low.sort_indices()
+        self.indptr = low.indptr.astype(np.int64)
+        self.indices = low.indices.astype(np.int64)
+        self.lower = np.ascontiguousarray(low.data, dtype=np.float64)
+        del low
+        if self.indptr[-1] and np.any(self.indices[self.indptr[:-1]] != np.arange(n)):
+            raise ValueError("matrix has a zero on its diagonal: not positive definite")
+        self.factor = np.empty_like(self.lower)
+        self.shift = None
+        for shift in SHIFTS:
+            diag_at = self.indptr[:-1]
+            work = self.lower.copy() if shift else self.lower
+            if shift:
+                work[diag_at] *= 1.0 + shift
+            if ic0_factor(n, self.indptr, self.indices, work, self.factor) < 0:
+                self.shift = shift
+                break
+        if self.shift is None:
+            raise ValueError("incomplete Cholesky failed with every diagonal shift "
+                             f"{SHIFTS}: the matrix is not positive definite")
+        if self.shift:
+            logger.info("IC(0) needed a relative diagonal shift of %g", self.shift)
+
+    def solve(self, rhs, x0=None, rtol=1e-12, maxiter=None):
+        """``(x, iterations, preconditioned residual, 2-norm residual, converged)``."""
+        n = self.n
+        b = np.ascontiguousarray(rhs, dtype=np.float64)[self.perm]
+        x = np.zeros(n) if x0 is None else np.ascontiguousarray(x0, dtype=np.float64)[self.perm]
+        out = np.zeros(3)
+        ok = pcg(n, self.indptr, self.indices, self.lower, self.factor, b, x, rtol,
+                 10 * n + 100 if maxiter is None else maxiter, out)
+        result = np.empty(n)
+        result[self.perm] = x
+        return result, int(out[0]), float(out[1]), float(out[2]), bool(ok)
+
+
+def solve_iterative(a_uu, rhs, *, position=None, x0=None, rtol=1e-12, maxiter=None, info=None):
+    r"""Solve :math:`\mathsf{L}_{uu} x = b` by IC(0)-preconditioned conjugate gradients.
+
+    Parameters
+    ----------
+    a_uu : sparse matrix, shape (n, n)
+        Symmetric positive definite matrix, e.g. the reduced Laplacian [m³/(Pa s)].
+    rhs : array_like, shape (n,)
+        Right-hand side [m³/s].
+    position : ndarray, shape (n, 3), optional
+        Accepted for the interface of :func:`flow.solver.factorize`; the ordering is
+        reverse Cuthill-McKee of the graph, which does not need it.
+    x0 : array_like, shape (n,), optional
+        Starting guess [Pa] (default 0).
+    rtol : float
+        Relative tolerance of the preconditioned residual (module docstring), > 0.
+        On the test packings 1e-12 gives pressures within 1e-10 (relative to the
+        largest) of the direct solve; at 1e4-1e5 spheres the 2-norm residual then is
+        about 1e-14.
+    maxiter : int, optional
+        Iteration limit (default 10 n + 100).
+    info : dict, optional
+        Filled with ``method`` ("ic-cg"), ``iterations``, ``setup_time`` and
+        ``solve_time`` [s], ``residual`` (relative preconditioned residual reached),
+        ``residual_2norm`` and ``shift``.
+
+    Returns
+    -------
+    ndarray, shape (n,)
+        The solution [Pa].
+
+    Raises
+    ------
+    ValueError
+        A matrix that is not square, a right-hand side or start of the wrong shape, a
+        bad ``rtol`` or ``maxiter``, a matrix not positive definite.
+    RuntimeError
+        No convergence within ``maxiter``: the message names the residual reached.
+    """
+    if not sp.issparse(a_uu) or a_uu.ndim != 2 or a_uu.shape[0] != a_uu.shape[1]:
+        raise ValueError(f"a_uu must be a square sparse matrix, got "
+                         f"{type(a_uu).__name__} of shape {getattr(a_uu, 'shape', None)}")
+    n = a_uu.shape[0]
+    rhs = _vector(rhs, "rhs", n)
+    if x0 is not None:
+        x0 = _vector(x0, "x0", n)
+    if isinstance(rtol, (bool, np.bool_)) or not isinstance(rtol, (int, float, np.integer,
+                                                                   np.floating)):
+        raise TypeError(f"rtol must be a real number, got {rtol!r}")
+    if not (np.isfinite(rtol) and 0.0 < rtol < 1.0):
+        raise ValueError(f"rtol must be in (0, 1), got {rtol!r}")
+    if maxiter is not None:
+        if isinstance(maxiter, (bool, np.bool_)) or not isinstance(maxiter, (int, np.integer)):
+            raise TypeError(f"maxiter must be an integer, got {maxiter!r}")
+        if maxiter < 1:
+            raise ValueError(f"maxiter must be >= 1, got {maxiter!r}")
+        maxiter = int(maxiter)
+    if position is not None:
+        position = np.asarray(position)
+        if position.shape != (n, 3):
+            raise ValueError(f"position must have shape ({n}, 3), got {position.shape}")
+    t0 = time.perf_counter()
+    if n == 0:
+        if info is not None:
+            info.update(method="ic-cg", iterations=0, setup_time=0.0, solve_time=0.0,
+                        residual=0.0, residual_2norm=0.0, shift=0.0)
+        return np.zeros(0)
+    ic = IncompleteCholesky(a_uu)
+    t1 = time.perf_counter()
+    x, iterations, residual, residual2, ok = ic.solve(rhs, x0, float(rtol), maxiter)
+    t2 = time.perf_counter()
+    if info is not None:
+        info.update(method="ic-cg", iterations=iterations, setup_time=t1 - t0,
+                    solve_time=t2 - t1, residual=residual, residual_2norm=residual2,
+                    shift=ic.shift)
+    logger.debug("IC-CG: n=%d, %d iterations, residual %.3g, setup %.3f s, solve %.3f s",
+                 n, iterations, residual, t1 - t0, t2 - t1)
+    if not ok:
+        raise RuntimeError(f"IC-preconditioned conjugate gradients did not converge: "
+                           f"relative residual {residual:.3e} after {iterations} iterations "
+                           f"(rtol {rtol:g}, maxiter "
+                           f"{10 * n + 100 if maxiter is None else maxiter})")
+    return x
+
+
+def _vector(values, name, n):
+    if isinstance(values, (str, bytes)):
+        raise TypeError(f"{name} must be an array of real numbers, got {values!r}")
+    arr = np.asarray(values)
+    if arr.dtype.kind not in "iuf":
+        raise TypeError(f"{name} must hold real numbers, got dtype {arr.dtype}")
+    if arr.shape != (n,):
+        raise ValueError(f"{name} must have shape ({n},), got {arr.shape}")
+    arr = arr.astype(np.float64)
+    if not np.all(np.isfinite(arr)):
+        raise ValueError(f"{name} must be finite, got {arr[~np.isfinite(arr)][0]!r}")
+    return arr
