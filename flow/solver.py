@@ -33,85 +33,11 @@ import scipy.sparse.linalg as spla
 
 from ._checks import index_array, real_array, real_number
 from .network import PoreNetwork, open_components
+from .ordering import column_counts, metis_available, metis_ordering, nested_dissection
 from .triangulation import FACES, face_index
 
 #: above this many unknowns ``method="auto"`` uses preconditioned CG
 DIRECT_LIMIT = 2_000_000
-
-
-def nested_dissection(adjacency, position, leaf_size=32):
-    r"""Geometric nested-dissection ordering of a sparse graph.
-
-    Parameters
-    ----------
-    adjacency : scipy.sparse.csr_matrix, shape (n, n)
-        Symmetric sparsity pattern (values ignored) [-].
-    position : ndarray, shape (n, 3)
-        A point per node [m] (pore centres).
-    leaf_size : int
-        Sets of at most this many nodes are not split further.
-
-    Returns
-    -------
-    ndarray of int64, shape (n,)
-        Permutation: eliminate ``perm[0]`` first.
-
-    Notes
-    -----
-    Recursive coordinate bisection at the median of the widest axis; the
-    nodes of one half adjacent to the other half (the smaller of the two such
-    sets) form the separator, numbered after both halves [1]_; the nodes of a
-    leaf are numbered along its widest axis. On 3-D pore networks it gives
-    several times less fill than SuperLU's minimum-degree orderings, and about
-    1.5 times the fill of METIS at a quarter of its ordering time.
-
-    References
-    ----------
-    .. [1] George, A. (1973). Nested dissection of a regular finite element
-       mesh. SIAM J. Numer. Anal. 10, 345-363.
-    """
-    adjacency = sp.csr_matrix(adjacency)
-    indptr, indices = adjacency.indptr, adjacency.indices
-    n = position.shape[0]
-    side = np.zeros(n, dtype=np.int8)
-    out = []
-    stack = [(np.arange(n), False)]
-    while stack:                                # explicit stack: post-order L, R, separator
-        nodes, done = stack.pop()
-        if done:
-            out.append(nodes)
-            continue
-        if nodes.size <= leaf_size:             # a leaf: along its widest axis
-            p = position[nodes]
-            out.append(nodes[np.argsort(p[:, int(np.argmax(np.ptp(p, axis=0)))], kind="stable")])
-            continue
-        p = position[nodes]
-        axis = int(np.argmax(p.max(axis=0) - p.min(axis=0)))
-        upper = p[:, axis] > np.median(p[:, axis])
-        low, high = nodes[~upper], nodes[upper]
-        if low.size == 0 or high.size == 0:
-            out.append(nodes)
-            continue
-        seps = []
-        for mine, theirs in ((low, high), (high, low)):
-            side[theirs] = 2
-            starts = indptr[mine]
-            count = indptr[mine + 1] - starts
-            rows = np.repeat(np.arange(mine.size), count)
-            offsets = np.arange(count.sum()) - np.repeat(np.cumsum(count) - count, count)
-            neighbour = indices[np.repeat(starts, count) + offsets]
-            hit = np.zeros(mine.size, dtype=bool)
-            hit[rows[side[neighbour] == 2]] = True
-            side[theirs] = 0
-            seps.append(hit)
-        if seps[0].sum() <= seps[1].sum():      # the smaller one-sided separator
-            low, high, hit = low, high, seps[0]
-        else:
-            low, high, hit = high, low, seps[1]
-        stack.append((low[hit], True))          # popped last: numbered last
-        stack.append((high, False))
-        stack.append((low[~hit], False))
-    return np.concatenate(out)
 
 
 THREADED_SOLVE_MAX_NNZ = 40_000_000
@@ -182,102 +108,413 @@ class _Outer(_Nested):
         self._limiter.restore_original_limits()
 
 
-#: direct solver of :func:`factorize`: "auto" (CHOLMOD if installed, else SuperLU),
-#: "cholmod" or "superlu"; tests switch it to check both paths agree
+BACKENDS = ("auto", "cvxopt", "cholmod", "superlu")
+"""Names of the direct solvers of :func:`factorize`."""
+
+ORDERINGS = ("auto", "metis", "geometric")
+"""Names of the fill-reducing orderings of :func:`factorize`."""
+
+#: direct solver of :func:`factorize` when none is given: one of :data:`BACKENDS`;
+#: tests switch it to check that every path gives the same pressures
 BACKEND = "auto"
 
+_PIP_PACKAGE = {"cvxopt": "cvxopt", "cholmod": "scikit-sparse"}
 
-def factorize(matrix, position=None, backend=None, ordering="metis"):
-    r"""Sparse factorisation of a symmetric positive definite matrix.
+AUTO_BACKENDS = ("cvxopt", "cholmod", "superlu")
+"""Preference of ``backend="auto"``: the first installed. Numeric factorisation of the
+pressure Laplacian of 10 000 spheres (60 348 unknowns, nested-dissection ordering, one
+thread): cvxopt's CHOLMOD (its wheel bundles CHOLMOD and OpenBLAS) 0.29 s, scikit-sparse
+with Debian's CHOLMOD and OpenBLAS 0.64 s (0.40 s on two BLAS threads), SciPy's SuperLU
+in symmetric mode 1.3 s."""
+
+AUTO_GEOMETRIC_MAX = 200_000
+"""``ordering="auto"`` with node positions: :func:`nested_dissection` up to this many
+unknowns, METIS above. Order + symbolic + numeric time with cvxopt on one thread:
+60 348 unknowns (10 000 spheres): geometric 0.10 + 0.08 + 0.29 s, METIS 0.45 + 0.06 +
+0.18 s; 626 343 unknowns (100 000 spheres): geometric 1.7 + 0.8 + 21 s, METIS 6.6 + 0.6
++ 9.3 s. Without positions ``"auto"`` is METIS when pymetis (or scikit-sparse) is
+installed, else the backend's own ordering (AMD in CHOLMOD, COLAMD in SuperLU)."""
+
+GEOMETRIC_LEAF = 128
+"""``leaf_size`` of the :func:`nested_dissection` ordering of the CHOLMOD backends."""
+
+
+def backend_available(name: str) -> bool:
+    """Whether the direct solver `name` of :data:`BACKENDS` can be used here."""
+    if name in ("auto", "superlu"):
+        return True
+    if name == "cvxopt":
+        try:
+            import cvxopt.cholmod  # noqa: F401
+        except ImportError:
+            return False
+        return True
+    if name == "cholmod":
+        return cholmod_available()
+    raise ValueError(f"backend must be one of {', '.join(map(repr, BACKENDS))}, got {name!r}")
+
+
+def _backend(backend):
+    """The backend to use for `backend` (None: :data:`BACKEND`); errors name the choices
+    and the pip package of a backend asked for but not installed."""
+    backend = BACKEND if backend is None else backend
+    if backend not in BACKENDS:
+        raise ValueError(f"backend must be one of {', '.join(map(repr, BACKENDS))}, "
+                         f"got {backend!r}")
+    if backend == "auto":
+        return next(b for b in AUTO_BACKENDS if backend_available(b))
+    if not backend_available(backend):
+        hint = (" (scikit-sparse builds against SuiteSparse: apt libsuitesparse-dev first)"
+                if backend == "cholmod" else "")
+        raise ValueError(f"backend {backend!r} needs {_PIP_PACKAGE[backend]} "
+                         f"(pip install {_PIP_PACKAGE[backend]}){hint}")
+    return backend
+
+
+def _ordering(ordering, n, position, backend):
+    """The ordering for `ordering` ("geometric", "metis", or None: the backend's own)."""
+    if ordering not in ORDERINGS:
+        raise ValueError(f"ordering must be one of {', '.join(map(repr, ORDERINGS))}, "
+                         f"got {ordering!r}")
+    if ordering == "geometric" and position is None:
+        raise ValueError("ordering 'geometric' needs the node positions")
+    metis = metis_available() or backend == "cholmod"
+    if ordering == "metis" and not metis:
+        raise ValueError("ordering 'metis' needs pymetis (pip install pymetis)")
+    if ordering == "auto":
+        if position is not None and (n <= AUTO_GEOMETRIC_MAX or not metis):
+            return "geometric"
+        return "metis" if metis else None
+    return ordering
+
+
+def _position_array(position, n):
+    if position is None:
+        return None
+    position = np.asarray(position, dtype=np.float64)
+    if position.shape != (n, 3):
+        raise ValueError(f"position must have shape ({n}, 3), got {position.shape}")
+    return position
+
+
+_ORDER_CACHE = [None]                    # (key, perm): the last ordering computed
+
+
+def _permutation(matrix, position, ordering, leaf_size):
+    """``(perm, seconds, cached)``: a "geometric" or "metis" ordering of the csr `matrix`
+    and the time it took; the last one is kept (``cached``: taken from there), so that
+    :func:`predict_factor_nnz` followed by :func:`factorize` of the same matrix orders
+    once."""
+    import hashlib
+    import time
+
+    digest = hashlib.blake2b(digest_size=16)
+    for part in (matrix.indptr, matrix.indices) + (() if ordering == "metis" else (position,)):
+        digest.update(np.ascontiguousarray(part).view(np.uint8))
+    key = (ordering, leaf_size, matrix.shape, digest.digest())
+    cached = _ORDER_CACHE[0]
+    if cached is not None and cached[0] == key:
+        return cached[1], cached[2], True
+    t0 = time.perf_counter()
+    if ordering == "metis":
+        perm = metis_ordering(matrix)
+    else:
+        perm = nested_dissection(matrix, position, leaf_size=leaf_size)
+    seconds = time.perf_counter() - t0
+    perm.setflags(write=False)
+    _ORDER_CACHE[0] = (key, perm, seconds)
+    return perm, seconds, False
+
+
+def predict_factor_nnz(matrix, position=None, ordering="auto") -> int:
+    r"""Entries of the Cholesky factor :math:`L` that :func:`factorize` would build.
+
+    Parameters
+    ----------
+    matrix : sparse matrix, shape (n, n)
+        Symmetric positive definite matrix (any unit).
+    position : ndarray, shape (n, 3), optional
+        Node positions [m], as for :func:`factorize`.
+    ordering : {"auto", "metis", "geometric"}
+        As for :func:`factorize` (with its default backend).
+
+    Returns
+    -------
+    int
+        Entries of :math:`L` (diagonal included) with that ordering, from a symbolic
+        analysis only (:func:`flow.ordering.column_counts`, 0.03 s for 60 000
+        unknowns beside the ordering itself; the ordering is kept for the next
+        :func:`factorize` of the same matrix). CHOLMOD's supernodal factor stores
+        about 10 % more (explicit zeros of the merged supernodes); 8 bytes each.
+    """
+    matrix = sp.csr_matrix(matrix)
+    n = matrix.shape[0]
+    position = _position_array(position, n)
+    chosen = _ordering(ordering, n, position, _backend(None))
+    if chosen is None:
+        raise ValueError("predict_factor_nnz needs the node positions or pymetis "
+                         "(pip install pymetis) for an ordering")
+    if chosen == "metis" and not metis_available():
+        raise ValueError("ordering 'metis' needs pymetis (pip install pymetis)")
+    perm, _, _ = _permutation(matrix, position, chosen, GEOMETRIC_LEAF)
+    return int(column_counts(matrix, perm).sum())
+
+
+def factorize(matrix, position=None, backend=None, ordering="auto", info=None):
+    r"""Sparse Cholesky factorisation of a symmetric positive definite matrix.
 
     Parameters
     ----------
     matrix : sparse matrix, shape (n, n)
         The matrix, in any unit (e.g. a conductance Laplacian [m³/(Pa s)]).
     position : ndarray, shape (n, 3), optional
-        Node positions [m] for a :func:`nested_dissection` ordering; without them
-        SuperLU uses its COLAMD ordering (much more fill in 3-D).
-    backend : {"auto", "cholmod", "superlu"}, optional
-        Default :data:`BACKEND`. ``"auto"`` takes CHOLMOD's supernodal Cholesky
-        (scikit-sparse, the solver of YADE's FlowEngine; about 2x faster to
-        factorise here) when it is installed, else SciPy's SuperLU in symmetric
-        mode, so a plain ``pip install`` works.
-    ordering : {"metis", "geometric"}
-        Fill-reducing ordering of the CHOLMOD path: METIS (the least fill, the
-        fastest re-solves; 0.35 s to order 60 000 pores) for a factor that is
-        reused many times (from its :data:`THREADED_SOLVE_AFTER`-th solve on,
-        re-solved on all Numba threads by :class:`~flow.trisolve.SupernodalSolve`
-        when there are several), or
-        :func:`nested_dissection` of ``position``
-        (0.1 s, about 1.5x the fill) for one or a few solves. SuperLU always
-        orders geometrically when ``position`` is given.
+        Node positions [m] for a :func:`nested_dissection` ordering.
+    backend : {"auto", "cvxopt", "cholmod", "superlu"}, optional
+        Default :data:`BACKEND`. ``"cvxopt"``: CHOLMOD's supernodal Cholesky as
+        bundled by the cvxopt wheel (a default dependency); ``"cholmod"``: CHOLMOD
+        through scikit-sparse (the solver of YADE's FlowEngine; optional, it builds
+        against a system SuiteSparse); ``"superlu"``: SciPy's SuperLU in symmetric
+        mode. ``"auto"`` takes the first installed of :data:`AUTO_BACKENDS`
+        (measured there).
+    ordering : {"auto", "metis", "geometric"}
+        Fill-reducing ordering: METIS (:func:`~flow.ordering.metis_ordering`, the
+        least fill and the fastest factorisation and re-solves, but 4x the ordering
+        time), for a factor that is reused many times (from its
+        :data:`THREADED_SOLVE_AFTER`-th solve on, re-solved on all Numba threads by
+        :class:`~flow.trisolve.SupernodalSolve` when there are several), or
+        :func:`nested_dissection` of ``position`` (cheap to compute, 1.7-2x the
+        flops of METIS); ``"auto"`` picks by size what is the fastest for one
+        solve, :data:`AUTO_GEOMETRIC_MAX`.
+    info : dict, optional
+        Filled with ``backend``, ``ordering`` (the ones used; ``ordering`` is
+        ``"amd"``/``"colamd"`` when the backend ordered), ``order_time`` (also when
+        the ordering was kept from :func:`predict_factor_nnz`: then ``order_cached``
+        is True),
+        ``symbolic_time``, ``numeric_time`` [s] (SuperLU: its whole factorisation in
+        ``numeric_time``), ``nnz_factor`` (entries of :math:`L`, symbolic count),
+        ``flops`` (:math:`\sum_j c_j^2` of the column counts of :math:`L`), ``n``.
 
     Returns
     -------
     callable
-        ``solve(b)`` for right-hand sides of shape (n,).
+        ``solve(b)`` for right-hand sides of shape (n,); with the CHOLMOD backends
+        and METIS it has ``solve.state`` (``"solves"`` so far, and the threaded copy)
+        for :class:`FactorRecord`.
     """
-    backend = BACKEND if backend is None else backend
-    if backend not in ("auto", "cholmod", "superlu"):
-        raise ValueError(f"backend must be 'auto', 'cholmod' or 'superlu', got {backend!r}")
-    if ordering not in ("metis", "geometric"):
-        raise ValueError(f"ordering must be 'metis' or 'geometric', got {ordering!r}")
-    if ordering == "geometric" and position is None:
-        raise ValueError("ordering 'geometric' needs the node positions")
-    if backend == "cholmod" and not cholmod_available():
-        raise ValueError("backend 'cholmod' needs scikit-sparse (apt libsuitesparse-dev, "
-                         "then pip install scikit-sparse)")
-    if backend == "cholmod" or (backend == "auto" and cholmod_available()):
-        from sksparse.cholmod import cholesky
-
-        if ordering == "metis":
-            factor = cholesky(sp.csc_matrix(matrix), ordering_method="metis")
-            state = dict(solves=0, threaded=None)
-
-            def solve_cholmod(b):
-                # the choice depends on the solve count only (restored by
-                # FactorRecord.resume_factor), so a restored run switches at the same solve
-                if state["solves"] >= THREADED_SOLVE_AFTER and _numba_threads() > 1:
-                    threaded = state["threaded"]
-                    if threaded is None:
-                        lower = factor.L()
-                        threaded = False
-                        if lower.nnz <= THREADED_SOLVE_MAX_NNZ:
-                            from .trisolve import SupernodalSolve
-
-                            threaded = SupernodalSolve(lower, factor.P())
-                        state["threaded"] = threaded
-                    if threaded is not False:
-                        state["solves"] += 1
-                        return threaded(b)
-                with single_blas_thread():
-                    x = factor(np.ascontiguousarray(b, dtype=np.float64))
-                state["solves"] += 1
-                return x
-            solve_cholmod.state = state      # solves so far, threaded copy (False: too large)
-            return solve_cholmod
-        matrix = sp.csr_matrix(matrix)
-        perm = nested_dissection(matrix, position, leaf_size=128)
-        factor = cholesky(sp.csc_matrix(matrix[perm][:, perm]), ordering_method="natural")
-
-        def solve_permuted(b):
-            x = np.empty_like(b, dtype=np.float64)
-            with single_blas_thread():
-                x[perm] = factor(np.ascontiguousarray(b[perm], dtype=np.float64))
-            return x
-        return solve_permuted
+    name = _backend(backend)
+    n = matrix.shape[0]
+    if matrix.shape != (n, n):
+        raise ValueError(f"matrix must be square, got shape {matrix.shape}")
+    position = _position_array(position, n)
+    chosen = _ordering(ordering, n, position, name)
     matrix = sp.csr_matrix(matrix)
+    perm, order_time, cached = None, 0.0, False
+    leaf = 32 if name == "superlu" else GEOMETRIC_LEAF
+    if chosen == "geometric" or (chosen == "metis" and metis_available()):
+        perm, order_time, cached = _permutation(matrix, position, chosen, leaf)
+    record = dict(backend=name, ordering=chosen, order_time=order_time,
+                  order_cached=cached, n=int(n))
+    if name == "cvxopt":
+        solve, final = _cvxopt_factor(matrix, perm, record)
+    elif name == "cholmod":
+        solve, final = _cholmod_factor(matrix, perm, record)
+    else:
+        solve, final = _superlu_factor(matrix, perm, record)
+    threaded = record.pop("_threaded", None)
+    if info is not None:
+        if record["ordering"] is None:
+            record["ordering"] = dict(cvxopt="amd", cholmod="amd", superlu="colamd")[name]
+        if final is not None:
+            counts = column_counts(matrix, final).astype(np.float64)
+            record["nnz_factor"] = int(counts.sum())
+            record["flops"] = float(np.dot(counts, counts))
+        info.update(record)
+    if chosen == "metis" and name != "superlu":
+        return _counted_solve(solve, threaded)
+    return solve
+
+
+def _counted_solve(direct, threaded_factor):
+    """``solve(b)`` counting its calls in ``solve.state``: `direct` (CHOLMOD's solve,
+    one BLAS thread) until the :data:`THREADED_SOLVE_AFTER`-th solve, then, with several
+    Numba threads, a :class:`~flow.trisolve.SupernodalSolve` of ``threaded_factor()``
+    (``(L, perm)``, or None when the backend cannot give it)."""
+    state = dict(solves=0, threaded=None)
+
+    def solve_cholmod(b):
+        # the choice depends on the solve count only (restored by
+        # FactorRecord.resume_factor), so a restored run switches at the same solve
+        threaded = state["threaded"]
+        if threaded is None and state["solves"] >= THREADED_SOLVE_AFTER \
+                and _numba_threads() > 1:
+            threaded = False
+            factor = threaded_factor()
+            if factor is not None:
+                from .trisolve import SupernodalSolve
+
+                threaded = SupernodalSolve(*factor)
+            state["threaded"] = threaded
+        if threaded:                          # cvxopt's own factor is gone once copied
+            state["solves"] += 1
+            return threaded(b)
+        with single_blas_thread():
+            x = direct(np.ascontiguousarray(b, dtype=np.float64))
+        state["solves"] += 1
+        return x
+    solve_cholmod.state = state               # solves so far, threaded copy (False: too large)
+    return solve_cholmod
+
+
+def _cvxopt_factor(matrix, perm, record):
+    """CHOLMOD (cvxopt's wheel) supernodal :math:`L L^T` of the csr `matrix` with `perm`
+    (None: CHOLMOD's AMD); returns ``(solve, final permutation)``."""
+    import time
+
+    import cvxopt
+    from cvxopt import cholmod
+
+    n = matrix.shape[0]
+    lower = sp.tril(matrix, format="csc")
+    lower.sort_indices()
+    a = cvxopt.spmatrix(cvxopt.matrix(np.asarray(lower.data, dtype=np.float64)),
+                        cvxopt.matrix(lower.indices.astype(np.int64)),
+                        cvxopt.matrix(np.repeat(np.arange(n, dtype=np.int64),
+                                                np.diff(lower.indptr))), (n, n))
+    saved = dict(cholmod.options)
+    # only the given ordering (by default CHOLMOD also tries AMD: 2.5x the symbolic time);
+    # supernodal LL'
+    cholmod.options.update(nmethods=1 if perm is not None else 0, supernodal=2,
+                           postorder=True)
+    try:
+        t0 = time.perf_counter()
+        factor = cholmod.symbolic(a, p=None if perm is None
+                                  else cvxopt.matrix(perm.astype(np.int32)))
+        t1 = time.perf_counter()
+        with _blas_threads(FACTOR_BLAS_THREADS):
+            cholmod.numeric(a, factor)
+        t2 = time.perf_counter()
+    except ArithmeticError as err:
+        raise ValueError(f"the matrix is not positive definite (CHOLMOD: {err})") from None
+    finally:
+        cholmod.options.clear()
+        cholmod.options.update(saved)
+    record.update(symbolic_time=t1 - t0, numeric_time=t2 - t1)
+    # the permutation CHOLMOD used (it post-orders the elimination tree): P applied to 0..n-1
+    final = cvxopt.matrix(np.arange(n, dtype=np.float64))
+    cholmod.solve(factor, final, sys=7)
+    final = np.rint(np.asarray(final).ravel()).astype(np.int64)
+
+    def solve(b):
+        x = cvxopt.matrix(np.asarray(b, dtype=np.float64))
+        cholmod.solve(factor, x)
+        return np.asarray(x).ravel()
+
+    def threaded():
+        # getfactor converts the factor in place: cvxopt's solve no longer works after
+        if column_counts(matrix, final).sum() > THREADED_SOLVE_MAX_NNZ:
+            return None
+        ccs = cholmod.getfactor(factor).CCS
+        lower_factor = sp.csc_matrix((np.asarray(ccs[2]).ravel(), np.asarray(ccs[1]).ravel(),
+                                      np.asarray(ccs[0]).ravel()), shape=(n, n))
+        return lower_factor, final
+    record["_threaded"] = threaded
+    return solve, final
+
+
+def _cholmod_factor(matrix, perm, record):
+    """CHOLMOD (scikit-sparse) of the csr `matrix`: with `perm` as a natural ordering of
+    the permuted matrix, else CHOLMOD's METIS (ordering "metis") or AMD."""
+    import time
+
+    from sksparse.cholmod import analyze
+
+    if perm is None:
+        method = "metis" if record["ordering"] == "metis" else "amd"
+        t0 = time.perf_counter()
+        a = sp.csc_matrix(matrix)
+        factor = analyze(a, ordering_method=method)
+        t1 = time.perf_counter()
+        record.update(order_time=t1 - t0)      # CHOLMOD orders inside its analysis
+        with _blas_threads(FACTOR_BLAS_THREADS):
+            factor.cholesky_inplace(a)
+        t2 = time.perf_counter()
+        record.update(symbolic_time=0.0, numeric_time=t2 - t1)
+        final = factor.P().astype(np.int64)
+        record["_threaded"] = lambda: _small(factor.L(), final)
+        if method == "metis":
+            return factor, final
+
+        def solve_amd(b):
+            with single_blas_thread():
+                return factor(np.ascontiguousarray(b, dtype=np.float64))
+        return solve_amd, final
+    t0 = time.perf_counter()
+    a = sp.csc_matrix(matrix[perm][:, perm])
+    factor = analyze(a, ordering_method="natural")
+    t1 = time.perf_counter()
+    with _blas_threads(FACTOR_BLAS_THREADS):
+        factor.cholesky_inplace(a)
+    t2 = time.perf_counter()
+    record.update(symbolic_time=t1 - t0, numeric_time=t2 - t1)
+    final = perm[factor.P()]
+    record["_threaded"] = lambda: _small(factor.L(), final)
+
+    def solve(b):
+        x = np.empty_like(b, dtype=np.float64)
+        x[perm] = factor(np.ascontiguousarray(b[perm], dtype=np.float64))
+        return x
+    if record["ordering"] != "metis":
+        def solve_one_thread(b):
+            with single_blas_thread():
+                return solve(b)
+        return solve_one_thread, final
+    return solve, final
+
+
+def _small(lower, perm):
+    """``(lower, perm)`` if the factor is small enough for a threaded copy, else None."""
+    return (lower, perm) if lower.nnz <= THREADED_SOLVE_MAX_NNZ else None
+
+
+def _superlu_factor(matrix, perm, record):
+    """SciPy's SuperLU in symmetric mode (diagonal pivots) of the csr `matrix`."""
+    import time
+
     options = dict(diag_pivot_thresh=0.0, options=dict(SymmetricMode=True))
-    if position is None:
-        return spla.splu(matrix.tocsc(), **options).solve
-    perm = nested_dissection(matrix, position)
+    record.update(symbolic_time=0.0)
+    t0 = time.perf_counter()
+    if perm is None:
+        lu = spla.splu(matrix.tocsc(), **options)
+        record.update(numeric_time=time.perf_counter() - t0)
+        lower = lu.L
+        counts = np.diff(lower.indptr).astype(np.float64)
+        record.update(nnz_factor=int(lower.nnz), flops=float(np.dot(counts, counts)))
+        return lu.solve, None
     lu = spla.splu(matrix[perm][:, perm].tocsc(), permc_spec="NATURAL", **options)
+    record.update(numeric_time=time.perf_counter() - t0)
 
     def solve(b):
         x = np.empty_like(b, dtype=np.float64)
         x[perm] = lu.solve(np.ascontiguousarray(b[perm], dtype=np.float64))
         return x
-    return solve
+    return solve, perm
+
+
+FACTOR_BLAS_THREADS = None
+"""BLAS threads of the numeric factorisations (None: the library's default). The
+OpenBLAS bundled with cvxopt is built single-threaded; Debian's (scikit-sparse) uses
+all cores: 0.64 s on one thread, 0.40 s on two for 60 348 unknowns."""
+
+
+def _blas_threads(count):
+    """Context holding the BLAS libraries at `count` threads (None: unchanged)."""
+    import contextlib
+
+    if count is None:
+        return contextlib.nullcontext()
+    from threadpoolctl import threadpool_limits
+
+    return threadpool_limits(limits=int(count), user_api="blas")
 
 
 def reduce_system(lap, fixed, fixed_values, source):
@@ -487,11 +724,16 @@ class StokesSolver(FactorRecord, BoundaryConditions):
         solution; ``"auto"``: direct up to :data:`DIRECT_LIMIT` unknowns.
     rtol : float
         Relative residual tolerance of CG.
-    ordering : {"geometric", "metis"}
-        Ordering of the CHOLMOD factor (:func:`factorize`): ``"geometric"``
-        (the default: cheapest for one or a few solves, e.g.
-        :func:`flow.permeability`) or ``"metis"`` (for a factor re-solved many
-        times, as the coupled :class:`~flow.engine.FlowParticipant` does).
+    ordering : {"auto", "geometric", "metis"}
+        Ordering of the factor (:func:`factorize`): ``"auto"`` (the default: the
+        cheapest for one or a few solves by size, e.g. :func:`flow.permeability`),
+        ``"geometric"`` or ``"metis"`` (for a factor re-solved many times, as the
+        coupled :class:`~flow.engine.FlowParticipant` does).
+
+    Attributes
+    ----------
+    factor_info : dict or None
+        The ``info`` of :func:`factorize` for the last factorisation (None before).
 
     Notes
     -----
@@ -504,11 +746,12 @@ class StokesSolver(FactorRecord, BoundaryConditions):
     the mask ``isolated``, get pressure 0 and receive no imposed flux.
     """
 
-    def __init__(self, network: PoreNetwork, method="auto", rtol=1e-12, ordering="geometric"):
+    def __init__(self, network: PoreNetwork, method="auto", rtol=1e-12, ordering="auto"):
         if method not in ("auto", "direct", "cg"):
             raise ValueError(f"method must be 'auto', 'direct' or 'cg', got {method!r}")
-        if ordering not in ("metis", "geometric"):
-            raise ValueError(f"ordering must be 'metis' or 'geometric', got {ordering!r}")
+        if ordering not in ORDERINGS:
+            raise ValueError(f"ordering must be one of {', '.join(map(repr, ORDERINGS))}, "
+                             f"got {ordering!r}")
         self.network = network
         self.method = method
         self.ordering = ordering
@@ -518,6 +761,7 @@ class StokesSolver(FactorRecord, BoundaryConditions):
         self.n_factorizations = 0
         self._factor_key = None
         self._factor = None
+        self.factor_info = None
         self._a_uu = None
         self._a_uk = None
         self.isolated = None
@@ -563,7 +807,10 @@ class StokesSolver(FactorRecord, BoundaryConditions):
             self._factor = None
         elif self._method(int(free.sum())) == "direct":
             centre = self.network.geometry["centre"][self.network.cells]
-            self._factor = factorize(self._a_uu, centre[free], ordering=self.ordering)
+            info = {}
+            self._factor = factorize(self._a_uu, centre[free], ordering=self.ordering,
+                                     info=info)
+            self.factor_info = info
             self.n_factorizations += 1
         else:
             self._factor = None

@@ -304,7 +304,7 @@ class TransientSolver(FactorRecord, BoundaryConditions):
         self._zero = np.zeros(self.network.n_pores)
         self._lifted = None                       # a_uk @ values[fixed], per Dirichlet values
         centre = self.network.geometry["centre"][self.network.cells]
-        self._factor = factorize(self._a_uu, centre[~fixed])
+        self._factor = factorize(self._a_uu, centre[~fixed], ordering="metis")
         self.n_factorizations += 1
         self._factor_key = key
         self._counted(key)
