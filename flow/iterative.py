@@ -50,7 +50,7 @@ from scipy.sparse.csgraph import reverse_cuthill_mckee
 
 from coupling._jit import JIT, njit
 
-logger = logging.getLogger(__name__)
+logger = logging.getLogger("flow")
 
 #: diagonal shifts (relative) tried in turn when an IC(0) pivot is not positive
 SHIFTS = (0.0, 1e-3, 1e-2, 1e-1)
@@ -250,17 +250,35 @@ class IncompleteCholesky:
         if self.shift:
             logger.info("IC(0) needed a relative diagonal shift of %g", self.shift)
 
-    def solve(self, rhs, x0=None, rtol=1e-12, maxiter=None):
-        """``(x, iterations, preconditioned residual, 2-norm residual, converged)``."""
+    def solve(self, rhs, x0=None, rtol=1e-12, maxiter=None, info=None):
+        """Conjugate gradients on the stored matrix preconditioned by its factor.
+
+        Arguments as :func:`solve_iterative` (checked there); ``info`` gets
+        ``iterations``, ``solve_time``, ``residual``, ``residual_2norm``. Raises
+        ``RuntimeError`` naming the residual reached when not converged."""
         n = self.n
+        limit = 10 * n + 100 if maxiter is None else int(maxiter)
+        t0 = time.perf_counter()
         b = np.ascontiguousarray(rhs, dtype=np.float64)[self.perm]
         x = np.zeros(n) if x0 is None else np.ascontiguousarray(x0, dtype=np.float64)[self.perm]
         out = np.zeros(3)
-        ok = pcg(n, self.indptr, self.indices, self.lower, self.factor, b, x, rtol,
-                 10 * n + 100 if maxiter is None else maxiter, out)
+        ok = pcg(n, self.indptr, self.indices, self.lower, self.factor, b, x, float(rtol),
+                 limit, out)
+        del b
         result = np.empty(n)
         result[self.perm] = x
-        return result, int(out[0]), float(out[1]), float(out[2]), bool(ok)
+        iterations, residual = int(out[0]), float(out[1])
+        seconds = time.perf_counter() - t0
+        if info is not None:
+            info.update(iterations=iterations, solve_time=seconds, residual=residual,
+                        residual_2norm=float(out[2]))
+        logger.debug("IC-CG: n=%d, %d iterations, residual %.3g, %.3f s",
+                     n, iterations, residual, seconds)
+        if not ok:
+            raise RuntimeError(f"IC-preconditioned conjugate gradients did not converge: "
+                               f"relative residual {residual:.3e} after {iterations} "
+                               f"iterations (rtol {rtol:g}, maxiter {limit})")
+        return result
 
 
 def solve_iterative(a_uu, rhs, *, position=None, x0=None, rtol=1e-12, maxiter=None, info=None):
@@ -278,10 +296,11 @@ def solve_iterative(a_uu, rhs, *, position=None, x0=None, rtol=1e-12, maxiter=No
     x0 : array_like, shape (n,), optional
         Starting guess [Pa] (default 0).
     rtol : float
-        Relative tolerance of the preconditioned residual (module docstring), > 0.
-        On the test packings 1e-12 gives pressures within 1e-10 (relative to the
-        largest) of the direct solve; at 1e4-1e5 spheres the 2-norm residual then is
-        about 1e-14.
+        Relative tolerance of the preconditioned residual (module docstring), in
+        (0, 1). Largest pressure difference to the direct solve, relative to the
+        largest pressure, on ``bench/flow.py``'s packings: rtol 1e-12 gives 1.6e-10
+        (1e4 spheres) and 2.2e-10 (1e5); 1e-13 gives 8.5e-12 and 2.8e-11 for 7 %
+        more iterations, hence the 1e-13 of :class:`~flow.solver.StokesSolver`.
     maxiter : int, optional
         Iteration limit (default 10 n + 100).
     info : dict, optional
@@ -331,21 +350,9 @@ def solve_iterative(a_uu, rhs, *, position=None, x0=None, rtol=1e-12, maxiter=No
                         residual=0.0, residual_2norm=0.0, shift=0.0)
         return np.zeros(0)
     ic = IncompleteCholesky(a_uu)
-    t1 = time.perf_counter()
-    x, iterations, residual, residual2, ok = ic.solve(rhs, x0, float(rtol), maxiter)
-    t2 = time.perf_counter()
     if info is not None:
-        info.update(method="ic-cg", iterations=iterations, setup_time=t1 - t0,
-                    solve_time=t2 - t1, residual=residual, residual_2norm=residual2,
-                    shift=ic.shift)
-    logger.debug("IC-CG: n=%d, %d iterations, residual %.3g, setup %.3f s, solve %.3f s",
-                 n, iterations, residual, t1 - t0, t2 - t1)
-    if not ok:
-        raise RuntimeError(f"IC-preconditioned conjugate gradients did not converge: "
-                           f"relative residual {residual:.3e} after {iterations} iterations "
-                           f"(rtol {rtol:g}, maxiter "
-                           f"{10 * n + 100 if maxiter is None else maxiter})")
-    return x
+        info.update(method="ic-cg", setup_time=time.perf_counter() - t0, shift=ic.shift)
+    return ic.solve(rhs, x0, float(rtol), maxiter, info)
 
 
 def _vector(values, name, n):

@@ -27,6 +27,9 @@ is the thin stateful layer the transient and coupled solvers will extend.
 
 from __future__ import annotations
 
+import logging
+import time
+
 import numpy as np
 import scipy.sparse as sp
 import scipy.sparse.linalg as spla
@@ -36,8 +39,66 @@ from .network import PoreNetwork, open_components
 from .ordering import column_counts, metis_available, metis_ordering, nested_dissection
 from .triangulation import FACES, face_index
 
-#: above this many unknowns ``method="auto"`` uses preconditioned CG
+logger = logging.getLogger("flow")
+
+#: above this many unknowns ``method="auto"`` uses preconditioned CG, whatever the memory
 DIRECT_LIMIT = 2_000_000
+
+
+def _available_memory() -> int:
+    """MemAvailable of ``/proc/meminfo`` [bytes]; elsewhere the physical memory, or 8 GiB."""
+    try:
+        with open("/proc/meminfo") as f:
+            for line in f:
+                if line.startswith("MemAvailable:"):
+                    return int(line.split()[1]) * 1024
+    except (OSError, ValueError, IndexError):
+        pass
+    try:
+        import os
+
+        return int(os.sysconf("SC_PAGE_SIZE") * os.sysconf("SC_PHYS_PAGES"))
+    except (ValueError, OSError, AttributeError):
+        return 8 << 30
+
+
+DIRECT_MEMORY_BUDGET = int(0.5 * _available_memory())
+"""Largest predicted memory of a direct factorisation [bytes] that ``method="auto"`` of
+:class:`StokesSolver` factorises; a larger one is solved by
+:func:`flow.iterative.solve_iterative`. Default half the memory available (Linux
+``MemAvailable``) when :mod:`flow.solver` is imported, leaving the other half to the
+network and the rest of the run; set it to change the switch."""
+
+FACTOR_MEMORY_OVERHEAD = 2.0
+"""Memory of a direct factorisation per predicted entry of :math:`L`, in units of
+8 bytes. Measured with cvxopt's CHOLMOD (supernodal, METIS and geometric orderings):
+the resident memory added by the factorisation is 13.7-16.3 bytes per entry of
+:math:`L` at 60 348 unknowns, and the whole solver setup at 626 343 unknowns (100 000
+spheres, 1.4e8 entries) adds 1.86 GB, 13.3 bytes per entry."""
+
+FILL_SCREEN = 1.0
+r"""Lower bound :math:`c` of the fill :math:`\mathrm{nnz}(L) \ge c\, n^{4/3}` used to skip
+the symbolic analysis of :func:`predict_factor_nnz` when even that bound is over
+:data:`DIRECT_MEMORY_BUDGET` (nested dissection in 3-D: :math:`O(n^{4/3})`). Measured on
+``bench/flow.py``'s packings: :math:`c` = 2.3 (METIS) and 3.6 (geometric) at 60 348
+unknowns, 2.8 and 4.2 at 626 343."""
+
+
+def direct_memory(matrix, position=None, ordering="auto"):
+    """``(bytes, nnz)``: predicted memory of :func:`factorize` of `matrix` (8 bytes x
+    :data:`FACTOR_MEMORY_OVERHEAD` per entry of :math:`L`) and the entries of :math:`L`
+    (from :func:`predict_factor_nnz`, or the :data:`FILL_SCREEN` bound when that alone
+    exceeds :data:`DIRECT_MEMORY_BUDGET`, or the dense count when even that fits)."""
+    n = matrix.shape[0]
+    per_entry = 8.0 * FACTOR_MEMORY_OVERHEAD
+    dense = n * (n + 1) // 2
+    if dense * per_entry <= DIRECT_MEMORY_BUDGET:
+        return dense * per_entry, dense
+    screen = int(FILL_SCREEN * float(n) ** (4.0 / 3.0))
+    if screen * per_entry > DIRECT_MEMORY_BUDGET:
+        return screen * per_entry, screen
+    nnz = predict_factor_nnz(matrix, position, ordering=ordering)
+    return nnz * per_entry, nnz
 
 
 THREADED_SOLVE_MAX_NNZ = 40_000_000
@@ -549,16 +610,13 @@ def reduce_system(lap, fixed, fixed_values, source):
 
 
 def solve_reduced(solve, a_uu, rhs, *, method="direct", x0=None, rtol=1e-12, maxiter=None):
-    """Solve :math:`\\mathsf{L}_{uu} x = b` with a factor ``solve`` or Jacobi-preconditioned CG."""
+    """Solve :math:`\\mathsf{L}_{uu} x = b` with a factor ``solve`` or, for ``method="cg"``,
+    :func:`flow.iterative.solve_iterative` (incomplete-Cholesky CG)."""
     if method == "direct":
         return solve(rhs)
-    diag = a_uu.diagonal()
-    precond = spla.LinearOperator(a_uu.shape, matvec=lambda v: v / diag, dtype=np.float64)
-    with single_blas_thread():
-        x, info = spla.cg(a_uu, rhs, x0=x0, rtol=rtol, atol=0.0, M=precond, maxiter=maxiter)
-    if info != 0:
-        raise RuntimeError(f"conjugate gradients did not converge (info={info})")
-    return x
+    from .iterative import solve_iterative
+
+    return solve_iterative(a_uu, rhs, x0=x0, rtol=rtol, maxiter=maxiter)
 
 
 class FactorRecord:
@@ -719,11 +777,18 @@ class StokesSolver(FactorRecord, BoundaryConditions):
     ----------
     network : PoreNetwork
     method : {"auto", "direct", "cg"}
-        ``"direct"``: SuperLU factor reused across solves; ``"cg"``: conjugate
-        gradients with a Jacobi preconditioner, warm-started from the last
-        solution; ``"auto"``: direct up to :data:`DIRECT_LIMIT` unknowns.
+        ``"direct"``: a factor (:func:`factorize`) reused across solves; ``"cg"``:
+        conjugate gradients preconditioned by an incomplete Cholesky factor
+        (:mod:`flow.iterative`, the preconditioner kept like a factor), warm-started
+        from the last solution; ``"auto"``: direct unless the predicted memory of the
+        factor (:func:`direct_memory`) exceeds :data:`DIRECT_MEMORY_BUDGET`, or there
+        are more than :data:`DIRECT_LIMIT` unknowns. ``factor_info["method"]`` says
+        which ran.
     rtol : float
-        Relative residual tolerance of CG.
+        Relative (preconditioned) residual tolerance of CG,
+        :func:`flow.iterative.solve_iterative`; the default 1e-13 keeps the pressures
+        within 1e-10 (relative to the largest) of the direct solve up to 1e5 spheres
+        (2.8e-11 there; 1e-12 gives 2.2e-10).
     ordering : {"auto", "geometric", "metis"}
         Ordering of the factor (:func:`factorize`): ``"auto"`` (the default: the
         cheapest for one or a few solves by size, e.g. :func:`flow.permeability`),
@@ -733,7 +798,10 @@ class StokesSolver(FactorRecord, BoundaryConditions):
     Attributes
     ----------
     factor_info : dict or None
-        The ``info`` of :func:`factorize` for the last factorisation (None before).
+        The ``info`` of :func:`factorize` for the last factorisation (None before), with
+        ``method`` "direct"; or, on the iterative path, ``method`` "cg",
+        ``preconditioner`` "ic0", ``setup_time`` [s], and after each solve that solve's
+        ``iterations``, ``solve_time`` [s], ``residual``.
 
     Notes
     -----
@@ -746,7 +814,7 @@ class StokesSolver(FactorRecord, BoundaryConditions):
     the mask ``isolated``, get pressure 0 and receive no imposed flux.
     """
 
-    def __init__(self, network: PoreNetwork, method="auto", rtol=1e-12, ordering="auto"):
+    def __init__(self, network: PoreNetwork, method="auto", rtol=1e-13, ordering="auto"):
         if method not in ("auto", "direct", "cg"):
             raise ValueError(f"method must be 'auto', 'direct' or 'cg', got {method!r}")
         if ordering not in ORDERINGS:
@@ -785,10 +853,20 @@ class StokesSolver(FactorRecord, BoundaryConditions):
         has[comp[fixed]] = True
         return ~has[comp]
 
-    def _method(self, n_free):
-        if self.method == "auto":
-            return "direct" if n_free <= DIRECT_LIMIT else "cg"
-        return self.method
+    def _method(self, n_free, position=None):
+        """"direct" or "cg" for the reduced matrix ``self._a_uu`` (``method="auto"``:
+        direct unless over :data:`DIRECT_LIMIT` unknowns or :func:`direct_memory` is
+        over :data:`DIRECT_MEMORY_BUDGET`)."""
+        if self.method != "auto":
+            return self.method
+        if n_free > DIRECT_LIMIT:
+            return "cg"
+        memory, nnz = direct_memory(self._a_uu, position, ordering=self.ordering)
+        choice = "direct" if memory <= DIRECT_MEMORY_BUDGET else "cg"
+        logger.info("%d unknowns: direct factor of ~%d entries needs ~%.3g GB, budget "
+                    "%.3g GB: %s", n_free, nnz, memory / 1e9, DIRECT_MEMORY_BUDGET / 1e9,
+                    choice)
+        return choice
 
     def factorize(self):
         """Assemble and factorise :math:`\\mathsf{L}_{uu}` for the current Dirichlet set.
@@ -803,17 +881,26 @@ class StokesSolver(FactorRecord, BoundaryConditions):
         free = ~fixed
         zeros = np.zeros(lap.shape[0])
         self._a_uu, _, self._a_uk = reduce_system(lap, fixed, zeros, zeros)
+        self._chosen = "direct"
         if not free.any():                      # every pore imposed: nothing to solve
             self._factor = None
-        elif self._method(int(free.sum())) == "direct":
-            centre = self.network.geometry["centre"][self.network.cells]
-            info = {}
-            self._factor = factorize(self._a_uu, centre[free], ordering=self.ordering,
-                                     info=info)
+        else:
+            centre = self.network.geometry["centre"][self.network.cells][free]
+            self._chosen = self._method(int(free.sum()), centre)
+            if self._chosen == "direct":
+                info = dict(method="direct")
+                self._factor = factorize(self._a_uu, centre, ordering=self.ordering,
+                                         info=info)
+            else:                               # the preconditioner, kept like a factor
+                from .iterative import IncompleteCholesky
+
+                t0 = time.perf_counter()
+                self._factor = IncompleteCholesky(self._a_uu)
+                info = dict(method="cg", preconditioner="ic0", n=int(free.sum()),
+                            setup_time=time.perf_counter() - t0, shift=self._factor.shift)
+                self._a_uu = None               # the preconditioner holds its own copy
             self.factor_info = info
             self.n_factorizations += 1
-        else:
-            self._factor = None
         self._factor_key = key
         self._counted(key)
 
@@ -852,12 +939,13 @@ class StokesSolver(FactorRecord, BoundaryConditions):
             source = source + np.where(fixed, 0.0, extra)
         free = ~fixed
         rhs = source[free] - self._a_uk @ values[fixed]
-        method = self._method(int(free.sum()))
         x0 = None if self.pressure is None else self.pressure[free]
         p = values.copy()
         if free.any():
-            p[free] = solve_reduced(self._factor, self._a_uu, rhs, method=method, x0=x0,
-                                    rtol=self.rtol)
+            if self._chosen == "direct":
+                p[free] = self._factor(rhs)
+            else:
+                p[free] = self._factor.solve(rhs, x0, self.rtol, info=self.factor_info)
         self.pressure = p
         self._fixed = fixed
         self._source_last = source
