@@ -232,8 +232,12 @@ class IncompleteCholesky:
         self.indices = low.indices.astype(np.int64)
         self.lower = np.ascontiguousarray(low.data, dtype=np.float64)
         del low
-        if self.indptr[-1] and np.any(self.indices[self.indptr[:-1]] != np.arange(n)):
-            raise ValueError("matrix has a zero on its diagonal: not positive definite")
+        first = self.indices[np.minimum(self.indptr[:-1], max(self.indptr[-1] - 1, 0))]
+        missing = (np.diff(self.indptr) == 0) | (first != np.arange(n))
+        if np.any(missing):
+            row = int(self.perm[np.argmax(missing)])
+            raise ValueError(f"matrix has a zero on its diagonal (row {row}): "
+                             "not positive definite")
         self.factor = np.empty_like(self.lower)
         self.shift = None
         for shift in SHIFTS:
@@ -365,5 +369,5 @@ def _vector(values, name, n):
         raise ValueError(f"{name} must have shape ({n},), got {arr.shape}")
     arr = arr.astype(np.float64)
     if not np.all(np.isfinite(arr)):
-        raise ValueError(f"{name} must be finite, got {arr[~np.isfinite(arr)][0]!r}")
+        raise ValueError(f"{name} must be finite, got {float(arr[~np.isfinite(arr)][0])!r}")
     return arr
