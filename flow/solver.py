@@ -41,9 +41,6 @@ from .triangulation import FACES, face_index
 
 logger = logging.getLogger("flow")
 
-#: above this many unknowns ``method="auto"`` uses preconditioned CG, whatever the memory
-DIRECT_LIMIT = 2_000_000
-
 
 def _available_memory() -> int:
     """MemAvailable of ``/proc/meminfo`` [bytes]; elsewhere the physical memory, or 8 GiB."""
@@ -781,9 +778,8 @@ class StokesSolver(FactorRecord, BoundaryConditions):
         conjugate gradients preconditioned by an incomplete Cholesky factor
         (:mod:`flow.iterative`, the preconditioner kept like a factor), warm-started
         from the last solution; ``"auto"``: direct unless the predicted memory of the
-        factor (:func:`direct_memory`) exceeds :data:`DIRECT_MEMORY_BUDGET`, or there
-        are more than :data:`DIRECT_LIMIT` unknowns. ``factor_info["method"]`` says
-        which ran.
+        factor (:func:`direct_memory`) exceeds :data:`DIRECT_MEMORY_BUDGET`.
+        ``factor_info["method"]`` says which ran.
     rtol : float
         Relative (preconditioned) residual tolerance of CG,
         :func:`flow.iterative.solve_iterative`; the default 1e-13 keeps the pressures
@@ -855,12 +851,9 @@ class StokesSolver(FactorRecord, BoundaryConditions):
 
     def _method(self, n_free, position=None):
         """"direct" or "cg" for the reduced matrix ``self._a_uu`` (``method="auto"``:
-        direct unless over :data:`DIRECT_LIMIT` unknowns or :func:`direct_memory` is
-        over :data:`DIRECT_MEMORY_BUDGET`)."""
+        direct unless :func:`direct_memory` is over :data:`DIRECT_MEMORY_BUDGET`)."""
         if self.method != "auto":
             return self.method
-        if n_free > DIRECT_LIMIT:
-            return "cg"
         memory, nnz = direct_memory(self._a_uu, position, ordering=self.ordering)
         choice = "direct" if memory <= DIRECT_MEMORY_BUDGET else "cg"
         logger.info("%d unknowns: direct factor of ~%d entries needs ~%.3g GB, budget "
