@@ -135,7 +135,7 @@ unknowns, METIS above. Order + symbolic + numeric time with cvxopt on one thread
 + 9.3 s. Without positions ``"auto"`` is METIS when pymetis (or scikit-sparse) is
 installed, else the backend's own ordering (AMD in CHOLMOD, COLAMD in SuperLU)."""
 
-GEOMETRIC_LEAF = 128
+GEOMETRIC_LEAF = 64
 """``leaf_size`` of the :func:`nested_dissection` ordering of the CHOLMOD backends."""
 
 
