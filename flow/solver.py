@@ -27,6 +27,8 @@ is the thin stateful layer the transient and coupled solvers will extend.
 
 from __future__ import annotations
 
+import os
+
 import numpy as np
 import scipy.sparse as sp
 import scipy.sparse.linalg as spla
@@ -114,9 +116,10 @@ BACKENDS = ("auto", "cvxopt", "cholmod", "superlu")
 ORDERINGS = ("auto", "metis", "geometric")
 """Names of the fill-reducing orderings of :func:`factorize`."""
 
-#: direct solver of :func:`factorize` when none is given: one of :data:`BACKENDS`;
-#: tests switch it to check that every path gives the same pressures
-BACKEND = "auto"
+#: direct solver of :func:`factorize` when none is given: one of :data:`BACKENDS`, from the
+#: environment variable ``MULTIGRAIN_FLOW_BACKEND`` if set (to run the flow tests with each
+#: backend); tests switch it to check that every path gives the same pressures
+BACKEND = os.environ.get("MULTIGRAIN_FLOW_BACKEND", "auto")
 
 _PIP_PACKAGE = {"cvxopt": "cvxopt", "cholmod": "scikit-sparse"}
 
@@ -136,7 +139,7 @@ unknowns, METIS above. Order + symbolic + numeric time with cvxopt on one thread
 installed, else the backend's own ordering (AMD in CHOLMOD, COLAMD in SuperLU)."""
 
 GEOMETRIC_LEAF = 64
-"""``leaf_size`` of the :func:`nested_dissection` ordering of the CHOLMOD backends."""
+"""``leaf_size`` of the :func:`nested_dissection` ordering of :func:`factorize`."""
 
 
 def backend_available(name: str) -> bool:
@@ -309,9 +312,8 @@ def factorize(matrix, position=None, backend=None, ordering="auto", info=None):
     chosen = _ordering(ordering, n, position, name)
     matrix = sp.csr_matrix(matrix)
     perm, order_time, cached = None, 0.0, False
-    leaf = 32 if name == "superlu" else GEOMETRIC_LEAF
     if chosen == "geometric" or (chosen == "metis" and metis_available()):
-        perm, order_time, cached = _permutation(matrix, position, chosen, leaf)
+        perm, order_time, cached = _permutation(matrix, position, chosen, GEOMETRIC_LEAF)
     record = dict(backend=name, ordering=chosen, order_time=order_time,
                   order_cached=cached, n=int(n))
     if name == "cvxopt":
@@ -330,23 +332,24 @@ def factorize(matrix, position=None, backend=None, ordering="auto", info=None):
             record["flops"] = float(np.dot(counts, counts))
         info.update(record)
     if chosen == "metis" and name != "superlu":
-        return _counted_solve(solve, threaded)
+        return _counted_solve(solve, threaded, consumes=name == "cvxopt")
     return solve
 
 
-def _counted_solve(direct, threaded_factor):
+def _counted_solve(direct, threaded_factor, consumes=False):
     """``solve(b)`` counting its calls in ``solve.state``: `direct` (CHOLMOD's solve,
     one BLAS thread) until the :data:`THREADED_SOLVE_AFTER`-th solve, then, with several
     Numba threads, a :class:`~flow.trisolve.SupernodalSolve` of ``threaded_factor()``
-    (``(L, perm)``, or None when the backend cannot give it)."""
+    (``(L, perm)``, or None when the factor is too large). ``consumes``: reading the
+    factor ends `direct` (cvxopt), so the copy then serves every solve."""
     state = dict(solves=0, threaded=None)
 
     def solve_cholmod(b):
         # the choice depends on the solve count only (restored by
         # FactorRecord.resume_factor), so a restored run switches at the same solve
         threaded = state["threaded"]
-        if threaded is None and state["solves"] >= THREADED_SOLVE_AFTER \
-                and _numba_threads() > 1:
+        several = _numba_threads() > 1
+        if threaded is None and state["solves"] >= THREADED_SOLVE_AFTER and several:
             threaded = False
             factor = threaded_factor()
             if factor is not None:
@@ -354,7 +357,7 @@ def _counted_solve(direct, threaded_factor):
 
                 threaded = SupernodalSolve(*factor)
             state["threaded"] = threaded
-        if threaded:                          # cvxopt's own factor is gone once copied
+        if threaded and (several or consumes):
             state["solves"] += 1
             return threaded(b)
         with single_blas_thread():
@@ -394,7 +397,8 @@ def _cvxopt_factor(matrix, perm, record):
             cholmod.numeric(a, factor)
         t2 = time.perf_counter()
     except ArithmeticError as err:
-        raise ValueError(f"the matrix is not positive definite (CHOLMOD: {err})") from None
+        raise ValueError("the matrix is not positive definite (CHOLMOD stopped at column "
+                         f"{err})") from None
     finally:
         cholmod.options.clear()
         cholmod.options.update(saved)

@@ -180,3 +180,106 @@ def test_nested_dissection_is_a_permutation():
     for leaf in (8, 32, 128):
         perm = nested_dissection(net.laplacian(), centre, leaf_size=leaf)
         assert np.array_equal(np.sort(perm), np.arange(net.n_pores))
+
+
+def _backend_installed(name):
+    from flow.solver import backend_available
+    return backend_available(name)
+
+
+@pytest.fixture(scope="module")
+def packing_system():
+    """Reduced pressure Laplacian of a 300-sphere packing (y drop), its pore centres,
+    its rhs and the plain SuperLU solution (its own COLAMD ordering)."""
+    import scipy.sparse.linalg as spla
+    net = random_network(n=300, seed=8)
+    solver = StokesSolver(net, method="direct")
+    solver.set_face_pressure("y_lo", 1.0)
+    solver.set_face_pressure("y_hi", 0.0)
+    solver.factorize()
+    fixed, values = solver._dirichlet()
+    a_uu = solver._a_uu
+    rhs = -(solver._a_uk @ values[fixed])
+    centre = net.geometry["centre"][net.cells][~fixed]
+    reference = spla.splu(a_uu.tocsc()).solve(rhs)
+    return a_uu, centre, rhs, reference
+
+
+@pytest.mark.parametrize("backend", ["cvxopt", "cholmod", "superlu"])
+@pytest.mark.parametrize("ordering", ["auto", "metis", "geometric"])
+def test_every_backend_and_ordering_gives_the_pressures_of_the_plain_direct_solve(
+        packing_system, backend, ordering):
+    """Each direct backend with each ordering solves the same SPD system as SciPy's
+    SuperLU with its own COLAMD ordering: pressures agree to 1e-10 relative (round-off
+    of a system of condition ~1e5; a permutation bug would be O(1)); the ``info`` dict
+    names what ran and counts the factor's entries."""
+    from flow.solver import factorize, predict_factor_nnz
+    if not _backend_installed(backend):
+        pytest.skip(f"backend {backend} is not installed")
+    a_uu, centre, rhs, reference = packing_system
+    info = {}
+    solve = factorize(a_uu, centre, backend=backend, ordering=ordering, info=info)
+    p = solve(rhs)
+    assert np.abs(p - reference).max() <= 1e-10 * np.abs(reference).max()
+    assert np.ptp(reference) > 0.5
+    assert info["backend"] == backend and info["n"] == a_uu.shape[0]
+    assert info["ordering"] == (ordering if ordering != "auto" else "geometric")
+    for key in ("order_time", "symbolic_time", "numeric_time"):
+        assert info[key] >= 0.0
+    assert info["nnz_factor"] == predict_factor_nnz(a_uu, centre, ordering=info["ordering"])
+    assert a_uu.shape[0] < info["nnz_factor"] <= info["flops"]
+
+
+def test_column_counts_are_those_of_a_dense_cholesky():
+    """Symbolic column counts (elimination tree + row subtrees) equal the nonzero
+    pattern of a dense Cholesky factor for random SPD patterns and orderings, exactly
+    (random values: no accidental cancellation)."""
+    import scipy.sparse as sp
+    from flow.ordering import column_counts
+    rng = np.random.default_rng(1)
+    for n, density in ((40, 0.05), (120, 0.02), (200, 0.01)):
+        a = sp.random(n, n, density=density, random_state=rng)
+        a = sp.csr_matrix(a + a.T + n * sp.eye(n))
+        perm = rng.permutation(n)
+        lower = np.linalg.cholesky(a[perm][:, perm].toarray())
+        np.testing.assert_array_equal(column_counts(a, perm), (lower != 0).sum(axis=0))
+
+
+def test_geometric_ordering_fill_is_close_to_metis():
+    """Nested dissection with vertex-cover separators on a 1 500-sphere packing: a
+    permutation whose factor costs less than 2.05x the flops of METIS' (measured 1.85x;
+    one-sided boundary separators: 2.26x; 1.3-1.4x at 1e4-1e5 spheres) and far less
+    than the natural order of the pores (245x), so broken separators fail."""
+    from flow.ordering import column_counts, metis_available, metis_ordering, nested_dissection
+    net = random_network(n=1500, seed=2)
+    lap = net.laplacian()
+    centre = net.geometry["centre"][net.cells]
+    flops = {}
+    for name in ("geometric", "natural", "metis"):
+        if name == "geometric":
+            perm = nested_dissection(lap, centre, leaf_size=64)
+            assert np.array_equal(np.sort(perm), np.arange(net.n_pores))
+        elif name == "natural":
+            perm = np.arange(net.n_pores)
+        else:
+            if not metis_available():
+                continue
+            perm = metis_ordering(lap)
+        c = column_counts(lap, perm).astype(float)
+        flops[name] = float(c @ c)
+    assert flops["geometric"] * 20 < flops["natural"]
+    if "metis" in flops:
+        assert flops["geometric"] < 2.05 * flops["metis"]
+
+
+def test_stokes_solver_reports_its_factorisation():
+    """``factor_info``: None before the first factorisation, then the ``info`` of
+    :func:`flow.solver.factorize` (the auto choices, and the entries of L)."""
+    solver = StokesSolver(random_network(n=200, seed=9), method="direct")
+    assert solver.factor_info is None
+    solver.set_face_pressure("x_lo", 1.0)
+    solver.set_face_pressure("x_hi", 0.0)
+    solver.solve()
+    info = solver.factor_info
+    assert info["ordering"] == "geometric" and info["n"] == int((~solver._fixed).sum())
+    assert info["nnz_factor"] >= info["n"]

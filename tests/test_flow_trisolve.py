@@ -159,3 +159,35 @@ def test_parallel_csr_is_bitwise_scipy_for_one_and_two_threads():
         op @ np.ones(299)
     with pytest.raises(TypeError, match="sparse"):
         ParallelCSR(np.eye(3))
+
+
+@pytest.mark.parametrize("backend", ["cvxopt", "cholmod"])
+def test_threaded_copy_of_each_cholmod_backend(backend):
+    """The factor L and the permutation CHOLMOD used (cvxopt: read from its factor,
+    whose own solve is gone once copied) give a :class:`SupernodalSolve` that agrees with
+    the backend's solve to 1e-9 relative from the (THREADED_SOLVE_AFTER + 1)-th solve on
+    (with several threads; with one the count only grows), and keeps solving after
+    dropping to one thread."""
+    from flow.solver import backend_available
+    if not backend_available(backend):
+        pytest.skip(f"backend {backend} is not installed")
+    a, pts = grid_laplacian(m=9, seed=4)
+    b = np.random.default_rng(5).standard_normal(a.shape[0])
+    fac = factorize(a, pts, backend=backend, ordering="metis")
+    threads = numba.get_num_threads()
+    try:
+        numba.set_num_threads(min(2, numba.config.NUMBA_NUM_THREADS))
+        first = fac(b)
+        for _ in range(THREADED_SOLVE_AFTER - 1):
+            fac(b)
+        after = fac(b)
+        numba.set_num_threads(1)
+        again = fac(b)
+    finally:
+        numba.set_num_threads(threads)
+    assert fac.state["solves"] == THREADED_SOLVE_AFTER + 2
+    if numba.config.NUMBA_NUM_THREADS > 1:
+        assert isinstance(fac.state["threaded"], SupernodalSolve)
+    ref = np.linalg.solve(a.toarray(), b)
+    for x in (first, after, again):
+        assert np.abs(x - ref).max() <= 1e-9 * np.abs(ref).max()
