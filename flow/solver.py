@@ -76,8 +76,8 @@ FILL_SCREEN = 1.0
 r"""Lower bound :math:`c` of the fill :math:`\mathrm{nnz}(L) \ge c\, n^{4/3}` used to skip
 the symbolic analysis of :func:`predict_factor_nnz` when even that bound is over
 :data:`DIRECT_MEMORY_BUDGET` (nested dissection in 3-D: :math:`O(n^{4/3})`). Measured on
-``bench/flow.py``'s packings: :math:`c` = 2.3 (METIS) and 3.6 (geometric) at 60 348
-unknowns, 2.8 and 4.2 at 626 343."""
+``bench/flow.py``'s packings with METIS (the least fill): :math:`c` = 2.3 at 60 348
+unknowns, 2.8 at 626 343."""
 
 
 def direct_memory(matrix, position=None, ordering="auto"):
