@@ -1,28 +1,47 @@
 r"""Iterative solve of the reduced pressure system: conjugate gradients preconditioned
-by an incomplete Cholesky factorisation.
+by an incomplete Cholesky factorisation and a coarse level of pore aggregates.
 
 :func:`solve_iterative` solves :math:`\mathsf{L}_{uu} x = b` for the symmetric positive
 definite reduced Laplacian of :mod:`flow.solver` when its direct factor would not fit in
-memory. It needs about 40 bytes per stored entry of the lower triangle plus 7 vectors,
-against ~8 x 25-40 bytes per unknown of fill for a Cholesky factor at 1e5-1e6 spheres.
+memory (:class:`~flow.solver.StokesSolver` ``method="auto"``). It stores the lower
+triangle once with two value arrays (24 bytes per entry) and a few vectors, against
+13-16 bytes per entry of a Cholesky factor with :math:`\sim 2.8\, n^{4/3}` entries
+(26 GB of factor for the 6.4e6 unknowns of 1e6 spheres).
 
 Method
 ------
-The matrix is reordered by reverse Cuthill-McKee (locality of the sweeps), its lower
-triangle is kept once (CSC, int64 indices) and serves both the symmetric product and the
-incomplete factor, which has the same pattern (IC(0), [1]_): for the M-matrix of a
-conductance Laplacian it exists [1]_; a pivot lost to rounding is retried with the
-diagonal shifted by :data:`SHIFTS` (Manteuffel's shifted IC). Conjugate gradients [2]_ run
-in one Numba kernel.
+:class:`Preconditioner`: the matrix is reordered by reverse Cuthill-McKee (locality of
+the sweeps); its lower triangle (CSC, int64 indices) serves both the symmetric product
+and the incomplete factor, which has the same pattern (IC(0), [1]_: for the M-matrix of
+a conductance Laplacian it exists; a pivot lost to rounding is retried with the diagonal
+shifted by :data:`SHIFTS`). With node positions a coarse level is added [3]_: the nodes
+are grouped into aggregates (cells of a grid over their bounding box, 16 nodes each or
+more, :func:`aggregate_size`), :math:`R` sums over an aggregate, and the Galerkin matrix
+:math:`A_c = R A R^\mathsf{T}` is factorised directly (:func:`flow.solver.factorize`);
+the preconditioner is the additive two-level
 
-Why IC(0): measured on the reduced Laplacians of ``bench/flow.py``'s packings
-(conductances spanning ~1e6 after clamping), one thread: to a residual of 1e-14,
-Jacobi CG took 1905 iterations at 1e4 spheres, IC(0)-CG 373 (1e4) and 737-844 (1e5);
+.. math:: M^{-1} r = (\tilde L \tilde L^\mathsf{T})^{-1} r + R^\mathsf{T} A_c^{-1} R r .
+
+IC(0) damps the local error; the piecewise-constant coarse space carries the smooth
+error that IC(0) leaves and whose share makes its iteration count grow with size.
+Conjugate gradients [2]_ run as a Python loop over Numba kernels.
+
+Measured on the reduced Laplacians of ``bench/flow.py``'s packings (conductances
+spanning ~1e6 after clamping), one thread, loaded machine (load 6-10 on 2 cores), to a
+preconditioned residual of 1e-13:
+
+=================  =================  ===================  ============================
+spheres (unknowns)  Jacobi CG          IC(0) CG             IC(0) + coarse CG
+=================  =================  ===================  ============================
+1e4 (60 348)       1905 it (1e-12)    396 it, 4.1 s        122 it (4 096 coarse), 2.2 s
+1e5 (626 343)      --                 868 it, 99 s         177 it (39 304), 16 + 39 s
+=================  =================  ===================  ============================
+
 pyamg 5.4.1 smoothed aggregation (symmetric strength 0.02, energy-minimised
-prolongation, symmetric Gauss-Seidel, as a CG preconditioner) 48 (1e4) and 76 (1e5)
-iterations but 6 s setup and 0.43 s per iteration at 1e5: slower overall than IC(0)
-and an extra dependency, so it is not used. Modified IC (row sums kept) broke down or
-converged slower on these heterogeneous conductances.
+prolongation, symmetric Gauss-Seidel, as a CG preconditioner) took 58 (1e4) and 76
+(1e5) iterations but 2x the time of IC(0) CG at 1e4 (same process) and 6 s setup and
+0.43 s per iteration at 1e5: not used (and not a dependency). Modified IC (row sums
+kept) broke down or converged slower on these heterogeneous conductances.
 
 Stopping test
 -------------
@@ -37,6 +56,8 @@ References
    31, 148-162.
 .. [2] Hestenes, M. R. & Stiefel, E. (1952). Methods of conjugate gradients for solving
    linear systems. J. Res. Nat. Bur. Stand. 49, 409-436.
+.. [3] Nicolaides, R. A. (1987). Deflation of conjugate gradients with applications to
+   boundary value problems. SIAM J. Numer. Anal. 24, 355-365.
 """
 
 from __future__ import annotations
@@ -54,6 +75,18 @@ logger = logging.getLogger("flow")
 
 #: diagonal shifts (relative) tried in turn when an IC(0) pivot is not positive
 SHIFTS = (0.0, 1e-3, 1e-2, 1e-1)
+
+#: fewest unknowns for which a coarse level is built (given node positions)
+COARSE_MIN_UNKNOWNS = 2000
+
+#: most coarse unknowns: the aggregates grow beyond 16 nodes above 16 x this many
+COARSE_MAX_UNKNOWNS = 100_000
+
+
+def aggregate_size(n):
+    """Target nodes per aggregate of the coarse level for `n` unknowns: 16, or more so
+    that there are at most :data:`COARSE_MAX_UNKNOWNS` aggregates."""
+    return max(16, -(-n // COARSE_MAX_UNKNOWNS))
 
 
 @njit(**JIT)
@@ -133,77 +166,46 @@ def _symmetric_product(n, indptr, indices, lower, x, y):
 
 
 @njit(**JIT)
-def pcg(n, indptr, indices, lower, factor, b, x, rtol, maxiter, out):
-    """Preconditioned conjugate gradients on A x = b, x holding the start (overwritten).
-
-    Stops when the preconditioned residual norm is at most ``rtol`` times that of ``b``.
-    Fills ``out[0]`` = iterations, ``out[1]`` = relative preconditioned residual,
-    ``out[2]`` = relative 2-norm residual; returns True when converged."""
-    r = np.empty(n)
-    z = np.empty(n)
-    p = np.empty(n)
-    q = np.empty(n)
-    _precondition(n, indptr, indices, factor, b, z)
-    bnorm = 0.0
-    bb = 0.0
-    for i in range(n):
-        bnorm += b[i] * z[i]
-        bb += b[i] * b[i]
-    _symmetric_product(n, indptr, indices, lower, x, q)
-    for i in range(n):
-        r[i] = b[i] - q[i]
-    _precondition(n, indptr, indices, factor, r, z)
-    rz = 0.0
-    for i in range(n):
-        rz += r[i] * z[i]
-        p[i] = z[i]
-    out[0] = 0.0
-    if bnorm <= 0.0:                            # b = 0: x = 0 is the solution
-        for i in range(n):
-            x[i] = 0.0
-        out[1] = 0.0
-        out[2] = 0.0
-        return True
-    target = rtol * rtol * bnorm
-    it = 0
-    converged = rz <= target
-    while not converged and it < maxiter:
-        _symmetric_product(n, indptr, indices, lower, p, q)
-        pq = 0.0
-        for i in range(n):
-            pq += p[i] * q[i]
-        if not pq > 0.0:                        # lost positive definiteness to rounding
-            break
-        alpha = rz / pq
-        for i in range(n):
-            x[i] += alpha * p[i]
-            r[i] -= alpha * q[i]
-        _precondition(n, indptr, indices, factor, r, z)
-        rz_new = 0.0
-        for i in range(n):
-            rz_new += r[i] * z[i]
-        it += 1
-        beta = rz_new / rz
-        rz = rz_new
-        for i in range(n):
-            p[i] = z[i] + beta * p[i]
-        converged = rz <= target
-    rr = 0.0
-    for i in range(n):
-        rr += r[i] * r[i]
-    out[0] = it
-    out[1] = np.sqrt(max(rz, 0.0) / bnorm)
-    out[2] = np.sqrt(rr / bb) if bb > 0.0 else 0.0
-    return converged
+def _dot(u, v):
+    acc = 0.0
+    for i in range(u.size):
+        acc += u[i] * v[i]
+    return acc
 
 
-class IncompleteCholesky:
-    """The reordered lower triangle of a matrix and its IC(0) factor.
+@njit(**JIT)
+def _step(alpha, p, q, x, r):
+    """x += alpha p; r -= alpha q."""
+    for i in range(x.size):
+        x[i] += alpha * p[i]
+        r[i] -= alpha * q[i]
+
+
+@njit(**JIT)
+def _direction(beta, z, p):
+    """p = z + beta p."""
+    for i in range(p.size):
+        p[i] = z[i] + beta * p[i]
+
+
+@njit(**JIT)
+def _add_gathered(values, index, z):
+    """z += values[index]."""
+    for i in range(z.size):
+        z[i] += values[index[i]]
+
+
+class Preconditioner:
+    """The reordered lower triangle of a matrix, its IC(0) factor and, with node
+    positions, the coarse level (module docstring); :meth:`solve` runs CG with them.
 
     Parameters
     ----------
     matrix : sparse matrix, shape (n, n)
         Symmetric positive definite (only the lower triangle is read) [any unit].
+    position : ndarray, shape (n, 3), optional
+        Node positions [m]; a coarse level is built from :data:`COARSE_MIN_UNKNOWNS`
+        unknowns on.
 
     Attributes
     ----------
@@ -211,9 +213,13 @@ class IncompleteCholesky:
         Reverse Cuthill-McKee order: row ``k`` of the stored matrix is ``perm[k]``.
     shift : float
         Relative diagonal shift the factor needed (0 for an M-matrix in practice).
+    aggregate : ndarray of int64 or None
+        Aggregate of each stored row (None without a coarse level).
+    n_coarse : int
+        Aggregates (0 without a coarse level).
     """
 
-    def __init__(self, matrix):
+    def __init__(self, matrix, position=None):
         matrix = sp.csr_matrix(matrix)
         n = matrix.shape[0]
         self.n = n
@@ -253,6 +259,89 @@ class IncompleteCholesky:
                              f"{SHIFTS}: the matrix is not positive definite")
         if self.shift:
             logger.info("IC(0) needed a relative diagonal shift of %g", self.shift)
+        self.aggregate = None
+        self.n_coarse = 0
+        self._coarse = None
+        if position is not None and n >= COARSE_MIN_UNKNOWNS:
+            self._coarse_level(np.asarray(position, dtype=np.float64)[self.perm])
+
+    def _coarse_level(self, position):
+        """Aggregates (cells of a grid over the bounding box of `position`, about
+        :func:`aggregate_size` nodes each) and the factor of the Galerkin coarse matrix
+        :math:`R A R^T` (:func:`flow.solver.factorize`)."""
+        from .solver import factorize
+
+        n = self.n
+        size = aggregate_size(n)
+        k = max(1, int(round((n / size) ** (1.0 / 3.0))))
+        lo, span = position.min(axis=0), np.ptp(position, axis=0)
+        span[span <= 0.0] = 1.0
+        cell = np.minimum(((position - lo) / span * k).astype(np.int64), k - 1)
+        key = (cell[:, 0] * k + cell[:, 1]) * k + cell[:, 2]
+        _, aggregate = np.unique(key, return_inverse=True)
+        aggregate = aggregate.astype(np.int64).ravel()
+        nc = int(aggregate.max()) + 1
+        restrict = sp.csr_matrix((np.ones(n), (aggregate, np.arange(n))), shape=(nc, n))
+        lower = sp.csc_matrix((self.lower, self.indices, self.indptr), shape=(n, n))
+        half = (restrict @ lower @ restrict.T).tocsr()
+        diag = np.bincount(aggregate, weights=self.lower[self.indptr[:-1]], minlength=nc)
+        coarse = (half + half.T - sp.diags(diag)).tocsr()
+        del lower, half, restrict
+        self._coarse = factorize(coarse)
+        self.aggregate = aggregate
+        self.n_coarse = nc
+
+    @property
+    def name(self):
+        """"ic0+coarse" with a coarse level, else "ic0"."""
+        return "ic0" if self._coarse is None else "ic0+coarse"
+
+    def precondition(self, r, z):
+        """z = M^{-1} r: the IC(0) solve, plus the coarse correction
+        :math:`R^T (R A R^T)^{-1} R r` when there is a coarse level."""
+        _precondition(self.n, self.indptr, self.indices, self.factor, r, z)
+        if self._coarse is not None:
+            coarse = self._coarse(np.bincount(self.aggregate, weights=r,
+                                              minlength=self.n_coarse))
+            _add_gathered(np.ascontiguousarray(coarse, dtype=np.float64), self.aggregate, z)
+
+    def _pcg(self, b, x, rtol, maxiter, out):
+        """Preconditioned conjugate gradients [2]_ on A x = b, x holding the start
+        (overwritten). Stops when the preconditioned residual norm is at most ``rtol``
+        times that of ``b``. Fills ``out`` with iterations, the relative preconditioned
+        residual and the relative 2-norm residual; returns True when converged."""
+        n = self.n
+        r, z, p, q = np.empty(n), np.empty(n), np.empty(n), np.empty(n)
+        self.precondition(b, z)
+        bnorm, bb = _dot(b, z), _dot(b, b)
+        if not bnorm > 0.0:                     # b = 0: x = 0 is the solution
+            x[:] = 0.0
+            out[:] = 0.0
+            return True
+        _symmetric_product(n, self.indptr, self.indices, self.lower, x, q)
+        np.subtract(b, q, out=r)
+        self.precondition(r, z)
+        rz = _dot(r, z)
+        p[:] = z
+        target = rtol * rtol * bnorm
+        it = 0
+        converged = rz <= target
+        while not converged and it < maxiter:
+            _symmetric_product(n, self.indptr, self.indices, self.lower, p, q)
+            pq = _dot(p, q)
+            if not pq > 0.0:                    # lost positive definiteness to rounding
+                break
+            _step(rz / pq, p, q, x, r)
+            self.precondition(r, z)
+            rz_new = _dot(r, z)
+            it += 1
+            _direction(rz_new / rz, z, p)
+            rz = rz_new
+            converged = rz <= target
+        out[0] = it
+        out[1] = np.sqrt(max(rz, 0.0) / bnorm)
+        out[2] = np.sqrt(_dot(r, r) / bb) if bb > 0.0 else 0.0
+        return converged
 
     def solve(self, rhs, x0=None, rtol=1e-12, maxiter=None, info=None):
         """Conjugate gradients on the stored matrix preconditioned by its factor.
@@ -266,8 +355,10 @@ class IncompleteCholesky:
         b = np.ascontiguousarray(rhs, dtype=np.float64)[self.perm]
         x = np.zeros(n) if x0 is None else np.ascontiguousarray(x0, dtype=np.float64)[self.perm]
         out = np.zeros(3)
-        ok = pcg(n, self.indptr, self.indices, self.lower, self.factor, b, x, float(rtol),
-                 limit, out)
+        from .solver import single_blas_thread
+
+        with single_blas_thread():             # the coarse solves: entered once here
+            ok = self._pcg(b, x, float(rtol), limit, out)
         del b
         result = np.empty(n)
         result[self.perm] = x
@@ -286,7 +377,8 @@ class IncompleteCholesky:
 
 
 def solve_iterative(a_uu, rhs, *, position=None, x0=None, rtol=1e-12, maxiter=None, info=None):
-    r"""Solve :math:`\mathsf{L}_{uu} x = b` by IC(0)-preconditioned conjugate gradients.
+    r"""Solve :math:`\mathsf{L}_{uu} x = b` by preconditioned conjugate gradients
+    (:class:`Preconditioner`: IC(0), and a coarse level when `position` is given).
 
     Parameters
     ----------
@@ -295,22 +387,28 @@ def solve_iterative(a_uu, rhs, *, position=None, x0=None, rtol=1e-12, maxiter=No
     rhs : array_like, shape (n,)
         Right-hand side [m³/s].
     position : ndarray, shape (n, 3), optional
-        Accepted for the interface of :func:`flow.solver.factorize`; the ordering is
-        reverse Cuthill-McKee of the graph, which does not need it.
+        Node positions [m] (pore centres): with them, from
+        :data:`COARSE_MIN_UNKNOWNS` unknowns on, the preconditioner has a coarse level
+        of spatial aggregates (module docstring), 3-6x fewer iterations; without them
+        IC(0) alone.
     x0 : array_like, shape (n,), optional
         Starting guess [Pa] (default 0).
     rtol : float
         Relative tolerance of the preconditioned residual (module docstring), in
         (0, 1). Largest pressure difference to the direct solve, relative to the
-        largest pressure, on ``bench/flow.py``'s packings: rtol 1e-12 gives 1.6e-10
-        (1e4 spheres) and 2.2e-10 (1e5); 1e-13 gives 8.5e-12 and 2.8e-11 for 7 %
-        more iterations, hence the 1e-13 of :class:`~flow.solver.StokesSolver`.
+        largest pressure, on ``bench/flow.py``'s packings: with the coarse level rtol
+        1e-12 gives 1.1e-10 (1e4 spheres), 1e-13 gives 9.9e-12 (1e4) and 7.1e-11 (1e5),
+        1e-14 gives 1.1e-12 (1e4) for 10 % more iterations; IC(0) alone: 1e-12 gives
+        1.6e-10 (1e4) and 2.2e-10 (1e5), 1e-13 gives 8.5e-12 and 2.8e-11. Hence the
+        1e-14 of :class:`~flow.solver.StokesSolver` (the error grows about 7x per 10x
+        unknowns at fixed rtol).
     maxiter : int, optional
         Iteration limit (default 10 n + 100).
     info : dict, optional
-        Filled with ``method`` ("ic-cg"), ``iterations``, ``setup_time`` and
-        ``solve_time`` [s], ``residual`` (relative preconditioned residual reached),
-        ``residual_2norm`` and ``shift``.
+        Filled with ``method`` ("cg/ic0+coarse" or "cg/ic0"), ``iterations``,
+        ``setup_time`` and ``solve_time`` [s], ``residual`` (relative preconditioned
+        residual reached), ``residual_2norm``, ``shift`` and ``n_coarse`` (coarse
+        unknowns, 0 without a coarse level).
 
     Returns
     -------
@@ -350,13 +448,14 @@ def solve_iterative(a_uu, rhs, *, position=None, x0=None, rtol=1e-12, maxiter=No
     t0 = time.perf_counter()
     if n == 0:
         if info is not None:
-            info.update(method="ic-cg", iterations=0, setup_time=0.0, solve_time=0.0,
-                        residual=0.0, residual_2norm=0.0, shift=0.0)
+            info.update(method="cg/ic0", iterations=0, setup_time=0.0, solve_time=0.0,
+                        residual=0.0, residual_2norm=0.0, shift=0.0, n_coarse=0)
         return np.zeros(0)
-    ic = IncompleteCholesky(a_uu)
+    pre = Preconditioner(a_uu, position)
     if info is not None:
-        info.update(method="ic-cg", setup_time=time.perf_counter() - t0, shift=ic.shift)
-    return ic.solve(rhs, x0, float(rtol), maxiter, info)
+        info.update(method=f"cg/{pre.name}", setup_time=time.perf_counter() - t0,
+                    shift=pre.shift, n_coarse=pre.n_coarse)
+    return pre.solve(rhs, x0, float(rtol), maxiter, info)
 
 
 def _vector(values, name, n):

@@ -609,7 +609,7 @@ def reduce_system(lap, fixed, fixed_values, source):
 
 def solve_reduced(solve, a_uu, rhs, *, method="direct", x0=None, rtol=1e-12, maxiter=None):
     """Solve :math:`\\mathsf{L}_{uu} x = b` with a factor ``solve`` or, for ``method="cg"``,
-    :func:`flow.iterative.solve_iterative` (incomplete-Cholesky CG)."""
+    :func:`flow.iterative.solve_iterative` (incomplete-Cholesky CG, no coarse level)."""
     if method == "direct":
         return solve(rhs)
     from .iterative import solve_iterative
@@ -776,16 +776,17 @@ class StokesSolver(FactorRecord, BoundaryConditions):
     network : PoreNetwork
     method : {"auto", "direct", "cg"}
         ``"direct"``: a factor (:func:`factorize`) reused across solves; ``"cg"``:
-        conjugate gradients preconditioned by an incomplete Cholesky factor
-        (:mod:`flow.iterative`, the preconditioner kept like a factor), warm-started
+        conjugate gradients preconditioned by an incomplete Cholesky factor and a coarse
+        level of pore aggregates (:mod:`flow.iterative`, the preconditioner kept like a
+        factor), warm-started
         from the last solution; ``"auto"``: direct unless the predicted memory of the
         factor (:func:`direct_memory`) exceeds :data:`DIRECT_MEMORY_BUDGET`.
         ``factor_info["method"]`` says which ran.
     rtol : float
         Relative (preconditioned) residual tolerance of CG,
-        :func:`flow.iterative.solve_iterative`; the default 1e-13 keeps the pressures
-        within 1e-10 (relative to the largest) of the direct solve up to 1e5 spheres
-        (2.8e-11 there; 1e-12 gives 2.2e-10).
+        :func:`flow.iterative.solve_iterative`; the default 1e-14 keeps the pressures
+        within 1e-10 (relative to the largest) of the direct solve (1e-13 gives 7.1e-11
+        at 1e5 spheres, and the error grows about 7x per 10x unknowns).
     ordering : {"auto", "geometric", "metis"}
         Ordering of the factor (:func:`factorize`): ``"auto"`` (the default: the
         cheapest for one or a few solves by size, e.g. :func:`flow.permeability`),
@@ -797,7 +798,8 @@ class StokesSolver(FactorRecord, BoundaryConditions):
     factor_info : dict or None
         The ``info`` of :func:`factorize` for the last factorisation (None before), with
         ``method`` "direct"; or, on the iterative path, ``method`` "cg",
-        ``preconditioner`` "ic0", ``setup_time`` [s], and after each solve that solve's
+        ``preconditioner`` ("ic0+coarse" or "ic0", :class:`flow.iterative.Preconditioner`),
+        ``n_coarse``, ``setup_time`` [s], and after each solve that solve's
         ``iterations``, ``solve_time`` [s], ``residual``.
 
     Notes
@@ -811,7 +813,7 @@ class StokesSolver(FactorRecord, BoundaryConditions):
     the mask ``isolated``, get pressure 0 and receive no imposed flux.
     """
 
-    def __init__(self, network: PoreNetwork, method="auto", rtol=1e-13, ordering="auto"):
+    def __init__(self, network: PoreNetwork, method="auto", rtol=1e-14, ordering="auto"):
         if method not in ("auto", "direct", "cg"):
             raise ValueError(f"method must be 'auto', 'direct' or 'cg', got {method!r}")
         if ordering not in ORDERINGS:
@@ -886,11 +888,12 @@ class StokesSolver(FactorRecord, BoundaryConditions):
                 self._factor = factorize(self._a_uu, centre, ordering=self.ordering,
                                          info=info)
             else:                               # the preconditioner, kept like a factor
-                from .iterative import IncompleteCholesky
+                from .iterative import Preconditioner
 
                 t0 = time.perf_counter()
-                self._factor = IncompleteCholesky(self._a_uu)
-                info = dict(method="cg", preconditioner="ic0", n=int(free.sum()),
+                self._factor = Preconditioner(self._a_uu, centre)
+                info = dict(method="cg", preconditioner=self._factor.name, n=int(free.sum()),
+                            n_coarse=self._factor.n_coarse,
                             setup_time=time.perf_counter() - t0, shift=self._factor.shift)
                 self._a_uu = None               # the preconditioner holds its own copy
             self.factor_info = info
