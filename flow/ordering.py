@@ -53,8 +53,8 @@ def nested_dissection(adjacency, position, leaf_size=32, n_cuts=1):
     after both halves; the nodes of a leaf are numbered along its widest axis.
     On the pressure Laplacians of 10 000 / 100 000 spheres it needs 3.9 / 422
     GFlop (sum of squared column counts of :math:`L`) against 4.9 / 552 for the
-    smaller one-sided boundary of the cut as separator, and 2.75 / ... for
-    METIS, ordering in 0.02 / 0.9 s (METIS 0.45 / 6.6 s).
+    smaller one-sided boundary of the cut as separator, and 2.75 / 326 for
+    METIS, ordering in 0.03 / 0.9 s (METIS 0.45 / 6.6 s).
 
     References
     ----------

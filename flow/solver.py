@@ -126,17 +126,25 @@ _PIP_PACKAGE = {"cvxopt": "cvxopt", "cholmod": "scikit-sparse"}
 AUTO_BACKENDS = ("cvxopt", "cholmod", "superlu")
 """Preference of ``backend="auto"``: the first installed. Numeric factorisation of the
 pressure Laplacian of 10 000 spheres (60 348 unknowns, nested-dissection ordering, one
-thread): cvxopt's CHOLMOD (its wheel bundles CHOLMOD and OpenBLAS) 0.29 s, scikit-sparse
-with Debian's CHOLMOD and OpenBLAS 0.64 s (0.40 s on two BLAS threads), SciPy's SuperLU
-in symmetric mode 1.3 s."""
+thread, the one-sided geometric ordering of 5.2 GFlop): cvxopt's CHOLMOD (its wheel
+bundles CHOLMOD and a single-threaded OpenBLAS) 0.29 s, scikit-sparse with Debian's
+CHOLMOD and OpenBLAS 0.64 s (0.40 s on two BLAS threads), SciPy's SuperLU in symmetric
+mode 1.3 s. With the vertex-cover geometric ordering and with METIS, interleaved in one
+process (loaded machine): cvxopt 1.7-2.9x faster than scikit-sparse; its OpenBLAS is
+built single-threaded (threadpoolctl: threading layer "disabled"), so a second BLAS
+thread changes nothing there."""
 
-AUTO_GEOMETRIC_MAX = 200_000
+AUTO_GEOMETRIC_MAX = 1_000_000
 """``ordering="auto"`` with node positions: :func:`nested_dissection` up to this many
-unknowns, METIS above. Order + symbolic + numeric time with cvxopt on one thread:
-60 348 unknowns (10 000 spheres): geometric 0.10 + 0.08 + 0.29 s, METIS 0.45 + 0.06 +
-0.18 s; 626 343 unknowns (100 000 spheres): geometric 1.7 + 0.8 + 21 s, METIS 6.6 + 0.6
-+ 9.3 s. Without positions ``"auto"`` is METIS when pymetis (or scikit-sparse) is
-installed, else the backend's own ordering (AMD in CHOLMOD, COLAMD in SuperLU)."""
+unknowns, METIS above (about 160 000 spheres). cvxopt, one thread, flops = sum of the
+squared column counts of :math:`L`: 60 348 unknowns (10 000 spheres): geometric order
+0.03 s, 3.9 GFlop; METIS 0.45 s, 2.75 GFlop (numeric 0.18 s for METIS, 1.25x that for
+the geometric ordering); 626 343 unknowns (100 000 spheres): geometric 0.9 s, 422
+GFlop; METIS 6.6 s, 326 GFlop (numeric 9.3 s, 1.28x that for geometric). The ordering
+time grows as n log n and the flops as about n², so METIS' fewer flops repay its ordering
+from about twice that size on. Without positions ``"auto"`` is METIS when pymetis (or
+scikit-sparse) is installed, else the backend's own ordering (AMD in CHOLMOD, COLAMD in
+SuperLU)."""
 
 GEOMETRIC_LEAF = 64
 """``leaf_size`` of the :func:`nested_dissection` ordering of :func:`factorize`."""
@@ -506,8 +514,9 @@ def _superlu_factor(matrix, perm, record):
 
 FACTOR_BLAS_THREADS = None
 """BLAS threads of the numeric factorisations (None: the library's default). The
-OpenBLAS bundled with cvxopt is built single-threaded; Debian's (scikit-sparse) uses
-all cores: 0.64 s on one thread, 0.40 s on two for 60 348 unknowns."""
+OpenBLAS bundled with cvxopt is built single-threaded (one thread whatever the limit);
+Debian's (scikit-sparse) uses all cores: 0.64 s on one thread, 0.40 s on two for 60 348
+unknowns. Solves always run on one BLAS thread (:func:`single_blas_thread`)."""
 
 
 def _blas_threads(count):
