@@ -340,16 +340,15 @@ def factorize(matrix, position=None, backend=None, ordering="auto", info=None):
             record["flops"] = float(np.dot(counts, counts))
         info.update(record)
     if chosen == "metis" and name != "superlu":
-        return _counted_solve(solve, threaded, consumes=name == "cvxopt")
+        return _counted_solve(solve, threaded)
     return solve
 
 
-def _counted_solve(direct, threaded_factor, consumes=False):
+def _counted_solve(direct, threaded_factor):
     """``solve(b)`` counting its calls in ``solve.state``: `direct` (CHOLMOD's solve,
     one BLAS thread) until the :data:`THREADED_SOLVE_AFTER`-th solve, then, with several
     Numba threads, a :class:`~flow.trisolve.SupernodalSolve` of ``threaded_factor()``
-    (``(L, perm)``, or None when the factor is too large). ``consumes``: reading the
-    factor ends `direct` (cvxopt), so the copy then serves every solve."""
+    (``(L, perm)``, or None when the factor is too large)."""
     state = dict(solves=0, threaded=None)
 
     def solve_cholmod(b):
@@ -365,7 +364,7 @@ def _counted_solve(direct, threaded_factor, consumes=False):
 
                 threaded = SupernodalSolve(*factor)
             state["threaded"] = threaded
-        if threaded and (several or consumes):
+        if threaded and several and state["solves"] >= THREADED_SOLVE_AFTER:
             state["solves"] += 1
             return threaded(b)
         with single_blas_thread():
@@ -391,41 +390,51 @@ def _cvxopt_factor(matrix, perm, record):
                         cvxopt.matrix(lower.indices.astype(np.int64)),
                         cvxopt.matrix(np.repeat(np.arange(n, dtype=np.int64),
                                                 np.diff(lower.indptr))), (n, n))
-    saved = dict(cholmod.options)
-    # only the given ordering (by default CHOLMOD also tries AMD: 2.5x the symbolic time);
-    # supernodal LL'
-    cholmod.options.update(nmethods=1 if perm is not None else 0, supernodal=2,
-                           postorder=True)
-    try:
-        t0 = time.perf_counter()
-        factor = cholmod.symbolic(a, p=None if perm is None
-                                  else cvxopt.matrix(perm.astype(np.int32)))
-        t1 = time.perf_counter()
-        with _blas_threads(FACTOR_BLAS_THREADS):
-            cholmod.numeric(a, factor)
-        t2 = time.perf_counter()
-    except ArithmeticError as err:
-        raise ValueError("the matrix is not positive definite (CHOLMOD stopped at column "
-                         f"{err})") from None
-    finally:
-        cholmod.options.clear()
-        cholmod.options.update(saved)
-    record.update(symbolic_time=t1 - t0, numeric_time=t2 - t1)
+    p = None if perm is None else cvxopt.matrix(perm.astype(np.int32))
+
+    def build():
+        saved = dict(cholmod.options)
+        # only the given ordering (by default CHOLMOD also tries AMD: 2.5x the symbolic
+        # time); supernodal LL'
+        cholmod.options.update(nmethods=1 if perm is not None else 0, supernodal=2,
+                               postorder=True)
+        try:
+            t0 = time.perf_counter()
+            factor = cholmod.symbolic(a, p=p)
+            t1 = time.perf_counter()
+            with _blas_threads(FACTOR_BLAS_THREADS):
+                cholmod.numeric(a, factor)
+            t2 = time.perf_counter()
+        except ArithmeticError as err:
+            raise ValueError("the matrix is not positive definite (CHOLMOD stopped at "
+                             f"column {err})") from None
+        finally:
+            cholmod.options.clear()
+            cholmod.options.update(saved)
+        return factor, t1 - t0, t2 - t1
+
+    factor, symbolic_time, numeric_time = build()
+    record.update(symbolic_time=symbolic_time, numeric_time=numeric_time)
+    holder = [factor]
     # the permutation CHOLMOD used (it post-orders the elimination tree): P applied to 0..n-1
     final = cvxopt.matrix(np.arange(n, dtype=np.float64))
     cholmod.solve(factor, final, sys=7)
     final = np.rint(np.asarray(final).ravel()).astype(np.int64)
 
     def solve(b):
+        if holder[0] is None:               # read out by threaded(): the same factor again
+            holder[0] = build()[0]
         x = cvxopt.matrix(np.asarray(b, dtype=np.float64))
-        cholmod.solve(factor, x)
+        cholmod.solve(holder[0], x)
         return np.asarray(x).ravel()
 
     def threaded():
-        # getfactor converts the factor in place: cvxopt's solve no longer works after
+        # getfactor converts the factor in place, after which cvxopt cannot solve with it;
+        # solve() rebuilds it if it is needed again (a restored solve count)
         if column_counts(matrix, final).sum() > THREADED_SOLVE_MAX_NNZ:
             return None
-        ccs = cholmod.getfactor(factor).CCS
+        ccs = cholmod.getfactor(holder[0]).CCS
+        holder[0] = None
         lower_factor = sp.csc_matrix((np.asarray(ccs[2]).ravel(), np.asarray(ccs[1]).ravel(),
                                       np.asarray(ccs[0]).ravel()), shape=(n, n))
         return lower_factor, final

@@ -167,7 +167,7 @@ def test_threaded_copy_of_each_cholmod_backend(backend):
     whose own solve is gone once copied) give a :class:`SupernodalSolve` that agrees with
     the backend's solve to 1e-9 relative from the (THREADED_SOLVE_AFTER + 1)-th solve on
     (with several threads; with one the count only grows), and keeps solving after
-    dropping to one thread."""
+    dropping to one thread (cvxopt: its factor is rebuilt once read out)."""
     from flow.solver import backend_available
     if not backend_available(backend):
         pytest.skip(f"backend {backend} is not installed")
