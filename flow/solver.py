@@ -208,7 +208,21 @@ def _position_array(position, n):
     return position
 
 
-_ORDER_CACHE = [None]                    # (key, perm): the last ordering computed
+_ORDER_CACHE = [None]          # (key, perm, seconds, fill): the last ordering computed
+
+
+def _fill(matrix, perm):
+    """``(nnz, flops)`` of the factor of `matrix` with `perm` (:func:`column_counts`),
+    kept with the cached ordering. A post-order of the elimination tree (CHOLMOD's final
+    permutation) permutes the column counts: the same figures."""
+    cached = _ORDER_CACHE[0]
+    if cached is not None and cached[1] is perm:
+        if cached[3] is None:
+            counts = column_counts(matrix, perm).astype(np.float64)
+            _ORDER_CACHE[0] = cached[:3] + ((int(counts.sum()), float(counts @ counts)),)
+        return _ORDER_CACHE[0][3]
+    counts = column_counts(matrix, perm).astype(np.float64)
+    return int(counts.sum()), float(counts @ counts)
 
 
 def _permutation(matrix, position, ordering, leaf_size):
@@ -233,7 +247,7 @@ def _permutation(matrix, position, ordering, leaf_size):
         perm = nested_dissection(matrix, position, leaf_size=leaf_size)
     seconds = time.perf_counter() - t0
     perm.setflags(write=False)
-    _ORDER_CACHE[0] = (key, perm, seconds)
+    _ORDER_CACHE[0] = (key, perm, seconds, None)
     return perm, seconds, False
 
 
@@ -268,7 +282,7 @@ def predict_factor_nnz(matrix, position=None, ordering="auto") -> int:
     if chosen == "metis" and not metis_available():
         raise ValueError("ordering 'metis' needs pymetis (pip install pymetis)")
     perm, _, _ = _permutation(matrix, position, chosen, GEOMETRIC_LEAF)
-    return int(column_counts(matrix, perm).sum())
+    return _fill(matrix, perm)[0]
 
 
 def factorize(matrix, position=None, backend=None, ordering="auto", info=None):
@@ -335,9 +349,8 @@ def factorize(matrix, position=None, backend=None, ordering="auto", info=None):
         if record["ordering"] is None:
             record["ordering"] = dict(cvxopt="amd", cholmod="amd", superlu="colamd")[name]
         if final is not None:
-            counts = column_counts(matrix, final).astype(np.float64)
-            record["nnz_factor"] = int(counts.sum())
-            record["flops"] = float(np.dot(counts, counts))
+            record["nnz_factor"], record["flops"] = _fill(matrix,
+                                                          final if perm is None else perm)
         info.update(record)
     if chosen == "metis" and name != "superlu":
         return _counted_solve(solve, threaded)
@@ -431,7 +444,7 @@ def _cvxopt_factor(matrix, perm, record):
     def threaded():
         # getfactor converts the factor in place, after which cvxopt cannot solve with it;
         # solve() rebuilds it if it is needed again (a restored solve count)
-        if column_counts(matrix, final).sum() > THREADED_SOLVE_MAX_NNZ:
+        if _fill(matrix, final if perm is None else perm)[0] > THREADED_SOLVE_MAX_NNZ:
             return None
         ccs = cholmod.getfactor(holder[0]).CCS
         holder[0] = None
