@@ -397,12 +397,14 @@ def _cvxopt_factor(matrix, perm, record):
     from cvxopt import cholmod
 
     n = matrix.shape[0]
-    lower = sp.tril(matrix, format="csc")
-    lower.sort_indices()
-    a = cvxopt.spmatrix(cvxopt.matrix(np.asarray(lower.data, dtype=np.float64)),
-                        cvxopt.matrix(lower.indices.astype(np.int64)),
-                        cvxopt.matrix(np.repeat(np.arange(n, dtype=np.int64),
-                                                np.diff(lower.indptr))), (n, n))
+    # lower triangle by columns = upper triangle of the symmetric csr by rows (scipy's
+    # tril costs 10x more)
+    rows = np.repeat(np.arange(n, dtype=np.int64), np.diff(matrix.indptr))
+    upper = matrix.indices >= rows
+    a = cvxopt.spmatrix(cvxopt.matrix(np.asarray(matrix.data[upper], dtype=np.float64)),
+                        cvxopt.matrix(matrix.indices[upper].astype(np.int64)),
+                        cvxopt.matrix(rows[upper]), (n, n))
+    del rows, upper
     p = None if perm is None else cvxopt.matrix(perm.astype(np.int32))
 
     def build():
