@@ -134,17 +134,17 @@ process (loaded machine): cvxopt 1.7-2.9x faster than scikit-sparse; its OpenBLA
 built single-threaded (threadpoolctl: threading layer "disabled"), so a second BLAS
 thread changes nothing there."""
 
-AUTO_GEOMETRIC_MAX = 1_000_000
+AUTO_GEOMETRIC_MAX = 300_000
 """``ordering="auto"`` with node positions: :func:`nested_dissection` up to this many
-unknowns, METIS above (about 160 000 spheres). cvxopt, one thread, flops = sum of the
+unknowns (about 50 000 spheres), METIS above. cvxopt, one thread, flops = sum of the
 squared column counts of :math:`L`: 60 348 unknowns (10 000 spheres): geometric order
-0.03 s, 3.9 GFlop; METIS 0.45 s, 2.75 GFlop (numeric 0.18 s for METIS, 1.25x that for
-the geometric ordering); 626 343 unknowns (100 000 spheres): geometric 0.9 s, 422
-GFlop; METIS 6.6 s, 326 GFlop (numeric 9.3 s, 1.28x that for geometric). The ordering
-time grows as n log n and the flops as about n², so METIS' fewer flops repay its ordering
-from about twice that size on. Without positions ``"auto"`` is METIS when pymetis (or
-scikit-sparse) is installed, else the backend's own ordering (AMD in CHOLMOD, COLAMD in
-SuperLU)."""
+0.03 s, 3.9 GFlop; METIS 0.45 s, 2.75 GFlop, numeric 0.18 s (about 1.25x that with the
+geometric ordering): the geometric ordering is 0.3 s faster in all. 626 343 unknowns
+(100 000 spheres): geometric 0.9 s, 422 GFlop; METIS 6.6 s, 326 GFlop, numeric 9.3 s,
+but 1.3-1.9x that with the geometric ordering (best of 5 interleaved runs each on a
+loaded machine: 29.0 against 15.9 s), more than the flops say: METIS is 1-2 s faster in
+all. Without positions ``"auto"`` is METIS when pymetis (or scikit-sparse) is installed,
+else the backend's own ordering (AMD in CHOLMOD, COLAMD in SuperLU)."""
 
 GEOMETRIC_LEAF = 64
 """``leaf_size`` of the :func:`nested_dissection` ordering of :func:`factorize`."""
