@@ -16,6 +16,7 @@ Modules
 ``conductance``    throat conductance of Chareyre et al. (2012), wall-throat treatments,
                    homogeneous model, clamping (around the mean or YADE's globalK)
 ``network``        graph Laplacian; :class:`PoreNetwork` of a frozen packing
+``ordering``       fill-reducing orderings (geometric nested dissection, METIS), factor fill
 ``solver``         steady pressure solve with a reused factorisation
 ``permeability``   one-call Darcy permeability of a packing in a box; ``YADE_FLOWENGINE``
 ``validity``       range of packings the model applies to (porosity, percolation,
