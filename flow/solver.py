@@ -181,17 +181,25 @@ _PIP_PACKAGE = {"cvxopt": "cvxopt", "cholmod": "scikit-sparse"}
 AUTO_BACKENDS = ("cvxopt", "cholmod", "superlu")
 """Preference of ``backend="auto"``: the first installed. Numeric factorisation of the
 pressure Laplacian of 10 000 spheres (60 348 unknowns, nested-dissection ordering, one
-thread): cvxopt's CHOLMOD (its wheel bundles CHOLMOD and OpenBLAS) 0.29 s, scikit-sparse
-with Debian's CHOLMOD and OpenBLAS 0.64 s (0.40 s on two BLAS threads), SciPy's SuperLU
-in symmetric mode 1.3 s."""
+thread, the one-sided geometric ordering of 5.2 GFlop): cvxopt's CHOLMOD (its wheel
+bundles CHOLMOD and a single-threaded OpenBLAS) 0.29 s, scikit-sparse with Debian's
+CHOLMOD and OpenBLAS 0.64 s (0.40 s on two BLAS threads), SciPy's SuperLU in symmetric
+mode 1.3 s. With the vertex-cover geometric ordering and with METIS, interleaved in one
+process (loaded machine): cvxopt 1.7-2.9x faster than scikit-sparse; its OpenBLAS is
+built single-threaded (threadpoolctl: threading layer "disabled"), so a second BLAS
+thread changes nothing there."""
 
-AUTO_GEOMETRIC_MAX = 200_000
+AUTO_GEOMETRIC_MAX = 300_000
 """``ordering="auto"`` with node positions: :func:`nested_dissection` up to this many
-unknowns, METIS above. Order + symbolic + numeric time with cvxopt on one thread:
-60 348 unknowns (10 000 spheres): geometric 0.10 + 0.08 + 0.29 s, METIS 0.45 + 0.06 +
-0.18 s; 626 343 unknowns (100 000 spheres): geometric 1.7 + 0.8 + 21 s, METIS 6.6 + 0.6
-+ 9.3 s. Without positions ``"auto"`` is METIS when pymetis (or scikit-sparse) is
-installed, else the backend's own ordering (AMD in CHOLMOD, COLAMD in SuperLU)."""
+unknowns (about 50 000 spheres), METIS above. cvxopt, one thread, flops = sum of the
+squared column counts of :math:`L`: 60 348 unknowns (10 000 spheres): geometric order
+0.03 s, 3.9 GFlop; METIS 0.45 s, 2.75 GFlop, numeric 0.18 s (about 1.25x that with the
+geometric ordering): the geometric ordering is 0.3 s faster in all. 626 343 unknowns
+(100 000 spheres): geometric 0.9 s, 422 GFlop; METIS 6.6 s, 326 GFlop, numeric 9.3 s,
+but 1.3-1.9x that with the geometric ordering (best of 5 interleaved runs each on a
+loaded machine: 29.0 against 15.9 s), more than the flops say: METIS is 1-2 s faster in
+all. Without positions ``"auto"`` is METIS when pymetis (or scikit-sparse) is installed,
+else the backend's own ordering (AMD in CHOLMOD, COLAMD in SuperLU)."""
 
 GEOMETRIC_LEAF = 64
 """``leaf_size`` of the :func:`nested_dissection` ordering of :func:`factorize`."""
@@ -255,7 +263,21 @@ def _position_array(position, n):
     return position
 
 
-_ORDER_CACHE = [None]                    # (key, perm): the last ordering computed
+_ORDER_CACHE = [None]          # (key, perm, seconds, fill): the last ordering computed
+
+
+def _fill(matrix, perm):
+    """``(nnz, flops)`` of the factor of `matrix` with `perm` (:func:`column_counts`),
+    kept with the cached ordering. A post-order of the elimination tree (CHOLMOD's final
+    permutation) permutes the column counts: the same figures."""
+    cached = _ORDER_CACHE[0]
+    if cached is not None and cached[1] is perm:
+        if cached[3] is None:
+            counts = column_counts(matrix, perm).astype(np.float64)
+            _ORDER_CACHE[0] = cached[:3] + ((int(counts.sum()), float(counts @ counts)),)
+        return _ORDER_CACHE[0][3]
+    counts = column_counts(matrix, perm).astype(np.float64)
+    return int(counts.sum()), float(counts @ counts)
 
 
 def _permutation(matrix, position, ordering, leaf_size):
@@ -280,7 +302,7 @@ def _permutation(matrix, position, ordering, leaf_size):
         perm = nested_dissection(matrix, position, leaf_size=leaf_size)
     seconds = time.perf_counter() - t0
     perm.setflags(write=False)
-    _ORDER_CACHE[0] = (key, perm, seconds)
+    _ORDER_CACHE[0] = (key, perm, seconds, None)
     return perm, seconds, False
 
 
@@ -315,7 +337,7 @@ def predict_factor_nnz(matrix, position=None, ordering="auto") -> int:
     if chosen == "metis" and not metis_available():
         raise ValueError("ordering 'metis' needs pymetis (pip install pymetis)")
     perm, _, _ = _permutation(matrix, position, chosen, GEOMETRIC_LEAF)
-    return int(column_counts(matrix, perm).sum())
+    return _fill(matrix, perm)[0]
 
 
 def factorize(matrix, position=None, backend=None, ordering="auto", info=None):
@@ -382,21 +404,19 @@ def factorize(matrix, position=None, backend=None, ordering="auto", info=None):
         if record["ordering"] is None:
             record["ordering"] = dict(cvxopt="amd", cholmod="amd", superlu="colamd")[name]
         if final is not None:
-            counts = column_counts(matrix, final).astype(np.float64)
-            record["nnz_factor"] = int(counts.sum())
-            record["flops"] = float(np.dot(counts, counts))
+            record["nnz_factor"], record["flops"] = _fill(matrix,
+                                                          final if perm is None else perm)
         info.update(record)
     if chosen == "metis" and name != "superlu":
-        return _counted_solve(solve, threaded, consumes=name == "cvxopt")
+        return _counted_solve(solve, threaded)
     return solve
 
 
-def _counted_solve(direct, threaded_factor, consumes=False):
+def _counted_solve(direct, threaded_factor):
     """``solve(b)`` counting its calls in ``solve.state``: `direct` (CHOLMOD's solve,
     one BLAS thread) until the :data:`THREADED_SOLVE_AFTER`-th solve, then, with several
     Numba threads, a :class:`~flow.trisolve.SupernodalSolve` of ``threaded_factor()``
-    (``(L, perm)``, or None when the factor is too large). ``consumes``: reading the
-    factor ends `direct` (cvxopt), so the copy then serves every solve."""
+    (``(L, perm)``, or None when the factor is too large)."""
     state = dict(solves=0, threaded=None)
 
     def solve_cholmod(b):
@@ -412,7 +432,7 @@ def _counted_solve(direct, threaded_factor, consumes=False):
 
                 threaded = SupernodalSolve(*factor)
             state["threaded"] = threaded
-        if threaded and (several or consumes):
+        if threaded and several and state["solves"] >= THREADED_SOLVE_AFTER:
             state["solves"] += 1
             return threaded(b)
         with single_blas_thread():
@@ -432,47 +452,59 @@ def _cvxopt_factor(matrix, perm, record):
     from cvxopt import cholmod
 
     n = matrix.shape[0]
-    lower = sp.tril(matrix, format="csc")
-    lower.sort_indices()
-    a = cvxopt.spmatrix(cvxopt.matrix(np.asarray(lower.data, dtype=np.float64)),
-                        cvxopt.matrix(lower.indices.astype(np.int64)),
-                        cvxopt.matrix(np.repeat(np.arange(n, dtype=np.int64),
-                                                np.diff(lower.indptr))), (n, n))
-    saved = dict(cholmod.options)
-    # only the given ordering (by default CHOLMOD also tries AMD: 2.5x the symbolic time);
-    # supernodal LL'
-    cholmod.options.update(nmethods=1 if perm is not None else 0, supernodal=2,
-                           postorder=True)
-    try:
-        t0 = time.perf_counter()
-        factor = cholmod.symbolic(a, p=None if perm is None
-                                  else cvxopt.matrix(perm.astype(np.int32)))
-        t1 = time.perf_counter()
-        with _blas_threads(FACTOR_BLAS_THREADS):
-            cholmod.numeric(a, factor)
-        t2 = time.perf_counter()
-    except ArithmeticError as err:
-        raise ValueError("the matrix is not positive definite (CHOLMOD stopped at column "
-                         f"{err})") from None
-    finally:
-        cholmod.options.clear()
-        cholmod.options.update(saved)
-    record.update(symbolic_time=t1 - t0, numeric_time=t2 - t1)
+    # lower triangle by columns = upper triangle of the symmetric csr by rows (scipy's
+    # tril costs 10x more)
+    rows = np.repeat(np.arange(n, dtype=np.int64), np.diff(matrix.indptr))
+    upper = matrix.indices >= rows
+    a = cvxopt.spmatrix(cvxopt.matrix(np.asarray(matrix.data[upper], dtype=np.float64)),
+                        cvxopt.matrix(matrix.indices[upper].astype(np.int64)),
+                        cvxopt.matrix(rows[upper]), (n, n))
+    del rows, upper
+    p = None if perm is None else cvxopt.matrix(perm.astype(np.int32))
+
+    def build():
+        saved = dict(cholmod.options)
+        # only the given ordering (by default CHOLMOD also tries AMD: 2.5x the symbolic
+        # time); supernodal LL'
+        cholmod.options.update(nmethods=1 if perm is not None else 0, supernodal=2,
+                               postorder=True)
+        try:
+            t0 = time.perf_counter()
+            factor = cholmod.symbolic(a, p=p)
+            t1 = time.perf_counter()
+            with _blas_threads(FACTOR_BLAS_THREADS):
+                cholmod.numeric(a, factor)
+            t2 = time.perf_counter()
+        except ArithmeticError as err:
+            raise ValueError("the matrix is not positive definite (CHOLMOD stopped at "
+                             f"column {err})") from None
+        finally:
+            cholmod.options.clear()
+            cholmod.options.update(saved)
+        return factor, t1 - t0, t2 - t1
+
+    factor, symbolic_time, numeric_time = build()
+    record.update(symbolic_time=symbolic_time, numeric_time=numeric_time)
+    holder = [factor]
     # the permutation CHOLMOD used (it post-orders the elimination tree): P applied to 0..n-1
     final = cvxopt.matrix(np.arange(n, dtype=np.float64))
     cholmod.solve(factor, final, sys=7)
     final = np.rint(np.asarray(final).ravel()).astype(np.int64)
 
     def solve(b):
+        if holder[0] is None:               # read out by threaded(): the same factor again
+            holder[0] = build()[0]
         x = cvxopt.matrix(np.asarray(b, dtype=np.float64))
-        cholmod.solve(factor, x)
+        cholmod.solve(holder[0], x)
         return np.asarray(x).ravel()
 
     def threaded():
-        # getfactor converts the factor in place: cvxopt's solve no longer works after
-        if column_counts(matrix, final).sum() > THREADED_SOLVE_MAX_NNZ:
+        # getfactor converts the factor in place, after which cvxopt cannot solve with it;
+        # solve() rebuilds it if it is needed again (a restored solve count)
+        if _fill(matrix, final if perm is None else perm)[0] > THREADED_SOLVE_MAX_NNZ:
             return None
-        ccs = cholmod.getfactor(factor).CCS
+        ccs = cholmod.getfactor(holder[0]).CCS
+        holder[0] = None
         lower_factor = sp.csc_matrix((np.asarray(ccs[2]).ravel(), np.asarray(ccs[1]).ravel(),
                                       np.asarray(ccs[0]).ravel()), shape=(n, n))
         return lower_factor, final
@@ -561,8 +593,9 @@ def _superlu_factor(matrix, perm, record):
 
 FACTOR_BLAS_THREADS = None
 """BLAS threads of the numeric factorisations (None: the library's default). The
-OpenBLAS bundled with cvxopt is built single-threaded; Debian's (scikit-sparse) uses
-all cores: 0.64 s on one thread, 0.40 s on two for 60 348 unknowns."""
+OpenBLAS bundled with cvxopt is built single-threaded (one thread whatever the limit);
+Debian's (scikit-sparse) uses all cores: 0.64 s on one thread, 0.40 s on two for 60 348
+unknowns. Solves always run on one BLAS thread (:func:`single_blas_thread`)."""
 
 
 def _blas_threads(count):
