@@ -35,7 +35,11 @@ spheres (unknowns)  Jacobi CG          IC(0) CG             IC(0) + coarse CG
 =================  =================  ===================  ============================
 1e4 (60 348)       1905 it (1e-12)    396 it, 4.1 s        122 it (4 096 coarse), 2.2 s
 1e5 (626 343)      --                 868 it, 99 s         177 it (39 304), 16 + 39 s
+1e6 (6 370 994)    --                 --                   366 it (97 336), rtol 1e-14
 =================  =================  ===================  ============================
+
+At 1e6 spheres the setup took 38 s and the solve 373 s wall (136 s of CPU: the job had
+31 % of a core), the whole staged run peaked at 6.9 GB of resident memory.
 
 pyamg 5.4.1 smoothed aggregation (symmetric strength 0.02, energy-minimised
 prolongation, symmetric Gauss-Seidel, as a CG preconditioner) took 58 (1e4) and 76
