@@ -4,6 +4,8 @@ Usage::
 
     python bench/flow.py                      # n = 1000, 10000, 100000
     python bench/flow.py --n 10000 --repeat 5 --out bench/results/mine.json
+    python bench/flow.py --n 100000 --coupled-n 100000          # coupled window at 1e5 too
+    python bench/flow.py --yade-packing packing.txt [--box 0 0 0 1 1 1]
 
 Packing: polydisperse spheres (r uniform in [0.8, 1.2] mm) of a random loose
 cloud (:func:`dem_core.packing.random_cloud`, porosity 0.7) in a cube; the flow
@@ -36,7 +38,34 @@ Timed stages (best of ``--repeat`` runs, wall seconds):
   :class:`flow.sparse.ParallelCSR`), and ``coupled_step_1_thread`` with one
   (CHOLMOD's own solve);
 * ``backend``: the direct solver (``cholmod`` when scikit-sparse is installed,
-  else ``superlu``; :func:`flow.solver.factorize`).
+  else ``superlu``; :func:`flow.solver.factorize`);
+* ``order``, ``symbolic``, ``numeric`` [s], ``nnz_factor`` (entries of L),
+  ``flops``, ``backend``, ``ordering``: the split of ``factorize`` from
+  :attr:`flow.StokesSolver.factor_info` (of the best repeat) where the solver
+  reports it, else absent (``-`` in the table).
+
+The coupled window runs for the sizes of ``--coupled-n`` (default: every size up
+to 10 000).
+
+``--yade-packing FILE`` times a given packing instead (an ``x y z r`` text file
+[m], lines starting with ``#`` ignored, e.g. written by ``bench/yade/flow_engine.py``
+from YADE's ``makeCloud``; box ``--box lo_x lo_y lo_z hi_x hi_y hi_z``, default
+the unit box [0, 1]^3 of ``makeCloud``): the stages above on it, and
+
+* ``one_call``: :func:`flow.permeability` along y (defaults: flow box at the
+  walls, validity checks on), wall seconds from the call to its return, best of
+  ``--repeat``, interleaved with the staged runs; ``k`` its result [m²];
+* ``one_call_overhead`` = ``one_call`` - (``triangulate`` + ``geometry`` +
+  ``factorize`` + ``solve``): what the one call adds to the staged pipeline
+  (argument checks, validity checks, fluxes);
+* ``one_call_yade_settings``, ``k_yade_settings``: one call with
+  :data:`flow.permeability.YADE_FLOWENGINE` (the flow box at the sphere extents,
+  YADE's slip walls and clamping), whose ``k`` compares with FlowEngine's;
+* ``jit_warmup``: the seconds of the warm-up calls (the same one-call and staged
+  pipeline on a 300-sphere packing, in the same process before any timing), which
+  load or compile the Numba kernels: a fresh process pays them once.
+
+Output JSON ``bench/results/flow_yade_packing.json`` unless ``--out`` is given.
 
 Direct factorisation is skipped above ``--direct-limit`` unknown pores
 (default 1e6 with CHOLMOD, 2e5 with SuperLU: the factor of a 3-D network
@@ -47,6 +76,7 @@ resolve < 20 ms at 10 000 spheres; 100 000 spheres within 12 GB.
 
 import argparse
 import json
+import warnings
 import math
 import os
 import platform
@@ -62,11 +92,19 @@ sys.path.insert(0, os.path.dirname(HERE))
 
 from _common import clock, numeric_table, packing        # noqa: E402
 from coupling.io.atomic import atomic_write          # noqa: E402
-from flow import FlowParticipant, PoreNetwork, StokesSolver, regular_triangulation   # noqa: E402
+from flow import (FlowParticipant, PoreNetwork, StokesSolver, permeability,   # noqa: E402
+                  regular_triangulation)
+from flow.permeability import YADE_FLOWENGINE                             # noqa: E402
 from flow.solver import cholmod_available                                 # noqa: E402
 
 DEFAULT_OUT = os.path.join(HERE, "results", "flow.json")
+DEFAULT_OUT_PACKING = os.path.join(HERE, "results", "flow_yade_packing.json")
 SIZES = (1000, 10000, 100000)
+UNIT_BOX = (0.0, 0.0, 0.0, 1.0, 1.0, 1.0)
+#: keys of ``StokesSolver.factor_info`` copied into a run: JSON key -> info key
+FACTOR_INFO = dict(order="order_time", symbolic="symbolic_time", numeric="numeric_time",
+                   nnz_factor="nnz_factor", flops="flops", backend="backend",
+                   ordering="ordering")
 
 
 def coupled_step(centers, radii, lo, hi, n_windows):
@@ -110,14 +148,58 @@ def coupled_step(centers, radii, lo, hi, n_windows):
     return out
 
 
-def run(n, repeat, direct_limit, coupled_windows=20):
+def read_packing(path, box=UNIT_BOX):
+    """``(centers, radii, lo, hi)`` of an ``x y z r`` text file [m] and a box
+    ``(lo_x, lo_y, lo_z, hi_x, hi_y, hi_z)``."""
+    data = np.loadtxt(path, comments="#", ndmin=2)
+    if data.shape[1] < 4:
+        raise ValueError(f"{path}: need 4 columns x y z r, got {data.shape[1]}")
+    box = np.asarray(box, dtype=np.float64)
+    return (np.ascontiguousarray(data[:, :3]), np.ascontiguousarray(data[:, 3]),
+            box[:3].copy(), box[3:].copy())
+
+
+def factor_stages(solver):
+    """The ``FACTOR_INFO`` entries of ``solver.factor_info`` (empty if it has none)."""
+    info = getattr(solver, "factor_info", None) or {}
+    return {key: info[name] for key, name in FACTOR_INFO.items() if name in info}
+
+
+def one_call(centers, radii, lo, hi, **options):
+    """``(seconds, k, warning messages)`` of one :func:`flow.permeability` along y."""
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        t, k = clock(lambda: permeability(centers, radii, lo, hi, axis="y", **options))
+    return t, k, sorted({str(w.message) for w in caught})
+
+
+def run(n, repeat, direct_limit, coupled_windows=20, coupled=None):
+    """The stages of the module docstring on :func:`_common.packing` of ``n`` spheres;
+    the coupled window if ``coupled`` (default: ``n <= 10000``)."""
     centers, radii, lo, hi = packing(n)
+    if coupled is None:
+        coupled = n <= 10000
+    return run_packing(centers, radii, lo, hi, repeat, direct_limit,
+                       coupled_windows if coupled else 0)
+
+
+def run_packing(centers, radii, lo, hi, repeat, direct_limit, coupled_windows=20,
+                one_call_too=False):
+    """The stages on a given packing; with ``one_call_too`` also :func:`flow.permeability`
+    (interleaved with the staged runs) and its overhead over them."""
+    n = len(radii)
     best = {}
+    stages = {}
+    extra = {}
 
     def keep(name, seconds):
         best[name] = min(best.get(name, np.inf), seconds)
 
     for _ in range(repeat):
+        if one_call_too:
+            t, k, notes = one_call(centers, radii, lo, hi)
+            keep("one_call", t)
+            extra.update(k=k, one_call_warnings=notes)
         t, tri = clock(lambda: regular_triangulation(centers, radii, lo, hi))
         keep("triangulate", t)
         t, net = clock(lambda: (lambda m: (m.laplacian(), m)[1])(PoreNetwork(tri)))
@@ -127,34 +209,120 @@ def run(n, repeat, direct_limit, coupled_windows=20):
             solver = StokesSolver(net, method="direct")
             solver.set_face_pressure("y_lo", 1.0)
             solver.set_face_pressure("y_hi", 0.0)
-            keep("factorize", clock(solver.factorize)[0])
+            t = clock(solver.factorize)[0]
+            if t < best.get("factorize", np.inf):
+                stages = factor_stages(solver)
+            keep("factorize", t)
             t, p = clock(solver.solve)
             keep("solve", t)
             solver.set_face_pressure("y_lo", 2.0)
             t, p2 = clock(solver.solve)
             keep("resolve", t)
             assert solver.n_factorizations == 1
-        cg = StokesSolver(net, method="cg", rtol=1e-10)
-        cg.set_face_pressure("y_lo", 1.0)
-        cg.set_face_pressure("y_hi", 0.0)
-        keep("cg", clock(cg.solve)[0])
-    result = dict(n_spheres=n, n_cells=int(tri.n_cells), n_pores=int(net.n_pores),
-                  n_throats=int(net.n_throats), n_unknowns=unknown, repeat=repeat, **best)
+            del solver, p, p2
+        if cg_too(unknown, direct_limit, one_call_too):
+            cg = StokesSolver(net, method="cg", rtol=1e-10)
+            cg.set_face_pressure("y_lo", 1.0)
+            cg.set_face_pressure("y_hi", 0.0)
+            keep("cg", clock(cg.solve)[0])
+            del cg
+        n_cells, n_pores, n_throats = int(tri.n_cells), int(net.n_pores), int(net.n_throats)
+        del tri, net
+    result = dict(n_spheres=n, n_cells=n_cells, n_pores=n_pores,
+                  n_throats=n_throats, n_unknowns=unknown, repeat=repeat, **best)
     if "factorize" in best:
         result["total_direct"] = best["triangulate"] + best["geometry"] + best["factorize"] \
             + best["solve"]
-    result["total_cg"] = best["triangulate"] + best["geometry"] + best["cg"]
-    if n <= 10000 and coupled_windows > 0:
+        if "one_call" in best:
+            result["one_call_overhead"] = best["one_call"] - result["total_direct"]
+    if "cg" in best:
+        result["total_cg"] = best["triangulate"] + best["geometry"] + best["cg"]
+    result.update(extra)
+    if coupled_windows > 0:
         result.update(coupled_step(centers, radii, lo, hi, coupled_windows))
     result["backend"] = "cholmod" if cholmod_available() else "superlu"
+    result.update(stages)
     result["peak_rss_gb"] = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1e6
     return result
+
+
+def cg_too(unknown, direct_limit, one_call_too):
+    """Whether to time Jacobi-CG: always on the default packings; on a given packing only
+    where the direct solve is skipped or the network is small (CG takes ~30 s at 1e5)."""
+    return not one_call_too or unknown > direct_limit or unknown <= 200_000
 
 
 def table(rows):
     cols = ["n_spheres", "n_pores", "triangulate", "geometry", "factorize", "solve", "resolve",
             "cg", "total_direct", "total_cg", "coupled_step", "coupled_flow", "coupled_step_1_thread", "peak_rss_gb"]
     return numeric_table(rows, cols)
+
+
+def stage_table(rows):
+    """The split of the factorisation (``-`` where the solver does not report it) and,
+    on a given packing, the one call."""
+    cols = ["n_spheres", "order", "symbolic", "numeric", "nnz_factor", "flops"]
+    if any("one_call" in r for r in rows):
+        cols += ["one_call", "one_call_overhead", "one_call_yade_settings", "jit_warmup"]
+    text = numeric_table(rows, cols)
+    names = "  ".join(f"{r['n_spheres']}: {r.get('backend', '-')}/{r.get('ordering', '-')}"
+                      for r in rows)
+    return text + "\nbackend/ordering  " + names
+
+
+def warm_up():
+    """Seconds of the one call and the staged pipeline on a 300-sphere packing (loads or
+    compiles the Numba kernels before anything is timed)."""
+    centers, radii, lo, hi = packing(300)
+    t = time.perf_counter()
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        permeability(centers, radii, lo, hi, axis="y", check=False)
+        permeability(centers, radii, lo, hi, axis="y", check=False, **YADE_FLOWENGINE)
+    run_packing(centers, radii, lo, hi, 1, math.inf, 0)
+    return time.perf_counter() - t
+
+
+def run_yade_packing(path, box, repeat, direct_limit, coupled_windows, coupled):
+    """Everything of :func:`run_packing` on the packing of ``path`` (``--yade-packing``),
+    the one call with YADE's FlowEngine settings, and the JIT warm-up it was preceded by."""
+    warm = warm_up()
+    centers, radii, lo, hi = read_packing(path, box)
+    result = run_packing(centers, radii, lo, hi, repeat, direct_limit,
+                         coupled_windows if coupled else 0, one_call_too=True)
+    t, k, notes = one_call(centers, radii, lo, hi, **YADE_FLOWENGINE)
+    result.update(packing=os.path.abspath(path), box=[float(v) for v in box], jit_warmup=warm,
+                  one_call_yade_settings=t, k_yade_settings=k,
+                  one_call_yade_settings_warnings=notes)
+    result["peak_rss_gb"] = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1e6
+    return result
+
+
+def cpu_model():
+    """The ``model name`` of /proc/cpuinfo (None where there is none)."""
+    try:
+        with open("/proc/cpuinfo") as f:
+            for line in f:
+                if line.startswith("model name"):
+                    return line.split(":", 1)[1].strip()
+    except OSError:
+        pass
+    return None
+
+
+def meta():
+    return dict(machine=platform.machine(), cpu=cpu_model(), cpus=os.cpu_count(),
+                numba_threads=numba.get_num_threads(), python=platform.python_version(),
+                numpy=np.__version__, load_1min=os.getloadavg()[0],
+                time=time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()))
+
+
+def write(path, rows):
+    doc = dict(meta=meta(), units="seconds (best of repeat), GB", runs=rows)
+    os.makedirs(os.path.dirname(os.path.abspath(path)), exist_ok=True)
+    with atomic_write(path) as tmp:
+        with open(tmp, "w") as f:
+            json.dump(doc, f, indent=1)
 
 
 def main(argv=None):
@@ -164,25 +332,40 @@ def main(argv=None):
     p.add_argument("--direct-limit", type=int, default=None,
                    help="default 1e6 unknowns with CHOLMOD, 2e5 with SuperLU")
     p.add_argument("--coupled-windows", type=int, default=50)
-    p.add_argument("--out", default=DEFAULT_OUT)
+    p.add_argument("--coupled-n", type=int, nargs="*", default=None,
+                   help="sizes at which the coupled window runs (default: those <= 10000)")
+    p.add_argument("--yade-packing", metavar="FILE",
+                   help="time this 'x y z r' packing (and flow.permeability on it) instead")
+    p.add_argument("--box", type=float, nargs=6, default=list(UNIT_BOX),
+                   metavar=("LO_X", "LO_Y", "LO_Z", "HI_X", "HI_Y", "HI_Z"),
+                   help="box of --yade-packing [m] (default the unit box)")
+    p.add_argument("--out", default=None, help=f"JSON (default {DEFAULT_OUT}, "
+                   f"with --yade-packing {DEFAULT_OUT_PACKING})")
     args = p.parse_args(argv)
     if args.direct_limit is None:
         args.direct_limit = 1_000_000 if cholmod_available() else 200_000
+    if args.yade_packing:
+        out = args.out or DEFAULT_OUT_PACKING
+        n = len(read_packing(args.yade_packing, args.box)[1])
+        coupled = n <= 10000 if args.coupled_n is None else n in args.coupled_n
+        rows = [run_yade_packing(args.yade_packing, args.box,
+                                 args.repeat if n <= 10000 else 1, args.direct_limit,
+                                 args.coupled_windows, coupled)]
+        write(out, rows)
+        print(table(rows))
+        print(stage_table(rows))
+        return 0
+    out = args.out or DEFAULT_OUT
     rows = []
     for n in args.n:
+        coupled = None if args.coupled_n is None else n in args.coupled_n
         rows.append(run(n, args.repeat if n <= 10000 else 1, args.direct_limit,
-                        args.coupled_windows))
+                        args.coupled_windows, coupled))
         print(table(rows[-1:]).splitlines()[-1] if len(rows) > 1 else table(rows), flush=True)
-        doc = dict(meta=dict(machine=platform.machine(), python=platform.python_version(),
-                             numpy=np.__version__, load_1min=os.getloadavg()[0],
-                             time=time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime())),
-                   units="seconds (best of repeat), GB", runs=rows)
-        os.makedirs(os.path.dirname(os.path.abspath(args.out)), exist_ok=True)
-        with atomic_write(args.out) as tmp:
-            with open(tmp, "w") as f:
-                json.dump(doc, f, indent=1)
+        write(out, rows)
     print()
     print(table(rows))
+    print(stage_table(rows))
     return 0
 
 
