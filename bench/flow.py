@@ -55,9 +55,11 @@ the unit box [0, 1]^3 of ``makeCloud``): the stages above on it, and
 * ``one_call``: :func:`flow.permeability` along y (defaults: flow box at the
   walls, validity checks on), wall seconds from the call to its return, best of
   ``--repeat``, interleaved with the staged runs; ``k`` its result [m²];
-* ``one_call_overhead`` = ``one_call`` - (``triangulate`` + ``geometry`` +
-  ``factorize`` + ``solve``): what the one call adds to the staged pipeline
-  (argument checks, validity checks, fluxes);
+* ``staged_total``: triangulate + geometry + factorize + solve of one repeat, best
+  of the repeats (``total_direct`` adds the best of each stage, which is lower on a
+  busy machine);
+* ``one_call_overhead`` = ``one_call`` - ``staged_total``: what the one call adds
+  to the staged pipeline (argument and validity checks, fluxes);
 * ``one_call_yade_settings``, ``k_yade_settings``: one call with
   :data:`flow.permeability.YADE_FLOWENGINE` (the flow box at the sphere extents,
   YADE's slip walls and clamping), whose ``k`` compares with FlowEngine's;
@@ -196,14 +198,17 @@ def run_packing(centers, radii, lo, hi, repeat, direct_limit, coupled_windows=20
         best[name] = min(best.get(name, np.inf), seconds)
 
     for _ in range(repeat):
+        this = {}
         if one_call_too:
             t, k, notes = one_call(centers, radii, lo, hi)
             keep("one_call", t)
             extra.update(k=k, one_call_warnings=notes)
         t, tri = clock(lambda: regular_triangulation(centers, radii, lo, hi))
         keep("triangulate", t)
+        this["triangulate"] = t
         t, net = clock(lambda: (lambda m: (m.laplacian(), m)[1])(PoreNetwork(tri)))
         keep("geometry", t)
+        this["geometry"] = t
         unknown = int((~(net.boundary[:, 2] | net.boundary[:, 3])).sum())
         if unknown <= direct_limit:
             solver = StokesSolver(net, method="direct")
@@ -213,8 +218,10 @@ def run_packing(centers, radii, lo, hi, repeat, direct_limit, coupled_windows=20
             if t < best.get("factorize", np.inf):
                 stages = factor_stages(solver)
             keep("factorize", t)
+            this["factorize"] = t
             t, p = clock(solver.solve)
             keep("solve", t)
+            keep("staged_total", sum(this.values()) + t)
             solver.set_face_pressure("y_lo", 2.0)
             t, p2 = clock(solver.solve)
             keep("resolve", t)
@@ -234,7 +241,7 @@ def run_packing(centers, radii, lo, hi, repeat, direct_limit, coupled_windows=20
         result["total_direct"] = best["triangulate"] + best["geometry"] + best["factorize"] \
             + best["solve"]
         if "one_call" in best:
-            result["one_call_overhead"] = best["one_call"] - result["total_direct"]
+            result["one_call_overhead"] = best["one_call"] - best["staged_total"]
     if "cg" in best:
         result["total_cg"] = best["triangulate"] + best["geometry"] + best["cg"]
     result.update(extra)

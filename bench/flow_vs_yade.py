@@ -12,7 +12,7 @@ it takes YADE ~2 s at 10 000 spheres and ~1-3 min at 100 000). Then, one after t
 other on the same machine, each in its own process with one thread:
 
 1. YADE 2023.02a (``yade -j1 -n -x bench/yade/flow_engine.py --packing FILE``): the
-   first FlowEngine step (triangulation, volumes, linear system, CHOLMOD ordering and
+   first FlowEngine step (``O.step()``: triangulation, volumes, linear system, CHOLMOD ordering and
    factorisation, solve, fluid forces) and a step with a new boundary pressure on the
    same triangulation and factor (best of 3), split by YADE's own timers;
 2. ours (``bench/flow.py --yade-packing FILE``, ``NUMBA_NUM_THREADS=1``): the one call
@@ -21,8 +21,12 @@ other on the same machine, each in its own process with one thread:
    ``factorize``, ``solve``, ``resolve`` with the reused factor, and the split of
    ``factorize`` where the solver reports it), best of ``--repeat`` (1 above 10 000).
 
-JSON (``bench/results/flow_vs_yade.json``): ``meta`` (CPU model of /proc/cpuinfo, cores,
-load average and available memory before each size) and per size ``yade`` and ``ours``
+YADE and ours run in turn ``--rounds`` times (default 2 up to 10 000 spheres, else 1);
+each side's best round is kept (``yade_first_steps``, ``ours_one_calls``: every round).
+
+JSON (``bench/results/flow_vs_yade.json``): ``meta`` (CPU model of /proc/cpuinfo, cores),
+the load average after each process (``load``, its maximum ``load_between``) and the
+available memory before each size and per size ``yade`` and ``ours``
 (everything each script wrote), ``stages`` (one key per stage: ``yade_<stage>`` from
 YADE's timers, ``ours_<stage>``) and the ratios (ours / YADE, below 1: we are faster):
 
@@ -68,7 +72,7 @@ SIZES = (10000, 100000)
 YADE_STAGES = {"Triangulating": "triangulate", "Update_Volumes": "volumes",
                "Factorize + Solve": "factorize_solve", "compute_Forces": "forces"}
 #: our stage keys copied into ``stages``
-OUR_STAGES = ("one_call", "one_call_overhead", "triangulate", "geometry", "factorize",
+OUR_STAGES = ("one_call", "one_call_overhead", "staged_total", "triangulate", "geometry", "factorize",
               "order", "symbolic", "numeric", "solve", "resolve", "total_direct")
 ONE_THREAD = dict(NUMBA_NUM_THREADS="1", OMP_NUM_THREADS="1", OPENBLAS_NUM_THREADS="1",
                   MKL_NUM_THREADS="1")
@@ -164,33 +168,47 @@ def compare(yade, ours):
 
 
 def one_size(args, n, work):
-    """Packing, YADE, ours for ``n`` spheres; the entry of the JSON."""
+    """Packing, then YADE and ours in turn ``--rounds`` times for ``n`` spheres (each side's
+    best round kept: least first step, least one call); the entry of the JSON."""
     path = os.path.join(args.packing_dir, f"makecloud_n{n}_seed1.txt")
     made = make_packing(args.yade, n, path, args.limit_gb, work)
+    rounds = args.rounds if args.rounds else (2 if n <= 10000 else 1)
     entry = dict(n=n, packing=os.path.abspath(path), packing_made_in_this_run=made,
-                 load_before=os.getloadavg()[0], available_gb_before=available_gb())
-    yade_json, ours_json = os.path.join(work, f"yade_{n}.json"), os.path.join(work, f"ours_{n}.json")
-    log = os.path.join(work, f"yade_{n}.log")
-    entry["yade_process_seconds"], status = run(
-        [args.yade, "-j1", "-n", "-x", YADE_SCRIPT, "--packing", path, "--out", yade_json],
-        args.limit_gb, log)
-    if status != 0 or not os.path.exists(yade_json):
-        raise RuntimeError(f"YADE's run failed at n = {n}:\n{tail(log)}")
-    entry["load_between"] = os.getloadavg()[0]
-    log = os.path.join(work, f"ours_{n}.log")
-    cmd = [sys.executable, OURS_SCRIPT, "--yade-packing", path, "--coupled-n",
-           "--repeat", str(args.repeat if n <= 10000 else 1), "--out", ours_json]
-    entry["ours_process_seconds"], status = run(cmd, args.limit_gb, log)
-    if status != 0 or not os.path.exists(ours_json):
-        raise RuntimeError(f"bench/flow.py failed at n = {n}:\n{tail(log)}")
-    entry["load_after"] = os.getloadavg()[0]
-    with open(yade_json) as f:
-        yade = json.load(f)
-    with open(ours_json) as f:
-        ours_doc = json.load(f)
-    ours = ours_doc["runs"][0]
+                 rounds=rounds, load_before=os.getloadavg()[0],
+                 available_gb_before=available_gb(), load=[])
+    yade = ours = ours_meta = None
+    first_steps, one_calls = [], []
+    for i in range(rounds):
+        yade_json = os.path.join(work, f"yade_{n}_{i}.json")
+        ours_json = os.path.join(work, f"ours_{n}_{i}.json")
+        log = os.path.join(work, f"yade_{n}.log")
+        _, status = run([args.yade, "-j1", "-n", "-x", YADE_SCRIPT, "--packing", path,
+                         "--out", yade_json], args.limit_gb, log)
+        if status != 0 or not os.path.exists(yade_json):
+            raise RuntimeError(f"YADE's run failed at n = {n}:\n{tail(log)}")
+        entry["load"].append(os.getloadavg()[0])
+        log = os.path.join(work, f"ours_{n}.log")
+        cmd = [sys.executable, OURS_SCRIPT, "--yade-packing", path, "--coupled-n",
+               "--repeat", str(args.repeat if n <= 10000 else 1), "--out", ours_json]
+        _, status = run(cmd, args.limit_gb, log)
+        if status != 0 or not os.path.exists(ours_json):
+            raise RuntimeError(f"bench/flow.py failed at n = {n}:\n{tail(log)}")
+        entry["load"].append(os.getloadavg()[0])
+        with open(yade_json) as f:
+            y = json.load(f)
+        with open(ours_json) as f:
+            doc = json.load(f)
+        o = doc["runs"][0]
+        first_steps.append(y["first_step"])
+        one_calls.append(o.get("one_call"))
+        if yade is None or y["first_step"] < yade["first_step"]:
+            yade = y
+        if ours is None or o.get("one_call", 0.0) < ours.get("one_call", 0.0):
+            ours, ours_meta = o, doc["meta"]
+    entry["load_between"] = max(entry["load"])
+    entry.update(yade_first_steps=first_steps, ours_one_calls=one_calls)
     entry.update(compare(yade, ours))
-    entry.update(yade=yade, ours=ours, ours_meta=ours_doc["meta"])
+    entry.update(yade=yade, ours=ours, ours_meta=ours_meta)
     return entry
 
 
@@ -218,6 +236,8 @@ def main(argv=None):
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     p.add_argument("--n", type=int, nargs="*", default=list(SIZES))
     p.add_argument("--repeat", type=int, default=3, help="our repeats up to 10 000 spheres")
+    p.add_argument("--rounds", type=int, default=None,
+                   help="YADE-then-ours rounds (default 2 up to 10 000 spheres, else 1)")
     p.add_argument("--packing-dir", default=DEFAULT_PACKINGS)
     p.add_argument("--yade", default="yade", help="the YADE executable")
     p.add_argument("--min-free-gb", type=float, default=12.0,

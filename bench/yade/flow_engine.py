@@ -22,7 +22,8 @@
 # comparison needs: viscosity 1e-3 Pa s, bndCondIsPressure=[0,0,1,1,0,0],
 # bndCondValue=[0,0,1,0,0,0] (1 Pa on ymin, 0 on ymax, x and z faces no-flow).
 #
-# Timed (wall seconds, time.perf_counter around O.run(1, True)):
+# Timed (wall seconds, time.perf_counter around O.step(): O.run(1, True) waits for the step in
+# polls that put a floor of ~40 ms under any step, recorded as resolve_step_run_wait):
 #   first_step: the first FlowEngine step (triangulation, volumes, conductances + linear system,
 #               CHOLMOD ordering + factorisation, solve, fluid forces on the spheres);
 #   resolve_step: a step after a new bndCondValue on ymin (2 Pa, then 1 Pa, ...) and updateBCs():
@@ -114,12 +115,16 @@ class CaptureStdout:
         sys.stdout.write(self.text)
 
 
-def timed_step(flow):
-    """Wall seconds of one O.run(1), YADE's per-label timers [s] and CHOLMOD's printed times."""
+def timed_step(flow, wait=False):
+    """Wall seconds of one O.step() (``wait``: O.run(1, True)), YADE's per-label timers [s]
+    and CHOLMOD's printed times."""
     timing.reset()
     with CaptureStdout() as cap:
         t = time.perf_counter()
-        O.run(1, True)
+        if wait:
+            O.run(1, True)
+        else:
+            O.step()
         wall = time.perf_counter() - t
     stages = {}
     for label, nsec, count in flow.timingDeltas.data:
@@ -169,6 +174,9 @@ def main(argv):
         resolves.append(dict(wall=wall, stages=stages, cholmod=cholmod,
                              flux_ratio=q_i / q, pressure_ratio=value / P_IN))
     best = min(resolves, key=lambda r: r["wall"])
+    flow.bndCondValue = [0, 0, 3.0 * P_IN, 0, 0, 0]
+    flow.updateBCs()
+    run_wait = timed_step(flow, wait=True)[0]
     linear = abs(best["flux_ratio"] / best["pressure_ratio"] - 1.0)
     res = dict(
         yade_version=version, python=platform.python_version(), packing=source, box=box,
@@ -183,7 +191,7 @@ def main(argv):
         first_step=first, first_step_stages=first_stages, first_step_cholmod=first_cholmod,
         resolve_step=best["wall"], resolve_step_stages=best["stages"],
         resolve_step_cholmod=best["cholmod"],
-        resolve_steps=[r["wall"] for r in resolves],
+        resolve_steps=[r["wall"] for r in resolves], resolve_step_run_wait=run_wait,
         resolve_flux_linearity=linear,
         load_1min=os.getloadavg()[0])
     text = json.dumps(res, indent=1)
