@@ -271,7 +271,7 @@ def stage_table(rows):
     cols = ["n_spheres", "order", "symbolic", "numeric", "nnz_factor", "flops"]
     if any("one_call" in r for r in rows):
         cols += ["one_call", "one_call_overhead", "one_call_yade_settings", "jit_warmup"]
-    text = numeric_table(rows, cols)
+    text = numeric_table(rows, cols, digits=".4g")
     names = "  ".join(f"{r['n_spheres']}: {r.get('backend', '-')}/{r.get('ordering', '-')}"
                       for r in rows)
     return text + "\nbackend/ordering  " + names
