@@ -28,6 +28,7 @@ import sys
 
 HIGHER = ("cundall_number", "cundall_best_chunk")
 LOWER = ("triangulate", "geometry", "factorize", "solve", "resolve", "cg", "total_direct", "total_cg",
+         "one_call", "staged_total",
          "coupled_step", "coupled_dem", "coupled_flow", "coupled_manager", "coupled_step_1_thread",
          "peak_rss_gb", "rss_per_particle_bytes")
 KEY_FIELDS = ("scenario", "n_particles", "n_spheres", "threads")
