@@ -27,6 +27,8 @@ is the thin stateful layer the transient and coupled solvers will extend.
 
 from __future__ import annotations
 
+import os
+
 import numpy as np
 import scipy.sparse as sp
 import scipy.sparse.linalg as spla
@@ -114,29 +116,38 @@ BACKENDS = ("auto", "cvxopt", "cholmod", "superlu")
 ORDERINGS = ("auto", "metis", "geometric")
 """Names of the fill-reducing orderings of :func:`factorize`."""
 
-#: direct solver of :func:`factorize` when none is given: one of :data:`BACKENDS`;
-#: tests switch it to check that every path gives the same pressures
-BACKEND = "auto"
+#: direct solver of :func:`factorize` when none is given: one of :data:`BACKENDS`, from the
+#: environment variable ``MULTIGRAIN_FLOW_BACKEND`` if set (to run the flow tests with each
+#: backend); tests switch it to check that every path gives the same pressures
+BACKEND = os.environ.get("MULTIGRAIN_FLOW_BACKEND", "auto")
 
 _PIP_PACKAGE = {"cvxopt": "cvxopt", "cholmod": "scikit-sparse"}
 
 AUTO_BACKENDS = ("cvxopt", "cholmod", "superlu")
 """Preference of ``backend="auto"``: the first installed. Numeric factorisation of the
 pressure Laplacian of 10 000 spheres (60 348 unknowns, nested-dissection ordering, one
-thread): cvxopt's CHOLMOD (its wheel bundles CHOLMOD and OpenBLAS) 0.29 s, scikit-sparse
-with Debian's CHOLMOD and OpenBLAS 0.64 s (0.40 s on two BLAS threads), SciPy's SuperLU
-in symmetric mode 1.3 s."""
+thread, the one-sided geometric ordering of 5.2 GFlop): cvxopt's CHOLMOD (its wheel
+bundles CHOLMOD and a single-threaded OpenBLAS) 0.29 s, scikit-sparse with Debian's
+CHOLMOD and OpenBLAS 0.64 s (0.40 s on two BLAS threads), SciPy's SuperLU in symmetric
+mode 1.3 s. With the vertex-cover geometric ordering and with METIS, interleaved in one
+process (loaded machine): cvxopt 1.7-2.9x faster than scikit-sparse; its OpenBLAS is
+built single-threaded (threadpoolctl: threading layer "disabled"), so a second BLAS
+thread changes nothing there."""
 
-AUTO_GEOMETRIC_MAX = 200_000
+AUTO_GEOMETRIC_MAX = 1_000_000
 """``ordering="auto"`` with node positions: :func:`nested_dissection` up to this many
-unknowns, METIS above. Order + symbolic + numeric time with cvxopt on one thread:
-60 348 unknowns (10 000 spheres): geometric 0.10 + 0.08 + 0.29 s, METIS 0.45 + 0.06 +
-0.18 s; 626 343 unknowns (100 000 spheres): geometric 1.7 + 0.8 + 21 s, METIS 6.6 + 0.6
-+ 9.3 s. Without positions ``"auto"`` is METIS when pymetis (or scikit-sparse) is
-installed, else the backend's own ordering (AMD in CHOLMOD, COLAMD in SuperLU)."""
+unknowns, METIS above (about 160 000 spheres). cvxopt, one thread, flops = sum of the
+squared column counts of :math:`L`: 60 348 unknowns (10 000 spheres): geometric order
+0.03 s, 3.9 GFlop; METIS 0.45 s, 2.75 GFlop (numeric 0.18 s for METIS, 1.25x that for
+the geometric ordering); 626 343 unknowns (100 000 spheres): geometric 0.9 s, 422
+GFlop; METIS 6.6 s, 326 GFlop (numeric 9.3 s, 1.28x that for geometric). The ordering
+time grows as n log n and the flops as about n², so METIS' fewer flops repay its ordering
+from about twice that size on. Without positions ``"auto"`` is METIS when pymetis (or
+scikit-sparse) is installed, else the backend's own ordering (AMD in CHOLMOD, COLAMD in
+SuperLU)."""
 
 GEOMETRIC_LEAF = 64
-"""``leaf_size`` of the :func:`nested_dissection` ordering of the CHOLMOD backends."""
+"""``leaf_size`` of the :func:`nested_dissection` ordering of :func:`factorize`."""
 
 
 def backend_available(name: str) -> bool:
@@ -309,9 +320,8 @@ def factorize(matrix, position=None, backend=None, ordering="auto", info=None):
     chosen = _ordering(ordering, n, position, name)
     matrix = sp.csr_matrix(matrix)
     perm, order_time, cached = None, 0.0, False
-    leaf = 32 if name == "superlu" else GEOMETRIC_LEAF
     if chosen == "geometric" or (chosen == "metis" and metis_available()):
-        perm, order_time, cached = _permutation(matrix, position, chosen, leaf)
+        perm, order_time, cached = _permutation(matrix, position, chosen, GEOMETRIC_LEAF)
     record = dict(backend=name, ordering=chosen, order_time=order_time,
                   order_cached=cached, n=int(n))
     if name == "cvxopt":
@@ -338,15 +348,15 @@ def _counted_solve(direct, threaded_factor):
     """``solve(b)`` counting its calls in ``solve.state``: `direct` (CHOLMOD's solve,
     one BLAS thread) until the :data:`THREADED_SOLVE_AFTER`-th solve, then, with several
     Numba threads, a :class:`~flow.trisolve.SupernodalSolve` of ``threaded_factor()``
-    (``(L, perm)``, or None when the backend cannot give it)."""
+    (``(L, perm)``, or None when the factor is too large)."""
     state = dict(solves=0, threaded=None)
 
     def solve_cholmod(b):
         # the choice depends on the solve count only (restored by
         # FactorRecord.resume_factor), so a restored run switches at the same solve
         threaded = state["threaded"]
-        if threaded is None and state["solves"] >= THREADED_SOLVE_AFTER \
-                and _numba_threads() > 1:
+        several = _numba_threads() > 1
+        if threaded is None and state["solves"] >= THREADED_SOLVE_AFTER and several:
             threaded = False
             factor = threaded_factor()
             if factor is not None:
@@ -354,7 +364,7 @@ def _counted_solve(direct, threaded_factor):
 
                 threaded = SupernodalSolve(*factor)
             state["threaded"] = threaded
-        if threaded:                          # cvxopt's own factor is gone once copied
+        if threaded and several and state["solves"] >= THREADED_SOLVE_AFTER:
             state["solves"] += 1
             return threaded(b)
         with single_blas_thread():
@@ -380,40 +390,51 @@ def _cvxopt_factor(matrix, perm, record):
                         cvxopt.matrix(lower.indices.astype(np.int64)),
                         cvxopt.matrix(np.repeat(np.arange(n, dtype=np.int64),
                                                 np.diff(lower.indptr))), (n, n))
-    saved = dict(cholmod.options)
-    # only the given ordering (by default CHOLMOD also tries AMD: 2.5x the symbolic time);
-    # supernodal LL'
-    cholmod.options.update(nmethods=1 if perm is not None else 0, supernodal=2,
-                           postorder=True)
-    try:
-        t0 = time.perf_counter()
-        factor = cholmod.symbolic(a, p=None if perm is None
-                                  else cvxopt.matrix(perm.astype(np.int32)))
-        t1 = time.perf_counter()
-        with _blas_threads(FACTOR_BLAS_THREADS):
-            cholmod.numeric(a, factor)
-        t2 = time.perf_counter()
-    except ArithmeticError as err:
-        raise ValueError(f"the matrix is not positive definite (CHOLMOD: {err})") from None
-    finally:
-        cholmod.options.clear()
-        cholmod.options.update(saved)
-    record.update(symbolic_time=t1 - t0, numeric_time=t2 - t1)
+    p = None if perm is None else cvxopt.matrix(perm.astype(np.int32))
+
+    def build():
+        saved = dict(cholmod.options)
+        # only the given ordering (by default CHOLMOD also tries AMD: 2.5x the symbolic
+        # time); supernodal LL'
+        cholmod.options.update(nmethods=1 if perm is not None else 0, supernodal=2,
+                               postorder=True)
+        try:
+            t0 = time.perf_counter()
+            factor = cholmod.symbolic(a, p=p)
+            t1 = time.perf_counter()
+            with _blas_threads(FACTOR_BLAS_THREADS):
+                cholmod.numeric(a, factor)
+            t2 = time.perf_counter()
+        except ArithmeticError as err:
+            raise ValueError("the matrix is not positive definite (CHOLMOD stopped at "
+                             f"column {err})") from None
+        finally:
+            cholmod.options.clear()
+            cholmod.options.update(saved)
+        return factor, t1 - t0, t2 - t1
+
+    factor, symbolic_time, numeric_time = build()
+    record.update(symbolic_time=symbolic_time, numeric_time=numeric_time)
+    holder = [factor]
     # the permutation CHOLMOD used (it post-orders the elimination tree): P applied to 0..n-1
     final = cvxopt.matrix(np.arange(n, dtype=np.float64))
     cholmod.solve(factor, final, sys=7)
     final = np.rint(np.asarray(final).ravel()).astype(np.int64)
 
     def solve(b):
+        if holder[0] is None:               # read out by threaded(): the same factor again
+            holder[0] = build()[0]
         x = cvxopt.matrix(np.asarray(b, dtype=np.float64))
-        cholmod.solve(factor, x)
+        cholmod.solve(holder[0], x)
         return np.asarray(x).ravel()
 
     def threaded():
-        # getfactor converts the factor in place: cvxopt's solve no longer works after
+        # getfactor converts the factor in place, after which cvxopt cannot solve with it;
+        # solve() rebuilds it if it is needed again (a restored solve count)
         if column_counts(matrix, final).sum() > THREADED_SOLVE_MAX_NNZ:
             return None
-        ccs = cholmod.getfactor(factor).CCS
+        ccs = cholmod.getfactor(holder[0]).CCS
+        holder[0] = None
         lower_factor = sp.csc_matrix((np.asarray(ccs[2]).ravel(), np.asarray(ccs[1]).ravel(),
                                       np.asarray(ccs[0]).ravel()), shape=(n, n))
         return lower_factor, final
@@ -502,8 +523,9 @@ def _superlu_factor(matrix, perm, record):
 
 FACTOR_BLAS_THREADS = None
 """BLAS threads of the numeric factorisations (None: the library's default). The
-OpenBLAS bundled with cvxopt is built single-threaded; Debian's (scikit-sparse) uses
-all cores: 0.64 s on one thread, 0.40 s on two for 60 348 unknowns."""
+OpenBLAS bundled with cvxopt is built single-threaded (one thread whatever the limit);
+Debian's (scikit-sparse) uses all cores: 0.64 s on one thread, 0.40 s on two for 60 348
+unknowns. Solves always run on one BLAS thread (:func:`single_blas_thread`)."""
 
 
 def _blas_threads(count):
