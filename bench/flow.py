@@ -18,6 +18,8 @@ Timed stages (best of ``--repeat`` runs, wall seconds):
   Laplacian);
 * ``factorize``: ordering + Cholesky (CHOLMOD; SuperLU without scikit-sparse) of the
   reduced Laplacian, geometric nested dissection as for any one-shot ``StokesSolver``;
+  every repeat orders afresh (the ordering :mod:`flow.solver` keeps from its last
+  factorisation is dropped before each timed one);
 * ``solve``: first solve (rhs assembly + triangular solves);
 * ``resolve``: a new pressure value on ``y_lo`` with the reused factor (the
   per-step cost of a coupled step with an unchanged triangulation);
@@ -161,6 +163,17 @@ def read_packing(path, box=UNIT_BOX):
             box[:3].copy(), box[3:].copy())
 
 
+def forget_ordering():
+    """Drop the fill-reducing ordering :mod:`flow.solver` keeps from its last factorisation
+    (a repeat, or the staged run after a one call, would otherwise reuse it and leave the
+    ordering out of the timings)."""
+    import flow.solver
+
+    cache = getattr(flow.solver, "_ORDER_CACHE", None)
+    if cache is not None:
+        cache[0] = None
+
+
 def factor_stages(solver):
     """The ``FACTOR_INFO`` entries of ``solver.factor_info`` (empty if it has none)."""
     info = getattr(solver, "factor_info", None) or {}
@@ -169,6 +182,7 @@ def factor_stages(solver):
 
 def one_call(centers, radii, lo, hi, **options):
     """``(seconds, k, warning messages)`` of one :func:`flow.permeability` along y."""
+    forget_ordering()
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
         t, k = clock(lambda: permeability(centers, radii, lo, hi, axis="y", **options))
@@ -214,6 +228,7 @@ def run_packing(centers, radii, lo, hi, repeat, direct_limit, coupled_windows=20
             solver = StokesSolver(net, method="direct")
             solver.set_face_pressure("y_lo", 1.0)
             solver.set_face_pressure("y_hi", 0.0)
+            forget_ordering()
             t = clock(solver.factorize)[0]
             if t < best.get("factorize", np.inf):
                 stages = factor_stages(solver)
