@@ -5,7 +5,10 @@ Contract
 Pores are the cells (tetrahedra) of :mod:`flow.triangulation`, throats the
 facets between two cells. Every function takes arrays and returns arrays in SI
 units; :func:`pore_geometry` evaluates all of them for a
-:class:`~flow.triangulation.Triangulation`.
+:class:`~flow.triangulation.Triangulation`. The per-cell and per-facet formulas run
+in two compiled kernels that read the vertices by index and are threaded over
+chunks of cells or facets (each item on its own: the same bits on any number of
+Numba threads).
 
 A cell's vertices are given as ``position (..., 4, 3)`` [m], ``radius (..., 4)``
 [m] and ``wall (..., 4)`` (int, -1 for a sphere, else the face index 0..5 of a
@@ -45,7 +48,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from coupling._jit import JIT_GIL, njit
+from coupling._jit import JIT_GIL, JIT_PARALLEL, njit, prange
 
 from .triangulation import FACE_NORMALS, Triangulation, face_plane_offsets
 
@@ -196,257 +199,305 @@ def _omega(u, v, w):
     return 2.0 * np.arctan2(num, den)
 
 
-@njit(**JIT_GIL)
-def _cell_kernel(position, radius, wall, offsets, normals, volume, solid, centre, wall_area):
+#: items per task of the threaded geometry kernels
+CHUNK = 4096
+
+
+@njit(**JIT_GIL, inline="always")
+def _gather_real_first(vertices, centers, radii, n_spheres, p, r, w):
+    """Vertices ``vertices`` (indices: spheres below ``n_spheres``, then walls) into
+    ``p, r, w`` with the real ones first (stable); returns the number of walls."""
+    m = vertices.shape[0]
+    k = 0
+    for j in range(m):
+        q = vertices[j]
+        if q < n_spheres:
+            for d in range(3):
+                p[k, d] = centers[q, d]
+            r[k] = radii[q]
+            w[k] = -1
+            k += 1
+    n_real = k
+    for j in range(m):
+        q = vertices[j]
+        if q >= n_spheres:
+            for d in range(3):
+                p[k, d] = 0.0
+            r[k] = 0.0
+            w[k] = q - n_spheres
+            k += 1
+    return m - n_real
+
+
+
+@njit(**JIT_PARALLEL)
+def _cell_kernel(tetra, centers, radii, n_spheres, offsets, normals, volume, solid, centre,
+                 wall_area):
     """Volume, sphere-sector volume, power centre and wall areas of each cell
-    (formulas of :func:`cell_volumes`, :func:`power_centres`, :func:`wall_areas`)."""
-    p = np.empty((4, 3))
-    r = np.empty(4)
-    w = np.empty(4, dtype=np.int64)
-    e = np.empty((3, 3))
-    t = np.empty(3)
-    u = np.empty(3)
-    mat = np.empty((3, 3))
-    rhs = np.empty(3)
-    for c in range(position.shape[0]):
-        k = _sort_real_first(position[c], radius[c], wall[c], 4, p, r, w)
-        for f in range(6):
-            wall_area[c, f] = 0.0
-        if k == 4:                  # all-fictitious (inactive) cell: no geometry
-            volume[c] = 0.0
-            solid[c] = 0.0
-            for d in range(3):
-                centre[c, d] = 0.0
-            continue
-        for d in range(3):
-            e[0, d] = p[1, d] - p[0, d]
-            e[1, d] = p[2, d] - p[0, d]
-            e[2, d] = p[3, d] - p[0, d]
-        vol = 0.0
-        if k == 0:
-            _cross3(e[1], e[2], t)
-            vol = abs(_dot3(e[0], t)) / 6.0
-        elif k == 1:
-            _cross3(e[0], e[1], t)
-            area = 0.5 * abs(_dot3(t, normals[w[3]]))
-            vol = area * (_delta(p, w, offsets, normals, 0, 3) + _delta(p, w, offsets, normals, 1, 3)
-                          + _delta(p, w, offsets, normals, 2, 3)) / 3.0
-            wall_area[c, w[3]] = area
-        elif k == 2:
-            _cross3(normals[w[2]], normals[w[3]], t)
-            length = abs(_dot3(e[0], t))
-            a1 = _delta(p, w, offsets, normals, 0, 2)
-            a2 = _delta(p, w, offsets, normals, 0, 3)
-            b1 = _delta(p, w, offsets, normals, 1, 2)
-            b2 = _delta(p, w, offsets, normals, 1, 3)
-            vol = length * ((a1 * a2 + b1 * b2) / 3.0 + (a1 * b2 + b1 * a2) / 6.0)
-            wall_area[c, w[2]] = length * (a2 + b2) / 2.0
-            wall_area[c, w[3]] = length * (a1 + b1) / 2.0
-        elif k == 3:
-            d1 = _delta(p, w, offsets, normals, 0, 1)
-            d2 = _delta(p, w, offsets, normals, 0, 2)
-            d3 = _delta(p, w, offsets, normals, 0, 3)
-            vol = d1 * d2 * d3
-            wall_area[c, w[1]] = d2 * d3
-            wall_area[c, w[2]] = d1 * d3
-            wall_area[c, w[3]] = d1 * d2
-        volume[c] = vol
-        # sphere sectors at the real vertices
-        s = 0.0
-        for i in range(4 - k):
-            m = 0
-            for j in range(4):
-                if j != i:
-                    _edge_to(p, w, normals, i, j, e[m])
-                    m += 1
-            s += _omega(e[0], e[1], e[2]) * r[i] ** 3 / 3.0
-        solid[c] = s
-        # power centre: 3x3 system in y = x - a0, Gaussian elimination with partial pivoting
-        scale = 0.0
-        for row in range(3):
-            j = row + 1
-            if w[j] < 0:
-                ee = 0.0
+    (formulas of :func:`cell_volumes`, :func:`power_centres`, :func:`wall_areas`).
+
+    ``tetra`` (m, 4) holds vertex indices: spheres ``centers, radii`` below
+    ``n_spheres``, the wall of face ``f`` as ``n_spheres + f``. Threaded over chunks
+    of :data:`CHUNK` cells (each cell on its own: bit for bit on any thread count)."""
+    n_items = tetra.shape[0]
+    for chunk in prange((n_items + CHUNK - 1) // CHUNK):
+        p = np.empty((4, 3))
+        r = np.empty(4)
+        w = np.empty(4, dtype=np.int64)
+        e = np.empty((3, 3))
+        t = np.empty(3)
+        u = np.empty(3)
+        mat = np.empty((3, 3))
+        rhs = np.empty(3)
+        for c in range(chunk * CHUNK, min(n_items, (chunk + 1) * CHUNK)):
+            k = _gather_real_first(tetra[c], centers, radii, n_spheres, p, r, w)
+            for f in range(6):
+                wall_area[c, f] = 0.0
+            if k == 4:                  # all-fictitious (inactive) cell: no geometry
+                volume[c] = 0.0
+                solid[c] = 0.0
                 for d in range(3):
-                    u[d] = p[j, d] - p[0, d]
-                    mat[row, d] = 2.0 * u[d]
-                    ee += u[d] * u[d]
-                rhs[row] = ee - r[j] ** 2 + r[0] ** 2
-            else:
-                for d in range(3):
-                    mat[row, d] = normals[w[j], d]
-                rhs[row] = _delta(p, w, offsets, normals, 0, j)
+                    centre[c, d] = 0.0
+                continue
             for d in range(3):
-                scale = max(scale, abs(mat[row, d]))
-        scale = max(scale, 1e-300)
-        det = (mat[0, 0] * (mat[1, 1] * mat[2, 2] - mat[1, 2] * mat[2, 1])
-               - mat[0, 1] * (mat[1, 0] * mat[2, 2] - mat[1, 2] * mat[2, 0])
-               + mat[0, 2] * (mat[1, 0] * mat[2, 1] - mat[1, 1] * mat[2, 0])) / scale ** 3
-        if abs(det) < 1e-12:        # flat cell: centroid of the real vertices
-            for d in range(3):
-                acc = 0.0
-                for i in range(4 - k):
-                    acc += p[i, d]
-                centre[c, d] = acc / max(4 - k, 1)
-            continue
-        for col in range(3):
-            piv = col
-            for row in range(col + 1, 3):
-                if abs(mat[row, col]) > abs(mat[piv, col]):
-                    piv = row
-            if piv != col:
+                e[0, d] = p[1, d] - p[0, d]
+                e[1, d] = p[2, d] - p[0, d]
+                e[2, d] = p[3, d] - p[0, d]
+            vol = 0.0
+            if k == 0:
+                _cross3(e[1], e[2], t)
+                vol = abs(_dot3(e[0], t)) / 6.0
+            elif k == 1:
+                _cross3(e[0], e[1], t)
+                area = 0.5 * abs(_dot3(t, normals[w[3]]))
+                vol = area * (_delta(p, w, offsets, normals, 0, 3)
+                              + _delta(p, w, offsets, normals, 1, 3)
+                              + _delta(p, w, offsets, normals, 2, 3)) / 3.0
+                wall_area[c, w[3]] = area
+            elif k == 2:
+                _cross3(normals[w[2]], normals[w[3]], t)
+                length = abs(_dot3(e[0], t))
+                a1 = _delta(p, w, offsets, normals, 0, 2)
+                a2 = _delta(p, w, offsets, normals, 0, 3)
+                b1 = _delta(p, w, offsets, normals, 1, 2)
+                b2 = _delta(p, w, offsets, normals, 1, 3)
+                vol = length * ((a1 * a2 + b1 * b2) / 3.0 + (a1 * b2 + b1 * a2) / 6.0)
+                wall_area[c, w[2]] = length * (a2 + b2) / 2.0
+                wall_area[c, w[3]] = length * (a1 + b1) / 2.0
+            elif k == 3:
+                d1 = _delta(p, w, offsets, normals, 0, 1)
+                d2 = _delta(p, w, offsets, normals, 0, 2)
+                d3 = _delta(p, w, offsets, normals, 0, 3)
+                vol = d1 * d2 * d3
+                wall_area[c, w[1]] = d2 * d3
+                wall_area[c, w[2]] = d1 * d3
+                wall_area[c, w[3]] = d1 * d2
+            volume[c] = vol
+            # sphere sectors at the real vertices
+            s = 0.0
+            for i in range(4 - k):
+                m = 0
+                for j in range(4):
+                    if j != i:
+                        _edge_to(p, w, normals, i, j, e[m])
+                        m += 1
+                s += _omega(e[0], e[1], e[2]) * r[i] ** 3 / 3.0
+            solid[c] = s
+            # power centre: 3x3 system in y = x - a0, Gaussian elimination with partial pivoting
+            scale = 0.0
+            for row in range(3):
+                j = row + 1
+                if w[j] < 0:
+                    ee = 0.0
+                    for d in range(3):
+                        u[d] = p[j, d] - p[0, d]
+                        mat[row, d] = 2.0 * u[d]
+                        ee += u[d] * u[d]
+                    rhs[row] = ee - r[j] ** 2 + r[0] ** 2
+                else:
+                    for d in range(3):
+                        mat[row, d] = normals[w[j], d]
+                    rhs[row] = _delta(p, w, offsets, normals, 0, j)
                 for d in range(3):
-                    mat[col, d], mat[piv, d] = mat[piv, d], mat[col, d]
-                rhs[col], rhs[piv] = rhs[piv], rhs[col]
-            for row in range(col + 1, 3):
-                f = mat[row, col] / mat[col, col]
-                for d in range(col, 3):
-                    mat[row, d] -= f * mat[col, d]
-                rhs[row] -= f * rhs[col]
-        for row in range(2, -1, -1):
-            acc = rhs[row]
-            for d in range(row + 1, 3):
-                acc -= mat[row, d] * u[d]
-            u[row] = acc / mat[row, row]
-        for d in range(3):
-            centre[c, d] = p[0, d] + u[d]
+                    scale = max(scale, abs(mat[row, d]))
+            scale = max(scale, 1e-300)
+            det = (mat[0, 0] * (mat[1, 1] * mat[2, 2] - mat[1, 2] * mat[2, 1])
+                   - mat[0, 1] * (mat[1, 0] * mat[2, 2] - mat[1, 2] * mat[2, 0])
+                   + mat[0, 2] * (mat[1, 0] * mat[2, 1] - mat[1, 1] * mat[2, 0])) / scale ** 3
+            if abs(det) < 1e-12:        # flat cell: centroid of the real vertices
+                for d in range(3):
+                    acc = 0.0
+                    for i in range(4 - k):
+                        acc += p[i, d]
+                    centre[c, d] = acc / max(4 - k, 1)
+                continue
+            for col in range(3):
+                piv = col
+                for row in range(col + 1, 3):
+                    if abs(mat[row, col]) > abs(mat[piv, col]):
+                        piv = row
+                if piv != col:
+                    for d in range(3):
+                        mat[col, d], mat[piv, d] = mat[piv, d], mat[col, d]
+                    rhs[col], rhs[piv] = rhs[piv], rhs[col]
+                for row in range(col + 1, 3):
+                    f = mat[row, col] / mat[col, col]
+                    for d in range(col, 3):
+                        mat[row, d] -= f * mat[col, d]
+                    rhs[row] -= f * rhs[col]
+            for row in range(2, -1, -1):
+                acc = rhs[row]
+                for d in range(row + 1, 3):
+                    acc -= mat[row, d] * u[d]
+                u[row] = acc / mat[row, row]
+            for d in range(3):
+                centre[c, d] = p[0, d] + u[d]
 
 
-@njit(**JIT_GIL)
-def _facet_kernel(position, radius, wall, offsets, normals, apex_a, apex_b, with_apex,
-                  area_in, use_area_in, with_edge, area, fluid, perimeter, hydraulic, volumetric,
-                  length, fluid_volume, solid_surface, wall_surface, edge_volume, edge_surface):
+@njit(**JIT_PARALLEL)
+def _facet_kernel(facets, centers, radii, n_spheres, offsets, normals, apex, facet_cells,
+                  with_apex, area_in, use_area_in, with_edge, area, fluid, perimeter, hydraulic,
+                  volumetric, length, fluid_volume, solid_surface, wall_surface, edge_volume,
+                  edge_surface):
     """Throat cross-section, wetted perimeter and hydraulic radii of each facet
     (formulas of :func:`facet_geometry` and, if ``with_apex``, of
     :func:`throat_hydraulic_radius` and :func:`throat_wall_surface`, with the
-    facet area ``area_in`` if ``use_area_in`` else the one computed here)."""
-    p = np.empty((3, 3))
-    r = np.empty(3)
-    w = np.empty(3, dtype=np.int64)
-    e = np.empty(3)
-    g = np.empty(3)
-    t = np.empty(3)
-    nu = np.empty(3)
-    v = np.empty(3)
-    for c in range(position.shape[0]):
-        k = _sort_real_first(position[c], radius[c], wall[c], 3, p, r, w)
-        a = 0.0
-        sector = 0.0
-        arcs = 0.0
-        walls = 0.0
-        if k == 0:
-            for d in range(3):
-                e[d] = p[1, d] - p[0, d]
-                g[d] = p[2, d] - p[0, d]
-            _cross3(e, g, t)
-            a = 0.5 * np.sqrt(_dot3(t, t))
-            for i in range(3):
+    facet area ``area_in`` if ``use_area_in`` else the one computed here).
+
+    ``facets`` (m, 3) holds vertex indices as in :func:`_cell_kernel`; the power centres
+    of the two cells of facet ``c`` are ``apex[facet_cells[c, 0]]`` and
+    ``apex[facet_cells[c, 1]]``. Threaded over chunks of :data:`CHUNK` facets."""
+    n_items = facets.shape[0]
+    for chunk in prange((n_items + CHUNK - 1) // CHUNK):
+        p = np.empty((3, 3))
+        r = np.empty(3)
+        w = np.empty(3, dtype=np.int64)
+        e = np.empty(3)
+        g = np.empty(3)
+        t = np.empty(3)
+        nu = np.empty(3)
+        v = np.empty(3)
+        for c in range(chunk * CHUNK, min(n_items, (chunk + 1) * CHUNK)):
+            k = _gather_real_first(facets[c], centers, radii, n_spheres, p, r, w)
+            ia = facet_cells[c, 0] if with_apex else 0
+            ib = facet_cells[c, 1] if with_apex else 0
+            a = 0.0
+            sector = 0.0
+            arcs = 0.0
+            walls = 0.0
+            if k == 0:
                 for d in range(3):
-                    e[d] = p[(i + 1) % 3, d] - p[i, d]
-                    g[d] = p[(i + 2) % 3, d] - p[i, d]
+                    e[d] = p[1, d] - p[0, d]
+                    g[d] = p[2, d] - p[0, d]
                 _cross3(e, g, t)
-                theta = np.arctan2(np.sqrt(_dot3(t, t)), _dot3(e, g))
-                sector += 0.5 * theta * r[i] * r[i]
-                arcs += theta * r[i]
-        elif k == 1:
-            nrm = normals[w[2]]
-            for d in range(3):
-                e[d] = p[1, d] - p[0, d]
-            en = _dot3(e, nrm)
-            for d in range(3):
-                g[d] = e[d] - en * nrm[d]
-            width = np.sqrt(_dot3(g, g))
-            a = width * (_delta(p, w, offsets, normals, 0, 2)
-                         + _delta(p, w, offsets, normals, 1, 2)) / 2.0
-            _cross3(e, nrm, t)
-            en_norm = np.sqrt(_dot3(t, t))
-            ta = np.arctan2(en_norm, en)
-            tb = np.arctan2(en_norm, -en)
-            sector = 0.5 * (ta * r[0] ** 2 + tb * r[1] ** 2)
-            arcs = ta * r[0] + tb * r[1]
-            walls = width
-        elif k == 2:
-            d1 = _delta(p, w, offsets, normals, 0, 1)
-            d2 = _delta(p, w, offsets, normals, 0, 2)
-            _cross3(normals[w[1]], normals[w[2]], t)
-            theta = np.arctan2(np.sqrt(_dot3(t, t)), _dot3(normals[w[1]], normals[w[2]]))
-            a = d1 * d2
-            sector = 0.5 * theta * r[0] * r[0]
-            arcs = theta * r[0]
-            walls = d1 + d2
-        area[c] = a
-        fl = max(a - sector, 0.0)
-        per = arcs + walls
-        fluid[c] = fl
-        perimeter[c] = per
-        hydraulic[c] = fl / per if per > 0.0 else 0.0
-        if not with_apex:
-            continue
-        if use_area_in:
-            a = area_in[c]
-        ll = 0.0
-        for d in range(3):
-            ll += (apex_a[c, d] - apex_b[c, d]) ** 2
-        length[c] = np.sqrt(ll)
-        # volumetric hydraulic radius: the two pyramids facet -> power centres
-        _edge_to(p, w, normals, 0, 1, e)
-        _edge_to(p, w, normals, 0, 2, g)
-        _cross3(e, g, nu)
-        s = max(np.sqrt(_dot3(nu, nu)), 1e-300)
-        for d in range(3):
-            nu[d] /= s
-        phi = 0.0
-        chi = 0.0
-        for side in range(2):
-            apex = apex_a[c] if side == 0 else apex_b[c]
-            for d in range(3):
-                v[d] = apex[d] - p[0, d]
-            phi += a * abs(_dot3(v, nu)) / 3.0
-            for i in range(3 - k):
-                _edge_to(p, w, normals, i, (i + 1) % 3, e)
-                _edge_to(p, w, normals, i, (i + 2) % 3, g)
+                a = 0.5 * np.sqrt(_dot3(t, t))
+                for i in range(3):
+                    for d in range(3):
+                        e[d] = p[(i + 1) % 3, d] - p[i, d]
+                        g[d] = p[(i + 2) % 3, d] - p[i, d]
+                    _cross3(e, g, t)
+                    theta = np.arctan2(np.sqrt(_dot3(t, t)), _dot3(e, g))
+                    sector += 0.5 * theta * r[i] * r[i]
+                    arcs += theta * r[i]
+            elif k == 1:
+                nrm = normals[w[2]]
                 for d in range(3):
-                    v[d] = apex[d] - p[i, d]
-                om = _omega(e, g, v)
-                phi -= om * r[i] ** 3 / 3.0
-                chi += om * r[i] ** 2
-        phi = max(phi, 0.0)
-        volumetric[c] = phi / chi if chi > 0.0 else 0.0
-        fluid_volume[c] = phi
-        solid_surface[c] = chi
-        # footprint of the throat region on its walls (the power centres lie on them)
-        for f in range(6):
-            wall_surface[c, f] = 0.0
-        if k == 1:
+                    e[d] = p[1, d] - p[0, d]
+                en = _dot3(e, nrm)
+                for d in range(3):
+                    g[d] = e[d] - en * nrm[d]
+                width = np.sqrt(_dot3(g, g))
+                a = width * (_delta(p, w, offsets, normals, 0, 2)
+                             + _delta(p, w, offsets, normals, 1, 2)) / 2.0
+                _cross3(e, nrm, t)
+                en_norm = np.sqrt(_dot3(t, t))
+                ta = np.arctan2(en_norm, en)
+                tb = np.arctan2(en_norm, -en)
+                sector = 0.5 * (ta * r[0] ** 2 + tb * r[1] ** 2)
+                arcs = ta * r[0] + tb * r[1]
+                walls = width
+            elif k == 2:
+                d1 = _delta(p, w, offsets, normals, 0, 1)
+                d2 = _delta(p, w, offsets, normals, 0, 2)
+                _cross3(normals[w[1]], normals[w[2]], t)
+                theta = np.arctan2(np.sqrt(_dot3(t, t)), _dot3(normals[w[1]], normals[w[2]]))
+                a = d1 * d2
+                sector = 0.5 * theta * r[0] * r[0]
+                arcs = theta * r[0]
+                walls = d1 + d2
+            area[c] = a
+            fl = max(a - sector, 0.0)
+            per = arcs + walls
+            fluid[c] = fl
+            perimeter[c] = per
+            hydraulic[c] = fl / per if per > 0.0 else 0.0
+            if not with_apex:
+                continue
+            if use_area_in:
+                a = area_in[c]
+            ll = 0.0
             for d in range(3):
-                v[d] = apex_a[c, d] - apex_b[c, d]
-                e[d] = p[0, d] - p[1, d]
-            _cross3(v, e, t)
-            wall_surface[c, w[2]] = 0.5 * abs(_dot3(t, normals[w[2]]))
-        elif k == 2:
+                ll += (apex[ia, d] - apex[ib, d]) ** 2
+            length[c] = np.sqrt(ll)
+            # volumetric hydraulic radius: the two pyramids facet -> power centres
+            _edge_to(p, w, normals, 0, 1, e)
+            _edge_to(p, w, normals, 0, 2, g)
+            _cross3(e, g, nu)
+            s = max(np.sqrt(_dot3(nu, nu)), 1e-300)
             for d in range(3):
-                v[d] = apex_a[c, d] - apex_b[c, d]
-                e[d] = p[0, d] - apex_b[c, d]
-            _cross3(v, e, t)
-            wall_surface[c, w[1]] = 0.5 * abs(_dot3(t, normals[w[1]]))
-            wall_surface[c, w[2]] = 0.5 * abs(_dot3(t, normals[w[2]]))
-        if with_edge:
-            # the same over the tetrahedra (edge of the facet, power centre a, power centre b)
-            for d in range(3):
-                v[d] = apex_a[c, d] - apex_b[c, d]
-            phi = a * abs(_dot3(v, nu)) / 3.0
+                nu[d] /= s
+            phi = 0.0
             chi = 0.0
-            for i in range(3 - k):
+            for side in range(2):
+                apex_row = ia if side == 0 else ib
                 for d in range(3):
-                    v[d] = apex_a[c, d] - p[i, d]
-                    t[d] = apex_b[c, d] - p[i, d]
-                for jj in range(1, 3):
-                    _edge_to(p, w, normals, i, (i + jj) % 3, e)
-                    om = _omega(e, v, t)
+                    v[d] = apex[apex_row, d] - p[0, d]
+                phi += a * abs(_dot3(v, nu)) / 3.0
+                for i in range(3 - k):
+                    _edge_to(p, w, normals, i, (i + 1) % 3, e)
+                    _edge_to(p, w, normals, i, (i + 2) % 3, g)
+                    for d in range(3):
+                        v[d] = apex[apex_row, d] - p[i, d]
+                    om = _omega(e, g, v)
                     phi -= om * r[i] ** 3 / 3.0
                     chi += om * r[i] ** 2
-            edge_volume[c] = max(phi, 0.0)
-            edge_surface[c] = chi
+            phi = max(phi, 0.0)
+            volumetric[c] = phi / chi if chi > 0.0 else 0.0
+            fluid_volume[c] = phi
+            solid_surface[c] = chi
+            # footprint of the throat region on its walls (the power centres lie on them)
+            for f in range(6):
+                wall_surface[c, f] = 0.0
+            if k == 1:
+                for d in range(3):
+                    v[d] = apex[ia, d] - apex[ib, d]
+                    e[d] = p[0, d] - p[1, d]
+                _cross3(v, e, t)
+                wall_surface[c, w[2]] = 0.5 * abs(_dot3(t, normals[w[2]]))
+            elif k == 2:
+                for d in range(3):
+                    v[d] = apex[ia, d] - apex[ib, d]
+                    e[d] = p[0, d] - apex[ib, d]
+                _cross3(v, e, t)
+                wall_surface[c, w[1]] = 0.5 * abs(_dot3(t, normals[w[1]]))
+                wall_surface[c, w[2]] = 0.5 * abs(_dot3(t, normals[w[2]]))
+            if with_edge:
+                # the same over the tetrahedra (edge of the facet, power centre a, power centre b)
+                for d in range(3):
+                    v[d] = apex[ia, d] - apex[ib, d]
+                phi = a * abs(_dot3(v, nu)) / 3.0
+                chi = 0.0
+                for i in range(3 - k):
+                    for d in range(3):
+                        v[d] = apex[ia, d] - p[i, d]
+                        t[d] = apex[ib, d] - p[i, d]
+                    for jj in range(1, 3):
+                        _edge_to(p, w, normals, i, (i + jj) % 3, e)
+                        om = _omega(e, v, t)
+                        phi -= om * r[i] ** 3 / 3.0
+                        chi += om * r[i] ** 2
+                edge_volume[c] = max(phi, 0.0)
+                edge_surface[c] = chi
 
 
 @njit(**JIT_GIL)
@@ -475,13 +526,22 @@ def _as_vertices(position, radius, wall, m):
     return pos, rad, wal
 
 
+def _indexed(pos, rad, wal):
+    """Vertex arrays ``(n, m, 3), (n, m), (n, m)`` as the kernels' indexed form:
+    ``(indices (n, m), centres (n m, 3), radii (n m,), number of spheres n m)``."""
+    n, m = wal.shape
+    count = n * m
+    index = np.where(wal >= 0, count + wal, np.arange(count, dtype=np.int64).reshape(n, m))
+    return index, pos.reshape(count, 3), rad.reshape(count), count
+
+
 def _cells(position, radius, wall, lo, hi):
-    pos, rad, wal = _as_vertices(position, radius, wall, 4)
-    n = pos.shape[0]
+    index, centers, radii, count = _indexed(*_as_vertices(position, radius, wall, 4))
+    n = index.shape[0]
     volume, solid = np.empty(n), np.empty(n)
     centre, areas = np.empty((n, 3)), np.empty((n, 6))
-    _cell_kernel(pos, rad, wal, face_plane_offsets(lo, hi), FACE_NORMALS, volume, solid, centre,
-                 areas)
+    _cell_kernel(index, centers, radii, count, face_plane_offsets(lo, hi), FACE_NORMALS, volume,
+                 solid, centre, areas)
     return volume, solid, centre, areas
 
 
@@ -555,15 +615,18 @@ def _facets(pos, rad, wal, offsets, apex_a=None, apex_b=None, facet_area=None, w
     out = [np.zeros(n) for _ in range(8)] + [np.zeros((n, 6)), np.zeros(n), np.zeros(n)]
     with_apex = apex_a is not None
     if with_apex:
-        apex_a = np.ascontiguousarray(apex_a, dtype=np.float64).reshape(n, 3)
-        apex_b = np.ascontiguousarray(apex_b, dtype=np.float64).reshape(n, 3)
+        apex = np.concatenate([np.asarray(apex_a, dtype=np.float64).reshape(n, 3),
+                               np.asarray(apex_b, dtype=np.float64).reshape(n, 3)])
+        cells = np.stack([np.arange(n), n + np.arange(n)], axis=1)
     else:
-        apex_a = apex_b = np.zeros((0, 3))
+        apex = np.zeros((0, 3))
+        cells = np.zeros((0, 2), dtype=np.int64)
     use_area_in = facet_area is not None
     area_in = (np.ascontiguousarray(facet_area, dtype=np.float64).reshape(n) if use_area_in
                else np.zeros(0))
-    _facet_kernel(pos, rad, wal, offsets, FACE_NORMALS, apex_a, apex_b, with_apex, area_in,
-                  use_area_in, with_edge, *out)
+    index, centers, radii, count = _indexed(pos, rad, wal)
+    _facet_kernel(index, centers, radii, count, offsets, FACE_NORMALS, apex, cells, with_apex,
+                  area_in, use_area_in, with_edge, *out)
     return out
 
 
@@ -721,13 +784,24 @@ def pore_geometry(tri: Triangulation, *, edge_region=False) -> dict:
     (:func:`flow.conductance.wall_hydraulic_radius`).
     """
     offsets = face_plane_offsets(tri.lo, tri.hi)
+    centers = np.ascontiguousarray(tri.centers, dtype=np.float64)
+    radii = np.ascontiguousarray(tri.radii, dtype=np.float64)
+    tetra = np.ascontiguousarray(tri.tetra, dtype=np.int64)
+    m = tetra.shape[0]
     # inactive cells (four wall vertices) come out as zeros from the kernel
-    volume, solid, centre, areas = _cells(*vertex_arrays(tri, tri.tetra), tri.lo, tri.hi)
-    fpos, frad, fwall = vertex_arrays(tri, tri.facets)
-    ca, cb = centre[tri.facet_cells[:, 0]], centre[tri.facet_cells[:, 1]]
-    (farea, fluid, perimeter, hydraulic, volumetric, length, fluid_volume, solid_surface,
-     wall_surface, edge_volume, edge_surface) = _facets(fpos, frad, fwall, offsets, ca, cb,
-                                                        with_edge=bool(edge_region))
+    volume, solid, centre, areas = np.empty(m), np.empty(m), np.empty((m, 3)), np.empty((m, 6))
+    _cell_kernel(tetra, centers, radii, tri.n_spheres, offsets, FACE_NORMALS, volume, solid,
+                 centre, areas)
+    nf = tri.facets.shape[0]
+    (farea, fluid, perimeter, hydraulic, volumetric, length, fluid_volume,
+     solid_surface) = (np.empty(nf) for _ in range(8))
+    wall_surface = np.empty((nf, 6))
+    edge_volume, edge_surface = (np.empty(nf if edge_region else 0) for _ in range(2))
+    _facet_kernel(np.ascontiguousarray(tri.facets, dtype=np.int64), centers, radii,
+                  tri.n_spheres, offsets, FACE_NORMALS, centre,
+                  np.ascontiguousarray(tri.facet_cells, dtype=np.int64), True, np.zeros(0),
+                  False, bool(edge_region), farea, fluid, perimeter, hydraulic, volumetric,
+                  length, fluid_volume, solid_surface, wall_surface, edge_volume, edge_surface)
     return dict(volume=volume, solid_volume=solid, void_volume=volume - solid, centre=centre,
                 wall_area=areas, facet_area=farea, fluid_area=fluid, perimeter=perimeter,
                 hydraulic_radius=hydraulic, hydraulic_radius_volume=volumetric, length=length,

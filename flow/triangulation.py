@@ -22,6 +22,25 @@ Qhull (``scipy.spatial.ConvexHull``, option ``Qt``: triangulated output) does
 the hull. Coordinates are centred on the box and scaled by its largest side
 first, so that Qhull's tolerances are relative to the packing.
 
+Parallel slabs: from :data:`CANONICAL_MIN_SPHERES` spheres on, with two or more
+Numba threads (``numba.get_num_threads()``, one slab of at least
+:data:`SLAB_MIN_SPHERES` spheres per thread), the spheres are cut into slabs
+along x, each widened by an overlap (:data:`SLAB_OVERLAP` mean spacings plus
+twice the largest radius) and triangulated with the six wall spheres in its own
+thread (Qhull releases the GIL). A cell of a slab is kept when no sphere outside
+the widened slab can violate its orthosphere: its orthocentre :math:`z` (from
+the hull plane) lies farther than :math:`\sqrt{W + r_{max}^2}` from each cut
+side (:math:`W`: orthoradius squared), since any such sphere has power
+:math:`\ge d^2 - r_{max}^2` at :math:`z`. Kept cells are cells of the global
+triangulation; their union is all of it when it is closed (each facet shared by
+two cells but the eight all-wall facets on the hull's rim), which is checked.
+Otherwise (too small an overlap, tried twice) or when two adjacent cells share
+an orthosphere (co-spherical centres, e.g. lattices, whose triangulation is not
+unique), the one-shot hull is used. From the same size on, the cells are
+returned in a canonical order (vertices of each cell ascending before
+orientation, cells sorted by vertex tuple), so that one thread (one-shot hull)
+and several (slabs) give identical arrays; below it, Qhull's order.
+
 Walls are closed as in YADE's FlowEngine [2]_: each wall is a sphere of radius
 :math:`R` (``wall_radius_factor`` times the largest box side) whose centre lies
 at distance :math:`R` outside the wall plane, opposite the box centre, so that
@@ -64,7 +83,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.spatial import ConvexHull
 
-from coupling._jit import JIT_GIL, njit
+from coupling._jit import JIT, JIT_GIL, get_num_threads, njit
 from coupling.box import FACE_NORMALS, FACES, face_index  # noqa: F401  (flow's face names)
 
 from ._checks import real_array, real_number
@@ -338,29 +357,16 @@ def regular_triangulation(centers, radii, lo, hi, *, wall_radius_factor=1e3) -> 
     if not big > 1.0:
         raise ValueError(f"wall_radius_factor must be > 1, got {wall_radius_factor!r}")
     n = centers.shape[0]
-    mid = 0.5 * (lo + hi)
-    scale = float(np.max(hi - lo))
-    x = (centers - mid) / scale
-    r = radii / scale
-    half = 0.5 * (hi - lo) / scale
-    # wall sphere f: centre (h_f + R) n_f, radius R  ->  weight |c|^2 - R^2 = h_f^2 + 2 h_f R
-    h = np.repeat(half, 2)
-    wall_centres = FACE_NORMALS * (h + big)[:, None]
-    wall_weight = h * h + 2.0 * h * big
-    lifted = np.empty((n + 6, 4))
-    lifted[:n, :3] = x
-    lifted[:n, 3] = np.einsum("ij,ij->i", x, x) - r * r
-    lifted[n:, :3] = wall_centres
-    lifted[n:, 3] = wall_weight
-    try:
-        hull = ConvexHull(lifted, qhull_options="Qt")
-    except Exception as exc:  # scipy.spatial.QhullError: degenerate input
-        raise ValueError(f"packing cannot be triangulated (degenerate): {exc}") from None
-    lower = hull.equations[:, 3] < 0.0
-    index = np.full(hull.simplices.shape[0], -1, dtype=np.int64)
-    index[lower] = np.arange(int(lower.sum()))
-    tetra = hull.simplices[lower].astype(np.int64)
-    neighbours = index[hull.neighbors[lower]]
+    lifted, rmax = _lifted_points(centers, radii, lo, hi, big)
+    tetra = neighbours = None
+    if n >= CANONICAL_MIN_SPHERES:
+        workers = get_num_threads()
+        if workers >= 2:
+            tetra, neighbours = _slab_triangulation(lifted, n, workers, rmax)
+        if tetra is None:
+            tetra, neighbours = _canonical(*_lower_hull(lifted, n))
+    else:
+        tetra, neighbours = _lower_hull(lifted, n)
     m = tetra.shape[0]
     n_fict = np.empty(m, dtype=np.int64)
     boundary = np.empty((m, 6), dtype=bool)
@@ -373,12 +379,337 @@ def regular_triangulation(centers, radii, lo, hi, *, wall_radius_factor=1e3) -> 
         raise ValueError(f"packing is too thin: {n_opposite} cells touch two opposite "
                          "walls; add spheres or shrink the box")
     active = n_fict <= 3
-    facets = facets[:n_facets].copy()
-    facet_cells = facet_cells[:n_facets].copy()
+    facets = facets[:n_facets]               # 2 m bounds them closely (a closed 4-regular dual
+    facet_cells = facet_cells[:n_facets]     # graph but the hull rim): views, no copies
     return Triangulation(centers=centers.copy(), radii=radii.copy(), lo=lo.copy(), hi=hi.copy(),
                          tetra=tetra, neighbours=neighbours, n_fictitious=n_fict, active=active,
                          boundary=boundary, facets=facets, facet_cells=facet_cells,
                          hidden=np.flatnonzero(~used))
+
+
+#: Qhull options of the lifted hull (``Qt``: triangulated output of merged facets)
+QHULL_OPTIONS = "Qt"
+
+#: from this many spheres on, the cells are returned in canonical order (vertices of
+#: each cell ascending before orientation, cells sorted by their vertex tuple), so that
+#: the one-shot hull and the parallel slabs give identical arrays; below it, the order
+#: of Qhull's one-shot hull
+CANONICAL_MIN_SPHERES = 20_000
+
+#: fewest spheres per slab of :func:`_slab_triangulation` (one slab per Numba thread)
+SLAB_MIN_SPHERES = 10_000
+
+#: overlap of neighbouring slabs in mean sphere spacings (plus twice the largest radius)
+#: in :func:`_slab_triangulation`; doubled once if some cells cannot be certified
+SLAB_OVERLAP = 3.0
+
+
+def _lifted_points(centers, radii, lo, hi, big):
+    """The spheres and the six wall spheres (radius ``big`` box sides) lifted to 4-D,
+    ``(n + 6, 4)``, in coordinates centred on the box and scaled by its largest side,
+    and the largest scaled radius."""
+    n = centers.shape[0]
+    mid = 0.5 * (lo + hi)
+    scale = float(np.max(hi - lo))
+    x = (centers - mid) / scale
+    r = radii / scale
+    half = 0.5 * (hi - lo) / scale
+    # wall sphere f: centre (h_f + R) n_f, radius R  ->  weight |c|^2 - R^2 = h_f^2 + 2 h_f R
+    h = np.repeat(half, 2)
+    lifted = np.empty((n + 6, 4))
+    lifted[:n, :3] = x
+    lifted[:n, 3] = np.einsum("ij,ij->i", x, x) - r * r
+    lifted[n:, :3] = FACE_NORMALS * (h + big)[:, None]
+    lifted[n:, 3] = h * h + 2.0 * h * big
+    return lifted, float(np.max(r))
+
+
+def _hull(points):
+    """Lower hull of lifted points: local vertex indices (m, 4), neighbours (m, 4)
+    among lower cells (-1 elsewhere), plane equations (m, 5)."""
+    try:
+        hull = ConvexHull(points, qhull_options=QHULL_OPTIONS)
+    except Exception as exc:  # scipy.spatial.QhullError: degenerate input
+        raise ValueError(f"packing cannot be triangulated (degenerate): {exc}") from None
+    lower = hull.equations[:, 3] < 0.0
+    index = np.full(hull.simplices.shape[0], -1, dtype=np.int64)
+    index[lower] = np.arange(int(lower.sum()))
+    return (hull.simplices[lower].astype(np.int64), index[hull.neighbors[lower]],
+            hull.equations[lower])
+
+
+def _lower_hull(lifted, n):
+    """Cells and neighbours of the one-shot lower hull (Qhull's order)."""
+    tetra, neighbours, _ = _hull(lifted)
+    return tetra, neighbours
+
+
+def _canonical(tetra, neighbours):
+    """The canonical order of a triangulation: each row's vertices ascending (the
+    neighbours follow their opposite vertices), rows sorted lexicographically."""
+    _sort_rows(tetra, neighbours)
+    order = _row_order(tetra)
+    rank = np.empty(order.size, dtype=np.int64)
+    rank[order] = np.arange(order.size)
+    out_t = np.empty_like(tetra)
+    out_n = np.empty_like(neighbours)
+    _permute_rows(tetra, neighbours, order, rank, out_t, out_n)
+    return out_t, out_n
+
+
+@njit(**JIT)
+def _sort_rows(tetra, neighbours):
+    """Sort the four vertices of each row ascending, the neighbours along (in place)."""
+    for c in range(tetra.shape[0]):
+        for s in range(1, 4):
+            v, o = tetra[c, s], neighbours[c, s]
+            t = s - 1
+            while t >= 0 and tetra[c, t] > v:
+                tetra[c, t + 1] = tetra[c, t]
+                neighbours[c, t + 1] = neighbours[c, t]
+                t -= 1
+            tetra[c, t + 1] = v
+            neighbours[c, t + 1] = o
+
+
+@njit(**JIT)
+def _pack_keys(rows, bits):
+    """The first three columns of each row as one int64 (``bits`` bits each)."""
+    key = np.empty(rows.shape[0], dtype=np.int64)
+    for c in range(rows.shape[0]):
+        key[c] = (rows[c, 0] << (2 * bits)) | (rows[c, 1] << bits) | rows[c, 2]
+    return key
+
+
+@njit(**JIT)
+def _sort_ties(order, key, last):
+    """Sort the runs of equal ``key`` (already in ``order``) by ``last`` (in place)."""
+    m = order.size
+    a = 0
+    while a < m:
+        b = a + 1
+        while b < m and key[order[b]] == key[order[a]]:
+            b += 1
+        for s in range(a + 1, b):
+            v = order[s]
+            t = s - 1
+            while t >= a and last[order[t]] > last[v]:
+                order[t + 1] = order[t]
+                t -= 1
+            order[t + 1] = v
+        a = b
+
+
+def _row_order(rows):
+    """Lexicographic order of the rows of an (m, 4) array of sorted vertex indices."""
+    bits = max(int(rows.max(initial=0)).bit_length(), 1)
+    if 3 * bits > 62:
+        return np.lexsort(rows.T[::-1])
+    key = _pack_keys(rows, bits)
+    order = np.argsort(key, kind="stable")
+    _sort_ties(order, key, np.ascontiguousarray(rows[:, 3]))
+    return order
+
+
+@njit(**JIT)
+def _permute_rows(tetra, neighbours, order, rank, out_t, out_n):
+    """``out[i] = in[order[i]]`` with neighbour indices renumbered by ``rank``."""
+    for i in range(order.size):
+        c = order[i]
+        for j in range(4):
+            out_t[i, j] = tetra[c, j]
+            o = neighbours[c, j]
+            out_n[i, j] = rank[o] if o >= 0 else -1
+
+
+def _slab_cells(lifted, n, lo_cut, hi_cut, lo_ext, hi_ext, rmax2):
+    """Certified cells of the hull of the spheres with ``lo_ext <= x < hi_ext`` (scaled
+    coordinates) and the six wall spheres: global vertices (c, 4), neighbours as
+    positions among the certified rows (-1: not certified or none), orthocentres (c, 3)
+    and orthoradii squared (c,). A cell is certified when no sphere outside the slab can
+    have a power below the cell's orthoradius squared at its orthocentre, i.e. when the
+    orthocentre lies farther than ``sqrt(W + rmax^2)`` from each cut side of the slab."""
+    x = lifted[:n, 0]
+    keep = np.flatnonzero((x >= lo_ext) & (x < hi_ext))
+    vertices = np.concatenate([keep, np.arange(n, n + 6)])
+    tetra, neighbours, eq = _hull(lifted[vertices])
+    z = eq[:, :3] / (-2.0 * eq[:, 3:4])
+    w = np.einsum("ij,ij->i", z, z) - eq[:, 4] / eq[:, 3]
+    d = np.full(z.shape[0], np.inf)
+    if lo_cut:
+        d = np.minimum(d, z[:, 0] - lo_ext)
+    if hi_cut:
+        d = np.minimum(d, hi_ext - z[:, 0])
+    bound = np.where(d > 0.0, d, 0.0) ** 2 - rmax2
+    ok = bound > w + 1e-9 * (np.abs(w) + rmax2)
+    pos = np.full(z.shape[0], -1, dtype=np.int64)
+    pos[ok] = np.arange(int(ok.sum()))
+    nb = neighbours[ok]
+    nb = np.where(nb >= 0, pos[np.maximum(nb, 0)], -1)
+    return vertices[tetra[ok]], nb, z[ok], w[ok]
+
+
+def _slab_triangulation(lifted, n, workers, rmax, n_slabs=None):
+    """The lower hull from overlapping slabs along x, triangulated in parallel threads
+    (Qhull releases the GIL) and stitched; canonical order (:func:`_canonical`).
+
+    Every certified cell (:func:`_slab_cells`) is a cell of the global triangulation.
+    The union of the certified cells is the whole triangulation when it is closed: every
+    facet is shared by two of its cells, except the eight all-wall facets on the
+    boundary of the lower hull (the lifted hull projects onto the octahedron of the wall
+    centres). A union that is not closed is retried with twice the overlap. Returns
+    ``(None, None)`` (the caller takes the one-shot hull) if it is still not closed, or
+    if two adjacent cells share their orthosphere (co-spherical vertices: the hull
+    triangulates such a merged facet arbitrarily, slabs might do it differently).
+    """
+    from concurrent.futures import ThreadPoolExecutor
+
+    x = lifted[:n, 0]
+    if n_slabs is None:
+        n_slabs = int(min(workers, max(n // SLAB_MIN_SPHERES, 1)))
+    if n_slabs < 2:
+        return None, None
+    cuts = np.quantile(x, np.arange(1, n_slabs) / n_slabs)
+    spacing = float(np.prod(np.ptp(lifted[:n, :3], axis=0)) / n) ** (1.0 / 3.0)
+    edges = np.concatenate([[-np.inf], cuts, [np.inf]])
+    overlap = SLAB_OVERLAP * spacing + 2.0 * rmax
+    for _ in range(2):
+        jobs = [(lifted, n, k > 0, k < n_slabs - 1, edges[k] - overlap, edges[k + 1] + overlap,
+                 rmax * rmax) for k in range(n_slabs)]
+        try:
+            with ThreadPoolExecutor(max_workers=min(n_slabs, workers)) as pool:
+                parts = list(pool.map(lambda a: _slab_cells(*a), jobs))
+        except ValueError:          # a slab Qhull refuses: let the one-shot hull decide
+            return None, None
+        out = _stitch(parts, n)
+        if out is not None:
+            return out
+        overlap *= 2.0
+    return None, None
+
+
+def _stitch(parts, n):
+    """Merge the certified cells of the slabs (canonical order); None if the union is
+    not closed or degenerate (:func:`_slab_triangulation`)."""
+    offsets = np.cumsum([0] + [p[0].shape[0] for p in parts])
+    tetra = np.concatenate([p[0] for p in parts])
+    nb = np.concatenate([np.where(p[1] >= 0, p[1] + o, -1) for p, o in zip(parts, offsets)])
+    z = np.concatenate([p[2] for p in parts])
+    w = np.concatenate([p[3] for p in parts])
+    _sort_rows(tetra, nb)
+    order = _row_order(tetra)
+    gid = np.empty(order.size, dtype=np.int64)
+    first = np.empty(order.size, dtype=np.int64)
+    m = _dedupe(tetra, order, gid, first)
+    first = first[:m]
+    unique = tetra[first]
+    m = unique.shape[0]
+    neighbours = np.full((m, 4), -1, dtype=np.int64)
+    bad = _stitch_neighbours(unique, nb, gid, neighbours)
+    if bad:
+        return None
+    # facets left open: pair them by their vertex triples
+    cell, slot = np.nonzero(neighbours < 0)
+    if cell.size:
+        keys = np.empty((cell.size, 3), dtype=np.int64)
+        for q in range(3):
+            keys[:, q] = unique[cell, np.where(slot > q, q, q + 1)]
+        o = np.lexsort(keys.T[::-1])
+        ks = keys[o]
+        same = np.all(ks[1:] == ks[:-1], axis=1)
+        if np.any(same[1:] & same[:-1]):
+            return None
+        pair = np.flatnonzero(same)
+        a, b = o[pair], o[pair + 1]
+        neighbours[cell[a], slot[a]] = cell[b]
+        neighbours[cell[b], slot[b]] = cell[a]
+        opened = np.ones(cell.size, dtype=bool)
+        opened[a] = False
+        opened[b] = False
+        if int(opened.sum()) != 8 or np.any(keys[opened] < n):
+            return None
+    if _shared_orthospheres(neighbours, z[first], w[first]):
+        return None
+    return unique, neighbours
+
+
+@njit(**JIT)
+def _dedupe(rows, order, gid, first):
+    """Number the distinct rows in ``order``: ``gid[c]`` of every row, ``first[g]`` the
+    first row of each distinct one; returns their count."""
+    m = 0
+    for i in range(order.size):
+        c = order[i]
+        if i > 0:
+            p = order[i - 1]
+            if (rows[c, 0] == rows[p, 0] and rows[c, 1] == rows[p, 1]
+                    and rows[c, 2] == rows[p, 2] and rows[c, 3] == rows[p, 3]):
+                gid[c] = m - 1
+                continue
+        gid[c] = m
+        first[m] = c
+        m += 1
+    return m
+
+
+#: orthocentres [box side] and orthoradii squared [box side^2] of adjacent cells closer
+#: than this count as one sphere (co-spherical vertices)
+ORTHOSPHERE_TOLERANCE = 1e-10
+
+
+@njit(**JIT)
+def _shared_orthospheres(neighbours, z, w):
+    """True if two adjacent cells have the same orthosphere (to the tolerance)."""
+    tol = ORTHOSPHERE_TOLERANCE
+    for c in range(neighbours.shape[0]):
+        for j in range(4):
+            o = neighbours[c, j]
+            if o > c:
+                if (abs(z[c, 0] - z[o, 0]) <= tol and abs(z[c, 1] - z[o, 1]) <= tol
+                        and abs(z[c, 2] - z[o, 2]) <= tol and abs(w[c] - w[o]) <= tol):
+                    return True
+    return False
+
+
+@njit(**JIT)
+def _stitch_neighbours(unique, nb, gid, neighbours):
+    """Neighbours of the merged cells from the slabs' own (copies ``nb`` of rows ``gid``),
+    made symmetric where a cell was left open; returns the number of contradictions."""
+    bad = 0
+    for c in range(nb.shape[0]):
+        g = gid[c]
+        for j in range(4):
+            o = nb[c, j]
+            if o >= 0:
+                h = gid[o]
+                if neighbours[g, j] < 0:
+                    neighbours[g, j] = h
+                elif neighbours[g, j] != h:
+                    bad += 1
+    m = unique.shape[0]
+    open_ = np.zeros(m, dtype=np.bool_)
+    for g in range(m):
+        for j in range(4):
+            if neighbours[g, j] < 0:
+                open_[g] = True
+    for g in range(m):
+        for j in range(4):
+            h = neighbours[g, j]
+            if h < 0 or not open_[h]:
+                continue
+            jj = -1
+            for i in range(4):
+                v = unique[h, i]
+                if (v != unique[g, 0] and v != unique[g, 1] and v != unique[g, 2]
+                        and v != unique[g, 3]):
+                    jj = i
+            if jj < 0:
+                bad += 1
+            elif neighbours[h, jj] < 0:
+                neighbours[h, jj] = g
+            elif neighbours[h, jj] != g:
+                bad += 1
+    return bad
 
 
 @njit(**JIT_GIL)
