@@ -582,6 +582,8 @@ def _slab_triangulation(lifted, n, workers, rmax, n_slabs=None):
         except ValueError:          # a slab Qhull refuses: let the one-shot hull decide
             return None, None
         out = _stitch(parts, n)
+        if out == "degenerate":
+            return None, None
         if out is not None:
             return out
         overlap *= 2.0
@@ -590,7 +592,8 @@ def _slab_triangulation(lifted, n, workers, rmax, n_slabs=None):
 
 def _stitch(parts, n):
     """Merge the certified cells of the slabs (canonical order); None if the union is
-    not closed or degenerate (:func:`_slab_triangulation`)."""
+    not closed, ``"degenerate"`` if adjacent cells share an orthosphere
+    (:func:`_slab_triangulation`)."""
     offsets = np.cumsum([0] + [p[0].shape[0] for p in parts])
     tetra = np.concatenate([p[0] for p in parts])
     nb = np.concatenate([np.where(p[1] >= 0, p[1] + o, -1) for p, o in zip(parts, offsets)])
@@ -606,6 +609,8 @@ def _stitch(parts, n):
     m = unique.shape[0]
     neighbours = np.full((m, 4), -1, dtype=np.int64)
     bad = _stitch_neighbours(unique, nb, gid, neighbours)
+    if _shared_orthospheres(neighbours, z[first], w[first]):
+        return "degenerate"
     if bad:
         return None
     # facets left open: pair them by their vertex triples
@@ -628,8 +633,6 @@ def _stitch(parts, n):
         opened[b] = False
         if int(opened.sum()) != 8 or np.any(keys[opened] < n):
             return None
-    if _shared_orthospheres(neighbours, z[first], w[first]):
-        return None
     return unique, neighbours
 
 
