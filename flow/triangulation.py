@@ -18,8 +18,8 @@ convex hull of the lifted points
 .. math:: \hat c_i = (x_i, y_i, z_i, |c_i|^2 - r_i^2) \in \mathbb{R}^4,
 
 i.e. of the hull facets whose outward normal has a negative 4th component [1]_.
-Qhull (``scipy.spatial.ConvexHull``, option ``Qt``: triangulated output) does
-the hull. Coordinates are centred on the box and scaled by its largest side
+Qhull (``scipy.spatial.ConvexHull``, options :data:`QHULL_OPTIONS`: ``Qt``
+triangulated output) does the hull. Coordinates are centred on the box and scaled by its largest side
 first, so that Qhull's tolerances are relative to the packing.
 
 Parallel slabs: from :data:`CANONICAL_MIN_SPHERES` spheres on, with two or more
@@ -387,17 +387,19 @@ def regular_triangulation(centers, radii, lo, hi, *, wall_radius_factor=1e3) -> 
                          hidden=np.flatnonzero(~used))
 
 
-#: Qhull options of the lifted hull (``Qt``: triangulated output of merged facets)
-QHULL_OPTIONS = "Qt"
+#: Qhull options of the lifted hull: ``Qt`` triangulated output of merged facets,
+#: ``Q5`` no correction of the outer planes at the end (they only bound the points'
+#: distances above the facets; the facets and their order are the same, ~13 % faster)
+QHULL_OPTIONS = "Qt Q5"
 
 #: from this many spheres on, the cells are returned in canonical order (vertices of
 #: each cell ascending before orientation, cells sorted by their vertex tuple), so that
 #: the one-shot hull and the parallel slabs give identical arrays; below it, the order
 #: of Qhull's one-shot hull
-CANONICAL_MIN_SPHERES = 20_000
+CANONICAL_MIN_SPHERES = 10_000
 
 #: fewest spheres per slab of :func:`_slab_triangulation` (one slab per Numba thread)
-SLAB_MIN_SPHERES = 10_000
+SLAB_MIN_SPHERES = 5_000
 
 #: overlap of neighbouring slabs in mean sphere spacings (plus twice the largest radius)
 #: in :func:`_slab_triangulation`; doubled once if some cells cannot be certified
