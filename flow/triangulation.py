@@ -77,6 +77,7 @@ References
 
 from __future__ import annotations
 
+import logging
 import numbers
 from dataclasses import dataclass
 
@@ -87,6 +88,8 @@ from coupling._jit import JIT, JIT_GIL, get_num_threads, njit
 from coupling.box import FACE_NORMALS, FACES, face_index  # noqa: F401  (flow's face names)
 
 from ._checks import real_array, real_number
+
+logger = logging.getLogger("flow")
 
 #: local vertex indices of the facet opposite vertex k of a tetrahedron
 FACET_VERTICES = np.array([[1, 2, 3], [0, 2, 3], [0, 1, 3], [0, 1, 2]], dtype=np.int64)
@@ -585,10 +588,13 @@ def _slab_triangulation(lifted, n, workers, rmax, n_slabs=None):
             return None, None
         out = _stitch(parts, n)
         if out == "degenerate":
+            logger.debug("slab triangulation: co-spherical cells, one-shot hull used")
             return None, None
         if out is not None:
             return out
+        logger.debug("slab triangulation: not closed with overlap %g, retried", overlap)
         overlap *= 2.0
+    logger.debug("slab triangulation: not closed, one-shot hull used")
     return None, None
 
 
@@ -658,8 +664,9 @@ def _dedupe(rows, order, gid, first):
 
 
 #: orthocentres [box side] and orthoradii squared [box side^2] of adjacent cells closer
-#: than this count as one sphere (co-spherical vertices)
-ORTHOSPHERE_TOLERANCE = 1e-10
+#: than this count as one sphere (co-spherical vertices: the cells of a facet Qhull
+#: merged and triangulated share its plane equation, so their difference is 0)
+ORTHOSPHERE_TOLERANCE = 1e-14
 
 
 @njit(**JIT)
