@@ -37,9 +37,11 @@ two cells but the eight all-wall facets on the hull's rim), which is checked.
 Otherwise (too small an overlap, tried twice) or when two adjacent cells share
 an orthosphere (co-spherical centres, e.g. lattices, whose triangulation is not
 unique), the one-shot hull is used. From the same size on, the cells are
-returned in a canonical order (vertices of each cell ascending before
-orientation, cells sorted by vertex tuple), so that one thread (one-shot hull)
-and several (slabs) give identical arrays; below it, Qhull's order.
+returned in a canonical order (the spheres ranked along a Morton curve; the
+vertices of each cell ascending by rank before orientation, cells sorted by
+their rank tuples: neighbouring pores stay close in memory), so that one thread
+(one-shot hull) and several (slabs) give identical arrays; below it, Qhull's
+order.
 
 Walls are closed as in YADE's FlowEngine [2]_: each wall is a sphere of radius
 :math:`R` (``wall_radius_factor`` times the largest box side) whose centre lies
@@ -363,11 +365,16 @@ def regular_triangulation(centers, radii, lo, hi, *, wall_radius_factor=1e3) -> 
     lifted, rmax = _lifted_points(centers, radii, lo, hi, big)
     tetra = neighbours = None
     if n >= CANONICAL_MIN_SPHERES:
+        # spheres in Morton order, so that the canonical order keeps neighbours close
+        order = np.concatenate([np.argsort(_morton_keys(lifted[:n, :3]), kind="stable"),
+                                np.arange(n, n + 6)])
+        sorted_points = lifted[order]
         workers = get_num_threads()
         if workers >= 2:
-            tetra, neighbours = _slab_triangulation(lifted, n, workers, rmax)
+            tetra, neighbours = _slab_triangulation(sorted_points, n, workers, rmax)
         if tetra is None:
-            tetra, neighbours = _canonical(*_lower_hull(lifted, n))
+            tetra, neighbours = _canonical(*_lower_hull(sorted_points, n))
+        tetra = order[tetra]
     else:
         tetra, neighbours = _lower_hull(lifted, n)
     m = tetra.shape[0]
@@ -460,6 +467,21 @@ def _canonical(tetra, neighbours):
     out_n = np.empty_like(neighbours)
     _permute_rows(tetra, neighbours, order, rank, out_t, out_n)
     return out_t, out_n
+
+
+@njit(**JIT)
+def _morton_keys(x):
+    """Morton (Z-order) keys of points in the scaled box [-1/2, 1/2]^3, 20 bits per axis."""
+    key = np.empty(x.shape[0], dtype=np.int64)
+    for i in range(x.shape[0]):
+        k = 0
+        for d in range(3):
+            q = int((x[i, d] + 0.5) * 1048576.0)
+            q = min(max(q, 0), 1048575)
+            for b in range(20):
+                k |= ((q >> b) & 1) << (3 * b + d)
+        key[i] = k
+    return key
 
 
 @njit(**JIT)
