@@ -41,12 +41,15 @@ timed. Recorded per run:
 * ``gauss_point_updates_per_s`` = updates / wall time of the
   ``evaluator.update`` calls (all points, all Newton iterations of the timed
   steps); ``speedup_2_workers`` = the 2-worker over the 1-worker value;
+  ``speedup_vs_serial`` = each worker count's value over the serial one (what
+  a user gains over the in-process evaluator);
 * ``dask_overhead_share`` per load step = (update wall time minus the compute
   time of the busiest worker: scheduling, serialisation, transfer) / the step's
   wall time; ``point_share`` = update wall time / step wall time;
   ``fem_share`` = the rest (assembly, linear solves, commits);
 * ``compute_s_per_update``: time a worker spends in one point update (it
-  grows when the workers compete with other processes for the cores), and
+  grows when the workers compete with other processes for the cores),
+  ``cpu_s_per_update`` the CPU time of the same (far less sensitive to the load), and
   ``busy_workers`` = total worker compute time / update wall time (2 means
   both workers computed all the time);
 * ``serial`` reference: the same steps with all points in this process.
@@ -147,14 +150,18 @@ def run(factory, evaluator, args) -> dict:
 
     t1 = time.perf_counter()
     compute0 = evaluator.timing["compute_s"]
+    cpu0 = evaluator.timing["compute_cpu_s"]
     s.solve(1.0, n_steps=args.steps, callback=record, tol=args.tol, max_iter=args.max_iter)
     wall = time.perf_counter() - t1
     updates = sum(st["updates"] for st in steps)
     update_wall = sum(st["point_share"] * st["wall_s"] for st in steps)
     compute = evaluator.timing["compute_s"] - compute0
+    cpu = evaluator.timing["compute_cpu_s"] - cpu0
     return {"n_gauss": s.n_gauss, "setup_s": setup_s, "timed_wall_s": wall, "updates": updates,
             "gauss_point_updates_per_s": updates / update_wall,
             "compute_s_per_update": compute / updates,
+            "cpu_s_per_update": cpu / updates,
+            "worker_numba_threads": getattr(evaluator, "worker_numba_threads", None),
             "busy_workers": compute / update_wall,
             "mean_dask_overhead_share": float(np.mean([st["dask_overhead_share"] for st in steps])),
             "mean_point_share": float(np.mean([st["point_share"] for st in steps])),
@@ -193,13 +200,18 @@ def main(argv=None):
     if "1_workers" in results["runs"] and "2_workers" in results["runs"]:
         results["speedup_2_workers"] = (results["runs"]["2_workers"]["gauss_point_updates_per_s"]
                                         / results["runs"]["1_workers"]["gauss_point_updates_per_s"])
+    if "serial" in results["runs"]:
+        serial = results["runs"]["serial"]["gauss_point_updates_per_s"]
+        results["speedup_vs_serial"] = {name: r["gauss_point_updates_per_s"] / serial
+                                        for name, r in results["runs"].items() if name != "serial"}
     print(f"point={args.point} substeps={args.substeps} mesh={args.nx}x{args.ny} "
           f"gauss points={next(iter(results['runs'].values()))['n_gauss']}")
-    print(f"{'run':>10} {'updates/s':>12} {'ms/update':>10} {'busy workers':>13} {'point share':>12} "
-          f"{'dask overhead':>14} {'load avg':>9}")
+    print(f"{'run':>10} {'updates/s':>12} {'vs serial':>10} {'ms/update':>10} {'CPU ms/upd':>11} "
+          f"{'busy workers':>13} {'point share':>12} {'dask overhead':>14} {'load avg':>9}")
     for name, r in results["runs"].items():
-        print(f"{name:>10} {r['gauss_point_updates_per_s']:12.4g} {1e3 * r['compute_s_per_update']:10.3f} "
-              f"{r['busy_workers']:13.2f} {r['mean_point_share']:12.3f} "
+        vs = results.get("speedup_vs_serial", {}).get(name, 1.0 if name == "serial" else float("nan"))
+        print(f"{name:>10} {r['gauss_point_updates_per_s']:12.4g} {vs:10.3f} {1e3 * r['compute_s_per_update']:10.3f} "
+              f"{1e3 * r['cpu_s_per_update']:11.3f} {r['busy_workers']:13.2f} {r['mean_point_share']:12.3f} "
               f"{r['mean_dask_overhead_share']:14.3f} {r['load_average_1min']:9.2f}")
     if "speedup_2_workers" in results:
         print(f"speedup_2_workers = {results['speedup_2_workers']:.3f}")

@@ -96,8 +96,9 @@ class PointGroup:
             self.load_state(pickle.loads(states))
 
     def update(self, strain_increments):
-        """Update every point; returns (stress, tangent, compute seconds)."""
+        """Update every point; returns (stress, tangent, compute seconds, CPU seconds)."""
         t0 = time.perf_counter()
+        c0 = time.thread_time()
         de = np.asarray(strain_increments, dtype=float)
         n = len(self.points)
         stress = np.empty((n, 6))
@@ -112,7 +113,7 @@ class PointGroup:
         bad = ~(np.isfinite(stress).all(axis=1) & np.isfinite(tangent).all(axis=(1, 2)))
         if bad.any():
             raise PointFailure(f"non-finite stress or tangent at Gauss point(s) {self.indices[bad][:10].tolist()}")
-        return stress, tangent, time.perf_counter() - t0
+        return stress, tangent, time.perf_counter() - t0, time.thread_time() - c0
 
     def commit(self, backup=False):
         """Commit every point; with ``backup``, return their committed states pickled."""
@@ -164,7 +165,7 @@ class SerialEvaluator:
 
     def __init__(self):
         self.group: PointGroup | None = None
-        self.timing = {"update_wall_s": 0.0, "compute_s": 0.0, "updates": 0}
+        self.timing = {"update_wall_s": 0.0, "compute_s": 0.0, "compute_cpu_s": 0.0, "updates": 0}
 
     @property
     def n_points(self) -> int:
@@ -196,8 +197,9 @@ class SerialEvaluator:
         """Trial update of every point by its strain increment (n, 6) [-]; returns the
         stresses (n, 6) [Pa] and tangents (n, 6, 6) [Pa]."""
         t0 = time.perf_counter()
-        s, d, tc = self._group.update(self._check_increments(strain_increments))
+        s, d, tc, cpu = self._group.update(self._check_increments(strain_increments))
         self.timing["update_wall_s"] += time.perf_counter() - t0
+        self.timing["compute_cpu_s"] += cpu
         self.timing["compute_s"] += tc
         self.timing["updates"] += len(s)
         return s, d
@@ -288,6 +290,15 @@ def _check_timeout(connect_timeout) -> float:
     return float(connect_timeout)
 
 
+def worker_numba_threads(n_workers: int) -> int:
+    """Numba threads of each worker of a local cluster of `n_workers` single-threaded workers:
+    the Numba threads of this process (``NUMBA_NUM_THREADS``, default the cores) shared
+    among them, at least 1, so that the workers together do not oversubscribe the cores."""
+    from numba import config
+
+    return max(1, int(config.NUMBA_NUM_THREADS) // int(n_workers))
+
+
 class DaskEvaluator(SerialEvaluator):
     """Points in Dask actors on a :class:`distributed.LocalCluster` or a remote scheduler.
 
@@ -336,11 +347,23 @@ class DaskEvaluator(SerialEvaluator):
         self.chunks_per_worker = _count("chunks_per_worker", chunks_per_worker)
         self.backup_every = None if backup_every is None else _count("backup_every", backup_every, "None or ")
         self._own_cluster = self._own_client = None
+        #: Numba threads of each worker of the local cluster (None: workers not ours)
+        self.worker_numba_threads = None
         if client is not None:
             self.client = client
         elif address is None:
-            self._own_cluster = LocalCluster(n_workers=int(n_workers), threads_per_worker=1, processes=True,
-                                             dashboard_address=":0", silence_logs=50)
+            import dask
+
+            # the workers' Numba threads share the cores of this process's Numba threads
+            self.worker_numba_threads = worker_numba_threads(n_workers)
+            # no statistical profiler sampling the point loops; glibc's own malloc trim and mmap
+            # thresholds (Dask sets MALLOC_TRIM_THRESHOLD_, which fixes the mmap threshold too:
+            # every large DEM state array is then a fresh mmap, 3x the page faults)
+            with dask.config.set({"distributed.worker.profile.enabled": False,
+                                  "distributed.nanny.pre-spawn-environ.MALLOC_TRIM_THRESHOLD_": None}):
+                self._own_cluster = LocalCluster(n_workers=int(n_workers), threads_per_worker=1, processes=True,
+                                                 dashboard_address=":0", silence_logs=50,
+                                                 env={"NUMBA_NUM_THREADS": str(self.worker_numba_threads)})
             self.client = self._own_client = Client(self._own_cluster)
         else:
             scheme = _check_address(address)
@@ -423,12 +446,22 @@ class DaskEvaluator(SerialEvaluator):
 
     def _gather(self, futures) -> tuple[list, set[int], Exception | None]:
         """Results of actor futures (None: not issued), the indices whose worker was lost and
-        the last error seen; polls, so a dead worker is noticed even if its future hangs."""
+        the last error seen; waits on one pending call at a time for at most
+        :attr:`liveness_interval` and then checks the workers, so a dead worker is noticed
+        even if its future hangs."""
         results = [None] * len(futures)
         pending = {k for k, f in enumerate(futures) if f is not None}
         lost, error = set(), None
         next_check = time.monotonic() + self.liveness_interval
         while pending:
+            # block on one pending call (no busy polling: the cores belong to the workers)
+            wait_for = min(pending)
+            try:
+                futures[wait_for].result(timeout=max(1e-3, next_check - time.monotonic()))
+            except PointFailure:
+                raise
+            except Exception:       # sorted out below: a time-out leaves the future pending
+                pass
             for k in [k for k in pending if futures[k].done()]:
                 pending.discard(k)
                 try:
@@ -444,8 +477,6 @@ class DaskEvaluator(SerialEvaluator):
                 lost |= dead
                 pending -= dead
                 next_check = time.monotonic() + self.liveness_interval
-            if pending:
-                time.sleep(0.002)
         return results, lost, error
 
     def _call_all(self, method: str, args_of: Callable[[int], tuple]):
@@ -482,13 +513,16 @@ class DaskEvaluator(SerialEvaluator):
         stress = np.empty((self.n_points, 6))
         tangent = np.empty((self.n_points, 6, 6))
         compute = []
-        for k, (s, d, tc) in enumerate(results):
+        cpu = 0.0
+        for k, (s, d, tc, c) in enumerate(results):
+            cpu += c
             stress[self._chunks[k]] = s
             tangent[self._chunks[k]] = d
             compute.append(tc)
         wall = time.perf_counter() - t0
         self.timing["update_wall_s"] += wall
         self.timing["compute_s"] += float(sum(compute))
+        self.timing["compute_cpu_s"] += cpu
         # time not spent computing on the busiest worker: scheduling, serialisation, transfer
         per_worker = {}
         for w, tc in zip(self._workers, compute):

@@ -53,13 +53,41 @@ def two_workers():
         yield client
 
 
+def _worker_settings():
+    import dask
+    import numba
+    return (numba.get_num_threads(), dask.config.get("distributed.worker.profile.enabled"),
+            os.environ.get("MALLOC_TRIM_THRESHOLD_"))
+
+
 def test_dask_one_worker_bitwise_identical_to_serial(reference):
-    """One worker: the points live in one actor in another process; exact equality."""
+    """One worker: the points live in one actor in another process; exact equality. The
+    worker runs this process's Numba threads, no statistical profiler and glibc's default
+    malloc thresholds."""
+    from fem.evaluator import worker_numba_threads
     with DaskEvaluator(n_workers=1) as ev:
         s = _problem(ev)
         s.solve(1.0, n_steps=6)
         _assert_same(s, reference)
         assert ev.timing["updates"] == ev.timing["calls"] * s.n_gauss
+        # CPU time of the point loops: positive, at most their wall time (one thread each)
+        assert 0 < ev.timing["compute_cpu_s"] <= ev.timing["compute_s"] + 1e-3
+        (threads, profiling, trim), = ev.client.run(_worker_settings).values()
+        assert threads == ev.worker_numba_threads == worker_numba_threads(1)
+        assert profiling is False
+        if "MALLOC_TRIM_THRESHOLD_" not in os.environ:
+            assert trim is None
+
+
+@pytest.mark.parametrize("total, workers, expected", [(1, 1, 1), (1, 2, 1), (2, 2, 1), (4, 2, 2), (8, 3, 2),
+                                                      (2, 1, 2)])
+def test_worker_numba_threads_share_the_cores(monkeypatch, total, workers, expected):
+    """The workers of a local cluster together run this process's Numba threads (at least
+    one each), so that n single-threaded workers do not oversubscribe the cores."""
+    import numba
+    from fem.evaluator import worker_numba_threads
+    monkeypatch.setattr(numba.config, "NUMBA_NUM_THREADS", total)
+    assert worker_numba_threads(workers) == expected
 
 
 @pytest.mark.parametrize("chunks", [1, 3])
