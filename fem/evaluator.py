@@ -24,11 +24,20 @@ An evaluator owns the constitutive points of one problem (see
 
 Results never depend on the evaluator or the number of workers: each point
 is computed independently from its own committed state, with the same
-arithmetic, so 1 and 2 workers agree bit for bit.
+arithmetic, so 1 and 2 workers agree bit for bit with the serial evaluator
+(for points whose arithmetic depends on the Numba thread count, such as DEM
+RVEs of at least ``Scene.parallel_threshold`` spheres, when every process
+runs the same count: set ``NUMBA_NUM_THREADS``, see below).
 
 :class:`DaskEvaluator` keeps the points in Dask actors (one per chunk of
-points, pinned to a worker). Per Newton iteration only the strain increments
-of a chunk go out and its stresses/tangents come back. Recovery: every
+points, pinned to a worker, by default one chunk per worker), so the point
+states stay on their worker. Per Newton iteration each actor gets one call:
+the strain increments of its points go out as one ``(m, 6)`` array and their
+stresses ``(m, 6)`` and tangents ``(m, 6, 6)`` come back as arrays; the
+client blocks on the calls (no polling loop competing with the workers for
+the cores). The workers of its own ``LocalCluster`` run without Dask's
+statistical profiler, with glibc's default malloc thresholds and with
+:func:`worker_numba_threads` Numba threads each. Recovery: every
 ``backup_every`` commits the committed states of each chunk are copied to the
 client; the strain increments of the commits since that backup are kept on
 the client (``(n, 6)`` floats per step). If a worker dies, its chunks are
@@ -42,6 +51,7 @@ from __future__ import annotations
 
 import copy
 import math
+import os
 import pickle
 import time
 from collections.abc import Callable, Sequence
@@ -291,11 +301,18 @@ def _check_timeout(connect_timeout) -> float:
 
 
 def worker_numba_threads(n_workers: int) -> int:
-    """Numba threads of each worker of a local cluster of `n_workers` single-threaded workers:
-    the Numba threads of this process (``NUMBA_NUM_THREADS``, default the cores) shared
-    among them, at least 1, so that the workers together do not oversubscribe the cores."""
+    """Numba threads of each worker of a local cluster of `n_workers` single-threaded workers.
+
+    An explicit ``NUMBA_NUM_THREADS`` in this process's environment is passed on as it is
+    (every process then runs the same count, which keeps results that sum per-thread
+    partial sums bit for bit equal); otherwise this process's Numba threads (the cores)
+    are shared among the workers, at least 1 each, so that together they do not
+    oversubscribe the cores.
+    """
     from numba import config
 
+    if os.environ.get("NUMBA_NUM_THREADS", "").strip():
+        return int(config.NUMBA_NUM_THREADS)
     return max(1, int(config.NUMBA_NUM_THREADS) // int(n_workers))
 
 
@@ -310,7 +327,8 @@ class DaskEvaluator(SerialEvaluator):
         Workers of a remote cluster must be able to import multigrain (the
         actors are :class:`PointGroup` objects) and the point factory.
     n_workers : int, optional
-        Workers of the local cluster (default 2); ignored with `address`.
+        Workers of the local cluster (default 2), single-threaded processes with
+        :func:`worker_numba_threads` Numba threads each; ignored with `address`.
     chunks_per_worker : int, optional
         Actors per worker (default 1); more chunks balance uneven points.
     backup_every : int or None, optional

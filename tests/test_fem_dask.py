@@ -79,14 +79,20 @@ def test_dask_one_worker_bitwise_identical_to_serial(reference):
             assert trim is None
 
 
-@pytest.mark.parametrize("total, workers, expected", [(1, 1, 1), (1, 2, 1), (2, 2, 1), (4, 2, 2), (8, 3, 2),
-                                                      (2, 1, 2)])
-def test_worker_numba_threads_share_the_cores(monkeypatch, total, workers, expected):
-    """The workers of a local cluster together run this process's Numba threads (at least
-    one each), so that n single-threaded workers do not oversubscribe the cores."""
+@pytest.mark.parametrize("explicit, total, workers, expected", [
+    (False, 1, 1, 1), (False, 1, 2, 1), (False, 2, 2, 1), (False, 4, 2, 2), (False, 8, 3, 2), (False, 2, 1, 2),
+    (True, 1, 2, 1), (True, 4, 2, 4)])
+def test_worker_numba_threads_share_the_cores(monkeypatch, explicit, total, workers, expected):
+    """By default the workers of a local cluster together run this process's Numba threads (at
+    least one each), so that n single-threaded workers do not oversubscribe the cores; an
+    explicit NUMBA_NUM_THREADS is passed on unchanged (the same count in every process)."""
     import numba
     from fem.evaluator import worker_numba_threads
     monkeypatch.setattr(numba.config, "NUMBA_NUM_THREADS", total)
+    if explicit:
+        monkeypatch.setenv("NUMBA_NUM_THREADS", str(total))
+    else:
+        monkeypatch.delenv("NUMBA_NUM_THREADS", raising=False)
     assert worker_numba_threads(workers) == expected
 
 
