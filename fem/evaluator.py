@@ -36,7 +36,8 @@ the strain increments of its points go out as one ``(m, 6)`` array and their
 stresses ``(m, 6)`` and tangents ``(m, 6, 6)`` come back as arrays; the
 client blocks on the calls (no polling loop competing with the workers for
 the cores). The workers of its own ``LocalCluster`` run without Dask's
-statistical profiler, with glibc's default malloc thresholds and with
+statistical profiler and work stealing, with glibc's default malloc
+thresholds, slower system and memory monitors and
 :func:`worker_numba_threads` Numba threads each. Recovery: every
 ``backup_every`` commits the committed states of each chunk are copied to the
 client; the strain increments of the commits since that backup are kept on
@@ -376,9 +377,14 @@ class DaskEvaluator(SerialEvaluator):
             self.worker_numba_threads = worker_numba_threads(n_workers)
             # no statistical profiler sampling the point loops; glibc's own malloc trim and mmap
             # thresholds (Dask sets MALLOC_TRIM_THRESHOLD_, which fixes the mmap threshold too:
-            # every large DEM state array is then a fresh mmap, 3x the page faults)
+            # every large DEM state array is then a fresh mmap, 3x the page faults); no work
+            # stealing (the actors are pinned) and slower monitors (an idle cluster took 4 % of
+            # a core in this process and 2 % in each worker, 2.7 % and 1.5 % so)
             with dask.config.set({"distributed.worker.profile.enabled": False,
-                                  "distributed.nanny.pre-spawn-environ.MALLOC_TRIM_THRESHOLD_": None}):
+                                  "distributed.nanny.pre-spawn-environ.MALLOC_TRIM_THRESHOLD_": None,
+                                  "distributed.scheduler.work-stealing": False,
+                                  "distributed.admin.system-monitor.interval": "5s",
+                                  "distributed.worker.memory.monitor-interval": "1s"}):
                 self._own_cluster = LocalCluster(n_workers=int(n_workers), threads_per_worker=1, processes=True,
                                                  dashboard_address=":0", silence_logs=50,
                                                  env={"NUMBA_NUM_THREADS": str(self.worker_numba_threads)})
