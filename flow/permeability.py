@@ -55,6 +55,9 @@ def permeability(centers, radii, lo, hi, axis="y", viscosity=1e-3, pressure_drop
         Also return a dict with ``flux`` [m³/s], ``face_fluxes``, ``network``,
         ``solver``, ``porosity`` and ``wide_flow_share`` (the share of the flow
         crossing throats wider than their spheres, :mod:`flow.validity`).
+        The ``solver`` is a :class:`~flow.solver.StokesSolver` with
+        ``single_solve=True``: a direct factorisation, or preconditioned CG from
+        :data:`~flow.solver.SINGLE_SOLVE_CG_MIN` unknowns, where CG is faster.
     check : bool
         Check that the spheres form a packing the model applies to
         (:mod:`flow.validity`): refuse porosities above 0.8, a network that
@@ -128,7 +131,7 @@ def permeability(centers, radii, lo, hi, axis="y", viscosity=1e-3, pressure_drop
         if message:
             notes.append(message)
         check_percolation(network, a)
-    solver = StokesSolver(network)
+    solver = StokesSolver(network, single_solve=True)
     solver.set_face_pressure(inlet, pressure_drop)
     solver.set_face_pressure(outlet, 0.0)
     solver.solve()

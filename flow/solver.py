@@ -72,6 +72,16 @@ the resident memory added by the factorisation is 13.7-16.3 bytes per entry of
 :math:`L` at 60 348 unknowns, and the whole solver setup at 626 343 unknowns (100 000
 spheres, 1.4e8 entries) adds 1.86 GB, 13.3 bytes per entry."""
 
+SINGLE_SOLVE_CG_MIN = 200_000
+"""Unknowns from which ``method="auto"`` of a :class:`StokesSolver` made with
+``single_solve=True`` (a field solved once, as :func:`flow.permeability` does) takes
+:func:`flow.iterative.solve_iterative` instead of a direct factorisation: its CG then
+costs less than ordering and factorising. Measured one thread, quiet 2-core AMD EPYC, on
+``bench/flow.py``'s packings: 60 348 unknowns (1e4 spheres): direct 0.29 s (order, symbolic,
+numeric, solve) against CG 0.47 s (133 iterations to 1e-14); 626 343 unknowns (1e5
+spheres): direct 18.6 s (METIS) against CG 10.7 s (193 iterations). The two fitted power
+laws (exponents 1.77 and 1.34) cross near 1.7e5 unknowns."""
+
 FILL_SCREEN = 1.0
 r"""Lower bound :math:`c` of the fill :math:`\mathrm{nnz}(L) \ge c\, n^{4/3}` used to skip
 the symbolic analysis of :func:`predict_factor_nnz` when even that bound is over
@@ -815,6 +825,10 @@ class StokesSolver(FactorRecord, BoundaryConditions):
         from the last solution; ``"auto"``: direct unless the predicted memory of the
         factor (:func:`direct_memory`) exceeds :data:`DIRECT_MEMORY_BUDGET`.
         ``factor_info["method"]`` says which ran.
+    single_solve : bool
+        The field is solved once (a permeability): ``method="auto"`` then also takes CG
+        from :data:`SINGLE_SOLVE_CG_MIN` unknowns, where it is faster than factorising.
+        Default False (a factor reused by later solves).
     rtol : float
         Relative (preconditioned) residual tolerance of CG,
         :func:`flow.iterative.solve_iterative`; the default 1e-14 keeps the pressures
@@ -846,9 +860,13 @@ class StokesSolver(FactorRecord, BoundaryConditions):
     the mask ``isolated``, get pressure 0 and receive no imposed flux.
     """
 
-    def __init__(self, network: PoreNetwork, method="auto", rtol=1e-14, ordering="auto"):
+    def __init__(self, network: PoreNetwork, method="auto", rtol=1e-14, ordering="auto", *,
+                 single_solve=False):
         if method not in ("auto", "direct", "cg"):
             raise ValueError(f"method must be 'auto', 'direct' or 'cg', got {method!r}")
+        if not isinstance(single_solve, (bool, np.bool_)):
+            raise TypeError(f"single_solve must be True or False, got {single_solve!r}")
+        self.single_solve = bool(single_solve)
         if ordering not in ORDERINGS:
             raise ValueError(f"ordering must be one of {', '.join(map(repr, ORDERINGS))}, "
                              f"got {ordering!r}")
@@ -890,6 +908,9 @@ class StokesSolver(FactorRecord, BoundaryConditions):
         direct unless :func:`direct_memory` is over :data:`DIRECT_MEMORY_BUDGET`)."""
         if self.method != "auto":
             return self.method
+        if self.single_solve and n_free >= SINGLE_SOLVE_CG_MIN:
+            logger.info("%d unknowns solved once: CG (from %d)", n_free, SINGLE_SOLVE_CG_MIN)
+            return "cg"
         memory, nnz = direct_memory(self._a_uu, position, ordering=self.ordering)
         choice = "direct" if memory <= DIRECT_MEMORY_BUDGET else "cg"
         logger.info("%d unknowns: direct factor of ~%d entries needs ~%.3g GB, budget "

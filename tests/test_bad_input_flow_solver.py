@@ -37,6 +37,12 @@ def test_unknown_ordering_lists_the_valid_ones(call, name):
             StokesSolver(None, ordering=name)
 
 
+@pytest.mark.parametrize("value", [1, "yes", None, 1.0])
+def test_single_solve_must_be_a_bool(value):
+    with pytest.raises(TypeError, match=rf"single_solve must be True or False, got {value!r}"):
+        StokesSolver(None, single_solve=value)
+
+
 @pytest.mark.parametrize("backend, modules, package", [
     ("cvxopt", ["cvxopt", "cvxopt.cholmod"], "pip install cvxopt"),
     ("cholmod", ["sksparse", "sksparse.cholmod"], "pip install scikit-sparse"),

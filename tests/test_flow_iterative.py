@@ -163,3 +163,33 @@ def test_coarse_level_agrees_with_direct_and_cuts_iterations(seed):
     assert runs["coarse"]["method"] == "cg/ic0+coarse" and runs["coarse"]["n_coarse"] > 10
     assert runs["ic0"]["method"] == "cg/ic0" and runs["ic0"]["n_coarse"] == 0
     assert runs["coarse"]["iterations"] < 0.7 * runs["ic0"]["iterations"]
+
+
+def test_single_solve_takes_cg_from_its_threshold(monkeypatch):
+    """A field solved once (flow.permeability) is solved by CG from SINGLE_SOLVE_CG_MIN
+    unknowns and gives the same permeability as the direct factor (1e-10, the agreement
+    the iterative path guarantees); below the threshold and without single_solve the
+    factor is used."""
+    import flow
+
+    rng = np.random.default_rng(11)
+    centers = LO + 0.05e-2 + rng.random((300, 3)) * (HI - LO - 0.1e-2)
+    radii = 3e-4 + 4e-4 * rng.random(300)
+    net = PoreNetwork.from_packing(centers, radii, LO, HI, viscosity=1e-3)
+    monkeypatch.setattr(flow_solver, "DIRECT_MEMORY_BUDGET", 1 << 60)
+    methods = {}
+    for threshold in (1 << 40, 10):
+        monkeypatch.setattr(flow_solver, "SINGLE_SOLVE_CG_MIN", threshold)
+        for single in (False, True):
+            s = StokesSolver(net, single_solve=single)
+            s.set_face_pressure("x_lo", 1.0)
+            s.set_face_pressure("x_hi", 0.0)
+            s.solve()
+            methods[threshold, single] = s.factor_info["method"]
+        k, out = flow.permeability(centers, radii, LO, HI, "x", check=False, full_output=True)
+        methods[threshold, "permeability"] = (out["solver"].factor_info["method"], k)
+    assert methods[1 << 40, False] == methods[1 << 40, True] == "direct"
+    assert methods[10, False] == "direct" and methods[10, True] == "cg"
+    (m_direct, k_direct), (m_cg, k_cg) = methods[1 << 40, "permeability"], methods[10, "permeability"]
+    assert (m_direct, m_cg) == ("direct", "cg")
+    assert abs(k_cg - k_direct) <= 1e-10 * abs(k_direct)
