@@ -1,4 +1,5 @@
-"""What the benchmark scripts share: their random packing, a timer and text tables."""
+"""What the benchmark scripts share: their random packing, a timer, text tables and the CPU model."""
+import platform
 import time
 
 import numpy as np
@@ -38,3 +39,15 @@ def numeric_table(rows, columns, width=12, digits=".4f"):
                          f"{v:>{w}d}" if isinstance(v, int) else f"{v:>{w}{digits}}")
         lines.append("  ".join(cells))
     return "\n".join(lines)
+
+
+def cpu_model():
+    """``model name`` of /proc/cpuinfo, or the platform's processor string (None if neither)."""
+    try:
+        with open("/proc/cpuinfo") as f:
+            for line in f:
+                if line.startswith("model name"):
+                    return line.split(":", 1)[1].strip()
+    except OSError:
+        pass
+    return platform.processor() or None

@@ -94,7 +94,7 @@ import numpy as np
 HERE = os.path.dirname(os.path.abspath(__file__))
 sys.path.insert(0, os.path.dirname(HERE))
 
-from _common import clock, numeric_table, packing        # noqa: E402
+from _common import clock, cpu_model, numeric_table, packing   # noqa: E402
 from coupling.io.atomic import atomic_write          # noqa: E402
 from flow import (FlowParticipant, PoreNetwork, StokesSolver, permeability,   # noqa: E402
                   regular_triangulation)
@@ -318,18 +318,6 @@ def run_yade_packing(path, box, repeat, direct_limit, coupled_windows, coupled):
                   one_call_yade_settings_warnings=notes)
     result["peak_rss_gb"] = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1e6
     return result
-
-
-def cpu_model():
-    """The ``model name`` of /proc/cpuinfo (None where there is none)."""
-    try:
-        with open("/proc/cpuinfo") as f:
-            for line in f:
-                if line.startswith("model name"):
-                    return line.split(":", 1)[1].strip()
-    except OSError:
-        pass
-    return None
 
 
 def meta():

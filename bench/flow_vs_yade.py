@@ -60,7 +60,7 @@ import time
 HERE = os.path.dirname(os.path.abspath(__file__))
 sys.path.insert(0, os.path.dirname(HERE))
 
-from _common import numeric_table                      # noqa: E402
+from _common import cpu_model, numeric_table           # noqa: E402
 from coupling.io.atomic import atomic_write             # noqa: E402
 
 YADE_SCRIPT = os.path.join(HERE, "yade", "flow_engine.py")
@@ -77,17 +77,6 @@ OUR_STAGES = ("one_call", "one_call_overhead", "staged_total", "triangulate", "g
 ONE_THREAD = dict(NUMBA_NUM_THREADS="1", OMP_NUM_THREADS="1", OPENBLAS_NUM_THREADS="1",
                   MKL_NUM_THREADS="1")
 
-
-def cpu_model():
-    """``model name`` of /proc/cpuinfo, or the platform's processor string."""
-    try:
-        with open("/proc/cpuinfo") as f:
-            for line in f:
-                if line.startswith("model name"):
-                    return line.split(":", 1)[1].strip()
-    except OSError:
-        pass
-    return platform.processor() or None
 
 
 def available_gb():
