@@ -139,28 +139,6 @@ def triangle_angles(a, b, c):
 # -- compiled kernels (one cell or facet per iteration; vertices sorted real-first) --------
 
 @njit(**JIT_GIL)
-def _sort_real_first(pos, rad, wal, m, p, r, w):
-    """Copy the ``m`` vertices into ``p, r, w`` with the real ones first (stable)."""
-    k = 0
-    for j in range(m):
-        if wal[j] < 0:
-            for d in range(3):
-                p[k, d] = pos[j, d]
-            r[k] = rad[j]
-            w[k] = -1
-            k += 1
-    n_real = k
-    for j in range(m):
-        if wal[j] >= 0:
-            for d in range(3):
-                p[k, d] = 0.0
-            r[k] = 0.0
-            w[k] = wal[j]
-            k += 1
-    return m - n_real
-
-
-@njit(**JIT_GIL)
 def _edge_to(p, w, normals, i, j, e):
     """Edge vector from real vertex i to vertex j (the wall normal for a fictitious j)."""
     for d in range(3):
