@@ -34,11 +34,11 @@ Timed stages (best of ``--repeat`` runs, wall seconds):
   ``coupled_flow`` (volume rates, backward-Euler solve, fluid forces) and
   ``coupled_manager`` (field copies); mean over ``--coupled-windows`` windows
   after one window that builds the network and factor and 20 warm-up windows
-  (the threaded re-solve is built at the factor's 16th solve), with all Numba
-  threads (``coupled_threads``; the re-solve runs on them through
-  :class:`flow.trisolve.SupernodalSolve`, the operators through
-  :class:`flow.sparse.ParallelCSR`), and ``coupled_step_1_thread`` with one
-  (CHOLMOD's own solve);
+  (with :data:`flow.solver.THREADED_SOLVE` the threaded re-solve is built at the
+  factor's 16th solve), with all Numba threads (``coupled_threads``; the operators run
+  on them through :class:`flow.sparse.ParallelCSR`, the re-solve through
+  :class:`flow.trisolve.SupernodalSolve` when ``THREADED_SOLVE`` is set, else CHOLMOD's
+  own solve), and ``coupled_step_1_thread`` with one (CHOLMOD's own solve);
 * ``backend``: the direct solver (``cholmod`` when scikit-sparse is installed,
   else ``superlu``; :func:`flow.solver.factorize`);
 * ``order``, ``symbolic``, ``numeric`` [s], ``nnz_factor`` (entries of L),

@@ -113,6 +113,14 @@ THREADED_SOLVE_MAX_NNZ = 40_000_000
 (8 bytes per entry; CHOLMOD's own solve is single-threaded here, see
 :func:`single_blas_thread`). With one Numba thread CHOLMOD's solve is used."""
 
+THREADED_SOLVE = False
+"""Whether a METIS factor re-solved many times switches to its threaded copy
+(:class:`~flow.trisolve.SupernodalSolve`) on several Numba threads. Off: on the 2-core
+development machine the copy on two threads took 14 ms per solve of the 10 000-sphere
+factor (5.5e6 entries) against 9.9 ms for cvxopt's single-threaded CHOLMOD solve (16 ms
+against 12 ms for scikit-sparse's), and factors above :data:`THREADED_SOLVE_MAX_NNZ` are
+not copied anyway. Set it True where the threaded solve measures faster."""
+
 THREADED_SOLVE_AFTER = 16
 """CHOLMOD solves of a METIS factor before :func:`factorize` builds its threaded copy
 (and, with several Numba threads, solves with it: from solve THREADED_SOLVE_AFTER + 1 on;
@@ -424,8 +432,8 @@ def factorize(matrix, position=None, backend=None, ordering="auto", info=None):
 
 def _counted_solve(direct, threaded_factor):
     """``solve(b)`` counting its calls in ``solve.state``: `direct` (CHOLMOD's solve,
-    one BLAS thread) until the :data:`THREADED_SOLVE_AFTER`-th solve, then, with several
-    Numba threads, a :class:`~flow.trisolve.SupernodalSolve` of ``threaded_factor()``
+    one BLAS thread) until the :data:`THREADED_SOLVE_AFTER`-th solve, then, with
+    :data:`THREADED_SOLVE` and several Numba threads, a :class:`~flow.trisolve.SupernodalSolve` of ``threaded_factor()``
     (``(L, perm)``, or None when the factor is too large)."""
     state = dict(solves=0, threaded=None)
 
@@ -433,7 +441,7 @@ def _counted_solve(direct, threaded_factor):
         # the choice depends on the solve count only (restored by
         # FactorRecord.resume_factor), so a restored run switches at the same solve
         threaded = state["threaded"]
-        several = _numba_threads() > 1
+        several = THREADED_SOLVE and _numba_threads() > 1
         if threaded is None and state["solves"] >= THREADED_SOLVE_AFTER and several:
             threaded = False
             factor = threaded_factor()

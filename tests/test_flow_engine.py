@@ -338,7 +338,7 @@ def test_transient_participant_sealed_affine_compression():
 
 @pytest.mark.parametrize("bulk_modulus", [2.2e9, None], ids=["transient", "steady"])
 def test_restored_participant_continues_bit_for_bit_on_two_threads(bulk_modulus, restore_threads,
-                                                                   tmp_path):
+                                                                   tmp_path, monkeypatch):
     """On two Numba threads a METIS factor (CHOLMOD) is re-solved by its threaded copy
     from its ``THREADED_SOLVE_AFTER + 1``-th solve on, with a different rounding. A
     participant saved after a few steps continues bit for bit over more than
@@ -348,8 +348,10 @@ def test_restored_participant_continues_bit_for_bit_on_two_threads(bulk_modulus,
     the state holds the solve count of the current factor."""
     import numba
 
+    import flow.solver
     from flow.solver import THREADED_SOLVE_AFTER, cholmod_available
 
+    monkeypatch.setattr(flow.solver, "THREADED_SOLVE", True)   # off by default
     if numba.config.NUMBA_NUM_THREADS < 2:
         pytest.skip("needs 2 Numba threads")
     if not cholmod_available():

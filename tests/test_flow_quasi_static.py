@@ -121,15 +121,17 @@ def test_quasi_static_is_the_incompressible_limit_of_transient(packing):
 @pytest.mark.filterwarnings("ignore::flow.validity.PackingWarning")
 @pytest.mark.parametrize("threads", [1, 2])
 def test_restored_quasi_static_participant_continues_bit_for_bit(packing, threads, tmp_path,
-                                                                restore_threads):
+                                                                restore_threads, monkeypatch):
     """Saved after a few steps (through an HDF5 checkpoint), restored into a fresh
     participant and into the same one: the next steps (a re-triangulation among them,
     more solves than THREADED_SOLVE_AFTER on two threads) give identical pressures and
     forces."""
     import numba
 
+    import flow.solver
     from flow.solver import THREADED_SOLVE_AFTER
 
+    monkeypatch.setattr(flow.solver, "THREADED_SOLVE", True)   # off by default
     if threads > numba.config.NUMBA_NUM_THREADS:
         pytest.skip(f"needs {threads} Numba threads")
     numba.set_num_threads(threads)

@@ -17,6 +17,15 @@ from flow.trisolve import SupernodalSolve
 LO, HI = np.zeros(3), np.full(3, 1e-2)
 
 
+@pytest.fixture(autouse=True)
+def threaded_solve(monkeypatch):
+    """The threaded re-solve switched on (flow.solver.THREADED_SOLVE is off by default:
+    slower than CHOLMOD's solve on the development machine); these tests check it."""
+    import flow.solver
+
+    monkeypatch.setattr(flow.solver, "THREADED_SOLVE", True)
+
+
 def grid_laplacian(m=10, seed=0):
     """SPD 3-D grid Laplacian with random conductances and a Dirichlet diagonal shift,
     and the grid points (for a nested-dissection ordering)."""
