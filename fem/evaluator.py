@@ -26,8 +26,8 @@ Results never depend on the evaluator or the number of workers: each point
 is computed independently from its own committed state, with the same
 arithmetic, so 1 and 2 workers agree bit for bit with the serial evaluator
 (for points whose arithmetic depends on the Numba thread count, such as DEM
-RVEs of at least ``Scene.parallel_threshold`` spheres, when every process
-runs the same count: set ``NUMBA_NUM_THREADS``, see below).
+RVEs of at least ``Scene.parallel_threshold`` spheres, every process runs the
+same count: the workers inherit ``NUMBA_NUM_THREADS``).
 
 :class:`DaskEvaluator` keeps the points in Dask actors (one per chunk of
 points, pinned to a worker, by default one chunk per worker), so the point
@@ -37,8 +37,8 @@ stresses ``(m, 6)`` and tangents ``(m, 6, 6)`` come back as arrays; the
 client blocks on the calls (no polling loop competing with the workers for
 the cores). The workers of its own ``LocalCluster`` run without Dask's
 statistical profiler and work stealing, with glibc's default malloc
-thresholds, slower system and memory monitors and
-:func:`worker_numba_threads` Numba threads each. Recovery: every
+thresholds and slower system and memory monitors; they inherit this process's
+environment, hence its ``NUMBA_NUM_THREADS`` (default: the cores). Recovery: every
 ``backup_every`` commits the committed states of each chunk are copied to the
 client; the strain increments of the commits since that backup are kept on
 the client (``(n, 6)`` floats per step). If a worker dies, its chunks are
@@ -301,22 +301,6 @@ def _check_timeout(connect_timeout) -> float:
     return float(connect_timeout)
 
 
-def worker_numba_threads(n_workers: int) -> int:
-    """Numba threads of each worker of a local cluster of `n_workers` single-threaded workers.
-
-    An explicit ``NUMBA_NUM_THREADS`` in this process's environment is passed on as it is
-    (every process then runs the same count, which keeps results that sum per-thread
-    partial sums bit for bit equal); otherwise this process's Numba threads (the cores)
-    are shared among the workers, at least 1 each, so that together they do not
-    oversubscribe the cores.
-    """
-    from numba import config
-
-    if os.environ.get("NUMBA_NUM_THREADS", "").strip():
-        return int(config.NUMBA_NUM_THREADS)
-    return max(1, int(config.NUMBA_NUM_THREADS) // int(n_workers))
-
-
 class DaskEvaluator(SerialEvaluator):
     """Points in Dask actors on a :class:`distributed.LocalCluster` or a remote scheduler.
 
@@ -328,8 +312,9 @@ class DaskEvaluator(SerialEvaluator):
         Workers of a remote cluster must be able to import multigrain (the
         actors are :class:`PointGroup` objects) and the point factory.
     n_workers : int, optional
-        Workers of the local cluster (default 2), single-threaded processes with
-        :func:`worker_numba_threads` Numba threads each; ignored with `address`.
+        Workers of the local cluster (default 2), single-threaded processes running this process's
+        ``NUMBA_NUM_THREADS`` Numba threads each (the variable set before the first Numba
+        call: the cores by default); ignored with `address`.
     chunks_per_worker : int, optional
         Actors per worker (default 1); more chunks balance uneven points.
     backup_every : int or None, optional
@@ -373,8 +358,11 @@ class DaskEvaluator(SerialEvaluator):
         elif address is None:
             import dask
 
-            # the workers' Numba threads share the cores of this process's Numba threads
-            self.worker_numba_threads = worker_numba_threads(n_workers)
+            # the workers inherit this process's environment, NUMBA_NUM_THREADS with it
+            # (setting it for them through the nanny's env changed it under a running Numba)
+            from numba import config
+
+            self.worker_numba_threads = int(config.NUMBA_NUM_THREADS)
             # no statistical profiler sampling the point loops; glibc's own malloc trim and mmap
             # thresholds (Dask sets MALLOC_TRIM_THRESHOLD_, which fixes the mmap threshold too:
             # every large DEM state array is then a fresh mmap, 3x the page faults); no work
@@ -386,8 +374,7 @@ class DaskEvaluator(SerialEvaluator):
                                   "distributed.admin.system-monitor.interval": "5s",
                                   "distributed.worker.memory.monitor-interval": "1s"}):
                 self._own_cluster = LocalCluster(n_workers=int(n_workers), threads_per_worker=1, processes=True,
-                                                 dashboard_address=":0", silence_logs=50,
-                                                 env={"NUMBA_NUM_THREADS": str(self.worker_numba_threads)})
+                                                 dashboard_address=":0", silence_logs=50)
             self.client = self._own_client = Client(self._own_cluster)
         else:
             scheme = _check_address(address)

@@ -398,7 +398,7 @@ def solve_iterative(a_uu, rhs, *, position=None, x0=None, rtol=1e-12, maxiter=No
     x0 : array_like, shape (n,), optional
         Starting guess [Pa] (default 0).
     rtol : float
-        Relative tolerance of the preconditioned residual (module docstring), in
+        Relative tolerance of the preconditioned residual [-] (module docstring), in
         (0, 1). Largest pressure difference to the direct solve, relative to the
         largest pressure, on ``bench/flow.py``'s packings: with the coarse level rtol
         1e-12 gives 1.1e-10 (1e4 spheres), 1e-13 gives 9.9e-12 (1e4) and 7.1e-11 (1e5),

@@ -330,7 +330,7 @@ def predict_factor_nnz(matrix, position=None, ordering="auto") -> int:
     Parameters
     ----------
     matrix : sparse matrix, shape (n, n)
-        Symmetric positive definite matrix (any unit).
+        Symmetric positive definite matrix (any unit, e.g. a conductance Laplacian [m³/(Pa s)]).
     position : ndarray, shape (n, 3), optional
         Node positions [m], as for :func:`factorize`.
     ordering : {"auto", "metis", "geometric"}
@@ -838,7 +838,7 @@ class StokesSolver(FactorRecord, BoundaryConditions):
         from :data:`SINGLE_SOLVE_CG_MIN` unknowns, where it is faster than factorising.
         Default False (a factor reused by later solves).
     rtol : float
-        Relative (preconditioned) residual tolerance of CG,
+        Relative (preconditioned) residual tolerance of CG [-],
         :func:`flow.iterative.solve_iterative`; the default 1e-14 keeps the pressures
         within 1e-10 (relative to the largest) of the direct solve (1e-13 gives 7.1e-11
         at 1e5 spheres, and the error grows about 7x per 10x unknowns).

@@ -62,9 +62,9 @@ def _worker_settings():
 
 def test_dask_one_worker_bitwise_identical_to_serial(reference):
     """One worker: the points live in one actor in another process; exact equality. The
-    worker runs this process's Numba threads, no statistical profiler and glibc's default
-    malloc thresholds."""
-    from fem.evaluator import worker_numba_threads
+    worker runs this process's NUMBA_NUM_THREADS, no statistical profiler and glibc's
+    default malloc thresholds."""
+    import numba
     with DaskEvaluator(n_workers=1) as ev:
         s = _problem(ev)
         s.solve(1.0, n_steps=6)
@@ -73,27 +73,10 @@ def test_dask_one_worker_bitwise_identical_to_serial(reference):
         # CPU time of the point loops: positive, at most their wall time (one thread each)
         assert 0 < ev.timing["compute_cpu_s"] <= ev.timing["compute_s"] + 1e-3
         (threads, profiling, trim), = ev.client.run(_worker_settings).values()
-        assert threads == ev.worker_numba_threads == worker_numba_threads(1)
+        assert threads == ev.worker_numba_threads == numba.config.NUMBA_NUM_THREADS
         assert profiling is False
         if "MALLOC_TRIM_THRESHOLD_" not in os.environ:
             assert trim is None
-
-
-@pytest.mark.parametrize("explicit, total, workers, expected", [
-    (False, 1, 1, 1), (False, 1, 2, 1), (False, 2, 2, 1), (False, 4, 2, 2), (False, 8, 3, 2), (False, 2, 1, 2),
-    (True, 1, 2, 1), (True, 4, 2, 4)])
-def test_worker_numba_threads_share_the_cores(monkeypatch, explicit, total, workers, expected):
-    """By default the workers of a local cluster together run this process's Numba threads (at
-    least one each), so that n single-threaded workers do not oversubscribe the cores; an
-    explicit NUMBA_NUM_THREADS is passed on unchanged (the same count in every process)."""
-    import numba
-    from fem.evaluator import worker_numba_threads
-    monkeypatch.setattr(numba.config, "NUMBA_NUM_THREADS", total)
-    if explicit:
-        monkeypatch.setenv("NUMBA_NUM_THREADS", str(total))
-    else:
-        monkeypatch.delenv("NUMBA_NUM_THREADS", raising=False)
-    assert worker_numba_threads(workers) == expected
 
 
 @pytest.mark.parametrize("chunks", [1, 3])
