@@ -39,8 +39,8 @@ Timed stages (best of ``--repeat`` runs, wall seconds):
   on them through :class:`flow.sparse.ParallelCSR`, the re-solve through
   :class:`flow.trisolve.SupernodalSolve` when ``THREADED_SOLVE`` is set, else CHOLMOD's
   own solve), and ``coupled_step_1_thread`` with one (CHOLMOD's own solve);
-* ``backend``: the direct solver (``cholmod`` when scikit-sparse is installed,
-  else ``superlu``; :func:`flow.solver.factorize`);
+* ``backend``: the direct solver ``backend="auto"`` takes (``cvxopt``, else ``cholmod``
+  with scikit-sparse, else ``superlu``; :func:`flow.solver.factorize`);
 * ``order``, ``symbolic``, ``numeric`` [s], ``nnz_factor`` (entries of L),
   ``flops``, ``backend``, ``ordering``: the split of ``factorize`` from
   :attr:`flow.StokesSolver.factor_info` (of the best repeat) where the solver
@@ -99,7 +99,7 @@ from coupling.io.atomic import atomic_write          # noqa: E402
 from flow import (FlowParticipant, PoreNetwork, StokesSolver, permeability,   # noqa: E402
                   regular_triangulation)
 from flow.permeability import YADE_FLOWENGINE                             # noqa: E402
-from flow.solver import cholmod_available                                 # noqa: E402
+from flow.solver import _backend as direct_backend                       # noqa: E402
 
 DEFAULT_OUT = os.path.join(HERE, "results", "flow.json")
 DEFAULT_OUT_PACKING = os.path.join(HERE, "results", "flow_yade_packing.json")
@@ -262,7 +262,7 @@ def run_packing(centers, radii, lo, hi, repeat, direct_limit, coupled_windows=20
     result.update(extra)
     if coupled_windows > 0:
         result.update(coupled_step(centers, radii, lo, hi, coupled_windows))
-    result["backend"] = "cholmod" if cholmod_available() else "superlu"
+    result["backend"] = direct_backend(None)     # what backend="auto" takes here
     result.update(stages)
     result["peak_rss_gb"] = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1e6
     return result
@@ -353,7 +353,7 @@ def main(argv=None):
                    f"with --yade-packing {DEFAULT_OUT_PACKING})")
     args = p.parse_args(argv)
     if args.direct_limit is None:
-        args.direct_limit = 1_000_000 if cholmod_available() else 200_000
+        args.direct_limit = 200_000 if direct_backend(None) == "superlu" else 1_000_000
     if args.yade_packing:
         out = args.out or DEFAULT_OUT_PACKING
         n = len(read_packing(args.yade_packing, args.box)[1])
