@@ -487,6 +487,7 @@ def jittered_lattice(k=6, radius=0.5e-3, seed=0):
     return c, r, np.zeros(3), np.full(3, 2 * k * radius * 0.995)
 
 
+@pytest.mark.slow
 def test_stiff_sliver_pores_integrated_implicitly_conserve_energy_and_match_implicit():
     c, r, lo, hi = jittered_lattice()
     net = PoreNetwork.from_packing(c, r, lo, hi)

@@ -92,6 +92,7 @@ def _undrained(heat):
     return KF * DTEMP * (BETA + 3 * ALPHA * (1 - n) / n)
 
 
+@pytest.mark.slow
 def test_implicit_window_matches_explicit_small_windows_and_undrained_pressure():
     r"""Heating over 5 windows W: an implicit coupling (serial-implicit, Aitken, tol
     1e-10) against the explicit serial run at W/64.

@@ -152,6 +152,7 @@ def test_secondary_curve_is_drawn(tmp_path, capsys):
     assert (tmp_path / "toy_secondary.png").read_bytes()[:8] == PNG
 
 
+@pytest.mark.slow
 def test_dem8_penetration_quick_case_passes(tmp_path):
     """DEM8 case 3 on the stored bed (3 000 grains) against YADE 2023.02a's stored z(t), quick
     size (1 ms, 2 000 steps): passes, the compared times are 0.1 ... 1 ms, the plot holds
