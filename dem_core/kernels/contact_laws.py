@@ -123,20 +123,22 @@ def coulomb_contact(mu, fel, e_n, cn, ct, clamp, ks, vn, vtx, vty, vtz, wtx, wty
 
 
 @kernel(**JIT_VECTOR)
-def law_force(laws, p, delta, vtx, vty, vtz, vn, wtx, wty, wtz, r1, r2, r_eff, m_eff, sx, sy, sz, dt):
-    """``force`` of the law of pair row ``p`` (slot in column 0)."""
+def law_force(laws, p, delta, vtx, vty, vtz, vn, wtx, wty, wtz, r1, r2, r_eff, m_eff, sx, sy, sz, dt,
+              energy=True):
+    """``force`` of the law of pair row ``p`` (slot in column 0); ``energy`` False: without
+    the energy terms (returned as 0; the forces are the same)."""
     slot = p[0]
     if slot == 1.0:
         return laws.force1(p, 0, 1, delta, vtx, vty, vtz, vn, wtx, wty, wtz, r1, r2, r_eff, m_eff,
-                             sx, sy, sz, dt, True)
+                             sx, sy, sz, dt, energy)
     if slot == 2.0:
         return laws.force2(p, 0, 1, delta, vtx, vty, vtz, vn, wtx, wty, wtz, r1, r2, r_eff, m_eff,
-                             sx, sy, sz, dt, True)
+                             sx, sy, sz, dt, energy)
     if slot == 3.0:
         return laws.force3(p, 0, 1, delta, vtx, vty, vtz, vn, wtx, wty, wtz, r1, r2, r_eff, m_eff,
-                             sx, sy, sz, dt, True)
+                             sx, sy, sz, dt, energy)
     return laws.force0(p, 0, 1, delta, vtx, vty, vtz, vn, wtx, wty, wtz, r1, r2, r_eff, m_eff,
-                         sx, sy, sz, dt, True)
+                         sx, sy, sz, dt, energy)
 
 
 @kernel(**JIT_VECTOR)

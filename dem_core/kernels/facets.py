@@ -29,7 +29,7 @@ import numpy as np
 
 from coupling._jit import JIT, JIT_PARALLEL, kernel, njit, prange
 from .contact_laws import released_energy
-from .forces import sphere_body_contact
+from .forces import sphere_body_contact, sphere_prediction
 from .neighbors import axis_cells
 
 REGION_FACE, REGION_EDGE, REGION_VERTEX = 0, 1, 2
@@ -248,7 +248,7 @@ def sphere_facet_forces(laws, position, velocity, angular_velocity, radius, mass
                         mesh_angular_velocity, facet_particle, facet_index, shear, rolling, contact_force,
                         contact_point, contact_dist, contact_region, use_rolling, dt,
                         fbuf, tbuf, facet_force, mesh_force, mesh_torque, ebuf, work, predict,
-                        force, torque, inertia, blocked, gravity, track_energy, partial):
+                        force, torque, inertia, blocked, gravity, track_energy, partial, predicted):
     """Add sphere–facet contact forces to the per-thread rows of ``fbuf, tbuf``.
 
     The candidates (sorted by particle) are split into one contiguous chunk per
@@ -267,7 +267,8 @@ def sphere_facet_forces(laws, position, velocity, angular_velocity, radius, mass
     ``track_energy`` the energies are added to ``ebuf`` like
     :func:`~dem_core.kernels.forces.sphere_wall_forces` and ``work[0]``
     accumulates the work of the moving facets on the spheres [J]; without it
-    neither is touched (the forces do not depend on it).
+    neither is touched (the forces do not depend on it). ``predicted``: see
+    :func:`~dem_core.kernels.forces.sphere_prediction`.
     """
     n_c = facet_particle.shape[0]
     n_f = facet_force.shape[0]
@@ -279,7 +280,7 @@ def sphere_facet_forces(laws, position, velocity, angular_velocity, radius, mass
                      vertices, triangles, facet_mesh, facet_material, mesh_center, mesh_velocity,
                      mesh_angular_velocity, facet_particle, facet_index, shear, rolling, contact_force,
                      contact_point, contact_dist, contact_region, use_rolling, dt, fbuf, tbuf, ebuf, predict,
-                     force, torque, inertia, blocked, gravity, track_energy, partial[0], n_f, n_m)
+                     force, torque, inertia, blocked, gravity, track_energy, partial[0], n_f, n_m, predicted)
     else:
         n_used = n_threads
         chunk = (n_c + n_threads - 1) // n_threads
@@ -290,7 +291,8 @@ def sphere_facet_forces(laws, position, velocity, angular_velocity, radius, mass
                          vertices, triangles, facet_mesh, facet_material, mesh_center, mesh_velocity,
                          mesh_angular_velocity, facet_particle, facet_index, shear, rolling, contact_force,
                          contact_point, contact_dist, contact_region, use_rolling, dt, fbuf, tbuf, ebuf,
-                         predict, force, torque, inertia, blocked, gravity, track_energy, partial[t], n_f, n_m)
+                         predict, force, torque, inertia, blocked, gravity, track_energy, partial[t], n_f, n_m,
+                         predicted)
     # partial sums in thread order (one thread: the row itself)
     for f in range(n_f):
         for d in range(3):
@@ -321,7 +323,7 @@ def _facet_chunk(laws, t, k0, k1, position, velocity, angular_velocity, radius, 
                  vertices, triangles, facet_mesh, facet_material, mesh_center, mesh_velocity,
                  mesh_angular_velocity, facet_particle, facet_index, shear, rolling, contact_force,
                  contact_point, contact_dist, contact_region, use_rolling, dt, fbuf, tbuf, ebuf, predict,
-                 force, torque, inertia, blocked, gravity, track_energy, part, n_f, n_m):
+                 force, torque, inertia, blocked, gravity, track_energy, part, n_f, n_m, predicted):
     """Candidates ``k0 <= k < k1`` of :func:`sphere_facet_forces` (whole spheres) on thread
     row ``t``; ``part``: that thread's row of the partial sums (zeroed here)."""
     part[:] = 0.0
@@ -413,10 +415,23 @@ def _facet_chunk(laws, t, k0, k1, position, velocity, angular_velocity, radius, 
         ufy = mesh_velocity[m, 1] + omz * rx - omx * rz
         ufz = mesh_velocity[m, 2] + omx * ry - omy * rx
         p = table[material[i], facet_material[f]]
-        fx, fy, fz, mx, my, mz, en, es, df, dv = sphere_body_contact(
-            laws, k, i, nx, ny, nz, delta, dist, ufx, ufy, ufz, omx, omy, omz, p, ri, velocity,
-            angular_velocity, force, torque, mass, inertia, blocked, gravity, predict, shear, rolling,
-            use_rolling, dt)
+        u0, u1, u2, u3, u4, u5 = sphere_prediction(i, predict, predicted, velocity, angular_velocity, force,
+                                                   torque, mass, inertia, blocked, gravity, dt)
+        mx = rolling[k, 0] if use_rolling else 0.0
+        my = rolling[k, 1] if use_rolling else 0.0
+        mz = rolling[k, 2] if use_rolling else 0.0
+        fx, fy, fz, mx, my, mz, sx, sy, sz, en, es, df, dv = sphere_body_contact(
+            laws, p, nx, ny, nz, delta, dist, ufx, ufy, ufz, omx, omy, omz, ri, mass[i], velocity[i, 0],
+            velocity[i, 1], velocity[i, 2], angular_velocity[i, 0], angular_velocity[i, 1],
+            angular_velocity[i, 2], predict, u0, u1, u2, u3, u4, u5, shear[k, 0], shear[k, 1], shear[k, 2],
+            mx, my, mz, use_rolling, dt, track_energy)
+        shear[k, 0] = sx
+        shear[k, 1] = sy
+        shear[k, 2] = sz
+        if use_rolling:
+            rolling[k, 0] = mx
+            rolling[k, 1] = my
+            rolling[k, 2] = mz
         contact_force[k, 0] = fx
         contact_force[k, 1] = fy
         contact_force[k, 2] = fz

@@ -112,6 +112,23 @@ def predict_velocities(velocity, angular_velocity, force, torque, mass, inertia,
                        inertia, blocked, gravity, dt, out)
 
 
+@njit(**JIT)
+def sphere_prediction(i, predict, predicted, velocity, angular_velocity, force, torque, mass, inertia, blocked,
+                      gravity, dt):
+    """``(v, w)`` of :func:`predicted_velocity` of sphere ``i`` with ``predict`` (zeros without):
+    read from ``predicted`` when it has rows (the fast path with dashpots fills it every
+    step, :func:`predict_velocities`), else computed (the same values)."""
+    if not predict:
+        return 0.0, 0.0, 0.0, 0.0, 0.0, 0.0
+    if predicted.shape[0] > 0:
+        return (predicted[i, 0], predicted[i, 1], predicted[i, 2], predicted[i, 3], predicted[i, 4],
+                predicted[i, 5])
+    return predict_one(velocity[i, 0], velocity[i, 1], velocity[i, 2], angular_velocity[i, 0],
+                       angular_velocity[i, 1], angular_velocity[i, 2], force[i, 0], force[i, 1], force[i, 2],
+                       torque[i, 0], torque[i, 1], torque[i, 2], mass[i], inertia[i], blocked[i], gravity[0],
+                       gravity[1], gravity[2], dt)
+
+
 @kernel(**JIT)
 def touching_pair(laws, k, i, j, t, dx, dy, dz, d2, lvx, lvy, lvz, velocity, angular_velocity, radius, mass,
                   material, table, shear, rolling, pair_force, use_rolling, dt, fbuf, tbuf, predict,
@@ -296,75 +313,73 @@ def sphere_sphere_forces(laws, position, velocity, angular_velocity, radius, mas
 
 
 @kernel(**JIT)
-def sphere_body_contact(laws, k, i, nx, ny, nz, delta, arm, ubx, uby, ubz, obx, oby, obz, p, ri,
-                        velocity, angular_velocity, force, torque, mass, inertia, blocked, gravity,
-                        predict, shear, rolling, use_rolling, dt):
-    """Contact k of sphere i with the surface of a rigid body (a wall, a facet).
+def sphere_body_contact(laws, p, nx, ny, nz, delta, arm, ubx, uby, ubz, obx, oby, obz, ri, mi,
+                        vix, viy, viz, wix, wiy, wiz, predict, uix, uiy, uiz, qix, qiy, qiz,
+                        sx, sy, sz, mx, my, mz, use_rolling, dt, energy):
+    """A contact of a sphere with the surface of a rigid body (a wall, a facet), from scalars.
 
     ``n`` points from the centre to the contact point at distance ``arm``,
     ``delta`` is the overlap, the body surface moves there with velocity ``ub``
     and spins with ``ob``; the body is contact body ``j`` with infinite radius
-    and mass (``R* = r``, ``m* = m``, pair parameters ``p``). Contact law with the
-    rotated shear spring and dashpots (normal: predicted velocity), and rolling
-    resistance against the body's spin; stores the springs. Returns
-    ``(fx, fy, fz, mx, my, mz, en, es, df, dv)``: force and rolling moment on
-    the sphere, elastic energies, friction and viscous dissipation.
+    and mass (``R* = r``, ``m* = m``, pair parameters ``p``). The sphere (radius
+    ``ri``, mass ``mi``) has velocity ``vi`` and spin ``wi``, with ``predict``
+    the predicted ones ``ui, qi`` (:func:`predicted_velocity`, seen by the normal
+    dashpot); ``s`` and ``m`` are its shear spring and rolling moment of the last
+    step. Contact law with the rotated shear spring and dashpots, and rolling
+    resistance against the body's spin. Returns ``(fx, fy, fz, mx, my, mz, sx,
+    sy, sz, en, es, df, dv)``: force and rolling moment on the sphere, the new
+    springs, elastic energies, friction and viscous dissipation (0 without
+    ``energy``; the forces are the same).
+
+    It takes no arrays but the pair row: a compiled call with array arguments
+    costs about as much as the contact itself when it is not inlined.
     """
-    wix = angular_velocity[i, 0]
-    wiy = angular_velocity[i, 1]
-    wiz = angular_velocity[i, 2]
-    vx, vy, vz = relative_velocity(velocity[i, 0], velocity[i, 1], velocity[i, 2], wix, wiy, wiz,
-                                   ubx, uby, ubz, 0.0, 0.0, 0.0, nx, ny, nz, arm, 0.0)
+    vx, vy, vz = relative_velocity(vix, viy, viz, wix, wiy, wiz, ubx, uby, ubz, 0.0, 0.0, 0.0,
+                                   nx, ny, nz, arm, 0.0)
     vn, vtx, vty, vtz = split_normal(vx, vy, vz, nx, ny, nz)
     if predict:
-        a0, a1, a2, a3, a4, a5 = predict_one(
-            velocity[i, 0], velocity[i, 1], velocity[i, 2], wix, wiy, wiz, force[i, 0], force[i, 1], force[i, 2],
-            torque[i, 0], torque[i, 1], torque[i, 2], mass[i], inertia[i], blocked[i], gravity[0], gravity[1],
-            gravity[2], dt)
-        ux, uy, uz = relative_velocity(a0, a1, a2, a3, a4, a5, ubx, uby, ubz, 0.0, 0.0, 0.0,
+        ux, uy, uz = relative_velocity(uix, uiy, uiz, qix, qiy, qiz, ubx, uby, ubz, 0.0, 0.0, 0.0,
                                        nx, ny, nz, arm, 0.0)
         un = ux * nx + uy * ny + uz * nz
     else:
         un = vn
     twist = 0.5 * dt * ((wix + obx) * nx + (wiy + oby) * ny + (wiz + obz) * nz)
-    sx, sy, sz = rotate_spring(shear[k, 0], shear[k, 1], shear[k, 2], nx, ny, nz, twist)
+    sx, sy, sz = rotate_spring(sx, sy, sz, nx, ny, nz, twist)
     fn, ftx, fty, ftz, sx, sy, sz, ks, en, es, df, dv = law_force(
-        laws, p, delta, vtx, vty, vtz, un, vtx, vty, vtz, ri, ri, ri, mass[i], sx, sy, sz, dt)
-    shear[k, 0] = sx
-    shear[k, 1] = sy
-    shear[k, 2] = sz
+        laws, p, delta, vtx, vty, vtz, un, vtx, vty, vtz, ri, ri, ri, mi, sx, sy, sz, dt, energy)
     fx = -fn * nx + ftx
     fy = -fn * ny + fty
     fz = -fn * nz + ftz
-    mx = 0.0
-    my = 0.0
-    mz = 0.0
     if use_rolling:
-        mx, my, mz = rotate_spring(rolling[k, 0], rolling[k, 1], rolling[k, 2], nx, ny, nz, twist)
+        mx, my, mz = rotate_spring(mx, my, mz, nx, ny, nz, twist)
         wrx = obx - wix
         wry = oby - wiy
         wrz = obz - wiz
         on = wrx * nx + wry * ny + wrz * nz
         mx, my, mz, er, dr = rolling_moment(p, ks, fn, ri, wrx - on * nx, wry - on * ny,
                                             wrz - on * nz, mx, my, mz, dt)
-        rolling[k, 0] = mx
-        rolling[k, 1] = my
-        rolling[k, 2] = mz
         es += er
         df += dr
-    return fx, fy, fz, mx, my, mz, en, es, df, dv
+    else:
+        mx = 0.0
+        my = 0.0
+        mz = 0.0
+    return fx, fy, fz, mx, my, mz, sx, sy, sz, en, es, df, dv
 
 
 @kernel(**JIT_PARALLEL)
 def sphere_wall_forces(laws, position, velocity, angular_velocity, radius, mass, material,
                        wall_point, wall_normal, wall_velocity, wall_material, table,
                        wall_particle, wall_index, shear, rolling, wall_force, use_rolling, dt,
-                       fbuf, tbuf, wbuf, ebuf, predict, force, torque, inertia, blocked, gravity):
+                       fbuf, tbuf, wbuf, ebuf, predict, force, torque, inertia, blocked, gravity,
+                       predicted, track_energy):
     """Add sphere–wall contact forces; ``wbuf[t, w]`` collects the force on wall ``w``.
 
     The wall is the body ``j`` of the contact, with infinite radius and mass:
     ``R* = r``, ``m* = m``, and the linear stiffness uses ``r`` for the wall.
-    Energies are added to ``ebuf`` (call after :func:`sphere_sphere_forces`).
+    With ``track_energy`` the energies are added to ``ebuf`` (call after
+    :func:`sphere_sphere_forces`); without it ``ebuf`` is not touched (the forces
+    do not depend on it). ``predicted``: see :func:`sphere_prediction`.
     """
     n_threads = fbuf.shape[0]
     n_pairs = wall_particle.shape[0]
@@ -388,7 +403,7 @@ def sphere_wall_forces(laws, position, velocity, angular_velocity, radius, mass,
             ri = radius[i]
             delta = ri - dist
             if delta <= 0.0 or dist <= -ri:
-                if shear[k, 0] != 0.0 or shear[k, 1] != 0.0 or shear[k, 2] != 0.0:
+                if track_energy and (shear[k, 0] != 0.0 or shear[k, 1] != 0.0 or shear[k, 2] != 0.0):
                     mx = rolling[k, 0] if use_rolling else 0.0
                     my = rolling[k, 1] if use_rolling else 0.0
                     mz = rolling[k, 2] if use_rolling else 0.0
@@ -407,10 +422,24 @@ def sphere_wall_forces(laws, position, velocity, angular_velocity, radius, mass,
                 continue
             ai = ri - 0.5 * delta
             p = table[material[i], wall_material[w]]
-            fx, fy, fz, mx, my, mz, en, es, df, dv = sphere_body_contact(
-                laws, k, i, nx, ny, nz, delta, ai, wall_velocity[w, 0], wall_velocity[w, 1],
-                wall_velocity[w, 2], 0.0, 0.0, 0.0, p, ri, velocity, angular_velocity, force, torque,
-                mass, inertia, blocked, gravity, predict, shear, rolling, use_rolling, dt)
+            u0, u1, u2, u3, u4, u5 = sphere_prediction(i, predict, predicted, velocity, angular_velocity,
+                                                       force, torque, mass, inertia, blocked, gravity, dt)
+            mx = rolling[k, 0] if use_rolling else 0.0
+            my = rolling[k, 1] if use_rolling else 0.0
+            mz = rolling[k, 2] if use_rolling else 0.0
+            fx, fy, fz, mx, my, mz, sx, sy, sz, en, es, df, dv = sphere_body_contact(
+                laws, p, nx, ny, nz, delta, ai, wall_velocity[w, 0], wall_velocity[w, 1],
+                wall_velocity[w, 2], 0.0, 0.0, 0.0, ri, mass[i], velocity[i, 0], velocity[i, 1],
+                velocity[i, 2], angular_velocity[i, 0], angular_velocity[i, 1], angular_velocity[i, 2],
+                predict, u0, u1, u2, u3, u4, u5, shear[k, 0], shear[k, 1], shear[k, 2], mx, my, mz,
+                use_rolling, dt, track_energy)
+            shear[k, 0] = sx
+            shear[k, 1] = sy
+            shear[k, 2] = sz
+            if use_rolling:
+                rolling[k, 0] = mx
+                rolling[k, 1] = my
+                rolling[k, 2] = mz
             wall_force[k, 0] = fx
             wall_force[k, 1] = fy
             wall_force[k, 2] = fz
@@ -427,10 +456,11 @@ def sphere_wall_forces(laws, position, velocity, angular_velocity, radius, mass,
             e_s += es
             d_f += df
             d_v += dv
-        ebuf[t, 0] += e_n
-        ebuf[t, 1] += e_s
-        ebuf[t, 2] += d_f
-        ebuf[t, 3] += d_v
+        if track_energy:
+            ebuf[t, 0] += e_n
+            ebuf[t, 1] += e_s
+            ebuf[t, 2] += d_f
+            ebuf[t, 3] += d_v
 
 
 # ---------------------------------------------------------------------------
@@ -472,7 +502,9 @@ def _gather_block(k0, k1, position, velocity, angular_velocity, radius, mass, ma
     ``predict`` the predicted velocities (``predicted``, see
     :func:`predict_velocities`: ``u_j + L d - u_i`` and both spins) and, unless
     ``uniform`` (one material for all spheres: rows filled once by the caller),
-    the pair-table columns ``1 .. n_columns - 1`` of the touching pairs.
+    the pair-table columns ``1 .. n_columns - 1`` of the touching pairs, gathered only
+    into a row that holds another material pair (the row's column 0 holds the key
+    ``a n_materials + b`` of its pair; :func:`forget_parameters` clears them).
 
     ``periodic``: candidate k joins i to the image ``x_j + H S_k`` of j
     (``pair_shift`` S, cell matrix ``h``), whose velocity is ``v_j + L d``
@@ -559,7 +591,14 @@ def _gather_block(k0, k1, position, velocity, angular_velocity, radius, mass, ma
             s[_QJY * BLOCK + r] = predicted[j, 4]
             s[_QJZ * BLOCK + r] = predicted[j, 5]
         if not uniform:
-            _put_parameters(s, r, table, material[i], material[j], n_columns)
+            # the row keeps the columns of the pair of materials it last held (key in its column 0,
+            # which the laws do not read): in a scene of few materials most rows need no gather
+            a = material[i]
+            b = material[j]
+            key = float(a * table.shape[1] + b)
+            if s[_P0 * BLOCK + r] != key:
+                s[_P0 * BLOCK + r] = key
+                _put_parameters(s, r, table, a, b, n_columns)
     return m, q
 
 
@@ -597,6 +636,14 @@ def uniform_material(material):
     for i in range(n):
         n_same += material[i] == m0
     return n_same == n and n > 0, m0
+
+
+@njit(**JIT)
+def forget_parameters(s):
+    """Mark every row of a scratch as holding no material pair (key -1 in column 0), so that
+    :func:`_gather_block` gathers the pair-table columns of each row it fills first."""
+    for r in range(BLOCK):
+        s[_P0 * BLOCK + r] = -1.0
 
 
 @njit(**JIT)
@@ -773,6 +820,8 @@ def block_sphere_sphere_forces(laws, position, velocity, angular_velocity, radiu
         sel = selected[t]
         if uniform:
             fill_uniform_parameters(s, table, m0, n_columns)
+        else:
+            forget_parameters(s)
         sparse = False
         for b0 in range(k0, k1, BLOCK):
             b1 = min(k1, b0 + BLOCK)

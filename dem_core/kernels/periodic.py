@@ -72,7 +72,7 @@ from coupling._jit import JIT, JIT_PARALLEL, JIT_VECTOR, kernel, njit, prange
 from .contact_laws import law_dashpots, law_stiffness
 from .forces import (BLOCK, BLOCK_COLUMNS, NO_PREDICTED, _D2, _DX, _DY, _DZ, _FX, _FY, _FZ, _MI, _MJ,
                      _P0, _RI, _RJ, _gather_block, _law_block, _scatter_block, fill_uniform_parameters,
-                     touching_pair, uniform_material)
+                     forget_parameters, touching_pair, uniform_material)
 from .integrate import leapfrog
 from .neighbors import sort_into_cells
 
@@ -313,6 +313,8 @@ def periodic_block_forces(laws, position, velocity, angular_velocity, radius, ma
             acc[t, c] = 0.0
         if uniform:
             fill_uniform_parameters(s, table, m0, BLOCK_COLUMNS)
+        else:
+            forget_parameters(s)
         sparse = False
         for b0 in range(k0, k1, BLOCK):
             b1 = min(k1, b0 + BLOCK)

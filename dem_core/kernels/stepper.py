@@ -36,7 +36,7 @@ def contact_forces(laws, position, velocity, angular_velocity, radius, mass, mat
                    shear, rolling, pair_force, wall_point, wall_normal, wall_velocity, wall_material,
                    wall_particle, wall_index, wall_shear, wall_rolling, wall_force, use_rolling, dt,
                    fbuf, tbuf, wbuf, ec, predict, force, torque, inertia, blocked, gravity,
-                   fast, scratch, selected, predicted):
+                   fast, scratch, selected, predicted, track_energy):
     """Sphere–sphere then sphere–wall contact forces of one step into the buffers."""
     sphere_sphere_forces(laws, position, velocity, angular_velocity, radius, mass, material, table,
                          pair_i, pair_j, shear, rolling, pair_force, use_rolling, dt, fbuf, tbuf, ec,
@@ -47,7 +47,7 @@ def contact_forces(laws, position, velocity, angular_velocity, radius, mass, mat
                            wall_point, wall_normal, wall_velocity, wall_material, table,
                            wall_particle, wall_index, wall_shear, wall_rolling, wall_force,
                            use_rolling, dt, fbuf, tbuf, wbuf, ec, predict, force, torque, inertia,
-                           blocked, gravity)
+                           blocked, gravity, predicted, track_energy)
 
 
 @njit(**JIT)
@@ -110,7 +110,8 @@ def _bridge_term(bridges, pairs, walls, position, radius, fbuf, wbuf):
 
 @kernel(**JIT)
 def _facet_term(laws, facets, position, velocity, angular_velocity, radius, mass, material, table, use_rolling,
-                dt, fbuf, tbuf, ec, work_walls, predict, force, torque, inertia, blocked, gravity, track_energy):
+                dt, fbuf, tbuf, ec, work_walls, predict, force, torque, inertia, blocked, gravity, track_energy,
+                predicted):
     """Sphere–facet forces (``facets`` None or without triangles: none)."""
     if facets is None:
         return
@@ -122,7 +123,7 @@ def _facet_term(laws, facets, position, velocity, angular_velocity, radius, mass
                         f.mesh_angular_velocity, f.particle, f.index, f.shear, f.rolling, f.contact_force,
                         f.point, f.dist, f.region, use_rolling, dt, fbuf, tbuf, f.force, f.mesh_force,
                         f.mesh_torque, ec, work_walls, predict, force, torque, inertia, blocked, gravity,
-                        track_energy, f.partial)
+                        track_energy, f.partial, predicted)
 
 
 @njit(**JIT)
@@ -196,12 +197,12 @@ def advance(laws, n_steps, bodies, pairs, walls, bonds, facets, clumps, settings
                        pair_j, shear, rolling, pair_force, wall_point, wall_normal, wall_velocity,
                        wall_material, wall_particle, wall_index, wall_shear, wall_rolling, wall_force,
                        use_rolling, dt, fbuf, tbuf, wbuf, ec, predict, force, torque, inertia,
-                       blocked, gravity, fast, scratch, selected, predicted)
+                       blocked, gravity, fast, scratch, selected, predicted, track_energy)
         broken += _bond_term(bonds, position, velocity, angular_velocity, radius, clock[0], dt, fbuf, tbuf, ec)
         _bridge_term(bridges, pairs, walls, position, radius, fbuf, wbuf)
         _facet_term(laws, facets, position, velocity, angular_velocity, radius, mass, material, table,
                     use_rolling, dt, fbuf, tbuf, ec, work_walls, predict, force, torque, inertia, blocked,
-                    gravity, track_energy)
+                    gravity, track_energy, predicted)
         sum_wall_forces(wbuf, wall_force_total)
         if track_energy:
             _remember_members(clumps, position, velocity, angular_velocity)
