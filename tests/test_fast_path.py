@@ -17,7 +17,8 @@ Coulomb sliding, contacts that open and close, and sphere–wall contacts; a
 colliding gas exercises the kernel's mode for blocks with few contacts. With
 dashpots (Hertz-Mindlin with restitution 0.5, the viscoelastic law) the normal
 dashpots see the predicted velocities, which the fast path computes once per
-sphere and step and the generic loop per pair, from the same expression.
+sphere and step and the generic loop per pair, from the same expression; the wall and
+facet loops read the fast path's per-sphere values (a box of facets is compared too).
 """
 import copy
 
@@ -199,3 +200,78 @@ def test_predict_velocities_is_predicted_velocity():
         for k in range(n):
             ref = predicted_velocity(k, velocity, omega, force, torque, mass, inertia, blocked, gravity, dt)
             assert np.array_equal(out[k], np.array(ref)), k
+
+
+def _box_triangles(lo, hi):
+    """The 12 triangles of the box [lo, hi] (vertices, triangles)."""
+    c = np.array([[lo[0] if i & 1 == 0 else hi[0], lo[1] if i & 2 == 0 else hi[1], lo[2] if i & 4 == 0 else hi[2]]
+                  for i in range(8)])
+    quads = [[0, 1, 3, 2], [4, 5, 7, 6], [0, 1, 5, 4], [2, 3, 7, 6], [0, 2, 6, 4], [1, 3, 7, 5]]
+    return c, np.array([t for q in quads for t in ([q[0], q[1], q[2]], [q[0], q[2], q[3]])])
+
+
+@pytest.fixture(scope="module", params=["hertz_damped", "viscoelastic"])
+def facet_box(request):
+    """~250 spheres thrown into a box of facets (a law with dashpots), spinning: the facet
+    contacts see the predicted velocities, read by the fast path from the per-sphere array of
+    the block loop and computed per contact by the generic one."""
+    before = numba.get_num_threads()
+    lo, hi = np.zeros(3), np.array([0.012, 0.012, 0.03])
+    centers, radii = random_cloud(lo, hi, porosity=0.75, radius_range=(0.8e-3, 1.2e-3), seed=11)
+    m = _material(request.param, friction=0.4)
+    s = Scene(gravity=(0.0, 0.0, -9.81), damping=0.0)
+    rng = np.random.default_rng(4)
+    s.add_spheres(centers, radii, m, velocity=rng.normal(0.0, 0.3, (len(radii), 3)))
+    s.particles.angular_velocity[:] = rng.normal(0.0, 50.0, (s.particles.n, 3))
+    s.add_facets(*_box_triangles(lo, hi), m)
+    s.parallel_threshold = 0
+    dt = 0.5 * s.critical_dt()
+    s.run(300, dt, progress=False)
+    numba.set_num_threads(before)
+    return s, dt
+
+
+@pytest.mark.parametrize("n_threads", [1, 2])
+def test_fast_path_matches_generic_kernel_with_facets(facet_box, n_threads, restore_threads, monkeypatch):
+    """Sphere–facet contacts with dashpots: the run of the fast path is that of the generic
+    kernel bit for bit (rtol 1e-12 as above); the facet loop reads the predicted velocities
+    of the block loop's per-sphere array instead of computing them per contact."""
+    if n_threads > numba.config.NUMBA_NUM_THREADS:
+        pytest.skip("needs 2 Numba threads")
+    scene, _ = facet_box
+    assert scene._has_dashpots() and scene._fast_path(False, True)
+    fast = _run(facet_box, n_threads, False, monkeypatch)
+    ref = _run(facet_box, n_threads, True, monkeypatch)
+    assert int((ref.facets.dist > 0.0).sum()) >= 10, "enough facet contacts to test"
+    for name in ("position", "velocity", "angular_velocity", "force", "torque"):
+        a, b = getattr(ref.particles, name), getattr(fast.particles, name)
+        scale = float(np.max(np.abs(a)))
+        assert scale > 0.0, name
+        err = float(np.max(np.abs(a - b))) / scale
+        assert err <= RTOL, f"{name}: max |generic - fast| / max|generic| = {err:.3g}"
+    for name in ("shear", "contact_force", "force"):
+        a, b = getattr(ref.facets, name), getattr(fast.facets, name)
+        scale = float(np.max(np.abs(a)))
+        assert scale > 0.0, name
+        err = float(np.max(np.abs(a - b))) / scale
+        assert err <= RTOL, f"facets.{name}: max |generic - fast| / max|generic| = {err:.3g}"
+
+
+def test_wall_forces_do_not_depend_on_energy_tracking():
+    """The wall loop computes its energy terms only with ``track_energy``; the forces are the
+    same either way, bit for bit (one thread; energy tracking takes the generic sphere–sphere
+    loop, which the fast path matches bit for bit)."""
+    lo, hi = np.zeros(3), np.array([0.01, 0.01, 0.02])
+    centers, radii = random_cloud(lo, hi, porosity=0.75, radius_range=(0.8e-3, 1.2e-3), seed=12)
+    runs = []
+    for track in (False, True):
+        s = Scene(gravity=(0.0, 0.0, -9.81), damping=0.0, track_energy=track)
+        s.add_spheres(centers, radii, _material("hertz_damped", friction=0.4),
+                      velocity=np.random.default_rng(5).normal(0.0, 0.3, (len(radii), 3)))
+        s.add_box(lo, hi, _material("hertz_damped", friction=0.3))
+        s.parallel_threshold = 10 ** 9
+        s.run(300, 0.5 * s.critical_dt(), progress=False)
+        assert np.any(s.contacts.wall_force != 0.0)
+        runs.append((s.particles.position.tobytes(), s.particles.angular_velocity.tobytes(),
+                     s.contacts.wall_force.tobytes(), s.walls.force.tobytes()))
+    assert runs[0] == runs[1]
