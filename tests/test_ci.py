@@ -2,7 +2,7 @@
 
 ``.ci/constraints.txt`` records the versions the tests last passed with, for
 ``pip install -c``; CI itself installs unpinned. These checks keep the file usable:
-every requirement of ``multigrain[test,cholmod,openfoam]`` is pinned there exactly
+every requirement of ``multigrain[test,cholmod,openfoam,mpi]`` is pinned there exactly
 once, and to a version that pyproject.toml allows (otherwise ``pip install -c`` fails
 to resolve, or silently tests another version than the one recorded).
 """
@@ -14,7 +14,7 @@ import pytest
 from packaging.requirements import Requirement
 
 ROOT = pathlib.Path(__file__).resolve().parents[1]
-EXTRAS = ("test", "cholmod", "openfoam")
+EXTRAS = ("test", "cholmod", "openfoam", "mpi")
 
 
 def _name(text):
@@ -65,3 +65,15 @@ def test_ci_runs_the_readme_test_command_unpinned():
     assert line in script
     for cmd in re.findall(r"^\s*pip install .*$", script, flags=re.M):
         assert " -c " not in cmd and "--constraint" not in cmd and "==" not in cmd, cmd
+
+
+def test_ci_installs_the_mpi_extra_and_fails_without_it():
+    """CI installs mpi4py + the mpich wheel and sets CI, so tests/mpi_run.py fails (not skips)
+    the mpiexec tests if they are missing."""
+    script = (ROOT / ".ci" / "run").read_text()
+    assert 'pip install -e ".[test,cholmod,openfoam,mpi]"' in script
+    assert re.search(r"^export CI=", script, flags=re.M)
+    project = tomllib.loads((ROOT / "pyproject.toml").read_text())
+    names = {_name(Requirement(r).name) for r in project["project"]["optional-dependencies"]["mpi"]}
+    assert names == {"mpi4py", "mpich"}
+    assert any(m.startswith("mpi:") for m in project["tool"]["pytest"]["ini_options"]["markers"])
