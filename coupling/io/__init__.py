@@ -22,6 +22,9 @@ dropped, rewritten atomically.
 an HDF5 file in place, columns that may appear later, CSV export and
 matplotlib plots (:func:`~coupling.io.recorder.plot_record`), read back with
 :func:`~coupling.io.recorder.read_record`.
+
+:mod:`coupling.io.pvtu` is the one ``.pvtu`` writer (:func:`~coupling.io.pvtu.write_pvtu`):
+the ``.vtu`` pieces of several MPI ranks opened in ParaView as one data set.
 """
 from .atomic import (atomic_write, check_folder, remove_stale_temporaries, stale_temporary,
                      temporary_path, write_bytes, write_text)
@@ -29,9 +32,10 @@ from .atomic import (atomic_write, check_folder, remove_stale_temporaries, stale
 from .checkpoint import (CheckpointError, check_tree, read_checkpoint, read_tree,
                          write_checkpoint, write_tree)
 from .pvd import PVDSeries, write_vtu
+from .pvtu import pvtu_arrays, write_pvtu
 from .recorder import Recorder, plot_record, read_record, write_record_csv
 
 __all__ = ["CheckpointError", "PVDSeries", "check_tree", "read_checkpoint", "read_tree", "write_checkpoint", "write_vtu",
            "write_tree", "atomic_write", "check_folder", "remove_stale_temporaries", "stale_temporary",
            "temporary_path", "write_bytes", "write_text", "Recorder", "plot_record", "read_record",
-           "write_record_csv"]
+           "write_record_csv", "pvtu_arrays", "write_pvtu"]
