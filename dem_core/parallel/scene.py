@@ -245,14 +245,16 @@ class DistributedScene:
         ps, part = scene.particles, self.partition
         n, rank = ps.n, self.rank
         owner = part.locate(ps.position)
-        lists_ok = (not scene._need_rebuild and scene._pair_start.size == n + 1
-                    and scene._reference.shape[0] == n and scene.verlet_distance is not None)
+        lists_ok = (not scene._need_rebuild and scene._reference.shape[0] == n
+                    and scene.verlet_distance is not None)
+        # the serial list's pairs may have closed in by up to a margin since it was built (each sphere
+        # moved less than half of it): ghosts within r + r_max + 2 margin hold all of them
         margin = scene.verlet_distance if scene.verlet_distance is not None else \
             neighbors.VERLET_INITIAL * self._r_min
         ghost_p, ghost_q = self._ghost_targets(ps.position, ps.radius, owner, np.arange(n),
                                                scene.bonds.bond_i[scene.bonds.state == 0].astype(np.int64),
                                                scene.bonds.bond_j[scene.bonds.state == 0].astype(np.int64),
-                                               margin)
+                                               2.0 * margin)
         mine = np.flatnonzero(owner == rank)
         ghosts = np.unique(ghost_p[ghost_q == rank])
         ids = np.union1d(mine, ghosts).astype(np.int64)
@@ -297,14 +299,11 @@ class DistributedScene:
         lb["bond_j"] = local_of[bj[local_b]].astype(np.int32)
         tree["bonds"] = lb
         self._bond_gid = np.flatnonzero(local_b).astype(np.int64)
-        if lists_ok:
-            tree["reference"] = np.ascontiguousarray(tree["reference"][ids])
-            tree["pair_start"] = neighbors.row_starts(new["pair_i"], ids.size)
-            tree["wall_start"] = neighbors.row_starts(new["wall_particle"], ids.size)
-        else:
-            tree["reference"] = np.zeros((0, 3))
-            tree["pair_start"] = np.zeros(1, np.int64)
-            tree["wall_start"] = np.zeros(1, np.int64)
+        # the last list's references and rows: the next rebuild's Verlet distance is chosen from them
+        tree["reference"] = np.ascontiguousarray(tree["reference"][ids]) if tree["reference"].shape[0] == n \
+            else np.zeros((0, 3))
+        tree["pair_start"] = neighbors.row_starts(new["pair_i"], ids.size)
+        tree["wall_start"] = neighbors.row_starts(new["wall_particle"], ids.size)
         tree["need_rebuild"] = not lists_ok
         if rank != 0:   # the energy accumulated so far is counted once, on rank 0
             tree["energy"] = dict.fromkeys(tree["energy"], 0.0)
@@ -585,8 +584,9 @@ class DistributedScene:
         fast = local._fast_path(use_rolling, predict)
         laws = local._law_kernels()
         energy = local.track_energy
+        # the kernel accumulates the contact energy terms unless on the fast path (Scene._fold_energy)
+        duplicate = self._duplicate_energy(laws, use_rolling, predict, dt) if energy or not fast else None
         if energy:
-            duplicate = self._duplicate_energy(laws, use_rolling, predict, dt)
             ghost = np.flatnonzero(~self.owned)
             before = (ps.velocity[ghost].copy(), ps.angular_velocity[ghost].copy(), ps.position[ghost].copy())
         from coupling._jit import get_num_threads, set_num_threads
@@ -602,8 +602,10 @@ class DistributedScene:
                 set_num_threads(global_threads)
         local.time = float(clock[0])
         local.step_count = int(clock[1])
+        if duplicate is not None:
+            local._bufs["ec"][0, :] -= duplicate
         if energy:
-            self._correct_energy(duplicate, ghost, before, dt)
+            self._correct_energy(ghost, before, dt)
         self._update_ghosts()
         owned = self.owned
         d = ps.position[owned] - local._reference[owned]
@@ -713,14 +715,12 @@ class DistributedScene:
                         fbuf, tbuf, out)
         return out.sum(axis=0)
 
-    def _correct_energy(self, duplicate, ghost, before, dt) -> None:
-        """Remove from this rank's energy buffers what it must not count: the duplicated pairs and
-        bonds (`duplicate`), and the leapfrog terms of its ghosts (recomputed from the state
-        `before` the step as :func:`~dem_core.kernels.integrate.leapfrog` computed them)."""
+    def _correct_energy(self, ghost, before, dt) -> None:
+        """Remove from this rank's energy buffers the leapfrog terms of its ghosts (their owners
+        count them), recomputed from the state `before` the step as
+        :func:`~dem_core.kernels.integrate.leapfrog` computed them."""
         local = self.local
-        b = local._bufs
-        ec, ei = b["ec"], b["ei"]
-        ec[0, :] -= duplicate
+        ei = local._bufs["ei"]
         if ghost.size == 0:
             return
         ps = local.particles
