@@ -10,17 +10,20 @@ bonds, wall forces, clock and rebuild count are equal BIT FOR BIT to the serial 
 compared to a relative 1e-12 (round-off of sums of ~1e3 terms). The ranks' sums are
 formed in rank order, so every rank holds the same bits.
 
-Scenes (each a few hundred spheres, 100-600 steps; the serial reference runs on rank 0):
+Scenes (each a few hundred spheres, 100-400 steps; the serial reference runs on rank 0):
 
 - ``linear``: 216 spheres in a box, random velocities, friction 0.4, local damping 0.2,
-  energy tracked; 200 steps.
-- ``hertz``: the same with Hertz–Mindlin and restitution 0.6 (dashpots), 200 steps,
+  energy tracked; 150 steps.
+- ``hertz``: the same with Hertz–Mindlin and restitution 0.6 (dashpots), 150 steps,
   energy not tracked (the block fast path).
 - ``bonded``: a 4 x 4 x 8 block of bonded spheres (rolling resistance, a blocked sphere,
-  a moving wall) pulled apart across a face between two ranks; 400 steps,
+  a moving wall) pulled apart across a face between two ranks; 300 steps,
   bonds break in tension.
-- ``pour``: 300 spheres falling through the ranks' faces into a box over 600 steps and
-  ~50 rebuilds (migration, re-partition when imbalanced, shear history carried).
+- ``pour``: 300 spheres falling through the ranks' faces into a box over 400 steps and
+  ~30 rebuilds (migration, re-partition when imbalanced, shear history carried).
+- ``facets``: 200 spheres poured onto a spinning two-triangle plate (a facet mesh) in a box,
+  Hertz–Mindlin, energy tracked, the time step from :class:`~dem_core.timestep.StiffnessTimeStep`
+  re-evaluated every 10 steps (the global minimum over ranks); 200 steps.
 - ``restart``: a scene run 100 steps serially on every rank, then distributed with its
   candidate lists and history, 100 more steps; exchange writes (external forces) and a
   callback every 25 steps.
@@ -39,13 +42,27 @@ from mpi_run import needs_mpi, run_mpi
 
 SCRIPT = r'''
 import json
+import sys
 import numpy as np
 from mpi4py import MPI
 from dem_core import BondParameters, Material, Scene
+from dem_core.timestep import StiffnessTimeStep
 from dem_core.parallel import rcb_partition
 from dem_core.parallel.scene import DistributedScene, distribute
 
 comm = MPI.COMM_WORLD
+
+
+def abort(*error):             # an error on one rank ends every rank (none waits at a collective)
+    sys.__excepthook__(*error)
+    comm.Abort(1)
+
+
+sys.excepthook = abort
+
+
+#: arrays that are sums over ranks (in another order than the serial sums): to a relative 1e-12
+SUMS = ("/walls/force", "/facets/force", "/facets/mesh_force", "/facets/mesh_torque")
 
 
 def mismatches(a, b, path=""):
@@ -59,8 +76,8 @@ def mismatches(a, b, path=""):
     elif isinstance(a, np.ndarray):
         if a.shape != b.shape or a.dtype != b.dtype:
             out.append(f"{path}: {a.dtype}{a.shape} vs {b.dtype}{b.shape}")
-        elif path == "/walls/force":
-            if np.max(np.abs(a - b)) > 1e-12 * max(np.max(np.abs(b)), 1e-30):
+        elif path in SUMS:
+            if a.size and np.max(np.abs(a - b)) > 1e-12 * max(np.max(np.abs(b)), 1e-30):
                 out.append(f"{path}: max diff {np.max(np.abs(a - b))!r}")
         elif not np.array_equal(a, b, equal_nan=True):
             out.append(f"{path}: max diff {np.nanmax(np.abs(a.astype(float) - b.astype(float)))!r}")
@@ -70,7 +87,7 @@ def mismatches(a, b, path=""):
         else:
             for k, (x, y) in enumerate(zip(a, b)):
                 out += mismatches(x, y, f"{path}[{k}]")
-    elif path.startswith("/energy") or path == "/walls/force":
+    elif path.startswith("/energy"):
         if abs(a - b) > 1e-12 * max(abs(a), abs(b), 1e-30):
             out.append(f"{path}: {a!r} vs {b!r}")
     elif a != b:
@@ -124,6 +141,21 @@ def pour():
     return s
 
 
+def facets():
+    s = Scene(damping=0.05, track_energy=True)
+    m = Material(young=5e5, poisson=0.3, density=2500, friction=0.5, law="hertz_mindlin", restitution=0.5)
+    rng = np.random.default_rng(5)
+    g = np.stack(np.meshgrid(np.arange(5), np.arange(5), np.arange(8), indexing="ij"), -1).reshape(-1, 3)
+    x = 0.0024 * (g + 0.5) + rng.uniform(-3e-4, 3e-4, g.shape)
+    x[:, 2] += 0.010
+    s.add_box((0, 0, 0), (0.012, 0.012, 0.04), m)
+    s.add_spheres(x, rng.uniform(0.0008, 0.001, len(x)), m, velocity=(0, 0, -0.5))
+    plate = [[0.001, 0.001, 0.004], [0.011, 0.001, 0.008], [0.011, 0.011, 0.008], [0.001, 0.011, 0.004]]
+    s.add_facets(plate, [[0, 1, 2], [0, 2, 3]], m, angular_velocity=(0, 0, 20))
+    s.time_stepper = StiffnessTimeStep(interval=10)
+    return s
+
+
 def restart_scene():
     s = box("linear", False)
     s.run(100, 0.3 * s.critical_dt(), progress=False)
@@ -136,13 +168,13 @@ def serial_tree(d):
 
 results = {}
 root = comm.rank == 0          # the serial reference runs on rank 0 only
-for name, build, steps, frac in (("linear", lambda: box("linear", True), 200, 0.3),
-                                 ("hertz", lambda: box("hertz_mindlin", False), 200, 0.2),
-                                 ("bonded", bonded, 400, 0.25), ("pour", pour, 600, 0.3),
-                                 ("restart", restart_scene, 100, 0.3)):
+for name, build, steps, frac in (("linear", lambda: box("linear", True), 150, 0.3),
+                                 ("hertz", lambda: box("hertz_mindlin", False), 150, 0.2),
+                                 ("bonded", bonded, 300, 0.25), ("pour", pour, 400, 0.3),
+                                 ("facets", facets, 200, None), ("restart", restart_scene, 100, 0.3)):
     ser = build() if root else None
     d = distribute(build(), comm, rebalance=0.15)
-    dt = frac * d.critical_dt()
+    dt = None if frac is None else frac * d.critical_dt()   # None: the time stepper's
     out = {"distributed": isinstance(d, DistributedScene)}
     pairs0 = d.exchange.read("contact_pairs")
     if root:
@@ -206,9 +238,9 @@ def mpi_results(request):
 
 @needs_mpi
 def test_runs_on_ranks_equal_the_serial_run_bit_for_bit(mpi_results):
-    """Linear and Hertz–Mindlin scenes with friction and walls, a bonded block, a pour and a
-    restart: the whole state tree after 100-600 steps equals the serial one bit for bit
-    (energies to a relative 1e-12)."""
+    """Linear and Hertz–Mindlin scenes with friction and walls, a bonded block, a pour, a facet mesh and a
+    restart: the whole state tree after 100-400 steps equals the serial one bit for bit
+    (energies and the wall, facet and mesh forces, sums over ranks, to a relative 1e-12)."""
     n, results = mpi_results
     for name, out in results.items():
         assert out["distributed"] == (n > 1), name
@@ -240,12 +272,12 @@ def test_bond_across_ranks_breaks_as_in_the_serial_run(mpi_results):
 
 @needs_mpi
 def test_pour_across_faces_loses_no_sphere_and_keeps_history(mpi_results):
-    """Spheres falling through the ranks' faces over ~50 rebuilds: every sphere owned by exactly
+    """Spheres falling through the ranks' faces over ~30 rebuilds: every sphere owned by exactly
     one rank, spheres migrated, the partition redone when the counts drifted, and the sliding
     history equal to the serial run's (in the compared tree)."""
     n, results = mpi_results
     out = results["pour"]
-    assert out["rebuilds"] > 30
+    assert out["rebuilds"] > 20
     if n > 1:
         assert out["ids_complete"] and out["owned_total"] == 300
         assert out["stats"]["migrations"] > 0

@@ -75,6 +75,8 @@ BOND_NAMES = tuple(f.name for f in fields(BondState))
 GHOST_FIELDS = (("position", 3), ("velocity", 3), ("angular_velocity", 3), ("orientation", 4),
                 ("force", 3), ("torque", 3))
 _GHOST_WIDTH = sum(w for _, w in GHOST_FIELDS)
+#: the per-candidate arrays of the sphere-facet candidates (FacetState), rows of owned spheres
+FACET_CANDIDATE_NAMES = ("particle", "index", "shear", "rolling", "contact_force", "point", "dist", "region")
 _TAG_GHOST = 71
 
 
@@ -117,7 +119,8 @@ def distribute(scene: Scene, comm=None, *, partition: Partition | None = None, g
         another number of parts, a bad `grid` or `rebalance`.
     NotImplementedError
         The scene uses a feature not carried across ranks (clumps, capillary
-        bridges, facets/meshes, a periodic cell, a time stepper, callbacks).
+        bridges, a periodic cell, a time stepper other than
+        :class:`~dem_core.timestep.StiffnessTimeStep`, callbacks).
     """
     if not isinstance(scene, Scene):
         raise TypeError(f"scene must be a dem_core.Scene, got {type(scene).__name__}")
@@ -138,10 +141,10 @@ def _refuse_unsupported(scene: Scene) -> None:
         found.append(f"clumps ({scene.clumps.n})")
     if scene._capillary_parameters:
         found.append("capillary bridges")
-    if scene.facets.n:
-        found.append(f"facets/meshes ({scene.facets.n} facets)")
-    if scene.time_stepper is not None:
-        found.append("a time stepper (pass dt or set scene.dt)")
+    from ..timestep import StiffnessTimeStep
+
+    if scene.time_stepper is not None and not isinstance(scene.time_stepper, StiffnessTimeStep):
+        found.append(f"the time stepper {scene.time_stepper!r} (StiffnessTimeStep is carried)")
     if scene._callbacks:
         found.append(f"callbacks on the serial scene ({len(scene._callbacks)}; add them with "
                      "DistributedScene.add_callback)")
@@ -191,25 +194,18 @@ class DistributedScene:
     """
 
     def __init__(self, scene: Scene, comm, *, partition=None, grid=None, rebalance=0.25):
-        _refuse_unsupported(scene)
-        if rebalance is not None:
-            rebalance = chk.real_scalar("rebalance", rebalance, lo=0.0)
-        if partition is not None and not isinstance(partition, Partition):
-            raise TypeError(f"partition must be a dem_core.parallel.Partition, got {type(partition).__name__}")
         self.comm = comm
         self.rank = comm.Get_rank()
         self.size = comm.Get_size()
-        self._mpi = require_mpi()
-        self.rebalance = rebalance
+        # every check raises on every rank when it fails on one (no rank left at a collective)
+        self.rebalance = self._collective(self._check_arguments, scene, partition, rebalance)
+        self._check_agreement(scene)
         ps = scene.particles
         n = ps.n
-        self._check_agreement(scene)
         if partition is None:
-            partition = rcb_partition(ps.position, self.size, grid=grid)
-        elif partition.n_parts != self.size:
-            raise ValueError(f"partition has {partition.n_parts} parts, but the communicator has "
-                             f"{self.size} ranks")
+            partition = self._collective(lambda: rcb_partition(ps.position, self.size, grid=grid))
         self.partition = partition
+        self._stepper = scene.time_stepper
         self.n = n
         self._r_max = float(ps.radius.max())
         self._r_min = float(ps.radius.min())
@@ -226,6 +222,25 @@ class DistributedScene:
         self.exchange = self._new_exchange()
 
     # ------------------------------------------------------------------ set-up
+    @property
+    def _mpi(self):
+        """The mpi4py.MPI module."""
+        return require_mpi()
+
+    def _check_arguments(self, scene, partition, rebalance):
+        """The checks of :func:`distribute`'s arguments; returns ``rebalance``."""
+        _refuse_unsupported(scene)
+        if rebalance is not None:
+            rebalance = chk.real_scalar("rebalance", rebalance, lo=0.0)
+        if partition is not None:
+            if not isinstance(partition, Partition):
+                raise TypeError(f"partition must be a dem_core.parallel.Partition, got "
+                                f"{type(partition).__name__}")
+            if partition.n_parts != self.size:
+                raise ValueError(f"partition has {partition.n_parts} parts, but the communicator has "
+                                 f"{self.size} ranks")
+        return rebalance
+
     def _check_agreement(self, scene: Scene) -> None:
         """ValueError on every rank if the ranks built different scenes."""
         ps = scene.particles
@@ -299,6 +314,14 @@ class DistributedScene:
         lb["bond_j"] = local_of[bj[local_b]].astype(np.int32)
         tree["bonds"] = lb
         self._bond_gid = np.flatnonzero(local_b).astype(np.int64)
+        fs = tree["facets"]
+        fp = fs["particle"].astype(np.int64)
+        fkeep = local_of[fp] >= 0
+        fkeep[fkeep] &= owned[local_of[fp[fkeep]]]
+        for key in FACET_CANDIDATE_NAMES:
+            if fs[key].shape[0] == fp.size:
+                fs[key] = np.ascontiguousarray(fs[key][fkeep])
+        fs["particle"] = local_of[fs["particle"].astype(np.int64)].astype(np.int32)
         # the last list's references and rows: the next rebuild's Verlet distance is chosen from them
         tree["reference"] = np.ascontiguousarray(tree["reference"][ids]) if tree["reference"].shape[0] == n \
             else np.zeros((0, 3))
@@ -492,16 +515,71 @@ class DistributedScene:
         return result
 
     # ----------------------------------------------------------------- stepping
-    def critical_dt(self) -> float:
-        """Critical time step [s] of the whole scene (the serial estimate)."""
+    def _min(self, value: float) -> float:
+        """The smallest `value` of all ranks."""
+        return float(self._allgather_array([value]).min())
+
+    def _law_critical_dt(self) -> float:
+        """The contact laws' critical step [s] of all spheres (and bonds'), cached."""
         if self._critical is None or self.local._critical_dt is None:
-            self._critical = float(self.comm.allreduce(self.local._law_critical_dt(), op=self._mpi.MIN))
+            self._critical = self._min(self.local._law_critical_dt())
         return self._critical
 
+    def critical_dt(self) -> float:
+        """Critical time step [s] of the whole scene (the serial estimate; with a
+        :class:`~dem_core.timestep.StiffnessTimeStep`, its estimate from all contacts)."""
+        if self._stepper is not None:
+            return self._stepper_evaluate()[0]
+        return self._law_critical_dt()
+
+    def _stepper_key(self) -> tuple:
+        """The state a time-stepper evaluation belongs to (as ``StiffnessTimeStep._key``)."""
+        return (self.step_count, self.time, self.local._writes, self.rebuild_count)
+
+    def _stepper_evaluate(self) -> tuple[float, bool]:
+        """:meth:`StiffnessTimeStep._evaluate` of the whole scene: ``(critical, from_contacts)``,
+        cached per state. A ghost sees only some of its contacts, so its estimate is never the
+        smallest; the smallest over ranks is the serial one."""
+        from ..timestep import stiffness_critical_dt
+
+        key = self._stepper_key()
+        cached = self.__dict__.get("_stepper_cache")
+        if cached is not None and cached[0] == key:
+            return cached[1]
+        self._ensure_lists()      # as the serial estimate, which rebuilds the lists if due
+        crit = self._min(stiffness_critical_dt(self.local))
+        contacts = math.isfinite(crit)
+        if contacts:
+            crit = min(crit, self._min(self.local._extensions_critical_dt()))
+        else:
+            crit = self._law_critical_dt()
+        self._stepper_cache = (key, (crit, contacts))
+        return crit, contacts
+
     def _default_dt(self) -> float:
-        if self.local.dt is not None:
-            return self.local.dt
-        used, _ = mat.scene_laws(self.local.materials)
+        local = self.local
+        if self._stepper is not None:    # StiffnessTimeStep.time_step of the whole scene
+            st = self._stepper
+            if local.dt is not None and self.step_count % st.interval != 0 \
+                    and local.dt <= self._stepper_evaluate()[0]:
+                return local.dt
+            key = self._stepper_key()
+            if local.dt is not None and self.__dict__.get("_stepper_chosen") == key:
+                return local.dt
+            crit, contacts = self._stepper_evaluate()
+            if contacts:
+                dt = st.safety * crit
+                if local.dt is not None:
+                    dt = min(dt, st.max_growth * local.dt)
+            else:
+                used, _ = mat.scene_laws(local.materials)
+                dt = min((law.dt_fraction for law in used), default=0.5) * crit
+            local.dt = dt
+            self._stepper_chosen = key
+            return dt
+        if local.dt is not None:
+            return local.dt
+        used, _ = mat.scene_laws(local.materials)
         return min((law.dt_fraction for law in used), default=0.5) * self.critical_dt()
 
     def max_dt(self) -> float:
@@ -559,16 +637,47 @@ class DistributedScene:
         else:
             t_end = chk.real_scalar("t_end", t_end, unit="s")
         progress = chk.flag("progress", progress)
+        adaptive = dt is None and self._stepper is not None
         dt = self._step_dt(dt)
         if n_steps is None:
             n_steps = max(0, math.ceil((t_end - self.time) / dt - 1e-9))
-        bar = _progress_bar(n_steps, progress=progress and self.rank == 0) if n_steps >= 100 else None
+        until_time = adaptive and t_end is not None
+        bar = None
+        if n_steps >= 100 and not until_time:
+            bar = _progress_bar(n_steps, progress=progress and self.rank == 0)
+        # the serial run evaluates its time stepper at the start of each chunk of steps: at the
+        # first step, at multiples of the interval and of the callbacks' periods, and every
+        # n_steps // 100 steps when it shows a progress bar
+        from coupling.progress import enabled
+
+        chunk = 0
+        if adaptive and n_steps >= 100 and not until_time and max(self.comm.allgather(enabled(progress))):
+            chunk = max(1, n_steps // 100)
+        done = 0
         try:
-            for _ in range(n_steps):
-                self._one_step(dt)
-                self._after_step()
+            while True:             # chunks of steps as the serial run's (time-stepper evaluations)
+                if adaptive:
+                    dt = self._step_dt(None)
+                if until_time:
+                    if self.time >= t_end - 1e-9 * dt:
+                        break
+                    k = max(1, math.ceil((t_end - self.time) / dt - 1e-9))
+                else:
+                    k = n_steps - done
+                    if k <= 0:
+                        break
+                if adaptive:
+                    k = min(k, self._stepper.interval - self.step_count % self._stepper.interval)
+                for every, _ in self._callbacks:
+                    k = min(k, every - self.step_count % every)
+                if chunk:
+                    k = min(k, chunk)
+                for _ in range(k):
+                    self._one_step(dt)
+                    self._after_step()
+                done += k
                 if bar is not None:
-                    bar.update(1)
+                    bar.update(k)
         finally:
             if bar is not None:
                 bar.close()
@@ -616,13 +725,17 @@ class DistributedScene:
             bad = 1.0
         if not math.isfinite(disp2):
             disp2 = math.inf
-        ws = local.walls
-        vec = np.concatenate([[disp2, float(broken), bad], ws.force.ravel()])
+        ws, fs = local.walls, local.facets
+        reduced = (ws.force, fs.force, fs.mesh_force, fs.mesh_torque)
+        vec = np.concatenate([[disp2, float(broken), bad]] + [a.ravel() for a in reduced])
         every = self._allgather_array(vec)
-        force = every[0, 3:].copy()
+        total = every[0, 3:].copy()
         for r in range(1, self.size):
-            force += every[r, 3:]
-        ws.force[:] = force.reshape(-1, 3)
+            total += every[r, 3:]
+        c = 0
+        for a in reduced:     # the serial values: sums over ranks of the owned spheres' forces
+            a.ravel()[:] = total[c:c + a.size]
+            c += a.size
         if every[:, 2].any():
             self._raise_nonfinite(every[:, 2])
         dmax = float(every[:, 0].max())
@@ -632,6 +745,10 @@ class DistributedScene:
             dn = ws.point - local._wall_reference
             wdisp = float(np.max(np.abs(dn[:, 0] * ws.normal[:, 0] + dn[:, 1] * ws.normal[:, 1]
                                         + dn[:, 2] * ws.normal[:, 2])))
+        if fs.mesh_center.shape[0]:
+            dv = fs.vertices - fs.vertex_reference
+            wdisp = max(wdisp, math.sqrt(float(np.max(dv[:, 0] * dv[:, 0] + dv[:, 1] * dv[:, 1]
+                                                      + dv[:, 2] * dv[:, 2]))))
         disp = math.sqrt(dmax)
         margin = local.verlet_distance
         if n_broken > 0 or 2.0 * disp > margin or disp + wdisp > margin:
@@ -639,9 +756,11 @@ class DistributedScene:
         if n_broken:
             local._critical_dt = None
             self._critical = None
+            self.__dict__.pop("_stepper_cache", None)
 
     def _reduction_width(self) -> int:
-        return 3 + 3 * self.local.walls.n
+        fs = self.local.facets
+        return 3 + 3 * self.local.walls.n + 3 * fs.n + 6 * fs.mesh_center.shape[0]
 
     def _raise_nonfinite(self, flags) -> None:
         ps = self.local.particles
@@ -810,6 +929,9 @@ class DistributedScene:
         walls = 0.0
         if ws.n and local._wall_reference.shape == ws.point.shape:
             walls = float(np.max(np.abs(np.einsum("ij,ij->i", ws.point - local._wall_reference, ws.normal))))
+        fs = local.facets
+        if fs.n and fs.vertex_reference.shape == fs.vertices.shape:
+            walls = max(walls, float(np.sqrt(np.max(np.sum((fs.vertices - fs.vertex_reference) ** 2, axis=1)))))
         closing = max(2.0 * moved, moved + walls) / steps
         return neighbors.adapt_margin(self._margin_value, self.n, candidates - touching, outer, closing,
                                       self._r_min)
@@ -893,6 +1015,17 @@ class DistributedScene:
                  "force": cs.wall_force[wrows],
                  "rolling": cs.wall_rolling[wrows] if has_wrolling else np.zeros((wrows.size, 3))}
         dw = new_owner[wp[wrows]]
+        # sphere-facet history goes with the sphere
+        fs = local.facets
+        fpart = fs.particle.astype(np.int64)
+        has_frolling = fs.rolling.shape[0] == fpart.size and fpart.size > 0
+        flive = owned[fpart] & (np.any(fs.shear != 0.0, axis=1) | np.any(fs.contact_force != 0.0, axis=1)
+                                | (np.any(fs.rolling != 0.0, axis=1) if has_frolling else False))
+        frows = np.flatnonzero(flive)
+        fhist = {"p": gid[fpart[frows]], "f": fs.index[frows], "shear": fs.shear[frows],
+                 "force": fs.contact_force[frows],
+                 "rolling": fs.rolling[frows] if has_frolling else np.zeros((frows.size, 3))}
+        dfacet = new_owner[fpart[frows]]
         # bonds: the owner of the first sphere sends intact ones to both new owners, keeps broken ones
         bi, bj = bs.bond_i.astype(np.int64), bs.bond_j.astype(np.int64)
         barr = bs.arrays()
@@ -914,6 +1047,7 @@ class DistributedScene:
             s = (di == d) | (dj == d)
             out[d]["pairs"] = {k: np.ascontiguousarray(v[s]) for k, v in hist.items()}
             out[d]["walls"] = {k: np.ascontiguousarray(v[dw == d]) for k, v in whist.items()}
+            out[d]["facets"] = {k: np.ascontiguousarray(v[dfacet == d]) for k, v in fhist.items()}
             sb = (bond_owner_i == d) | (bond_owner_j == d)
             out[d]["bonds"] = _take(bond_rows, sb)
             out[d]["bond_gid"] = self._bond_gid[brows[sb]]
@@ -996,6 +1130,15 @@ class DistributedScene:
             np.ascontiguousarray(whist_in["force"][wok][wo]))
         local._pair_start = neighbors.row_starts(pair_i, n_local)
         local._wall_start = neighbors.row_starts(wall_particle, n_local)
+        fhist_in = {k: np.concatenate([g["facets"][k] for g in got]) for k in fhist}
+        lf = lookup(fhist_in["p"])
+        fok = lf >= 0
+        fo = np.lexsort((fhist_in["f"][fok], lf[fok]))
+        fs.particle = np.ascontiguousarray(lf[fok][fo], np.int32)
+        fs.index = np.ascontiguousarray(fhist_in["f"][fok][fo], np.int32)
+        fs.shear = np.ascontiguousarray(fhist_in["shear"][fok][fo])
+        fs.contact_force = np.ascontiguousarray(fhist_in["force"][fok][fo])
+        fs.rolling = np.ascontiguousarray(fhist_in["rolling"][fok][fo]) if use_rolling else np.zeros((0, 3))
         bonds["bond_i"] = lookup(bonds["bond_i"].astype(np.int64)).astype(np.int32)
         bonds["bond_j"] = lookup(bonds["bond_j"].astype(np.int64)).astype(np.int32)
         local.bonds = BondState(**bonds)
@@ -1041,6 +1184,15 @@ class DistributedScene:
             cs.wall_force = np.ascontiguousarray(cs.wall_force[wkeep])
             cs.wall_rolling = np.ascontiguousarray(wrolling)
             local._wall_start = neighbors.row_starts(cs.wall_particle, n_local)
+        fs = local.facets
+        if fs.particle.size:
+            fkeep = owned[fs.particle]
+            if not fkeep.all():
+                q = fs.particle.size
+                for key in FACET_CANDIDATE_NAMES:
+                    value = getattr(fs, key)
+                    if value.shape[0] == q:
+                        setattr(fs, key, np.ascontiguousarray(value[fkeep]))
 
     # --------------------------------------------------------------- gather etc.
     def _particle_name(self, name) -> str:
@@ -1264,8 +1416,13 @@ class DistributedScene:
         bonds = {k: v[bsel] for k, v in bs.arrays().items()}
         bonds["bond_i"] = gid[bs.bond_i[bsel]]
         bonds["bond_j"] = gid[bs.bond_j[bsel]]
+        fs = local.facets
+        fsel = o[fs.particle] if fs.particle.size else np.zeros(0, bool)
+        facet_rows = {k: getattr(fs, k)[fsel] for k in FACET_CANDIDATE_NAMES
+                      if getattr(fs, k).shape[0] == fs.particle.size}
+        facet_rows["particle"] = gid[fs.particle[fsel]]
         local._fold_energy()
-        mine = dict(gid=gid[o], particles=parts, reference=ref, pairs=pairs, walls=walls, bonds=bonds,
+        mine = dict(gid=gid[o], particles=parts, facets=facet_rows, reference=ref, pairs=pairs, walls=walls, bonds=bonds,
                     bond_gid=self._bond_gid[bsel], archive=self._bond_archive, archive_gid=self._bond_archive_gid,
                     energy=[local._energy[k] for k in _ENERGY_KEYS])
         every = self.comm.allgather(mine)
@@ -1298,6 +1455,16 @@ class DistributedScene:
                                                        else np.zeros((e["walls"]["p"].size, 3))
                                                        for e in every])[wo]
         tree["contacts"] = contacts
+        fp = np.concatenate([e["facets"]["particle"] for e in every]).astype(np.int64)
+        fi = np.concatenate([e["facets"]["index"] for e in every]).astype(np.int64)
+        fo = np.lexsort((fi, fp))
+        for key in FACET_CANDIDATE_NAMES:
+            if all(key in e["facets"] for e in every):
+                column = np.concatenate([e["facets"][key] for e in every])
+                tree["facets"][key] = np.ascontiguousarray(column[fo]).astype(tree["facets"][key].dtype)
+            else:
+                tree["facets"][key] = tree["facets"][key][:0]
+        tree["facets"]["particle"] = fp[fo].astype(np.int32)
         blist = [e["bonds"] for e in every] + [e["archive"] for e in every]
         bg = np.concatenate([e["bond_gid"] for e in every] + [e["archive_gid"] for e in every])
         bo = np.argsort(bg, kind="stable")
