@@ -1052,7 +1052,11 @@ class DistributedScene:
             out[d]["bonds"] = _take(bond_rows, sb)
             out[d]["bond_gid"] = self._bond_gid[brows[sb]]
             out[d]["bond_owner"] = np.stack([bond_owner_i[sb], bond_owner_j[sb]], axis=1).astype(np.int64)
+        own = out[rank]           # what stays here is not sent (no pickled copy of the owned rows)
+        out[rank] = None
         got = self.comm.alltoall(out)
+        got[rank] = own
+        del out, own
         # the new owned spheres
         mine = _concat([g["particles"] for g in got], PARTICLE_NAMES, parts)
         mgid = np.concatenate([g["gid"] for g in got]).astype(np.int64)
@@ -1098,8 +1102,10 @@ class DistributedScene:
             ghost_gid.append(item[0])
             ghost_parts.append(item[1])
             ghost_owner.append(np.full(item[0].size, q, np.int32))
+        del gin, gout
         all_gid = np.concatenate([mgid] + ghost_gid).astype(np.int64)
         arrays = _concat([mine] + ghost_parts, PARTICLE_NAMES, parts)
+        del ghost_parts
         own_of = np.concatenate([np.full(mgid.size, rank, np.int32)] + ghost_owner)
         order = np.argsort(all_gid, kind="stable")
         all_gid, own_of = all_gid[order], own_of[order]
@@ -1159,7 +1165,7 @@ class DistributedScene:
         self._margin_value = margin
         if self._auto:
             self._rebuild_step = float(self.step_count)
-        self._send_plan = {d: np.flatnonzero(np.isin(all_gid, mgid[rows])) for d, rows in send_plan.items()}
+        self._send_plan = {d: lookup(mgid[rows]) for d, rows in send_plan.items()}
         self._plan_ghost_exchange()
         self._need_rebuild = False
 
