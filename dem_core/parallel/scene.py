@@ -49,6 +49,7 @@ from typing import Callable
 
 import numpy as np
 
+from coupling._jit import JIT, njit
 from coupling.exchange import Exchange
 from coupling.progress import bar as _progress_bar
 
@@ -78,6 +79,24 @@ _GHOST_WIDTH = sum(w for _, w in GHOST_FIELDS)
 #: the per-candidate arrays of the sphere-facet candidates (FacetState), rows of owned spheres
 FACET_CANDIDATE_NAMES = ("particle", "index", "shear", "rolling", "contact_force", "point", "dist", "region")
 _TAG_GHOST = 71
+
+
+@njit(**JIT)
+def largest_displacement2(position, reference, rows):
+    """Largest squared displacement [m^2] of the spheres `rows` from `reference` (the leapfrog's
+    sum ``dx*dx + dy*dy + dz*dz``), ``inf`` if one is NaN."""
+    dmax = 0.0
+    for k in range(rows.shape[0]):
+        i = rows[k]
+        dx = position[i, 0] - reference[i, 0]
+        dy = position[i, 1] - reference[i, 1]
+        dz = position[i, 2] - reference[i, 2]
+        dd = dx * dx + dy * dy + dz * dz
+        if dd > dmax:
+            dmax = dd
+        elif dd != dd:
+            dmax = math.inf
+    return dmax
 
 
 def distribute(scene: Scene, comm=None, *, partition: Partition | None = None, grid=None,
@@ -370,6 +389,7 @@ class DistributedScene:
 
     def _plan_ghost_exchange(self) -> None:
         """The per-step send and receive lists (local rows, ascending global id) of each neighbour."""
+        self._owned_rows = np.flatnonzero(self.owned)
         self._recv = []
         ghost = np.flatnonzero(~self.owned)
         for q in np.unique(self._owner_of_local[ghost]).tolist():
@@ -688,10 +708,12 @@ class DistributedScene:
             self._rebuild()
         local = self.local
         ps = local.particles
-        use_rolling = bool(np.any(local._table[..., mat.C_ROLL_K] > 0))
-        predict = local._has_dashpots()
-        fast = local._fast_path(use_rolling, predict)
-        laws = local._law_kernels()
+        if self.__dict__.get("_kernel_settings") is None:    # fixed for a scene (its materials)
+            use_rolling = bool(np.any(local._table[..., mat.C_ROLL_K] > 0))
+            predict = local._has_dashpots()
+            self._kernel_settings = (local._law_kernels(), use_rolling, predict,
+                                     local._fast_path(use_rolling, predict))
+        laws, use_rolling, predict, fast = self._kernel_settings
         energy = local.track_energy
         # the kernel accumulates the contact energy terms unless on the fast path (Scene._fold_energy)
         duplicate = self._duplicate_energy(laws, use_rolling, predict, dt) if energy or not fast else None
@@ -717,8 +739,7 @@ class DistributedScene:
             self._correct_energy(ghost, before, dt)
         self._update_ghosts()
         owned = self.owned
-        d = ps.position[owned] - local._reference[owned]
-        disp2 = float(np.max(np.sum(d * d, axis=1))) if d.shape[0] else 0.0
+        disp2 = float(largest_displacement2(ps.position, local._reference, self._owned_rows))
         bad = 0.0
         if again and not (math.isfinite(disp2) and np.isfinite(ps.velocity[owned]).all()
                           and np.isfinite(ps.angular_velocity[owned]).all()):
