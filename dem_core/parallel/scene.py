@@ -18,13 +18,13 @@ One step (:meth:`DistributedScene.step`)::
     if any rank asks for a candidate-list rebuild (collective):
         Verlet distance of the next list (the serial rule, on reduced counts)
         owners by Partition.locate; re-partition if max/mean - 1 > rebalance
-        migrate the owned spheres with their contact, wall-contact and bond rows
+        migrate the owned spheres with their contact, wall-, facet-contact and bond rows
         ghosts: Partition.neighbours(x, r + r_max + verlet_distance), bonded partners
-        local rebuild (history carried by global ids); drop ghost-ghost and
-        ghost-wall candidates
+        local rebuild (history carried by global ids); drop ghost-ghost, ghost-wall
+        and ghost-facet candidates
     one kernel step of the local scene (owned-ghost pairs and bonds on both ranks)
     ghosts' position, velocity, angular velocity, orientation, force, torque <- owners
-    one allgather: wall forces, the largest owned displacement, bonds broken
+    one allgather: wall, facet and mesh forces, the largest owned displacement, bonds broken
 
 Every rank then sees the serial values of the clock, the wall forces and the
 rebuild decision; measures (:meth:`~DistributedScene.energy`,
@@ -35,10 +35,17 @@ With one Numba thread per rank the trajectories equal the serial run's (one
 thread) bit for bit: the kernels see, for each owned sphere, the serial pairs in
 the serial order.
 
-Carried across ranks: spheres, planar walls and boxes, bonds, sliding and rolling
-contact history, energy tracking. Not carried (:func:`distribute` raises
-NotImplementedError): clumps, capillary bridges, facets and meshes, periodic cells,
-time steppers, callbacks registered on the serial scene.
+The energy terms of a pair or bond held by two ranks are counted by the owner of its
+first sphere (the other rank evaluates them once more on copies before the step and
+takes them off), and a ghost's leapfrog terms by its owner.
+
+Carried across ranks: spheres, planar walls and boxes, facet meshes (known to every rank),
+bonds, sliding and rolling contact history, energy tracking,
+:class:`~dem_core.timestep.StiffnessTimeStep` (the smallest estimate of all ranks). Not
+carried (:func:`distribute` raises NotImplementedError on every rank): clumps, capillary
+bridges, periodic cells, other time steppers, callbacks registered on the serial scene.
+Measures and :meth:`DistributedScene.gather` are collective: every rank calls them (a
+callback runs on every rank).
 """
 from __future__ import annotations
 
@@ -1449,8 +1456,8 @@ class DistributedScene:
                       if getattr(fs, k).shape[0] == fs.particle.size}
         facet_rows["particle"] = gid[fs.particle[fsel]]
         local._fold_energy()
-        mine = dict(gid=gid[o], particles=parts, facets=facet_rows, reference=ref, pairs=pairs, walls=walls, bonds=bonds,
-                    bond_gid=self._bond_gid[bsel], archive=self._bond_archive, archive_gid=self._bond_archive_gid,
+        mine = dict(gid=gid[o], particles=parts, facets=facet_rows, reference=ref, pairs=pairs, walls=walls,
+                    bonds=bonds, bond_gid=self._bond_gid[bsel], archive=self._bond_archive, archive_gid=self._bond_archive_gid,
                     energy=[local._energy[k] for k in _ENERGY_KEYS])
         every = self.comm.allgather(mine)
         g = np.concatenate([e["gid"] for e in every])
