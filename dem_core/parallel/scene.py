@@ -1084,15 +1084,18 @@ class DistributedScene:
         out[rank] = None
         got = self.comm.alltoall(out)
         got[rank] = own
-        del out, own
-        # the new owned spheres
-        mine = _concat([g["particles"] for g in got], PARTICLE_NAMES, parts)
+        # the old state is in the packets now: free it before the new one is assembled
+        template = {k: v[:0].copy() for k, v in parts.items()}
+        bond_template = {k: v[:0].copy() for k, v in barr.items()}
+        hist_keys, whist_keys, fhist_keys = tuple(hist), tuple(whist), tuple(fhist)
+        del out, own, parts, barr, hist, whist, fhist, bond_rows, ps, cs, bs
+        local.particles, local.contacts, local._bufs = ParticleState(), ContactState(), None
+        # the new owned spheres (in arrival order; sorted with the ghosts below)
+        mine = _concat([g["particles"] for g in got], PARTICLE_NAMES, template)
         mgid = np.concatenate([g["gid"] for g in got]).astype(np.int64)
-        order = np.argsort(mgid, kind="stable")
-        mine = _take(mine, order)
-        mgid = mgid[order]
-        btmp = {k: v for k, v in barr.items()}
-        bonds = _concat([g["bonds"] for g in got], BOND_NAMES, btmp)
+        for g in got:
+            del g["particles"]
+        bonds = _concat([g["bonds"] for g in got], BOND_NAMES, bond_template)
         bgid = np.concatenate([g["bond_gid"] for g in got]).astype(np.int64)
         bown = np.concatenate([g["bond_owner"] for g in got]).reshape(-1, 2)
         border = np.argsort(bgid, kind="stable")
@@ -1132,24 +1135,29 @@ class DistributedScene:
             ghost_owner.append(np.full(item[0].size, q, np.int32))
         del gin, gout
         all_gid = np.concatenate([mgid] + ghost_gid).astype(np.int64)
-        arrays = _concat([mine] + ghost_parts, PARTICLE_NAMES, parts)
-        del ghost_parts
         own_of = np.concatenate([np.full(mgid.size, rank, np.int32)] + ghost_owner)
         order = np.argsort(all_gid, kind="stable")
         all_gid, own_of = all_gid[order], own_of[order]
-        arrays = _take(arrays, order)
+        arrays = {}
+        for k in PARTICLE_NAMES:     # one array at a time: no second copy of the whole state
+            column = np.concatenate([mine.pop(k)] + [g.pop(k) for g in ghost_parts])
+            arrays[k] = np.ascontiguousarray(column[order], dtype=template[k].dtype)
+            del column
+        del mine, ghost_parts
         n_local = all_gid.size
         self._stats["migrations"] += int(self.comm.allreduce(moved))
         # the local scene: the new spheres and the old history in local rows, then a rebuild
         lookup = _Lookup(all_gid)
         local.particles = ParticleState(**arrays)
-        hist_in = {k: np.concatenate([g["pairs"][k] for g in got]) for k in hist}
+        hist_in = {k: np.concatenate([g["pairs"].pop(k) for g in got]) for k in hist_keys}
         li, lj = lookup(hist_in["i"]), lookup(hist_in["j"])
-        ok = (li >= 0) & (lj >= 0)
-        o = np.lexsort((lj[ok], li[ok]))
-        pair_i = np.ascontiguousarray(li[ok][o], np.int32)
-        pair_j = np.ascontiguousarray(lj[ok][o], np.int32)
-        whist_in = {k: np.concatenate([g["walls"][k] for g in got]) for k in whist}
+        ok = np.flatnonzero((li >= 0) & (lj >= 0))
+        ok = ok[np.lexsort((lj[ok], li[ok]))]     # the rows kept, in (i, j) order
+        o = slice(None)
+        pair_i = np.ascontiguousarray(li[ok], np.int32)
+        pair_j = np.ascontiguousarray(lj[ok], np.int32)
+        del li, lj
+        whist_in = {k: np.concatenate([g["walls"][k] for g in got]) for k in whist_keys}
         lw = lookup(whist_in["p"])
         wok = lw >= 0
         wo = np.lexsort((whist_in["w"][wok], lw[wok]))
@@ -1164,7 +1172,7 @@ class DistributedScene:
             np.ascontiguousarray(whist_in["force"][wok][wo]))
         local._pair_start = neighbors.row_starts(pair_i, n_local)
         local._wall_start = neighbors.row_starts(wall_particle, n_local)
-        fhist_in = {k: np.concatenate([g["facets"][k] for g in got]) for k in fhist}
+        fhist_in = {k: np.concatenate([g["facets"][k] for g in got]) for k in fhist_keys}
         lf = lookup(fhist_in["p"])
         fok = lf >= 0
         fo = np.lexsort((fhist_in["f"][fok], lf[fok]))
@@ -1193,7 +1201,7 @@ class DistributedScene:
         self._margin_value = margin
         if self._auto:
             self._rebuild_step = float(self.step_count)
-        self._send_plan = {d: lookup(mgid[rows]) for d, rows in send_plan.items()}
+        self._send_plan = {d: np.sort(lookup(mgid[rows])) for d, rows in send_plan.items()}
         self._plan_ghost_exchange()
         self._need_rebuild = False
 
