@@ -1192,6 +1192,7 @@ class DistributedScene:
         local._critical_dt = None
         local.__dict__.pop("_touching_cache", None)
         local.__dict__.pop("_normal_force_cache", None)
+        del got, hist_in, whist_in, fhist_in, bonds, arrays      # held by the local scene now
         # the local rebuild at the global margin, history carried; then the pairs no rank needs here
         local.verlet_distance = margin
         local._verlet_rule = {"auto": 0.0, "rebuild_step": -1.0}
