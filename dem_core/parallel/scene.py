@@ -744,7 +744,6 @@ class DistributedScene:
             local._bufs["ec"][0, :] -= duplicate
         if energy:
             self._correct_energy(ghost, before, dt)
-        self._update_ghosts()
         owned = self.owned
         disp2 = float(largest_displacement2(ps.position, local._reference, self._owned_rows))
         bad = 0.0
@@ -756,7 +755,9 @@ class DistributedScene:
         ws, fs = local.walls, local.facets
         reduced = (ws.force, fs.force, fs.mesh_force, fs.mesh_torque)
         vec = np.concatenate([[disp2, float(broken), bad]] + [a.ravel() for a in reduced])
-        every = self._allgather_array(vec)
+        every = np.empty((self.size, vec.size))
+        # one round of messages per step: the reduction travels with the ghost update
+        self._update_ghosts(self.comm.Iallgather(vec, every))
         total = every[0, 3:].copy()
         for r in range(1, self.size):
             total += every[r, 3:]
@@ -808,11 +809,12 @@ class DistributedScene:
         raise NonFiniteStateError(f"the state became non-finite on rank(s) {ranks} at step "
                                   f"{self.step_count} (t = {self.time:.6g} s): the run diverged")
 
-    def _update_ghosts(self) -> None:
-        """Ghost rows <- their owners' rows (:data:`GHOST_FIELDS`), point to point."""
+    def _update_ghosts(self, *pending) -> None:
+        """Ghost rows <- their owners' rows (:data:`GHOST_FIELDS`), point to point; `pending`:
+        requests completed with them."""
         ps = self.local.particles
         mpi = self._mpi
-        requests, incoming = [], []
+        requests, incoming = list(pending), []
         for q, idx in self._recv:
             buf = np.empty((idx.size, _GHOST_WIDTH))
             incoming.append((idx, buf))
