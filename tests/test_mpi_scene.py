@@ -25,8 +25,8 @@ Scenes (each a few hundred spheres, 100-400 steps; the serial reference runs on 
   Hertz–Mindlin, energy tracked, the time step from :class:`~dem_core.timestep.StiffnessTimeStep`
   re-evaluated every 10 steps (the global minimum over ranks); 200 steps.
 - ``restart``: a scene run 100 steps serially on every rank, then distributed with its
-  candidate lists and history, 100 more steps; exchange writes (external forces) and a
-  callback every 25 steps.
+  candidate lists and history, 100 more steps; a callback every 25 steps measures and writes
+  through the exchange (external forces; at step 150 radii grown by 1 % and a moving lid).
 """
 from __future__ import annotations
 
@@ -194,6 +194,11 @@ for name, build, steps, frac in (("linear", lambda: box("linear", True), 150, 0.
                 f = np.zeros((s.exchange.count("particles"), 3))
                 f[::7, 0] = 1e-4 * np.sin(s.step_count)
                 s.exchange.write("external_force", f)
+                if s.step_count == 150:      # thermal expansion and a moving lid, through the exchange
+                    s.exchange.write("radius", 1.01 * s.exchange.read("radius"))
+                    v = s.exchange.read("wall_velocity")
+                    v[5] = (0.0, 0.0, -0.01)
+                    s.exchange.write("wall_velocity", v)
             if scene is not None:
                 scene.add_callback(record, every=25)
     if root:
@@ -290,7 +295,8 @@ def test_pour_across_faces_loses_no_sphere_and_keeps_history(mpi_results):
 @needs_mpi
 def test_callbacks_and_exchange_writes_see_serial_values(mpi_results):
     """Callbacks on every rank read the serial unbalanced force, wall force, coordination numbers
-    and porosity, and their exchange writes of external forces act as in the serial run."""
+    and porosity (to a relative 1e-12: sums over ranks), and their exchange writes of external
+    forces, radii and a wall velocity act as in the serial run (the compared state tree)."""
     n, results = mpi_results
     count, worst = results["restart"]["records"]
     assert count == 4 and worst < 1e-12, (n, count, worst)
