@@ -116,6 +116,10 @@ calls = {
     "energy_off": lambda: d.energy(),
     "exchange_radius": lambda: d.exchange.write("radius", np.zeros(6)),
     "callback": lambda: d.add_callback(3),
+    "radius_factor": lambda: d.exchange.write("radius", np.r_[np.full(5, 0.001), 0.0045]),
+    "behind_wall": lambda: d.scatter("position", np.r_[[[0.003 * (k + 1), 0.005, 0.005] for k in range(5)],
+                                                       [[0.018, 0.005, -0.002]]]),
+    "coincident": lambda: d.scatter("position", [[0.003 * (k + 1), 0.005, 0.005] for k in (0, 1, 2, 3, 4, 4)]),
 }
 out = {}
 for key, call in calls.items():
@@ -149,6 +153,9 @@ def refused_calls():
     ("energy_off", "ValueError", r"energy tracking is off"),
     ("exchange_radius", "ValueError", r"radius must be > 0 m, got 0.0"),
     ("callback", "TypeError", r"callback must be callable, got 3"),
+    ("radius_factor", "ValueError", r"radius of particle 5 would change from 0.001 m to 0.0045 m, by a factor 4.5"),
+    ("behind_wall", "ValueError", r"position of particle 5 would move .* behind its z_lo wall"),
+    ("coincident", "ValueError", r"position of particle 5 would move .* the centre of particle 4"),
 ])
 def test_distributed_scene_refuses(refused_calls, key, error, match):
     got = refused_calls[key]

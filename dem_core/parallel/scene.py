@@ -1274,7 +1274,10 @@ class DistributedScene:
         """Set the particle array `name` from the global array `values` (the same on every rank,
         serial order): each rank keeps the rows of its spheres, ghosts included. Writing
         ``radius`` keeps the mass and updates the inertia (as the exchange of a serial scene);
-        ``position`` and ``radius`` rebuild the candidate lists at the next step."""
+        ``position`` and ``radius`` rebuild the candidate lists at the next step. Written radii and
+        positions are checked as the serial exchange checks them (a radius changed by more than
+        :data:`~dem_core.scene.MAX_RADIUS_FACTOR` or wider than its box, a centre behind a wall or
+        on another centre: ValueError on every rank); the overlap a write deepens is not checked."""
         name = self._particle_name(name)
         ps = self.local.particles
         old = getattr(ps, name)
@@ -1282,6 +1285,9 @@ class DistributedScene:
         if arr.shape != (self.n,) + old.shape[1:]:
             raise ValueError(f"{name} must have shape {(self.n,) + old.shape[1:]}, got {arr.shape}")
         rows = arr[self.global_id].astype(old.dtype)
+        if name in ("radius", "position"):   # the serial exchange's checks, on every rank's spheres
+            check = self.local._check_radius_write if name == "radius" else self.local._check_position_write
+            self._collective(self._checked_write, check, rows)
         old[:] = rows
         local = self.local
         if name == "radius":
@@ -1296,6 +1302,20 @@ class DistributedScene:
         if name in ("external_force", "external_torque"):
             local._external_dirty = True
         local._writes += 1
+
+    def _checked_write(self, check, rows) -> None:
+        """``check(rows)`` of the local scene, its message naming global sphere ids."""
+        import re
+
+        try:
+            check(rows)
+        except ValueError as error:
+            gid = self.global_id
+            message = re.sub(r"particle (\d+)", lambda m: f"particle {int(gid[int(m.group(1))])}", str(error))
+            message = re.sub(r"particles (\d+) and (\d+)",
+                             lambda m: f"particles {int(gid[int(m.group(1))])} and {int(gid[int(m.group(2))])}",
+                             message)
+            raise ValueError(message) from None
 
     def _new_exchange(self) -> Exchange:
         """The serial scene's exchange fields: particle fields gathered on reading and scattered on
