@@ -139,3 +139,102 @@ def test_real_mpiexec_without_mpi4py_raises_on_every_rank():
     lines = [line for line in out.stdout.splitlines() if line.startswith(("refused", "ran"))]
     assert len(lines) == 2 and all(line.startswith("refused:") and "multigrain[mpi]" in line
                                    for line in lines), out.stdout
+
+
+# ------------------------------------------------------------- the scene on 2 ranks
+BAD_SCENES = r'''
+import os
+import sys
+import numpy as np
+from coupling.io import write_checkpoint
+from dem_core import Material, Scene
+from dem_core.parallel import DistributedScene, distribute, rcb_partition, world
+
+comm = world()
+rank = comm.rank
+folder = {folder!r}
+
+
+def scene(n=40, extra=0):
+    s = Scene(gravity=(0.0, 0.0, -9.81))
+    m = Material(young=5e6, poisson=0.3, density=2500, friction=0.4)
+    rng = np.random.default_rng(2)
+    x = rng.random((n + extra, 3)) * 0.02
+    s.add_spheres(x, 5e-4, m)
+    s.add_box((-0.001, -0.001, -0.001), (0.021, 0.021, 0.021), m)
+    return s
+
+
+def case(name, func):
+    try:
+        func()
+    except Exception as err:
+        line = f"{{name}}|{{rank}}|{{type(err).__name__}}|{{err}}".replace("\n", " ")
+    else:
+        line = f"{{name}}|{{rank}}|none|"
+    sys.stdout.write(line + "\n")     # one write: the ranks' lines do not interleave
+    sys.stdout.flush()
+    comm.barrier()
+
+
+good = distribute(scene())
+good.save(os.path.join(folder, "good.h5"))
+write_checkpoint(os.path.join(folder, "other_kind.h5"), {{"x": np.zeros(3)}}, kind="flow.network")
+open(os.path.join(folder, "a_file"), "w").close()
+
+case("different_scenes", lambda: distribute(scene(extra=rank)))
+case("fewer_particles", lambda: distribute(scene(n=1)))
+case("grid_not_ranks", lambda: distribute(scene(), grid=(3, 1, 1)))
+case("partition_parts", lambda: distribute(scene(), partition=rcb_partition(scene().particles.position, 3)))
+case("state_of_a_rank", lambda: good.load_state(good.local.save_state()))
+case("state_not_scene", lambda: good.load_state({{"particles": {{"position": np.zeros(3)}}}}))
+case("save_missing_folder", lambda: good.save(os.path.join(folder, "missing", "x.h5")))
+case("load_missing_file", lambda: DistributedScene.load(os.path.join(folder, "missing.h5")))
+case("load_missing_on_rank_1", lambda: DistributedScene.load(
+    os.path.join(folder, "good.h5" if rank == 0 else "missing.h5")))
+case("load_other_kind", lambda: DistributedScene.load(os.path.join(folder, "other_kind.h5")))
+case("vtk_folder_is_a_file", lambda: good.write_vtk(os.path.join(folder, "a_file")))
+case("still_working", lambda: good.run(5, progress=False))
+'''
+
+
+@pytest.fixture(scope="module")
+def bad_scene_output(tmp_path_factory):
+    import mpi_run
+    if not (mpi_run.mpi_available() or mpi_run._on_ci()):
+        pytest.skip("needs MPI")
+    folder = tmp_path_factory.mktemp("bad_mpi")
+    out = run_mpi(BAD_SCENES.format(folder=str(folder)), 2, timeout=180)
+    rows = {}
+    for line in out.stdout.splitlines():
+        parts = line.split("|", 3)
+        if len(parts) == 4:
+            rows.setdefault(parts[0], {})[int(parts[1])] = (parts[2], parts[3])
+    return rows
+
+
+@needs_mpi
+@pytest.mark.parametrize("name, error, match", [
+    ("different_scenes", "ValueError", r"ranks built different scenes"),
+    ("fewer_particles", "ValueError", r"fewer particles \(1\) than ranks \(2\)"),
+    ("grid_not_ranks", "ValueError", r"grid \(3, 1, 1\) has 3 cells, not the 2 ranks"),
+    ("partition_parts", "ValueError", r"partition has 3 parts.*2 ranks"),
+    ("state_of_a_rank", "ValueError", r"load_state: the ranks passed different state trees.*not a rank's local state"),
+    ("state_not_scene", "CheckpointError", r"load_state"),
+    ("save_missing_folder", "FileNotFoundError", r"missing"),
+    ("load_missing_file", "FileNotFoundError", r"missing\.h5"),
+    ("load_missing_on_rank_1", "FileNotFoundError", r"missing\.h5"),
+    ("load_other_kind", "CheckpointError", r"'flow\.network' checkpoint, not of a DEM scene"),
+    ("vtk_folder_is_a_file", "FileExistsError", r"a_file"),
+])
+def test_distributed_scene_refuses_on_every_rank(bad_scene_output, name, error, match):
+    """Each bad call raises the same error class on both ranks (none waits at a collective:
+    the script reaches its end), the message naming the value."""
+    rows = bad_scene_output[name]
+    assert set(rows) == {0, 1}, rows
+    for rank, (kind, message) in rows.items():
+        assert kind == error, f"rank {rank}: {kind}: {message}"
+        assert re.search(match, message), f"rank {rank}: {message}"
+    if name == "load_missing_on_rank_1":
+        assert "failed on rank 1" in rows[0][1]
+    assert bad_scene_output["still_working"] == {0: ("none", ""), 1: ("none", "")}

@@ -132,7 +132,7 @@ def load_state(self, state: dict) -> None:
         On every rank, if the tree is refused by :meth:`Scene.load_state` on any.
     ValueError
         On every rank, if the ranks passed different trees (e.g. each its own
-        rank's ``local.save_state()``: a state of another partition).
+        rank's ``local.save_state()``: the state of one part of a partition).
     """
     scene = Scene()
     err = None
@@ -141,6 +141,17 @@ def load_state(self, state: dict) -> None:
     except Exception as exc:            # agreed on below, re-raised on every rank
         err = exc
     agree(self.comm, err, "load_state")
+    ps = scene.particles
+    mine = (ps.n, float(np.sum(ps.position @ np.array([1.0, np.pi, np.e]))) if ps.n else 0.0,
+            float(scene.time), int(scene.step_count))
+    every = self.comm.allgather(mine)
+    for rank, theirs in enumerate(every):
+        if theirs != every[0]:
+            raise ValueError(
+                f"load_state: the ranks passed different state trees: rank 0 has (spheres, position "
+                f"checksum, time, step) = {every[0]}, rank {rank} has {theirs}; every rank must pass "
+                f"the same serial tree (save_state(), or read_checkpoint of a save() file), not a "
+                f"rank's local state")
     kept = {k: self.__dict__[k] for k in ("_callbacks", "_vtk_series") if k in self.__dict__}
     type(self).__init__(self, scene, self.comm, partition=self.partition, rebalance=self.rebalance)
     self.__dict__.update(kept)
