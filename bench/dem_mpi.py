@@ -38,9 +38,13 @@ Recorded per run (rank 0 collects every rank's figures):
 * memory: each rank's resident set size, from ``/proc/self/status``: the
   baseline after the kernels are loaded on a tiny scene, and the peak
   (``VmHWM``) during the timed steps, the high-water mark being reset after the
-  set-up (``/proc/self/clear_refs``) because every rank builds the full serial
-  scene before :func:`distribute` keeps its part. ``bytes_per_particle`` =
-  (step peak - baseline) / particles on the rank (owned + ghosts); the target
+  set-up (``/proc/self/clear_refs``; the freed heap returned first with glibc's
+  ``malloc_trim``) because every rank builds the full serial scene before
+  :func:`distribute` keeps its part; the window closes after one forced
+  candidate-list rebuild (``rebuild()``: on several ranks a migration), so the
+  peak holds a rebuild's temporaries (``steps_only_peak_mb``: without it).
+  ``bytes_per_particle`` = (step peak - baseline) / particles on the rank
+  (owned + ghosts); the target
   compares each rank with the serial run: ``memory_ratio`` = rank bytes /
   (serial bytes per particle x (owned + ghosts)) <= 1.3. ``setup_peak_mb`` is
   the peak including the set-up.
@@ -97,6 +101,17 @@ def _reset_peak() -> bool:
         return True
     except OSError:
         return False
+
+
+def _trim_heap() -> None:
+    """Return the freed heap to the system (glibc ``malloc_trim``), so the step peak does not
+    count the serial scene every rank built and freed (glibc keeps freed heap pages otherwise)."""
+    import ctypes
+
+    try:
+        ctypes.CDLL("libc.so.6").malloc_trim(0)
+    except (OSError, AttributeError):
+        pass
 
 
 def lattice_scene(n: int):
@@ -173,6 +188,7 @@ def child(args) -> None:
     d.run(WARMUP_STEPS, dt, progress=False)
     setup_s = time.perf_counter() - t0
     setup_peak_kb = _status_kb("VmHWM")
+    _trim_heap()
     reset = _reset_peak()
     load0 = os.getloadavg()[0]
     comm.barrier()
@@ -181,6 +197,8 @@ def child(args) -> None:
     comm.barrier()
     wall_s = time.perf_counter() - t
     load1 = os.getloadavg()[0]
+    steps_only_kb = _status_kb("VmHWM") if reset else setup_peak_kb
+    d.rebuild()             # a candidate-list rebuild (migration on several ranks) is part of a run
     step_peak_kb = _status_kb("VmHWM") if reset else setup_peak_kb
     distributed = size > 1
     stats = d.stats if distributed else {"ghost_fraction": 0.0, "bytes_sent_per_step": 0,
@@ -190,7 +208,8 @@ def child(args) -> None:
     local = (d.n_owned, d.n_ghost) if distributed else (n, 0)
     mine = dict(rank=rank, n_owned=int(local[0]), n_ghost=int(local[1]),
                 baseline_mb=baseline_kb / 1024, setup_peak_mb=setup_peak_kb / 1024,
-                step_peak_mb=step_peak_kb / 1024, peak_reset=reset,
+                step_peak_mb=step_peak_kb / 1024, steps_only_peak_mb=steps_only_kb / 1024,
+                peak_reset=reset,
                 bytes_per_particle=(step_peak_kb - baseline_kb) * 1024 / max(sum(local), 1))
     ranks = comm.gather(mine, root=0)
     if rank != 0:
