@@ -44,7 +44,7 @@ Recorded per run (rank 0 collects every rank's figures):
   candidate-list rebuild (``rebuild()``: on several ranks a migration), so the
   peak holds a rebuild's temporaries (``steps_only_peak_mb``: without it).
   ``bytes_per_particle`` = (step peak - baseline) / particles on the rank
-  (owned + ghosts); the target
+  (owned + ghosts) (``memory_ratio_steps``: the same from the steps-only peak); the target
   compares each rank with the serial run: ``memory_ratio`` = rank bytes /
   (serial bytes per particle x (owned + ghosts)) <= 1.3. ``setup_peak_mb`` is
   the peak including the set-up.
@@ -275,6 +275,11 @@ def ensure_packing(n: int, packing: str) -> None:
                     "--child-out", os.devnull], env=_env(), check=True, cwd=ROOT)
 
 
+def _steps_bytes(rank: dict) -> float:
+    """Bytes per particle on a rank from its peak during the timed steps alone (no rebuild)."""
+    return (rank["steps_only_peak_mb"] - rank["baseline_mb"]) * 2 ** 20 / max(rank["n_owned"] + rank["n_ghost"], 1)
+
+
 def judge(case: dict) -> dict:
     """Speedup and memory figures of one size from its 1- and 2-rank runs."""
     best = {p: max(case["runs"][p], key=lambda r: r["cundall_number"]) for p in RANKS
@@ -290,6 +295,11 @@ def judge(case: dict) -> dict:
         case["serial_bytes_per_particle"] = serial
         case["memory_ratio"] = max(ratios) if ratios else None
         case["memory_pass"] = None if not ratios else bool(max(ratios) <= MEMORY_TARGET)
+        # the same without the forced rebuild (steps only)
+        steps_bpp = [_steps_bytes(r) for r in best[2]["per_rank"]]
+        serial_steps = _steps_bytes(best[1]["per_rank"][0])
+        case["serial_steps_bytes_per_particle"] = serial_steps
+        case["memory_ratio_steps"] = max(steps_bpp) / serial_steps if serial_steps > 0 else None
         case["ghost_fraction"] = best[2]["ghost_fraction"]
         case["bytes_sent_per_step"] = best[2]["bytes_sent_per_step"]
     return case
@@ -313,6 +323,8 @@ def table(cases: list[dict]) -> str:
     for case in cases:
         if "speedup_2_ranks" in case:
             mem = "-" if case["memory_ratio"] is None else f"{case['memory_ratio']:.2f}"
+            if case.get("memory_ratio_steps") is not None:
+                mem += f" ({case['memory_ratio_steps']:.2f} without the rebuild)"
             lines.append(f"n={case['n']}: speedup_2_ranks = {case['speedup_2_ranks']:.2f} "
                          f"(target >= {SPEEDUP_TARGET}: {'pass' if case['speedup_pass'] else 'FAIL'}; "
                          f"per round {', '.join(f'{s:.2f}' for s in case['speedup_per_round'])}), "
