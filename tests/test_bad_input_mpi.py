@@ -132,9 +132,10 @@ def test_real_mpiexec_without_mpi4py_raises_on_every_rank():
         try:
             world()
         except ImportError as err:
-            print("refused:", err)
+            line = f"refused: {err}"
         else:
-            print("ran serially")
+            line = "ran serially"
+        sys.stdout.write(line.replace("\\n", " ") + "\\n")     # one write: lines do not interleave
     """, 2)
     lines = [line for line in out.stdout.splitlines() if line.startswith(("refused", "ran"))]
     assert len(lines) == 2 and all(line.startswith("refused:") and "multigrain[mpi]" in line

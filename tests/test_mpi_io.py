@@ -84,7 +84,8 @@ from dem_core.parallel import DistributedScene
 
 folder = {folder!r}
 d = DistributedScene.load(os.path.join(folder, "checkpoint.h5"))
-print("type", type(d).__name__, "ranks", getattr(d, "size", 1))
+import sys
+sys.stdout.write(f"type {{type(d).__name__}} ranks {{getattr(d, 'size', 1)}}\n")   # one write per rank
 dt = 0.5 * d.critical_dt()
 d.run({after}, dt, progress=False)
 final_state(d, os.path.join(folder, "restart_{ranks}.npz"))

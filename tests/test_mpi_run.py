@@ -19,7 +19,8 @@ def test_two_ranks_see_comm_world_and_allreduce():
         from dem_core.parallel import reduce_op, under_mpiexec, world
         comm = world()
         total = comm.allreduce(comm.rank + 1, op=reduce_op("sum"))
-        print(f"rank {comm.rank} of {comm.size} under {under_mpiexec()} total {total}")
+        import sys
+        sys.stdout.write(f"rank {comm.rank} of {comm.size} under {under_mpiexec()} total {total}\\n")
     """, 2)
     lines = sorted(line for line in out.stdout.splitlines() if line.startswith("rank"))
     assert lines == ["rank 0 of 2 under True total 3", "rank 1 of 2 under True total 3"]
