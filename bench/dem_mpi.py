@@ -32,6 +32,10 @@ Recorded per run (rank 0 collects every rank's figures):
 
 * ``cundall_number`` = n * steps / wall time of ``run(steps)`` between two
   barriers [particle-steps/s];
+* ``cpu_s`` of each rank during the timed steps (``time.process_time``); per
+  size ``cpu_work_ratio`` (CPU time of both ranks / the serial run's: the
+  parallel overhead, MPICH's busy wait included) and ``cpu_share_2_ranks``
+  (each rank's CPU time / wall time: below 1 the rank waited for a core);
 * ``ghost_fraction`` (ghost copies of all ranks / n), ``bytes_sent_per_step``
   (all ranks: the ghost update and the per-step reductions) and ``imbalance``
   from :attr:`DistributedScene.stats`; 0 on one rank;
@@ -193,7 +197,9 @@ def child(args) -> None:
     load0 = os.getloadavg()[0]
     comm.barrier()
     t = time.perf_counter()
+    cpu = time.process_time()
     d.run(args.steps, dt, progress=False)
+    cpu_s = time.process_time() - cpu
     comm.barrier()
     wall_s = time.perf_counter() - t
     load1 = os.getloadavg()[0]
@@ -209,6 +215,7 @@ def child(args) -> None:
     mine = dict(rank=rank, n_owned=int(local[0]), n_ghost=int(local[1]),
                 baseline_mb=baseline_kb / 1024, setup_peak_mb=setup_peak_kb / 1024,
                 step_peak_mb=step_peak_kb / 1024, steps_only_peak_mb=steps_only_kb / 1024,
+                cpu_s=cpu_s,
                 peak_reset=reset,
                 bytes_per_particle=(step_peak_kb - baseline_kb) * 1024 / max(sum(local), 1))
     ranks = comm.gather(mine, root=0)
@@ -301,6 +308,12 @@ def judge(case: dict) -> dict:
         case["serial_steps_bytes_per_particle"] = serial_steps
         case["memory_ratio_steps"] = max(steps_bpp) / serial_steps if serial_steps > 0 else None
         case["ghost_fraction"] = best[2]["ghost_fraction"]
+        # CPU seconds of all ranks over the serial run's (1: no parallel overhead; MPICH's busy
+        # wait at collectives counts as CPU), and each rank's CPU share of the wall time
+        # (below 1: the rank waited for a core, the machine's load)
+        case["cpu_work_ratio"] = sum(r["cpu_s"] for r in best[2]["per_rank"]) / best[1]["per_rank"][0]["cpu_s"]
+        case["cpu_share_2_ranks"] = [r["cpu_s"] / best[2]["wall_s"] for r in best[2]["per_rank"]]
+        case["cpu_share_1_rank"] = best[1]["per_rank"][0]["cpu_s"] / best[1]["wall_s"]
         case["bytes_sent_per_step"] = best[2]["bytes_sent_per_step"]
     return case
 
@@ -329,7 +342,10 @@ def table(cases: list[dict]) -> str:
                          f"(target >= {SPEEDUP_TARGET}: {'pass' if case['speedup_pass'] else 'FAIL'}; "
                          f"per round {', '.join(f'{s:.2f}' for s in case['speedup_per_round'])}), "
                          f"memory_ratio = {mem} (target <= {MEMORY_TARGET}), ghost fraction "
-                         f"{case['ghost_fraction']:.3f}, {case['bytes_sent_per_step'] / 1e3:.1f} kB sent per step")
+                         f"{case['ghost_fraction']:.3f}, {case['bytes_sent_per_step'] / 1e3:.1f} kB sent per step; "
+                         f"CPU: 2 ranks use {case['cpu_work_ratio']:.2f}x the serial CPU time, got "
+                         f"{', '.join(f'{c:.2f}' for c in case['cpu_share_2_ranks'])} of a core each "
+                         f"(serial {case['cpu_share_1_rank']:.2f})")
     return "\n".join(lines)
 
 

@@ -53,9 +53,10 @@ def test_lattice_packing_is_hcp_with_small_overlaps(bench):
 
 
 def _run(cundall, bpp, ghosts=100):
-    per_rank = [dict(bytes_per_particle=b, n_owned=500, n_ghost=ghosts, baseline_mb=100.0,
+    per_rank = [dict(bytes_per_particle=b, n_owned=500, n_ghost=ghosts, baseline_mb=100.0, cpu_s=1.0,
                      steps_only_peak_mb=100.0 + b * (500 + ghosts) / 2 ** 20) for b in bpp]
-    return dict(cundall_number=cundall, per_rank=per_rank, ghost_fraction=0.1, bytes_sent_per_step=1000)
+    return dict(cundall_number=cundall, per_rank=per_rank, ghost_fraction=0.1, bytes_sent_per_step=1000,
+                wall_s=2.0)
 
 
 def test_judge_takes_the_best_of_each_rank_count(bench):
@@ -69,6 +70,7 @@ def test_judge_takes_the_best_of_each_rank_count(bench):
     assert case["speedup_pass"] is True
     assert case["memory_ratio"] == pytest.approx(910.0 / 700.0)
     assert case["memory_pass"] is (910.0 / 700.0 <= bench.MEMORY_TARGET)
+    assert case["cpu_work_ratio"] == 2.0 and case["cpu_share_2_ranks"] == [0.5, 0.5]
     assert case["memory_ratio_steps"] == pytest.approx(910.0 / 700.0, rel=1e-9)
 
 
