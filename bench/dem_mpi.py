@@ -53,6 +53,10 @@ Recorded per run (rank 0 collects every rank's figures):
   (serial bytes per particle x (owned + ghosts)) <= 1.3. ``setup_peak_mb`` is
   the peak including the set-up.
 
+``weak_scaling_64`` (and ``weak_scaling_64_idle``, at 1e7 particle-steps/s per
+rank): the weak-scaling efficiency on 64 ranks of 10^5 and 10^6 spheres that the
+2-rank ghost layer and the per-step message sizes predict (:func:`weak_scaling`).
+
 Targets (issue text): ``speedup_2_ranks`` >= 1.7 at 64 000 and 10^6 spheres;
 ``memory_ratio`` <= 1.3. Results: a table on stdout and JSON (default
 ``bench/results/dem_mpi.json``, atomic replace).
@@ -315,7 +319,45 @@ def judge(case: dict) -> dict:
         case["cpu_share_2_ranks"] = [r["cpu_s"] / best[2]["wall_s"] for r in best[2]["per_rank"]]
         case["cpu_share_1_rank"] = best[1]["per_rank"][0]["cpu_s"] / best[1]["wall_s"]
         case["bytes_sent_per_step"] = best[2]["bytes_sent_per_step"]
+        case["weak_scaling_64"] = weak_scaling(case["ghost_fraction"], case["n"], best[1]["cundall_number"])
+        # the same at the engine's Cundall number on an idle core (README: 1e7 per thread)
+        case["weak_scaling_64_idle"] = weak_scaling(case["ghost_fraction"], case["n"], 1e7)
     return case
+
+
+#: bytes a ghost receives per step: position, velocity, angular velocity (3 each), orientation
+#: (4), force, torque (3 each) as float64
+GHOST_BYTES = 19 * 8
+#: networks of the weak-scaling prediction: (latency [s], bandwidth [B/s] per direction)
+NETWORKS = {"infiniband_hdr": (2e-6, 12e9), "ethernet_10g": (30e-6, 1.2e9)}
+
+
+def weak_scaling(ghost_fraction_2: float, n: int, cundall: float, ranks: int = 64,
+                 per_rank=(100_000, 1_000_000), walls: int = 6) -> dict:
+    """Weak-scaling efficiency predicted for `ranks` cubic subdomains from the 2-rank ghost layer.
+
+    The 2-rank run cuts a cube of ``n`` spheres (volume ``v`` each) by one plane: its ghost
+    fraction ``g2 = 2 t / L`` gives the ghost layer thickness ``t`` (``t / v^(1/3) = g2 n^(1/3) / 2``).
+    A rank of ``N`` spheres in a cube of side ``a = (N v)^(1/3)`` inside a ``ranks`` grid holds
+    ``g = (1 + 2 t / a)^3 - 1`` ghosts per owned sphere, receives ``g N GHOST_BYTES`` from its
+    26 neighbours and ``(ranks - 1) (3 + 3 walls) 8`` bytes of the per-step allgather, and
+    computes ``N (1 + g)`` sphere-steps at the serial Cundall number ``cundall``. Efficiency =
+    serial step time / (step time with the ghosts + communication time), per network of
+    :data:`NETWORKS` (26 + log2(ranks) latencies per step).
+    """
+    tau = 0.5 * ghost_fraction_2 * n ** (1.0 / 3.0)      # t / v^(1/3)
+    out = {"ranks": ranks, "layer_thickness_per_sphere_size": tau, "cundall_number": cundall}
+    for size in per_rank:
+        a = size ** (1.0 / 3.0)
+        g = (1.0 + 2.0 * tau / a) ** 3 - 1.0
+        sent = g * size * GHOST_BYTES + (ranks - 1) * (3 + 3 * walls) * 8
+        compute = size / cundall
+        row = {"ghost_fraction": g, "bytes_per_rank_per_step": sent, "compute_s": compute}
+        for name, (latency, bandwidth) in NETWORKS.items():
+            comm = (26 + math.log2(ranks)) * latency + sent / bandwidth
+            row[f"efficiency_{name}"] = compute / (compute * (1.0 + g) + comm)
+        out[str(size)] = row
+    return out
 
 
 def table(cases: list[dict]) -> str:
@@ -346,6 +388,12 @@ def table(cases: list[dict]) -> str:
                          f"CPU: 2 ranks use {case['cpu_work_ratio']:.2f}x the serial CPU time, got "
                          f"{', '.join(f'{c:.2f}' for c in case['cpu_share_2_ranks'])} of a core each "
                          f"(serial {case['cpu_share_1_rank']:.2f})")
+        ws = case.get("weak_scaling_64_idle")
+        if ws:
+            rows = [f"{k} spheres/rank: ghosts {v['ghost_fraction']:.3f}, {v['bytes_per_rank_per_step'] / 1e6:.2f} MB/step, "
+                    f"efficiency {v['efficiency_infiniband_hdr']:.2f} (InfiniBand) / {v['efficiency_ethernet_10g']:.2f} (10 GbE)"
+                    for k, v in ws.items() if isinstance(v, dict)]
+            lines.append(f"  weak scaling predicted for 64 ranks at 1e7 particle-steps/s per rank: " + "; ".join(rows))
     return "\n".join(lines)
 
 

@@ -95,3 +95,19 @@ def test_quick_run_writes_json(tmp_path, bench):
     assert sum(two["counts"]) == n and len(two["per_rank"]) == 2
     assert sum(r["n_owned"] for r in two["per_rank"]) == n
     assert case["memory_ratio"] is not None and case["memory_ratio"] > 0
+
+
+def test_weak_scaling_prediction_from_the_ghost_layer(bench):
+    """The 2-rank ghost fraction g2 of a cube of n spheres gives the layer t = g2 L / 2; a cubic
+    subdomain of N spheres then holds (1 + 2t/a)^3 - 1 ghosts per sphere (a = side), fewer
+    per sphere for larger N, and the efficiency stays below 1 / (1 + g), lower on the slower
+    network."""
+    ws = bench.weak_scaling(0.1, 8000, 1e7, ranks=64, per_rank=(1000, 8000), walls=6)
+    tau = 0.5 * 0.1 * 20.0
+    small, large = ws["1000"], ws["8000"]
+    assert small["ghost_fraction"] == pytest.approx((1 + 2 * tau / 10.0) ** 3 - 1)
+    assert large["ghost_fraction"] < small["ghost_fraction"]
+    assert large["bytes_per_rank_per_step"] == pytest.approx(
+        large["ghost_fraction"] * 8000 * 152 + 63 * 21 * 8)
+    for row in (small, large):
+        assert row["efficiency_ethernet_10g"] < row["efficiency_infiniband_hdr"] < 1 / (1 + row["ghost_fraction"])
