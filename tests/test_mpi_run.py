@@ -37,6 +37,7 @@ def test_failing_rank_fails_the_test_with_its_output():
         """, 2)
 
 
+@pytest.mark.slow
 @needs_mpi
 def test_hung_collective_is_killed_at_the_timeout():
     """Rank 0 waits at a barrier rank 1 never reaches: killed after the timeout, output kept."""
