@@ -76,6 +76,21 @@ d.load_state(state)
 d.run({after}, dt, progress=False)
 d.write_vtk(os.path.join(folder, "vtk"))
 final_state(d, os.path.join(folder, "uninterrupted.npz"))
+
+# bonds across the ranks' faces and a facet: their VTK
+from dem_core import BondParameters
+b = Scene(gravity=(0.0, 0.0, -9.81))
+m = Material(young=5e6, poisson=0.3, density=2500, friction=0.4)
+g = np.stack(np.meshgrid(np.arange(3), np.arange(3), np.arange(6), indexing="ij"), -1).reshape(-1, 3)
+b.add_spheres(0.002 * (g + 0.5) + 0.001, 0.001, m)
+b.add_bonds(BondParameters(young=5e6, tensile_strength=1e9, shear_strength=1e9), max_gap=1e-6)
+b.add_facets([[0.0, 0.0, 0.0005], [0.01, 0.0, 0.0005], [0.0, 0.01, 0.0005]], [[0, 1, 2]], m)
+db = distribute(b)
+db.run(10, 0.5 * db.critical_dt(), progress=False)
+db.write_vtk(os.path.join(folder, "vtk_bonds"))
+tree = db.to_serial_state()
+if db.rank == 0:
+    np.save(os.path.join(folder, "bonds_intact.npy"), np.array([np.sum(tree["bonds"]["state"] == 0)]))
 '''
 
 RESTART = SCENE + r'''
@@ -161,3 +176,21 @@ def test_pvtu_of_2_ranks_opens_as_one_dataset(written):
     assert len(reader.time_values) == 2
     assert pv.read(vtk / "contacts_000000.pvtu").n_cells > 0
     assert (vtk / "walls_000000.vtu").is_file()
+
+
+@needs_mpi
+def test_bonds_and_facets_vtk_of_2_ranks(written):
+    """Bonds cut by the ranks' face are drawn once each (the .pvtu holds every intact bond of
+    the serial state), the facet mesh once, from rank 0."""
+    pv = pytest.importorskip("pyvista")
+    folder, _ = written
+    vtk = folder / "vtk_bonds"
+    intact = int(np.load(folder / "bonds_intact.npy")[0])
+    assert intact > 0
+    bonds = pv.read(vtk / "bonds_000000.pvtu")
+    assert bonds.n_cells == intact
+    assert np.all(bonds.cell_data["intact"] == 1.0)
+    assert sorted(f for f in os.listdir(vtk) if f.startswith("bonds_000000_")) == [
+        "bonds_000000_0.vtu", "bonds_000000_1.vtu"]
+    assert pv.read(vtk / "facets_000000.vtu").n_cells == 1
+    assert pv.read(vtk / "particles_000000.pvtu").n_points == 54

@@ -24,11 +24,12 @@ named, instead of leaving the others waiting at the next collective.
 :meth:`write_vtk` (collective): every rank writes one ``.vtu`` piece of the
 spheres it owns (``particles_<frame>_<rank>.vtu``, the arrays of
 :meth:`Scene.write_vtk` plus ``rank``; ``id`` is the serial index) and of the
-touching contacts whose first sphere it owns (each contact once); rank 0 writes
-the ``.pvtu`` index of the pieces (:func:`coupling.io.pvtu.write_pvtu`), the
-walls with their reduced forces, and appends the frame to the ``.pvd`` series
-(``particles.pvd``, ``contacts.pvd``, ``walls.pvd``) that ParaView opens as one
-data set per time.
+touching contacts whose first sphere it owns (each contact once) and of its
+intact bonds; rank 0 writes the ``.pvtu`` index of the pieces
+(:func:`coupling.io.pvtu.write_pvtu`), the walls and facets with their reduced
+forces, and appends the frame to the ``.pvd`` series (``particles.pvd``,
+``contacts.pvd``, ``walls.pvd``, ``facets.pvd``, ``bonds.pvd``) that ParaView
+opens as one data set per time.
 
 The functions are attached to :class:`DistributedScene` as its methods when
 :mod:`dem_core.parallel` is imported.
@@ -274,14 +275,28 @@ def _contact_rows(self):
     return ps.position[i], ps.position[j], {"normal_force": fn, "force": f}
 
 
-def write_vtk(self, folder) -> str:
-    """Write this step's spheres, contacts and walls; ParaView opens each as one data set (collective).
+def _bond_rows(self):
+    """Intact bonds of the local scene whose first sphere this rank owns (each bond once)."""
+    local = self.local
+    bs, ps = local.bonds, local.particles
+    mine = self.owned[bs.bond_i] & (bs.state == 0) if bs.n else np.zeros(0, bool)
+    i, j = bs.bond_i[mine], bs.bond_j[mine]
+    return ps.position[i], ps.position[j], {
+        "intact": np.ones(int(mine.sum())), "state": bs.state[mine].astype(np.float64),
+        "normal_force": bs.normal_force[mine], "bending_moment": np.linalg.norm(bs.bending[mine], axis=1)}
 
-    Every rank writes ``particles_<k>_<rank>.vtu`` (its owned spheres) and
+
+def write_vtk(self, folder) -> str:
+    """Write this step's spheres, contacts, walls, facets and bonds; ParaView opens each as one data set (collective).
+
+    Every rank writes ``particles_<k>_<rank>.vtu`` (its owned spheres),
     ``contacts_<k>_<rank>.vtu`` (the touching contacts whose first sphere it
-    owns); rank 0 writes ``particles_<k>.pvtu`` and ``contacts_<k>.pvtu`` over
-    the pieces, ``walls_<k>.vtu`` (when there are walls) and appends them to
-    ``particles.pvd``, ``contacts.pvd`` and ``walls.pvd``. ``k`` numbers the
+    owns) and, in a scene with bonds, ``bonds_<k>_<rank>.vtu`` (the intact
+    bonds whose first sphere it owns); rank 0 writes the ``.pvtu`` index of
+    each kind over the pieces, ``walls_<k>.vtu`` and ``facets_<k>.vtu`` (when
+    there are walls or facets: the reduced forces every rank holds) and appends
+    them to ``particles.pvd``, ``contacts.pvd``, ``walls.pvd``, ``facets.pvd``
+    and ``bonds.pvd``. Broken bonds are not drawn. ``k`` numbers the
     frames; a run restarted at time ``t`` drops the series' frames after ``t``,
     as :meth:`Scene.write_vtk` does.
 
@@ -320,10 +335,14 @@ def write_vtk(self, folder) -> str:
     stem = f"{frame:06d}"
     x, r, data = _piece_data(self)
     p0, p1, cdata = _contact_rows(self)
+    has_bonds = bool(self.comm.allreduce(int(self.local.bonds.n), op=_op("max")))
     err = None
     try:
         vtk.write_particles_vtu(os.path.join(folder, f"particles_{stem}_{self.rank}.vtu"), x, r, data)
         vtk.write_contacts_vtu(os.path.join(folder, f"contacts_{stem}_{self.rank}.vtu"), p0, p1, cdata)
+        if has_bonds:
+            b0, b1, bdata = _bond_rows(self)
+            vtk.write_contacts_vtu(os.path.join(folder, f"bonds_{stem}_{self.rank}.vtu"), b0, b1, bdata)
     except Exception as exc:
         err = exc
     agree(self.comm, err, f"write_vtk({folder!r})")
@@ -347,6 +366,20 @@ def write_vtk(self, folder) -> str:
                 vtk.write_walls_vtu(os.path.join(folder, name), walls.point, walls.normal, lo, hi,
                                     {"force": walls.force, "velocity": walls.velocity})
                 pvd["walls"].add(time, name)
+            for kind, present in (("facets", self.facets.n > 0), ("bonds", has_bonds)):
+                if present and kind not in pvd:
+                    pvd[kind] = PVDSeries(os.path.join(folder, f"{kind}.pvd"))
+                    pvd[kind].truncate(np.nextafter(time, -np.inf))
+            if self.facets.n:
+                fs = self.facets
+                name = f"facets_{stem}.vtu"
+                vtk.write_facets_vtu(os.path.join(folder, name), fs.vertices, fs.triangles,
+                                     {"force": fs.force, "mesh": fs.facet_mesh.astype(np.float64)})
+                pvd["facets"].add(time, name)
+            if has_bonds:
+                pieces = [f"bonds_{stem}_{q}.vtu" for q in range(self.size)]
+                write_pvtu(os.path.join(folder, f"bonds_{stem}.pvtu"), pieces, {}, pvtu_arrays(bdata))
+                pvd["bonds"].add(time, f"bonds_{stem}.pvtu")
         except Exception as exc:
             err = exc
     agree(self.comm, err, f"write_vtk({folder!r})")
