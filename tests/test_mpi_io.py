@@ -72,7 +72,9 @@ if d.rank == 0:
 # save_state / load_state in place: 30 steps that are then undone
 state = d.save_state()
 d.run(30, dt, progress=False)
+d.write_vtk(os.path.join(folder, "vtk"))        # a frame the load_state below supersedes
 d.load_state(state)
+d.write_vtk(os.path.join(folder, "vtk"))        # at the restored time: replaces the later frames
 d.run({after}, dt, progress=False)
 d.write_vtk(os.path.join(folder, "vtk"))
 final_state(d, os.path.join(folder, "uninterrupted.npz"))
@@ -159,7 +161,9 @@ def test_checkpoint_from_2_ranks_restarts_on_1_and_3_ranks_bit_for_bit(written):
 @needs_mpi
 def test_pvtu_of_2_ranks_opens_as_one_dataset(written):
     """The .pvtu of the 2-rank checkpoint step holds all 216 spheres once (ids 0..215), at the
-    gathered positions, from two pieces; the .pvd series lists both frames."""
+    gathered positions, from two pieces; the .pvd series lists the two frames of the run (a
+    frame written after a save_state is replaced by the frame written at the time load_state
+    went back to)."""
     pv = pytest.importorskip("pyvista")
     folder, out = written
     vtk = folder / "vtk"
@@ -173,7 +177,8 @@ def test_pvtu_of_2_ranks_opens_as_one_dataset(written):
     assert np.array_equal(np.asarray(grid.points), positions[ids])
     assert set(np.unique(grid.point_data["rank"])) == {0.0, 1.0}
     reader = pv.get_reader(vtk / "particles.pvd")
-    assert len(reader.time_values) == 2
+    assert len(reader.time_values) == 2      # the frame written before load_state was replaced
+    assert reader.time_values[1] > reader.time_values[0]
     assert pv.read(vtk / "contacts_000000.pvtu").n_cells > 0
     assert (vtk / "walls_000000.vtu").is_file()
 

@@ -327,6 +327,8 @@ def write_vtk(self, folder) -> str:
                                for k in ("particles", "contacts", "walls")}
                 for ser in series[key].values():   # a new run (or a restart) replaces later frames
                     ser.truncate(np.nextafter(self.time, -np.inf))
+            for ser in series[key].values():       # after a load_state to an earlier time too
+                ser.rewind(self.time)
             frame = len(series[key]["particles"])
         except Exception as exc:
             err = exc
@@ -370,6 +372,8 @@ def write_vtk(self, folder) -> str:
                 if present and kind not in pvd:
                     pvd[kind] = PVDSeries(os.path.join(folder, f"{kind}.pvd"))
                     pvd[kind].truncate(np.nextafter(time, -np.inf))
+                elif present:
+                    pvd[kind].rewind(time)
             if self.facets.n:
                 fs = self.facets
                 name = f"facets_{stem}.vtu"
