@@ -18,13 +18,13 @@ One step (:meth:`DistributedScene.step`)::
     if any rank asks for a candidate-list rebuild (collective):
         Verlet distance of the next list (the serial rule, on reduced counts)
         owners by Partition.locate; re-partition if max/mean - 1 > rebalance
-        migrate the owned spheres with their contact, wall-contact and bond rows
+        migrate the owned spheres with their contact, wall-, facet-contact and bond rows
         ghosts: Partition.neighbours(x, r + r_max + verlet_distance), bonded partners
-        local rebuild (history carried by global ids); drop ghost-ghost and
-        ghost-wall candidates
+        local rebuild (history carried by global ids); drop ghost-ghost, ghost-wall
+        and ghost-facet candidates
     one kernel step of the local scene (owned-ghost pairs and bonds on both ranks)
     ghosts' position, velocity, angular velocity, orientation, force, torque <- owners
-    one allgather: wall forces, the largest owned displacement, bonds broken
+    one allgather: wall, facet and mesh forces, the largest owned displacement, bonds broken
 
 Every rank then sees the serial values of the clock, the wall forces and the
 rebuild decision; measures (:meth:`~DistributedScene.energy`,
@@ -35,10 +35,17 @@ With one Numba thread per rank the trajectories equal the serial run's (one
 thread) bit for bit: the kernels see, for each owned sphere, the serial pairs in
 the serial order.
 
-Carried across ranks: spheres, planar walls and boxes, bonds, sliding and rolling
-contact history, energy tracking. Not carried (:func:`distribute` raises
-NotImplementedError): clumps, capillary bridges, facets and meshes, periodic cells,
-time steppers, callbacks registered on the serial scene.
+The energy terms of a pair or bond held by two ranks are counted by the owner of its
+first sphere (the other rank evaluates them once more on copies before the step and
+takes them off), and a ghost's leapfrog terms by its owner.
+
+Carried across ranks: spheres, planar walls and boxes, facet meshes (known to every rank),
+bonds, sliding and rolling contact history, energy tracking,
+:class:`~dem_core.timestep.StiffnessTimeStep` (the smallest estimate of all ranks). Not
+carried (:func:`distribute` raises NotImplementedError on every rank): clumps, capillary
+bridges, periodic cells, other time steppers, callbacks registered on the serial scene.
+Measures and :meth:`DistributedScene.gather` are collective: every rank calls them (a
+callback runs on every rank).
 """
 from __future__ import annotations
 
@@ -737,7 +744,6 @@ class DistributedScene:
             local._bufs["ec"][0, :] -= duplicate
         if energy:
             self._correct_energy(ghost, before, dt)
-        self._update_ghosts()
         owned = self.owned
         disp2 = float(largest_displacement2(ps.position, local._reference, self._owned_rows))
         bad = 0.0
@@ -749,7 +755,9 @@ class DistributedScene:
         ws, fs = local.walls, local.facets
         reduced = (ws.force, fs.force, fs.mesh_force, fs.mesh_torque)
         vec = np.concatenate([[disp2, float(broken), bad]] + [a.ravel() for a in reduced])
-        every = self._allgather_array(vec)
+        every = np.empty((self.size, vec.size))
+        # one round of messages per step: the reduction travels with the ghost update
+        self._update_ghosts(self.comm.Iallgather(vec, every))
         total = every[0, 3:].copy()
         for r in range(1, self.size):
             total += every[r, 3:]
@@ -801,11 +809,12 @@ class DistributedScene:
         raise NonFiniteStateError(f"the state became non-finite on rank(s) {ranks} at step "
                                   f"{self.step_count} (t = {self.time:.6g} s): the run diverged")
 
-    def _update_ghosts(self) -> None:
-        """Ghost rows <- their owners' rows (:data:`GHOST_FIELDS`), point to point."""
+    def _update_ghosts(self, *pending) -> None:
+        """Ghost rows <- their owners' rows (:data:`GHOST_FIELDS`), point to point; `pending`:
+        requests completed with them."""
         ps = self.local.particles
         mpi = self._mpi
-        requests, incoming = [], []
+        requests, incoming = list(pending), []
         for q, idx in self._recv:
             buf = np.empty((idx.size, _GHOST_WIDTH))
             incoming.append((idx, buf))
@@ -1077,15 +1086,18 @@ class DistributedScene:
         out[rank] = None
         got = self.comm.alltoall(out)
         got[rank] = own
-        del out, own
-        # the new owned spheres
-        mine = _concat([g["particles"] for g in got], PARTICLE_NAMES, parts)
+        # the old state is in the packets now: free it before the new one is assembled
+        template = {k: v[:0].copy() for k, v in parts.items()}
+        bond_template = {k: v[:0].copy() for k, v in barr.items()}
+        hist_keys, whist_keys, fhist_keys = tuple(hist), tuple(whist), tuple(fhist)
+        del out, own, parts, barr, hist, whist, fhist, bond_rows, ps, cs, bs
+        local.particles, local.contacts, local._bufs = ParticleState(), ContactState(), None
+        # the new owned spheres (in arrival order; sorted with the ghosts below)
+        mine = _concat([g["particles"] for g in got], PARTICLE_NAMES, template)
         mgid = np.concatenate([g["gid"] for g in got]).astype(np.int64)
-        order = np.argsort(mgid, kind="stable")
-        mine = _take(mine, order)
-        mgid = mgid[order]
-        btmp = {k: v for k, v in barr.items()}
-        bonds = _concat([g["bonds"] for g in got], BOND_NAMES, btmp)
+        for g in got:
+            del g["particles"]
+        bonds = _concat([g["bonds"] for g in got], BOND_NAMES, bond_template)
         bgid = np.concatenate([g["bond_gid"] for g in got]).astype(np.int64)
         bown = np.concatenate([g["bond_owner"] for g in got]).reshape(-1, 2)
         border = np.argsort(bgid, kind="stable")
@@ -1125,24 +1137,29 @@ class DistributedScene:
             ghost_owner.append(np.full(item[0].size, q, np.int32))
         del gin, gout
         all_gid = np.concatenate([mgid] + ghost_gid).astype(np.int64)
-        arrays = _concat([mine] + ghost_parts, PARTICLE_NAMES, parts)
-        del ghost_parts
         own_of = np.concatenate([np.full(mgid.size, rank, np.int32)] + ghost_owner)
         order = np.argsort(all_gid, kind="stable")
         all_gid, own_of = all_gid[order], own_of[order]
-        arrays = _take(arrays, order)
+        arrays = {}
+        for k in PARTICLE_NAMES:     # one array at a time: no second copy of the whole state
+            column = np.concatenate([mine.pop(k)] + [g.pop(k) for g in ghost_parts])
+            arrays[k] = np.ascontiguousarray(column[order], dtype=template[k].dtype)
+            del column
+        del mine, ghost_parts
         n_local = all_gid.size
         self._stats["migrations"] += int(self.comm.allreduce(moved))
         # the local scene: the new spheres and the old history in local rows, then a rebuild
         lookup = _Lookup(all_gid)
         local.particles = ParticleState(**arrays)
-        hist_in = {k: np.concatenate([g["pairs"][k] for g in got]) for k in hist}
+        hist_in = {k: np.concatenate([g["pairs"].pop(k) for g in got]) for k in hist_keys}
         li, lj = lookup(hist_in["i"]), lookup(hist_in["j"])
-        ok = (li >= 0) & (lj >= 0)
-        o = np.lexsort((lj[ok], li[ok]))
-        pair_i = np.ascontiguousarray(li[ok][o], np.int32)
-        pair_j = np.ascontiguousarray(lj[ok][o], np.int32)
-        whist_in = {k: np.concatenate([g["walls"][k] for g in got]) for k in whist}
+        ok = np.flatnonzero((li >= 0) & (lj >= 0))
+        ok = ok[np.lexsort((lj[ok], li[ok]))]     # the rows kept, in (i, j) order
+        o = slice(None)
+        pair_i = np.ascontiguousarray(li[ok], np.int32)
+        pair_j = np.ascontiguousarray(lj[ok], np.int32)
+        del li, lj
+        whist_in = {k: np.concatenate([g["walls"][k] for g in got]) for k in whist_keys}
         lw = lookup(whist_in["p"])
         wok = lw >= 0
         wo = np.lexsort((whist_in["w"][wok], lw[wok]))
@@ -1157,7 +1174,7 @@ class DistributedScene:
             np.ascontiguousarray(whist_in["force"][wok][wo]))
         local._pair_start = neighbors.row_starts(pair_i, n_local)
         local._wall_start = neighbors.row_starts(wall_particle, n_local)
-        fhist_in = {k: np.concatenate([g["facets"][k] for g in got]) for k in fhist}
+        fhist_in = {k: np.concatenate([g["facets"][k] for g in got]) for k in fhist_keys}
         lf = lookup(fhist_in["p"])
         fok = lf >= 0
         fo = np.lexsort((fhist_in["f"][fok], lf[fok]))
@@ -1177,6 +1194,7 @@ class DistributedScene:
         local._critical_dt = None
         local.__dict__.pop("_touching_cache", None)
         local.__dict__.pop("_normal_force_cache", None)
+        del got, hist_in, whist_in, fhist_in, bonds, arrays      # held by the local scene now
         # the local rebuild at the global margin, history carried; then the pairs no rank needs here
         local.verlet_distance = margin
         local._verlet_rule = {"auto": 0.0, "rebuild_step": -1.0}
@@ -1186,7 +1204,7 @@ class DistributedScene:
         self._margin_value = margin
         if self._auto:
             self._rebuild_step = float(self.step_count)
-        self._send_plan = {d: lookup(mgid[rows]) for d, rows in send_plan.items()}
+        self._send_plan = {d: np.sort(lookup(mgid[rows])) for d, rows in send_plan.items()}
         self._plan_ghost_exchange()
         self._need_rebuild = False
 
@@ -1256,7 +1274,10 @@ class DistributedScene:
         """Set the particle array `name` from the global array `values` (the same on every rank,
         serial order): each rank keeps the rows of its spheres, ghosts included. Writing
         ``radius`` keeps the mass and updates the inertia (as the exchange of a serial scene);
-        ``position`` and ``radius`` rebuild the candidate lists at the next step."""
+        ``position`` and ``radius`` rebuild the candidate lists at the next step. Written radii and
+        positions are checked as the serial exchange checks them (a radius changed by more than
+        :data:`~dem_core.scene.MAX_RADIUS_FACTOR` or wider than its box, a centre behind a wall or
+        on another centre: ValueError on every rank); the overlap a write deepens is not checked."""
         name = self._particle_name(name)
         ps = self.local.particles
         old = getattr(ps, name)
@@ -1264,6 +1285,9 @@ class DistributedScene:
         if arr.shape != (self.n,) + old.shape[1:]:
             raise ValueError(f"{name} must have shape {(self.n,) + old.shape[1:]}, got {arr.shape}")
         rows = arr[self.global_id].astype(old.dtype)
+        if name in ("radius", "position"):   # the serial exchange's checks, on every rank's spheres
+            check = self.local._check_radius_write if name == "radius" else self.local._check_position_write
+            self._collective(self._checked_write, check, rows)
         old[:] = rows
         local = self.local
         if name == "radius":
@@ -1278,6 +1302,20 @@ class DistributedScene:
         if name in ("external_force", "external_torque"):
             local._external_dirty = True
         local._writes += 1
+
+    def _checked_write(self, check, rows) -> None:
+        """``check(rows)`` of the local scene, its message naming global sphere ids."""
+        import re
+
+        try:
+            check(rows)
+        except ValueError as error:
+            gid = self.global_id
+            message = re.sub(r"particle (\d+)", lambda m: f"particle {int(gid[int(m.group(1))])}", str(error))
+            message = re.sub(r"particles (\d+) and (\d+)",
+                             lambda m: f"particles {int(gid[int(m.group(1))])} and {int(gid[int(m.group(2))])}",
+                             message)
+            raise ValueError(message) from None
 
     def _new_exchange(self) -> Exchange:
         """The serial scene's exchange fields: particle fields gathered on reading and scattered on
@@ -1449,8 +1487,8 @@ class DistributedScene:
                       if getattr(fs, k).shape[0] == fs.particle.size}
         facet_rows["particle"] = gid[fs.particle[fsel]]
         local._fold_energy()
-        mine = dict(gid=gid[o], particles=parts, facets=facet_rows, reference=ref, pairs=pairs, walls=walls, bonds=bonds,
-                    bond_gid=self._bond_gid[bsel], archive=self._bond_archive, archive_gid=self._bond_archive_gid,
+        mine = dict(gid=gid[o], particles=parts, facets=facet_rows, reference=ref, pairs=pairs, walls=walls,
+                    bonds=bonds, bond_gid=self._bond_gid[bsel], archive=self._bond_archive, archive_gid=self._bond_archive_gid,
                     energy=[local._energy[k] for k in _ENERGY_KEYS])
         every = self.comm.allgather(mine)
         g = np.concatenate([e["gid"] for e in every])
