@@ -118,17 +118,22 @@ def _subtree_work(parent, work):
     return total
 
 
+# The kernels below index slices from 0 (``row[k]``, ``k`` in a range): with an offset
+# (``block[base + k]``) Numba's negative-index wrap-around cannot be proven dead and the
+# loops are not vectorised (7x slower on the triangles, measured).
+
 @njit(**JIT_DOT)
 def _forward_triangle(s, y, start, block, bptr):
     c0 = start[s]
     w = start[s + 1] - c0
     b0 = bptr[s]
+    ys = y[c0:c0 + w]
     for i in range(w):                    # row-oriented: contiguous rows of the block
-        base = b0 + i * w
-        v = y[c0 + i]
+        row = block[b0 + i * w:b0 + i * w + i + 1]
+        v = 0.0
         for k in range(i):
-            v -= block[base + k] * y[c0 + k]
-        y[c0 + i] = v / block[base + i]
+            v += row[k] * ys[k]
+        ys[i] = (ys[i] - v) / row[i]
 
 
 @njit(**JIT_DOT)
@@ -138,32 +143,39 @@ def _forward_panel(s, lo, hi, y, acc, work, top, start, rows, rptr, block, bptr,
     w = start[s + 1] - c0
     h = rptr[s + 1] - rptr[s] - w
     p0 = bptr[s] + w * w
-    for r in range(lo, hi):
-        work[r] = 0.0
+    m = hi - lo
+    out = work[lo:hi]
+    for r in range(m):
+        out[r] = 0.0
     k = 0
     while k + 4 <= w:                     # four columns per pass over work
         y0 = y[c0 + k]
         y1 = y[c0 + k + 1]
         y2 = y[c0 + k + 2]
         y3 = y[c0 + k + 3]
-        q = p0 + k * h
-        for r in range(lo, hi):
-            work[r] += (block[q + r] * y0 + block[q + h + r] * y1
-                        + block[q + 2 * h + r] * y2 + block[q + 3 * h + r] * y3)
+        q = p0 + k * h + lo
+        col0 = block[q:q + m]
+        col1 = block[q + h:q + h + m]
+        col2 = block[q + 2 * h:q + 2 * h + m]
+        col3 = block[q + 3 * h:q + 3 * h + m]
+        for r in range(m):
+            out[r] += col0[r] * y0 + col1[r] * y1 + col2[r] * y2 + col3[r] * y3
         k += 4
     while k < w:
         yk = y[c0 + k]
-        q = p0 + k * h
-        for r in range(lo, hi):
-            work[r] += block[q + r] * yk
+        q = p0 + k * h + lo
+        col = block[q:q + m]
+        for r in range(m):
+            out[r] += col[r] * yk
         k += 1
-    r0 = rptr[s] + w
-    for r in range(lo, hi):
-        row = rows[r0 + r]
+    r0 = rptr[s] + w + lo
+    targets = rows[r0:r0 + m]
+    for r in range(m):
+        row = targets[r]
         if private and top[row]:
-            acc[row] += work[r]
+            acc[row] += out[r]
         else:
-            y[row] -= work[r]
+            y[row] -= out[r]
 
 
 @njit(**JIT_DOT)
@@ -182,19 +194,24 @@ def _backward_panel(s, lo, hi, x, tmp, work, start, rows, rptr, block, bptr):
     w = start[s + 1] - c0
     h = rptr[s + 1] - rptr[s] - w
     p0 = bptr[s] + w * w
+    xr = work[:h]
     k = lo
     while k + 4 <= hi:                    # four column dot products per pass
         q = p0 + k * h
+        col0 = block[q:q + h]
+        col1 = block[q + h:q + 2 * h]
+        col2 = block[q + 2 * h:q + 3 * h]
+        col3 = block[q + 3 * h:q + 4 * h]
         a0 = 0.0
         a1 = 0.0
         a2 = 0.0
         a3 = 0.0
         for r in range(h):
-            xr = work[r]
-            a0 += block[q + r] * xr
-            a1 += block[q + h + r] * xr
-            a2 += block[q + 2 * h + r] * xr
-            a3 += block[q + 3 * h + r] * xr
+            v = xr[r]
+            a0 += col0[r] * v
+            a1 += col1[r] * v
+            a2 += col2[r] * v
+            a3 += col3[r] * v
         tmp[k] = x[c0 + k] - a0
         tmp[k + 1] = x[c0 + k + 1] - a1
         tmp[k + 2] = x[c0 + k + 2] - a2
@@ -202,9 +219,10 @@ def _backward_panel(s, lo, hi, x, tmp, work, start, rows, rptr, block, bptr):
         k += 4
     while k < hi:
         q = p0 + k * h
+        col = block[q:q + h]
         a = 0.0
         for r in range(h):
-            a += block[q + r] * work[r]
+            a += col[r] * xr[r]
         tmp[k] = x[c0 + k] - a
         k += 1
 
@@ -215,18 +233,20 @@ def _backward_triangle(s, x, tmp, start, block, bptr):
     w = start[s + 1] - c0
     b0 = bptr[s]
     for k in range(w - 1, -1, -1):        # transposed: row k updates the earlier unknowns
-        base = b0 + k * w
-        xk = tmp[k] / block[base + k]
+        row = block[b0 + k * w:b0 + k * w + k + 1]
+        xk = tmp[k] / row[k]
         x[c0 + k] = xk
         for i in range(k):
-            tmp[i] -= block[base + i] * xk
+            tmp[i] -= row[i] * xk
 
 
 @njit(**JIT_DOT)
 def _gather(s, lo, hi, x, work, start, rows, rptr):
-    r0 = rptr[s] + start[s + 1] - start[s]
-    for r in range(lo, hi):
-        work[r] = x[rows[r0 + r]]
+    r0 = rptr[s] + start[s + 1] - start[s] + lo
+    source = rows[r0:r0 + hi - lo]
+    out = work[lo:hi]
+    for r in range(hi - lo):
+        out[r] = x[source[r]]
 
 
 @njit(**JIT_DOT)
