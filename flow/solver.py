@@ -896,9 +896,26 @@ class StokesSolver(FactorRecord, BoundaryConditions):
     # -- assembly ------------------------------------------------------------------------
     def _dirichlet(self):
         fixed, values = self._imposed_pressures()
-        isolated = self._isolated(fixed)
-        self.isolated = isolated
-        return fixed | isolated, values
+        split = self._split(fixed)
+        self.isolated = split[0]
+        return split[1], values
+
+    def _split(self, imposed):
+        """``(isolated, fixed, free_index, fixed_index)`` of the imposed-pressure mask
+        `imposed`: the isolated pores, the eliminated ones (imposed or isolated) and the
+        indices of the free and eliminated pores. Read-only arrays, cached while the
+        imposed set is unchanged (its values may change: the factor is kept then too)."""
+        key = imposed.tobytes()
+        cached = getattr(self, "_split_cache", None)
+        if cached is not None and cached[0] == key:
+            return cached[1]
+        isolated = self._isolated(imposed)
+        fixed = imposed | isolated
+        split = (isolated, fixed, np.flatnonzero(~fixed), np.flatnonzero(fixed))
+        for a in split:
+            a.setflags(write=False)
+        self._split_cache = (key, split)
+        return split
 
     def _isolated(self, fixed):
         """Pores in groups connected to no imposed pressure; ``ValueError`` if all are."""
@@ -982,7 +999,8 @@ class StokesSolver(FactorRecord, BoundaryConditions):
             (the quasi-static consolidation of :class:`~flow.engine.FlowParticipant`);
             ignored on imposed-pressure and isolated pores. Default 0.
         """
-        fixed, values = self._dirichlet()
+        imposed, values = self._imposed_pressures()
+        self.isolated, fixed, free, eliminated = self._split(imposed)
         extra = None
         if source is not None:
             extra = real_array(source, "source")
@@ -996,14 +1014,13 @@ class StokesSolver(FactorRecord, BoundaryConditions):
         source = self._source(fixed)
         if extra is not None:
             source = source + np.where(fixed, 0.0, extra)
-        free = ~fixed
-        rhs = source[free] - self._a_uk @ values[fixed]
-        x0 = None if self.pressure is None else self.pressure[free]
+        rhs = source[free] - self._lifted(values, eliminated)
         p = values.copy()
-        if free.any():
+        if free.size:
             if self._chosen == "direct":
                 p[free] = self._factor(rhs)
             else:
+                x0 = None if self.pressure is None else self.pressure[free]
                 p[free] = self._factor.solve(rhs, x0, self.rtol, info=self.factor_info)
         self.pressure = p
         self._fixed = fixed
@@ -1011,6 +1028,17 @@ class StokesSolver(FactorRecord, BoundaryConditions):
         # the volume change of an imposed-pressure pore is fed from (drains to) the outside
         self._volume_source_last = None if extra is None else np.where(self.isolated, 0.0, extra)
         return p
+
+    def _lifted(self, values, eliminated):
+        r""":math:`\mathsf{L}_{uk}\, p_k` [m³/s] of the imposed `values` [Pa], kept while
+        the values (the cached array of :meth:`_imposed_pressures`) and the factor are
+        the same."""
+        cached = getattr(self, "_lifted_cache", None)
+        if cached is not None and cached[0] is values and cached[1] is self._a_uk:
+            return cached[2]
+        lifted = self._a_uk @ values[eliminated]
+        self._lifted_cache = (values, self._a_uk, lifted)
+        return lifted
 
     # -- results ---------------------------------------------------------------------------
     def pore_inflow(self):
