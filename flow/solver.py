@@ -107,33 +107,28 @@ def direct_memory(matrix, position=None, ordering="auto"):
     return nnz * per_entry, nnz
 
 
-THREADED_SOLVE_MAX_NNZ = 40_000_000
+THREADED_SOLVE_MAX_NNZ = 400_000_000
 """Largest factor (entries of :math:`L`) that :func:`factorize` also copies into a
-:class:`~flow.trisolve.SupernodalSolve` for re-solves on several Numba threads
-(8 bytes per entry; CHOLMOD's own solve is single-threaded here, see
-:func:`single_blas_thread`). With one Numba thread CHOLMOD's solve is used."""
+:class:`~flow.trisolve.SupernodalSolve` for re-solves (8 bytes per entry, plus the zero
+upper triangles of the diagonal blocks, 20 % more at 1e5 spheres; cvxopt's CHOLMOD
+factor is freed once copied, scikit-sparse's is kept). 1e5 spheres: 1.5e8 entries."""
 
-THREADED_SOLVE = False
-"""Whether a METIS factor re-solved many times switches to its threaded copy
-(:class:`~flow.trisolve.SupernodalSolve`) on several Numba threads. Off: on the 2-core
-development machine the copy on two threads took 14 ms per solve of the 10 000-sphere
-factor (5.5e6 entries) against 9.9 ms for cvxopt's single-threaded CHOLMOD solve (16 ms
-against 12 ms for scikit-sparse's), and factors above :data:`THREADED_SOLVE_MAX_NNZ` are
-not copied anyway. Set it True where the threaded solve measures faster."""
+THREADED_SOLVE = True
+"""Whether a METIS factor re-solved many times switches to its copy
+(:class:`~flow.trisolve.SupernodalSolve`), on any number of Numba threads (the copy
+gives the same bits on 1 and 2 threads). On the 2-core development machine (loaded,
+process CPU time per solve, one thread): 9.2-10 ms against 11-14 ms for cvxopt's
+CHOLMOD solve of the 10 000-sphere factor (6.6e6 entries), 163 ms against 192 ms at
+100 000 spheres (1.5e8 entries); a second thread adds the subtree parallelism
+(:mod:`flow.trisolve`). Off: CHOLMOD's own solve throughout."""
 
 THREADED_SOLVE_AFTER = 16
-"""CHOLMOD solves of a METIS factor before :func:`factorize` builds its threaded copy
-(and, with several Numba threads, solves with it: from solve THREADED_SOLVE_AFTER + 1 on;
-the count is ``solve.state["solves"]``, saved and restored by :class:`FactorRecord`).
-The copy costs about 15 single-threaded solves (0.2 s for 6.7e6 entries) and saves
-20-25 % of each later one; building it only for a factor already used this often
-(ski rental) bounds the loss for a network that is soon re-triangulated."""
-
-
-def _numba_threads() -> int:
-    import numba
-
-    return numba.get_num_threads()
+"""CHOLMOD solves of a METIS factor before :func:`factorize` builds its copy and solves
+with it (from solve THREADED_SOLVE_AFTER + 1 on; the count is ``solve.state["solves"]``,
+saved and restored by :class:`FactorRecord`). The copy costs about 50 CHOLMOD solves of
+the factor (reading it out of CHOLMOD and blocking it) and saves 15-25 % of each later
+one on one thread; building it only for a factor already used this often bounds the
+loss for a network that is soon re-triangulated."""
 
 
 def cholmod_available() -> bool:
@@ -379,7 +374,7 @@ def factorize(matrix, position=None, backend=None, ordering="auto", info=None):
         least fill and the fastest factorisation and re-solves, but 4x the ordering
         time), for a factor that is reused many times (from its
         :data:`THREADED_SOLVE_AFTER`-th solve on, re-solved on all Numba threads by
-        :class:`~flow.trisolve.SupernodalSolve` when there are several), or
+        its copy in :class:`~flow.trisolve.SupernodalSolve`, :data:`THREADED_SOLVE`), or
         :func:`nested_dissection` of ``position`` (cheap to compute, 1.7-2x the
         flops of METIS); ``"auto"`` picks by size what is the fastest for one
         solve, :data:`AUTO_GEOMETRIC_MAX`.
@@ -433,16 +428,17 @@ def factorize(matrix, position=None, backend=None, ordering="auto", info=None):
 def _counted_solve(direct, threaded_factor):
     """``solve(b)`` counting its calls in ``solve.state``: `direct` (CHOLMOD's solve,
     one BLAS thread) until the :data:`THREADED_SOLVE_AFTER`-th solve, then, with
-    :data:`THREADED_SOLVE` and several Numba threads, a :class:`~flow.trisolve.SupernodalSolve` of ``threaded_factor()``
-    (``(L, perm)``, or None when the factor is too large)."""
+    :data:`THREADED_SOLVE`, a :class:`~flow.trisolve.SupernodalSolve` of
+    ``threaded_factor()`` (``(L, perm)``, or None when the factor is too large) on all
+    Numba threads."""
     state = dict(solves=0, threaded=None)
 
     def solve_cholmod(b):
         # the choice depends on the solve count only (restored by
         # FactorRecord.resume_factor), so a restored run switches at the same solve
         threaded = state["threaded"]
-        several = THREADED_SOLVE and _numba_threads() > 1
-        if threaded is None and state["solves"] >= THREADED_SOLVE_AFTER and several:
+        due = THREADED_SOLVE and state["solves"] >= THREADED_SOLVE_AFTER
+        if threaded is None and due:
             threaded = False
             factor = threaded_factor()
             if factor is not None:
@@ -450,7 +446,7 @@ def _counted_solve(direct, threaded_factor):
 
                 threaded = SupernodalSolve(*factor)
             state["threaded"] = threaded
-        if threaded and several and state["solves"] >= THREADED_SOLVE_AFTER:
+        if threaded and due:
             state["solves"] += 1
             return threaded(b)
         with single_blas_thread():

@@ -67,6 +67,12 @@ def _supernodes(indptr, indices, n):
     return start[:ns + 1]
 
 
+_TILE = 64
+"""Rows per tile of the column-to-row-major copy of a diagonal triangle (a separator's
+triangle of thousands of columns copied column by column misses the cache on every
+write)."""
+
+
 @njit(**JIT)
 def _blocks(indptr, indices, data, start, n):
     """Row lists, row-major blocks, pointers and the supernodal elimination tree."""
@@ -81,7 +87,7 @@ def _blocks(indptr, indices, data, start, n):
         m = indptr[c0 + 1] - indptr[c0]
         rptr[s + 1] = rptr[s] + m
         bptr[s + 1] = bptr[s] + m * w
-    rows = np.empty(rptr[ns], np.int64)
+    rows = np.empty(rptr[ns], np.int32)   # half the index traffic of int64 (n < 2**31)
     block = np.zeros(bptr[ns])
     super_of = np.empty(n, np.int64)
     for s in range(ns):
@@ -93,17 +99,19 @@ def _blocks(indptr, indices, data, start, n):
         w = start[s + 1] - c0
         m = rptr[s + 1] - rptr[s]
         p0 = indptr[c0]
-        for r in range(m):
-            rows[rptr[s] + r] = indices[p0 + r]
+        rows[rptr[s]:rptr[s] + m] = indices[p0:p0 + m]
         b0 = bptr[s]
         h = m - w
+        for r0 in range(0, w, _TILE):     # diagonal triangle, row-major, by tiles
+            r1 = min(r0 + _TILE, w)
+            for k in range(r1):
+                q = indptr[c0 + k]        # column c0 + k holds rows[k:] of the supernode
+                for r in range(max(r0, k), r1):
+                    block[b0 + r * w + k] = data[q + r - k]
         for k in range(w):
-            q = indptr[c0 + k]            # column c0 + k holds rows[k:] of the supernode
-            for r in range(k, w):         # diagonal triangle, row-major
-                block[b0 + r * w + k] = data[q + r - k]
+            q = indptr[c0 + k]
             base = b0 + w * w + k * h     # panel below it, one contiguous run per column
-            for r in range(h):
-                block[base + r] = data[q + w - k + r]
+            block[base:base + h] = data[q + w - k:q + w - k + h]
         if m > w:
             parent[s] = super_of[rows[rptr[s] + w]]
     return rows, rptr, block, bptr, parent
@@ -408,9 +416,11 @@ class SupernodalSolve:
         if n_groups < 1:
             raise ValueError(f"n_groups must be >= 1, got {n_groups!r}")
         self.split_panel = int(split_panel)
+        if n >= 2 ** 31:
+            raise ValueError(f"the factor has {n} columns, at most 2**31 - 1 are supported")
         lower.sort_indices()
         indptr = lower.indptr.astype(np.int64)
-        indices = lower.indices.astype(np.int64)
+        indices = lower.indices                     # int32 or int64, as SciPy holds them
         data = np.asarray(lower.data, dtype=np.float64)
         counts = np.diff(indptr)
         first = np.full(n, -1, np.int64)            # row of each column's first entry
