@@ -34,11 +34,20 @@ Timed stages (best of ``--repeat`` runs, wall seconds):
   ``coupled_flow`` (volume rates, backward-Euler solve, fluid forces) and
   ``coupled_manager`` (field copies); mean over ``--coupled-windows`` windows
   after one window that builds the network and factor and 20 warm-up windows
-  (with :data:`flow.solver.THREADED_SOLVE` the threaded re-solve is built at the
-  factor's 16th solve), with all Numba threads (``coupled_threads``; the operators run
-  on them through :class:`flow.sparse.ParallelCSR`, the re-solve through
-  :class:`flow.trisolve.SupernodalSolve` when ``THREADED_SOLVE`` is set, else CHOLMOD's
-  own solve), and ``coupled_step_1_thread`` with one (CHOLMOD's own solve);
+  (with :data:`flow.solver.THREADED_SOLVE`, the default, the factor's copy for the
+  re-solves is built at its 16th solve), with all Numba threads (``coupled_threads``;
+  the operators run on them through :class:`flow.sparse.ParallelCSR`, the re-solve
+  through :class:`flow.trisolve.SupernodalSolve` when ``THREADED_SOLVE`` is set, else
+  CHOLMOD's own solve), and ``coupled_step_1_thread`` with one; ``coupled_step_cpu``,
+  ``coupled_step_1_thread_cpu``: the process CPU seconds per window (all threads; on
+  a busy machine closer to the quiet wall time than the wall time itself); the flow
+  split per window (:attr:`flow.FlowParticipant.timing`,
+  :attr:`flow.transient.TransientSolver.timing`): ``coupled_volume_rate``,
+  ``coupled_pressure`` (the backward-Euler step), within it ``coupled_solver_factor_solve``
+  (triangular solves with the reused factor) and ``coupled_solver_residual`` (its
+  residual check), ``coupled_forces``, ``coupled_triangulate``; and per window
+  ``coupled_refinements`` (refinement solves), ``coupled_triangulations`` and
+  ``coupled_factorizations`` (0: none inside the timed windows);
 * ``backend``: the direct solver ``backend="auto"`` takes (``cvxopt``, else ``cholmod``
   with scikit-sparse, else ``superlu``; :func:`flow.solver.factorize`);
 * ``order``, ``symbolic``, ``numeric`` [s], ``nnz_factor`` (entries of L),
@@ -130,22 +139,35 @@ def coupled_step(centers, radii, lo, hi, n_windows):
     m.run(n_windows=1, progress=False)            # triangulation, geometry, factor
     out = {}
     threads = numba.get_num_threads()
+
+    def counters():
+        solver = flow.solver
+        return dict(flow.timing, **{f"solver_{k}": v for k, v in solver.timing.items()},
+                    refinements=solver.n_refinements, triangulations=flow.n_triangulations,
+                    factorizations=flow.n_factorizations)
+
     try:
         for nt in sorted({1, threads}, reverse=True):
             numba.set_num_threads(nt)
-            m.run(n_windows=20, progress=False)   # warm-up (threaded copy at solve 16)
+            m.run(n_windows=20, progress=False)   # warm-up (the factor's copy at solve 16)
             before = {k: v["wall_time"] for k, v in m.timing.items()}
-            t0 = time.perf_counter()
+            split = counters()
+            t0, c0 = time.perf_counter(), time.process_time()
             m.run(n_windows=n_windows, progress=False)
             total = (time.perf_counter() - t0) / n_windows
+            cpu = (time.process_time() - c0) / n_windows
             after = m.timing
             if nt == threads:
                 out["coupled_step"] = total
+                out["coupled_step_cpu"] = cpu
                 out["coupled_threads"] = nt
                 out.update({f"coupled_{k}": (after[k]["wall_time"] - before.get(k, 0.0))
                             / n_windows for k in after})
+                out.update({f"coupled_{k}": (v - split[k]) / n_windows
+                            for k, v in counters().items()})
             if nt == 1:
                 out["coupled_step_1_thread"] = total
+                out["coupled_step_1_thread_cpu"] = cpu
     finally:
         numba.set_num_threads(threads)
     assert flow.n_triangulations == 1
@@ -276,7 +298,8 @@ def cg_too(unknown, direct_limit, one_call_too):
 
 def table(rows):
     cols = ["n_spheres", "n_pores", "triangulate", "geometry", "factorize", "solve", "resolve",
-            "cg", "total_direct", "total_cg", "coupled_step", "coupled_flow", "coupled_step_1_thread", "peak_rss_gb"]
+            "cg", "total_direct", "total_cg", "coupled_step", "coupled_flow", "coupled_step_1_thread",
+            "coupled_step_cpu", "peak_rss_gb"]
     return numeric_table(rows, cols)
 
 

@@ -161,6 +161,7 @@ import dataclasses
 import math
 import numbers
 import os
+import time
 import warnings
 from functools import partial
 
@@ -341,6 +342,9 @@ def _same_triangulation(tri: Triangulation, tree) -> bool:
             return False
     return True
 
+
+#: stages of :attr:`FlowParticipant.timing`
+TIMING_STAGES = ("triangulate", "volume_rate", "pressure", "forces")
 
 #: what one step of a FlowParticipant solves, by ``mode`` name (module docstring)
 MODES = ("steady", "quasi_static", "transient")
@@ -542,6 +546,12 @@ class FlowParticipant(RetriangulationSchedule):
         write ``fluid_volume_added`` instead (module docstring).
     n_triangulations, n_solves, n_factorizations, step_count : int
         Counters (factorisations summed over all networks).
+    timing : dict
+        Wall seconds spent in :meth:`step` so far, by stage (:data:`TIMING_STAGES`):
+        ``triangulate`` (triangulation, network, solver and operators of a new
+        network; the factorisation happens in the first solve), ``volume_rate`` (the
+        pore volume rates), ``pressure`` (the solve or time step, factorisation
+        included), ``forces`` (fluid forces into the exchange). Not part of the state.
 
     Warns
     -----
@@ -613,6 +623,7 @@ class FlowParticipant(RetriangulationSchedule):
         self._volume_rate = None
         self._force_operator = None
         self._porosity_warned = False
+        self.timing = dict.fromkeys(TIMING_STAGES, 0.0)
 
     # -- boundary conditions (mirror flow.solver.StokesSolver) ---------------------------
     def set_face_pressure(self, face, pressure):
@@ -720,17 +731,25 @@ class FlowParticipant(RetriangulationSchedule):
         from the solver); quasi-static: ``velocity`` (and ``box_velocity``) written.
         """
         dt = real_number(dt, "dt", "s", positive=True)
+        clock = time.perf_counter
+        timing = self.timing
         added = self._take_fluid_volume()
         if self.needs_triangulation():
+            t0 = clock()
             before = self.network
             self.triangulate()
             if added is not None:
                 added = _move_extensive(added, before, self.network)
+            timing["triangulate"] += clock() - t0
+        t0 = clock()
         if self.mode == "steady":
             self.pressure = self.solver.solve().copy()
         else:
             vbox = self.exchange.array("box_velocity")
             rate = self._volume_rate(self.exchange.array("velocity"), vbox[0], vbox[1])
+            t1 = clock()
+            timing["volume_rate"] += t1 - t0
+            t0 = t1
             extra = self.volume_source
             if extra is not None and np.shape(extra) != (self.network.n_pores,):
                 extra = None
@@ -741,10 +760,13 @@ class FlowParticipant(RetriangulationSchedule):
             else:                                   # quasi-static: L p = s - V' (+ extra)
                 self.pressure = self.solver.solve(
                     source=-rate if extra is None else extra - rate).copy()
+        t1 = clock()
+        timing["pressure"] += t1 - t0
         self.n_solves += 1
         self._solution_revision += 1
         force = (self._force_operator @ self.pressure).reshape(-1, 3)
         self.exchange.set("fluid_force", force)
+        timing["forces"] += clock() - t1
         self._steps_since += 1
         self.step_count += 1
         self.time += dt

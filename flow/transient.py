@@ -37,6 +37,8 @@ pressure :math:`\bar p = \sum V_i p_i / \sum V_i`:
 
 from __future__ import annotations
 
+import time
+
 import numpy as np
 import scipy.sparse as sp
 
@@ -260,6 +262,16 @@ class TransientSolver(FactorRecord, BoundaryConditions):
     :meth:`step` with the pore volume rates of the step. Preconditions of
     :meth:`step`: ``dt > 0`` and finite; ``volume_rate`` of shape (n_pores,).
     Dirichlet pores take their imposed value at the end of the step.
+
+    Attributes
+    ----------
+    n_refinements : int
+        Steps that took the refinement solve (relative residual above
+        :data:`REFINE_TOL`).
+    timing : dict
+        Wall seconds of :meth:`step` so far in ``factor_solve`` (the triangular solves
+        with the kept factor, refinements included) and ``residual`` (the residual
+        check). Not part of any state.
     """
 
     def __init__(self, network: PoreNetwork, bulk_modulus, pressure=None):
@@ -281,6 +293,8 @@ class TransientSolver(FactorRecord, BoundaryConditions):
         self._a_uu = None
         self._a_uk = None
         self._fixed = np.zeros(n, dtype=bool)
+        self.n_refinements = 0
+        self.timing = dict(factor_solve=0.0, residual=0.0)
 
     def _dirichlet(self):
         return self._imposed_pressures()
@@ -363,11 +377,20 @@ class TransientSolver(FactorRecord, BoundaryConditions):
                   faces, free, self._lifted[1], b)
         p = np.empty(n)
         if free.size:
+            clock = time.perf_counter
+            timing = self.timing
             with single_blas_thread():
+                t0 = clock()
                 x = self._factor(b)
+                t1 = clock()
                 r = b - self._a_uu_op @ x
-                if np.sqrt(r @ r) > REFINE_TOL * np.sqrt(b @ b):
+                refine = np.sqrt(r @ r) > REFINE_TOL * np.sqrt(b @ b)
+                t2 = clock()
+                if refine:
                     x += self._factor(r)               # one step of iterative refinement
+                    self.n_refinements += 1
+                timing["factor_solve"] += (t1 - t0) + (clock() - t2)
+                timing["residual"] += t2 - t1
             _scatter_free(values, free, x, p)
         else:
             p[:] = values
