@@ -23,6 +23,10 @@ Timed stages (best of ``--repeat`` runs, wall seconds):
 * ``solve``: first solve (rhs assembly + triangular solves);
 * ``resolve``: a new pressure value on ``y_lo`` with the reused factor (the
   per-step cost of a coupled step with an unchanged triangulation);
+* ``resolve_reused``: the same with a METIS factor (that of the coupled participant;
+  the factor above when it is METIS, else a new one) already re-solved
+  :data:`flow.solver.THREADED_SOLVE_AFTER` + 1 times (the re-solve of a long coupled
+  run, by the factor's copy with :data:`flow.solver.THREADED_SOLVE`);
 * ``cg``: the iterative fallback (Jacobi-preconditioned CG, rtol 1e-10)
   from a zero initial guess;
 * ``total_direct`` = triangulate + geometry + factorize + solve;
@@ -263,6 +267,7 @@ def run_packing(centers, radii, lo, hi, repeat, direct_limit, coupled_windows=20
             t, p2 = clock(solver.solve)
             keep("resolve", t)
             assert solver.n_factorizations == 1
+            keep("resolve_reused", reused_resolve(solver, net))
             del solver, p, p2
         if cg_too(unknown, direct_limit, one_call_too):
             cg = StokesSolver(net, method="cg", rtol=1e-10)
@@ -288,6 +293,23 @@ def run_packing(centers, radii, lo, hi, repeat, direct_limit, coupled_windows=20
     result.update(stages)
     result["peak_rss_gb"] = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1e6
     return result
+
+
+def reused_resolve(solver, net):
+    """Seconds of a re-solve of a factor as a coupled run re-solves it: METIS (the
+    ordering of :class:`flow.FlowParticipant`; `solver`'s own factor if it has it, else a
+    new solver), after :data:`flow.solver.THREADED_SOLVE_AFTER` + 1 solves (past the
+    switch to the factor's copy when :data:`flow.solver.THREADED_SOLVE` is set)."""
+    import flow.solver
+
+    if solver.factor_info.get("ordering") != "metis":
+        solver = StokesSolver(net, method="direct", ordering="metis")
+        solver.set_face_pressure("y_hi", 0.0)
+    for k in range(flow.solver.THREADED_SOLVE_AFTER + 1):
+        solver.set_face_pressure("y_lo", 3.0 + k)
+        solver.solve()
+    solver.set_face_pressure("y_lo", 1.0)
+    return clock(solver.solve)[0]
 
 
 def cg_too(unknown, direct_limit, one_call_too):

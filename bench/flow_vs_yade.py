@@ -36,7 +36,9 @@ YADE's timers, ``ours_<stage>``) and the ratios (ours / YADE, below 1: we are fa
   (``compute_Forces``, which the one call does not compute);
 * ``ratio_resolve`` = ``resolve`` / YADE ``resolve_step`` (its whole step with the kept
   factor), and ``ratio_resolve_solver`` over its ``Factorize + Solve`` timer of that step
-  (rebuild of the right-hand side and solve only);
+  (rebuild of the right-hand side and solve only); ``ratio_resolve_reused`` =
+  ``resolve_reused`` (the re-solve of a long coupled run, METIS factor past its switch to
+  the copy) / YADE ``resolve_step``;
 * ``k_ratio``: our permeability with YADE's settings
   (:data:`flow.permeability.YADE_FLOWENGINE`) over YADE's (both with the flow box at the
   sphere extents): the two solve the same problem.
@@ -73,7 +75,7 @@ YADE_STAGES = {"Triangulating": "triangulate", "Update_Volumes": "volumes",
                "Factorize + Solve": "factorize_solve", "compute_Forces": "forces"}
 #: our stage keys copied into ``stages``
 OUR_STAGES = ("one_call", "one_call_overhead", "staged_total", "triangulate", "geometry", "factorize",
-              "order", "symbolic", "numeric", "solve", "resolve", "total_direct")
+              "order", "symbolic", "numeric", "solve", "resolve", "resolve_reused", "total_direct")
 ONE_THREAD = dict(NUMBA_NUM_THREADS="1", OMP_NUM_THREADS="1", OPENBLAS_NUM_THREADS="1",
                   MKL_NUM_THREADS="1")
 
@@ -146,6 +148,8 @@ def compare(yade, ours):
     if "one_call" in ours:
         out["ratio_first_step"] = ours["one_call"] / yade["first_step"]
         out["ratio_first_step_flow"] = ours["one_call"] / (yade["first_step"] - forces)
+    if "resolve_reused" in ours:
+        out["ratio_resolve_reused"] = ours["resolve_reused"] / yade["resolve_step"]
     if "resolve" in ours:
         out["ratio_resolve"] = ours["resolve"] / yade["resolve_step"]
         solver = yade["resolve_step_stages"].get("Factorize + Solve")
