@@ -351,7 +351,7 @@ def test_restored_participant_continues_bit_for_bit_on_two_threads(bulk_modulus,
     import flow.solver
     from flow.solver import THREADED_SOLVE_AFTER, cholmod_available
 
-    monkeypatch.setattr(flow.solver, "THREADED_SOLVE", True)   # off by default
+    monkeypatch.setattr(flow.solver, "THREADED_SOLVE", True)   # the default, whatever set
     if numba.config.NUMBA_NUM_THREADS < 2:
         pytest.skip("needs 2 Numba threads")
     if not cholmod_available():

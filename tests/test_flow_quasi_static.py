@@ -131,7 +131,7 @@ def test_restored_quasi_static_participant_continues_bit_for_bit(packing, thread
     import flow.solver
     from flow.solver import THREADED_SOLVE_AFTER
 
-    monkeypatch.setattr(flow.solver, "THREADED_SOLVE", True)   # off by default
+    monkeypatch.setattr(flow.solver, "THREADED_SOLVE", True)   # the default, whatever set
     if threads > numba.config.NUMBA_NUM_THREADS:
         pytest.skip(f"needs {threads} Numba threads")
     numba.set_num_threads(threads)

@@ -19,8 +19,8 @@ LO, HI = np.zeros(3), np.full(3, 1e-2)
 
 @pytest.fixture(autouse=True)
 def threaded_solve(monkeypatch):
-    """The threaded re-solve switched on (flow.solver.THREADED_SOLVE is off by default:
-    slower than CHOLMOD's solve on the development machine); these tests check it."""
+    """The factor's copy for re-solves switched on (flow.solver.THREADED_SOLVE, the
+    default), whatever the environment set; these tests check it."""
     import flow.solver
 
     monkeypatch.setattr(flow.solver, "THREADED_SOLVE", True)
@@ -107,8 +107,8 @@ def test_supernodal_solve_matches_cholmod_on_a_pore_network():
     x = solve(b)
     assert np.abs(x - ref).max() <= 1e-9 * np.abs(ref).max()   # two roundings of a cond ~1e6 system
     assert np.linalg.norm(a_uu @ x - b) <= 1e-10 * np.linalg.norm(b)
-    # factorize(): CHOLMOD's solve until the THREADED_SOLVE_AFTER-th, then the threaded
-    # copy (with several threads); the two agree
+    # factorize(): CHOLMOD's solve until the THREADED_SOLVE_AFTER-th, then the copy (on
+    # any number of threads); the two agree
     threads = numba.get_num_threads()
     fac = factorize(a_uu)
     try:
@@ -120,8 +120,7 @@ def test_supernodal_solve_matches_cholmod_on_a_pore_network():
         threaded = fac(b)
     finally:
         numba.set_num_threads(threads)
-    if numba.config.NUMBA_NUM_THREADS > 1:
-        assert fac.state["threaded"] is not None
+    assert fac.state["threaded"] is not None
     assert np.abs(single - threaded).max() <= 1e-9 * np.abs(single).max()
 
 
@@ -174,9 +173,8 @@ def test_parallel_csr_is_bitwise_scipy_for_one_and_two_threads():
 def test_threaded_copy_of_each_cholmod_backend(backend):
     """The factor L and the permutation CHOLMOD used (cvxopt: read from its factor,
     whose own solve is gone once copied) give a :class:`SupernodalSolve` that agrees with
-    the backend's solve to 1e-9 relative from the (THREADED_SOLVE_AFTER + 1)-th solve on
-    (with several threads; with one the count only grows), and keeps solving after
-    dropping to one thread (cvxopt: its factor is rebuilt once read out)."""
+    the backend's solve to 1e-9 relative from the (THREADED_SOLVE_AFTER + 1)-th solve on,
+    on two threads and after dropping to one."""
     from flow.solver import backend_available
     if not backend_available(backend):
         pytest.skip(f"backend {backend} is not installed")
@@ -195,8 +193,7 @@ def test_threaded_copy_of_each_cholmod_backend(backend):
     finally:
         numba.set_num_threads(threads)
     assert fac.state["solves"] == THREADED_SOLVE_AFTER + 2
-    if numba.config.NUMBA_NUM_THREADS > 1:
-        assert isinstance(fac.state["threaded"], SupernodalSolve)
+    assert isinstance(fac.state["threaded"], SupernodalSolve)
     ref = np.linalg.solve(a.toarray(), b)
     for x in (first, after, again):
         assert np.abs(x - ref).max() <= 1e-9 * np.abs(ref).max()
