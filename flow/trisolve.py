@@ -31,7 +31,11 @@ blocks and solves with Numba on all threads:
 In exact arithmetic this is the same substitution as CHOLMOD's; the rounding
 differs only in the order of the sums (the tests compare to 1e-12 relative).
 Cost of building: one conversion of the factor to compressed columns and a
-copy of its entries (about 0.1 s for 6.7 million entries).
+copy of its entries (process CPU on the loaded 2-core development machine: 0.6 s
+for 6.6 million entries, about 50 solves; about 10 s for 1.5e8 entries). On one
+thread a solve reads about the entries CHOLMOD's supernodal solve reads and takes
+10-15 % less time (the kernels' loops vectorise); the subtree groups add a second
+thread.
 """
 
 from __future__ import annotations
