@@ -31,7 +31,11 @@ blocks and solves with Numba on all threads:
 In exact arithmetic this is the same substitution as CHOLMOD's; the rounding
 differs only in the order of the sums (the tests compare to 1e-12 relative).
 Cost of building: one conversion of the factor to compressed columns and a
-copy of its entries (about 0.1 s for 6.7 million entries).
+copy of its entries (process CPU on the loaded 2-core development machine: 0.6 s
+for 6.6 million entries, about 50 solves; about 10 s for 1.5e8 entries). On one
+thread a solve reads about the entries CHOLMOD's supernodal solve reads and takes
+10-15 % less time (the kernels' loops vectorise); the subtree groups add a second
+thread.
 """
 
 from __future__ import annotations
@@ -67,6 +71,12 @@ def _supernodes(indptr, indices, n):
     return start[:ns + 1]
 
 
+_TILE = 64
+"""Rows per tile of the column-to-row-major copy of a diagonal triangle (a separator's
+triangle of thousands of columns copied column by column misses the cache on every
+write)."""
+
+
 @njit(**JIT)
 def _blocks(indptr, indices, data, start, n):
     """Row lists, row-major blocks, pointers and the supernodal elimination tree."""
@@ -81,7 +91,7 @@ def _blocks(indptr, indices, data, start, n):
         m = indptr[c0 + 1] - indptr[c0]
         rptr[s + 1] = rptr[s] + m
         bptr[s + 1] = bptr[s] + m * w
-    rows = np.empty(rptr[ns], np.int64)
+    rows = np.empty(rptr[ns], np.int32)   # half the index traffic of int64 (n < 2**31)
     block = np.zeros(bptr[ns])
     super_of = np.empty(n, np.int64)
     for s in range(ns):
@@ -93,17 +103,19 @@ def _blocks(indptr, indices, data, start, n):
         w = start[s + 1] - c0
         m = rptr[s + 1] - rptr[s]
         p0 = indptr[c0]
-        for r in range(m):
-            rows[rptr[s] + r] = indices[p0 + r]
+        rows[rptr[s]:rptr[s] + m] = indices[p0:p0 + m]
         b0 = bptr[s]
         h = m - w
+        for r0 in range(0, w, _TILE):     # diagonal triangle, row-major, by tiles
+            r1 = min(r0 + _TILE, w)
+            for k in range(r1):
+                q = indptr[c0 + k]        # column c0 + k holds rows[k:] of the supernode
+                for r in range(max(r0, k), r1):
+                    block[b0 + r * w + k] = data[q + r - k]
         for k in range(w):
-            q = indptr[c0 + k]            # column c0 + k holds rows[k:] of the supernode
-            for r in range(k, w):         # diagonal triangle, row-major
-                block[b0 + r * w + k] = data[q + r - k]
+            q = indptr[c0 + k]
             base = b0 + w * w + k * h     # panel below it, one contiguous run per column
-            for r in range(h):
-                block[base + r] = data[q + w - k + r]
+            block[base:base + h] = data[q + w - k:q + w - k + h]
         if m > w:
             parent[s] = super_of[rows[rptr[s] + w]]
     return rows, rptr, block, bptr, parent
@@ -118,17 +130,22 @@ def _subtree_work(parent, work):
     return total
 
 
+# The kernels below index slices from 0 (``row[k]``, ``k`` in a range): with an offset
+# (``block[base + k]``) Numba's negative-index wrap-around cannot be proven dead and the
+# loops are not vectorised (7x slower on the triangles, measured).
+
 @njit(**JIT_DOT)
 def _forward_triangle(s, y, start, block, bptr):
     c0 = start[s]
     w = start[s + 1] - c0
     b0 = bptr[s]
+    ys = y[c0:c0 + w]
     for i in range(w):                    # row-oriented: contiguous rows of the block
-        base = b0 + i * w
-        v = y[c0 + i]
+        row = block[b0 + i * w:b0 + i * w + i + 1]
+        v = 0.0
         for k in range(i):
-            v -= block[base + k] * y[c0 + k]
-        y[c0 + i] = v / block[base + i]
+            v += row[k] * ys[k]
+        ys[i] = (ys[i] - v) / row[i]
 
 
 @njit(**JIT_DOT)
@@ -138,32 +155,39 @@ def _forward_panel(s, lo, hi, y, acc, work, top, start, rows, rptr, block, bptr,
     w = start[s + 1] - c0
     h = rptr[s + 1] - rptr[s] - w
     p0 = bptr[s] + w * w
-    for r in range(lo, hi):
-        work[r] = 0.0
+    m = hi - lo
+    out = work[lo:hi]
+    for r in range(m):
+        out[r] = 0.0
     k = 0
     while k + 4 <= w:                     # four columns per pass over work
         y0 = y[c0 + k]
         y1 = y[c0 + k + 1]
         y2 = y[c0 + k + 2]
         y3 = y[c0 + k + 3]
-        q = p0 + k * h
-        for r in range(lo, hi):
-            work[r] += (block[q + r] * y0 + block[q + h + r] * y1
-                        + block[q + 2 * h + r] * y2 + block[q + 3 * h + r] * y3)
+        q = p0 + k * h + lo
+        col0 = block[q:q + m]
+        col1 = block[q + h:q + h + m]
+        col2 = block[q + 2 * h:q + 2 * h + m]
+        col3 = block[q + 3 * h:q + 3 * h + m]
+        for r in range(m):
+            out[r] += col0[r] * y0 + col1[r] * y1 + col2[r] * y2 + col3[r] * y3
         k += 4
     while k < w:
         yk = y[c0 + k]
-        q = p0 + k * h
-        for r in range(lo, hi):
-            work[r] += block[q + r] * yk
+        q = p0 + k * h + lo
+        col = block[q:q + m]
+        for r in range(m):
+            out[r] += col[r] * yk
         k += 1
-    r0 = rptr[s] + w
-    for r in range(lo, hi):
-        row = rows[r0 + r]
+    r0 = rptr[s] + w + lo
+    targets = rows[r0:r0 + m]
+    for r in range(m):
+        row = targets[r]
         if private and top[row]:
-            acc[row] += work[r]
+            acc[row] += out[r]
         else:
-            y[row] -= work[r]
+            y[row] -= out[r]
 
 
 @njit(**JIT_DOT)
@@ -182,19 +206,24 @@ def _backward_panel(s, lo, hi, x, tmp, work, start, rows, rptr, block, bptr):
     w = start[s + 1] - c0
     h = rptr[s + 1] - rptr[s] - w
     p0 = bptr[s] + w * w
+    xr = work[:h]
     k = lo
     while k + 4 <= hi:                    # four column dot products per pass
         q = p0 + k * h
+        col0 = block[q:q + h]
+        col1 = block[q + h:q + 2 * h]
+        col2 = block[q + 2 * h:q + 3 * h]
+        col3 = block[q + 3 * h:q + 4 * h]
         a0 = 0.0
         a1 = 0.0
         a2 = 0.0
         a3 = 0.0
         for r in range(h):
-            xr = work[r]
-            a0 += block[q + r] * xr
-            a1 += block[q + h + r] * xr
-            a2 += block[q + 2 * h + r] * xr
-            a3 += block[q + 3 * h + r] * xr
+            v = xr[r]
+            a0 += col0[r] * v
+            a1 += col1[r] * v
+            a2 += col2[r] * v
+            a3 += col3[r] * v
         tmp[k] = x[c0 + k] - a0
         tmp[k + 1] = x[c0 + k + 1] - a1
         tmp[k + 2] = x[c0 + k + 2] - a2
@@ -202,9 +231,10 @@ def _backward_panel(s, lo, hi, x, tmp, work, start, rows, rptr, block, bptr):
         k += 4
     while k < hi:
         q = p0 + k * h
+        col = block[q:q + h]
         a = 0.0
         for r in range(h):
-            a += block[q + r] * work[r]
+            a += col[r] * xr[r]
         tmp[k] = x[c0 + k] - a
         k += 1
 
@@ -215,18 +245,20 @@ def _backward_triangle(s, x, tmp, start, block, bptr):
     w = start[s + 1] - c0
     b0 = bptr[s]
     for k in range(w - 1, -1, -1):        # transposed: row k updates the earlier unknowns
-        base = b0 + k * w
-        xk = tmp[k] / block[base + k]
+        row = block[b0 + k * w:b0 + k * w + k + 1]
+        xk = tmp[k] / row[k]
         x[c0 + k] = xk
         for i in range(k):
-            tmp[i] -= block[base + i] * xk
+            tmp[i] -= row[i] * xk
 
 
 @njit(**JIT_DOT)
 def _gather(s, lo, hi, x, work, start, rows, rptr):
-    r0 = rptr[s] + start[s + 1] - start[s]
-    for r in range(lo, hi):
-        work[r] = x[rows[r0 + r]]
+    r0 = rptr[s] + start[s + 1] - start[s] + lo
+    source = rows[r0:r0 + hi - lo]
+    out = work[lo:hi]
+    for r in range(hi - lo):
+        out[r] = x[source[r]]
 
 
 @njit(**JIT_DOT)
@@ -388,9 +420,11 @@ class SupernodalSolve:
         if n_groups < 1:
             raise ValueError(f"n_groups must be >= 1, got {n_groups!r}")
         self.split_panel = int(split_panel)
+        if n >= 2 ** 31:
+            raise ValueError(f"the factor has {n} columns, at most 2**31 - 1 are supported")
         lower.sort_indices()
         indptr = lower.indptr.astype(np.int64)
-        indices = lower.indices.astype(np.int64)
+        indices = lower.indices                     # int32 or int64, as SciPy holds them
         data = np.asarray(lower.data, dtype=np.float64)
         counts = np.diff(indptr)
         first = np.full(n, -1, np.int64)            # row of each column's first entry
