@@ -15,8 +15,8 @@ the sweeps); its lower triangle (CSC, int64 indices) serves both the symmetric p
 and the incomplete factor, which has the same pattern (IC(0), [1]_: for the M-matrix of
 a conductance Laplacian it exists; a pivot lost to rounding is retried with the diagonal
 shifted by :data:`SHIFTS`). With node positions a coarse level is added [3]_: the nodes
-are grouped into aggregates (cells of a grid over their bounding box, 16 nodes each or
-more, :func:`aggregate_size`), :math:`R` sums over an aggregate, and the Galerkin matrix
+are grouped into aggregates (cells of a grid over their bounding box,
+:data:`AGGREGATE_NODES` nodes each or more, :func:`aggregate_size`), :math:`R` sums over an aggregate, and the Galerkin matrix
 :math:`A_c = R A R^\mathsf{T}` is factorised directly (:func:`flow.solver.factorize`);
 the preconditioner is the additive two-level
 
@@ -66,14 +66,16 @@ References
 
 from __future__ import annotations
 
+import contextlib
 import logging
 import time
+from concurrent.futures import ThreadPoolExecutor
 
 import numpy as np
 import scipy.sparse as sp
 from scipy.sparse.csgraph import reverse_cuthill_mckee
 
-from coupling._jit import JIT, njit
+from coupling._jit import JIT, get_num_threads, njit
 
 logger = logging.getLogger("flow")
 
@@ -83,14 +85,37 @@ SHIFTS = (0.0, 1e-3, 1e-2, 1e-1)
 #: fewest unknowns for which a coarse level is built (given node positions)
 COARSE_MIN_UNKNOWNS = 2000
 
-#: most coarse unknowns: the aggregates grow beyond 16 nodes above 16 x this many
+#: run the IC(0) sweeps in a worker thread while the coarse system is solved (with two
+#: Numba threads or more); the result is the same either way
+OVERLAP_COARSE = True
+
+#: nodes per aggregate: at 1e5 spheres (626 343 unknowns) 24 against 16 gave 184
+#: iterations against 175 and a coarse solve of 9 ms against 16 ms (27 000 against
+#: 39 304 aggregates, one thread)
+AGGREGATE_NODES = 24
+
+#: most coarse unknowns: the aggregates grow beyond :data:`AGGREGATE_NODES` nodes above
+#: :data:`AGGREGATE_NODES` x this many
 COARSE_MAX_UNKNOWNS = 100_000
 
 
+@contextlib.contextmanager
+def _sweep_worker(coarse):
+    """A one-thread pool for :meth:`Preconditioner._apply` (the IC(0) sweeps beside the
+    coarse solve) when there is a coarse level, :data:`OVERLAP_COARSE` is set and Numba
+    may use two threads or more; else None."""
+    if not (coarse and OVERLAP_COARSE and get_num_threads() >= 2):
+        yield None
+        return
+    with ThreadPoolExecutor(1, thread_name_prefix="flow-ic0") as pool:
+        yield pool
+
+
 def aggregate_size(n):
-    """Target nodes per aggregate of the coarse level for `n` unknowns: 16, or more so
+    """Target nodes per aggregate of the coarse level for `n` unknowns:
+    :data:`AGGREGATE_NODES`, or more so
     that there are at most :data:`COARSE_MAX_UNKNOWNS` aggregates."""
-    return max(16, -(-n // COARSE_MAX_UNKNOWNS))
+    return max(AGGREGATE_NODES, -(-n // COARSE_MAX_UNKNOWNS))
 
 
 @njit(**JIT)
@@ -134,8 +159,10 @@ def ic0_factor(n, indptr, indices, lower, out):
 
 
 @njit(**JIT)
-def _precondition(n, indptr, indices, factor, r, z):
-    """z = (L L^T)^{-1} r for the CSC lower factor L."""
+def _sweeps(indptr, indices, factor, r, z):
+    """z = (L L^T)^{-1} r for the CSC lower factor L (forward sweep by columns, backward
+    by gathers); returns r.z."""
+    n = r.size
     for i in range(n):
         z[i] = r[i]
     for j in range(n):
@@ -144,29 +171,61 @@ def _precondition(n, indptr, indices, factor, r, z):
         z[j] = x
         for p in range(s + 1, indptr[j + 1]):
             z[indices[p]] -= factor[p] * x
+    rz = 0.0
     for j in range(n - 1, -1, -1):
         s = indptr[j]
         acc = z[j]
         for p in range(s + 1, indptr[j + 1]):
             acc -= factor[p] * z[indices[p]]
-        z[j] = acc / factor[s]
+        zj = acc / factor[s]
+        z[j] = zj
+        rz += r[j] * zj
+    return rz
 
 
 @njit(**JIT)
-def _symmetric_product(n, indptr, indices, lower, x, y):
-    """y = A x for A given by its lower triangle (CSC, diagonal first)."""
+def _product(indptr, indices, lower, beta, z, coarse, aggregate, p, q):
+    """The CG direction and its product in one pass: p = z + coarse[aggregate] + beta p,
+    q = A p for A given by its lower triangle (CSC, diagonal first); returns p.q."""
+    n = p.size
     for i in range(n):
-        y[i] = 0.0
+        p[i] = z[i] + coarse[aggregate[i]] + beta * p[i]
+        q[i] = 0.0
+    pq = 0.0
     for j in range(n):
         s = indptr[j]
-        xj = x[j]
-        acc = lower[s] * xj
-        for p in range(s + 1, indptr[j + 1]):
-            i = indices[p]
-            v = lower[p]
-            acc += v * x[i]
-            y[i] += v * xj
-        y[j] += acc
+        pj = p[j]
+        acc = lower[s] * pj
+        for k in range(s + 1, indptr[j + 1]):
+            i = indices[k]
+            v = lower[k]
+            acc += v * p[i]
+            q[i] += v * pj
+        qj = q[j] + acc
+        q[j] = qj
+        pq += pj * qj
+    return pq
+
+
+@njit(**JIT)
+def _update(alpha, p, q, x, r, aggregate, restricted):
+    """x += alpha p; r -= alpha q; restricted = R r (the sums of r over the aggregates)."""
+    for a in range(restricted.size):
+        restricted[a] = 0.0
+    for i in range(x.size):
+        x[i] += alpha * p[i]
+        ri = r[i] - alpha * q[i]
+        r[i] = ri
+        restricted[aggregate[i]] += ri
+
+
+@njit(**JIT)
+def _sum_over(aggregate, r, restricted):
+    """restricted = R r."""
+    for a in range(restricted.size):
+        restricted[a] = 0.0
+    for i in range(r.size):
+        restricted[aggregate[i]] += r[i]
 
 
 @njit(**JIT)
@@ -175,21 +234,6 @@ def _dot(u, v):
     for i in range(u.size):
         acc += u[i] * v[i]
     return acc
-
-
-@njit(**JIT)
-def _step(alpha, p, q, x, r):
-    """x += alpha p; r -= alpha q."""
-    for i in range(x.size):
-        x[i] += alpha * p[i]
-        r[i] -= alpha * q[i]
-
-
-@njit(**JIT)
-def _direction(beta, z, p):
-    """p = z + beta p."""
-    for i in range(p.size):
-        p[i] = z[i] + beta * p[i]
 
 
 @njit(**JIT)
@@ -239,7 +283,7 @@ class Preconditioner:
         low.sum_duplicates()
         low.sort_indices()
         self.indptr = low.indptr.astype(np.int64)
-        self.indices = low.indices.astype(np.int64)
+        self.indices = low.indices.astype(np.int32 if n < 2 ** 31 else np.int64)
         self.lower = np.ascontiguousarray(low.data, dtype=np.float64)
         del low
         first = self.indices[np.minimum(self.indptr[:-1], max(self.indptr[-1] - 1, 0))]
@@ -268,6 +312,9 @@ class Preconditioner:
         self._coarse = None
         if position is not None and n >= COARSE_MIN_UNKNOWNS:
             self._coarse_level(np.asarray(position, dtype=np.float64)[self.perm])
+        # the kernels' view of "no coarse level": one aggregate whose correction is 0
+        self._aggregate = self.aggregate if self._coarse is not None else np.zeros(n, np.int64)
+        self._zero_coarse = np.zeros(max(self.n_coarse, 1))
 
     def _coarse_level(self, position):
         """Aggregates (cells of a grid over the bounding box of `position`, about
@@ -291,7 +338,10 @@ class Preconditioner:
         diag = np.bincount(aggregate, weights=self.lower[self.indptr[:-1]], minlength=nc)
         coarse = (half + half.T - sp.diags(diag)).tocsr()
         del lower, half, restrict
-        self._coarse = factorize(coarse)
+        count = np.bincount(aggregate, minlength=nc)[:, None]
+        centre = np.stack([np.bincount(aggregate, weights=position[:, d], minlength=nc)
+                           for d in range(3)], axis=1) / count
+        self._coarse = factorize(coarse, centre)       # geometric ordering of the aggregates
         self.aggregate = aggregate
         self.n_coarse = nc
 
@@ -300,46 +350,75 @@ class Preconditioner:
         """"ic0+coarse" with a coarse level, else "ic0"."""
         return "ic0" if self._coarse is None else "ic0+coarse"
 
+    def _restrict(self, r, restricted):
+        """restricted = R r (the sums of `r` over the aggregates; one sum without a coarse
+        level)."""
+        _sum_over(self._aggregate, r, restricted)
+
+    def _apply(self, r, z, restricted, pool=None):
+        """z = (L L^T)^{-1} r and the coarse solution c = A_c^{-1} R r (`restricted`
+        holding R r), the two at once with a `pool` (a worker thread runs the sweeps while
+        this thread solves the coarse system: independent, so the result is the same).
+        Returns c (zeros without a coarse level) and r.M^{-1}r = r.z + (R r).c."""
+        if self._coarse is None:
+            return self._zero_coarse, _sweeps(self.indptr, self.indices, self.factor, r, z)
+        if pool is None:
+            rz = _sweeps(self.indptr, self.indices, self.factor, r, z)
+            coarse = np.ascontiguousarray(self._coarse(restricted), dtype=np.float64)
+        else:
+            sweeps = pool.submit(_sweeps, self.indptr, self.indices, self.factor, r, z)
+            coarse = np.ascontiguousarray(self._coarse(restricted), dtype=np.float64)
+            rz = sweeps.result()
+        return coarse, rz + _dot(restricted, coarse)
+
     def precondition(self, r, z):
         """z = M^{-1} r: the IC(0) solve, plus the coarse correction
-        :math:`R^T (R A R^T)^{-1} R r` when there is a coarse level."""
-        _precondition(self.n, self.indptr, self.indices, self.factor, r, z)
-        if self._coarse is not None:
-            coarse = self._coarse(np.bincount(self.aggregate, weights=r,
-                                              minlength=self.n_coarse))
-            _add_gathered(np.ascontiguousarray(coarse, dtype=np.float64), self.aggregate, z)
+        :math:`R^T (R A R^T)^{-1} R r` when there is a coarse level. Returns r.z."""
+        r = np.ascontiguousarray(r, dtype=np.float64)
+        restricted = np.empty(max(self.n_coarse, 1))
+        self._restrict(r, restricted)
+        coarse, rz = self._apply(r, z, restricted)
+        _add_gathered(coarse, self._aggregate, z)
+        return rz
 
-    def _pcg(self, b, x, rtol, maxiter, out):
+    def _pcg(self, b, x, rtol, maxiter, out, pool=None):
         """Preconditioned conjugate gradients [2]_ on A x = b, x holding the start
         (overwritten). Stops when the preconditioned residual norm is at most ``rtol``
         times that of ``b``. Fills ``out`` with iterations, the relative preconditioned
-        residual and the relative 2-norm residual; returns True when converged."""
+        residual and the relative 2-norm residual; returns True when converged.
+
+        The preconditioned residual is kept as its IC(0) part ``z`` and its coarse part
+        ``c`` (:meth:`_apply`); :func:`_product` forms the direction from them while it
+        multiplies, :func:`_update` restricts the new residual while it updates it, so
+        an iteration reads the matrix once, the factor twice and each vector a few
+        times."""
         n = self.n
-        r, z, p, q = np.empty(n), np.empty(n), np.empty(n), np.empty(n)
-        self.precondition(b, z)
-        bnorm, bb = _dot(b, z), _dot(b, b)
+        agg = self._aggregate
+        r, z, p, q = np.empty(n), np.empty(n), np.zeros(n), np.empty(n)
+        restricted = np.empty(max(self.n_coarse, 1))
+        self._restrict(b, restricted)
+        _, bnorm = self._apply(b, z, restricted, pool)
+        bb = _dot(b, b)
         if not bnorm > 0.0:                     # b = 0: x = 0 is the solution
             x[:] = 0.0
             out[:] = 0.0
             return True
-        _symmetric_product(n, self.indptr, self.indices, self.lower, x, q)
+        _product(self.indptr, self.indices, self.lower, 0.0, x, self._zero_coarse, agg, p, q)
         np.subtract(b, q, out=r)
-        self.precondition(r, z)
-        rz = _dot(r, z)
-        p[:] = z
+        self._restrict(r, restricted)
+        coarse, rz = self._apply(r, z, restricted, pool)
         target = rtol * rtol * bnorm
         it = 0
+        beta = 0.0
         converged = rz <= target
         while not converged and it < maxiter:
-            _symmetric_product(n, self.indptr, self.indices, self.lower, p, q)
-            pq = _dot(p, q)
+            pq = _product(self.indptr, self.indices, self.lower, beta, z, coarse, agg, p, q)
             if not pq > 0.0:                    # lost positive definiteness to rounding
                 break
-            _step(rz / pq, p, q, x, r)
-            self.precondition(r, z)
-            rz_new = _dot(r, z)
+            _update(rz / pq, p, q, x, r, agg, restricted)
+            coarse, rz_new = self._apply(r, z, restricted, pool)
             it += 1
-            _direction(rz_new / rz, z, p)
+            beta = rz_new / rz
             rz = rz_new
             converged = rz <= target
         out[0] = it
@@ -361,8 +440,8 @@ class Preconditioner:
         out = np.zeros(3)
         from .solver import single_blas_thread
 
-        with single_blas_thread():             # the coarse solves: entered once here
-            ok = self._pcg(b, x, float(rtol), limit, out)
+        with single_blas_thread(), _sweep_worker(self._coarse is not None) as pool:
+            ok = self._pcg(b, x, float(rtol), limit, out, pool)
         del b
         result = np.empty(n)
         result[self.perm] = x

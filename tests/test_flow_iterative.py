@@ -148,8 +148,8 @@ def test_auto_switches_at_the_predicted_factor_memory(monkeypatch):
 def test_coarse_level_agrees_with_direct_and_cuts_iterations(seed):
     """The two-level preconditioner (IC(0) + aggregates, Nicolaides 1987) gives the
     direct pressures to 1e-10 of the largest, in fewer iterations than IC(0) alone (the
-    coarse space carries the smooth error): 140 instead of 300-320 on these 1 200-sphere
-    packings (~7 000 unknowns, 504 aggregates)."""
+    coarse space carries the smooth error): 140-150 instead of 300-320 on these
+    1 200-sphere packings (~7 000 unknowns, ~300 aggregates)."""
     net = random_network(n=1200, seed=seed, min_ratio=1e-4, max_ratio=100.0)
     a_uu, rhs, solver = reduced(net)
     centre = net.geometry["centre"][net.cells][~solver._dirichlet()[0]]
@@ -193,3 +193,24 @@ def test_single_solve_takes_cg_from_its_threshold(monkeypatch):
     (m_direct, k_direct), (m_cg, k_cg) = methods[1 << 40, "permeability"], methods[10, "permeability"]
     assert (m_direct, m_cg) == ("direct", "cg")
     assert abs(k_cg - k_direct) <= 1e-10 * abs(k_direct)
+
+
+def test_sweeps_beside_the_coarse_solve_give_the_same_bits(monkeypatch):
+    """The IC(0) sweeps run in a worker thread while the coarse system is solved
+    (flow.iterative.OVERLAP_COARSE, with two Numba threads or more): the two parts are
+    independent, so the pressures are bit for bit those of the sequential order."""
+    import flow.iterative as iterative
+
+    net = random_network(n=1200, seed=12)
+    a_uu, rhs, solver = reduced(net)
+    centre = net.geometry["centre"][net.cells][~solver._dirichlet()[0]]
+    pre = Preconditioner(a_uu, centre)
+    assert pre.name == "ic0+coarse"
+    monkeypatch.setattr(iterative, "get_num_threads", lambda: 2)
+    runs = {}
+    for overlap in (False, True):
+        monkeypatch.setattr(iterative, "OVERLAP_COARSE", overlap)
+        info = {}
+        runs[overlap] = pre.solve(rhs, rtol=1e-14, info=info), info["iterations"]
+    np.testing.assert_array_equal(runs[True][0], runs[False][0])
+    assert runs[True][1] == runs[False][1] > 0
