@@ -23,7 +23,8 @@ Timed stages (best of ``--repeat`` runs, wall seconds):
 * ``solve``: first solve (rhs assembly + triangular solves);
 * ``resolve``: a new pressure value on ``y_lo`` with the reused factor (the
   per-step cost of a coupled step with an unchanged triangulation);
-* ``cg``: the iterative fallback (Jacobi-preconditioned CG, rtol 1e-10)
+* ``cg``: the iterative path (:class:`flow.iterative.Preconditioner`: IC(0) + coarse
+  aggregates, rtol 1e-10)
   from a zero initial guess;
 * ``total_direct`` = triangulate + geometry + factorize + solve;
   ``total_cg`` = triangulate + geometry + cg;

@@ -4,27 +4,37 @@ by an incomplete Cholesky factorisation and a coarse level of pore aggregates.
 :func:`solve_iterative` solves :math:`\mathsf{L}_{uu} x = b` for the symmetric positive
 definite reduced Laplacian of :mod:`flow.solver` when its direct factor would not fit in
 memory (:class:`~flow.solver.StokesSolver` ``method="auto"``). It stores the lower
-triangle once with two value arrays (24 bytes per entry) and a few vectors, against
+triangle once with two value arrays (20 bytes per entry) and a few vectors, against
 13-16 bytes per entry of a Cholesky factor with :math:`\sim 2.8\, n^{4/3}` entries
 (26 GB of factor for the 6.4e6 unknowns of 1e6 spheres).
 
 Method
 ------
 :class:`Preconditioner`: the matrix is reordered by reverse Cuthill-McKee (locality of
-the sweeps); its lower triangle (CSC, int64 indices) serves both the symmetric product
+the sweeps); its lower triangle (CSC, int32 row indices) serves both the symmetric product
 and the incomplete factor, which has the same pattern (IC(0), [1]_: for the M-matrix of
 a conductance Laplacian it exists; a pivot lost to rounding is retried with the diagonal
 shifted by :data:`SHIFTS`). With node positions a coarse level is added [3]_: the nodes
 are grouped into aggregates (cells of a grid over their bounding box,
-:data:`AGGREGATE_NODES` nodes each or more, :func:`aggregate_size`), :math:`R` sums over an aggregate, and the Galerkin matrix
-:math:`A_c = R A R^\mathsf{T}` is factorised directly (:func:`flow.solver.factorize`);
-the preconditioner is the additive two-level
+:data:`AGGREGATE_NODES` nodes each or more, :func:`aggregate_size`), :math:`R` sums
+over an aggregate, and the Galerkin matrix :math:`A_c = R A R^\mathsf{T}` is
+factorised directly (:func:`flow.solver.factorize`, geometric ordering of the
+aggregates' centroids); the preconditioner is the additive two-level
 
 .. math:: M^{-1} r = (\tilde L \tilde L^\mathsf{T})^{-1} r + R^\mathsf{T} A_c^{-1} R r .
 
 IC(0) damps the local error; the piecewise-constant coarse space carries the smooth
 error that IC(0) leaves and whose share makes its iteration count grow with size.
-Conjugate gradients [2]_ run as a Python loop over Numba kernels.
+Conjugate gradients [2]_ run as a Python loop over three fused Numba kernels per
+iteration: the direction :math:`p = z + R^\mathsf{T} c + \beta p` formed inside the
+product :math:`q = A p` (which also returns :math:`p^\mathsf{T} q`); the updates of
+:math:`x` and :math:`r` with the restriction :math:`R r`; the two IC(0) sweeps giving
+:math:`z` and :math:`r^\mathsf{T} z`. The preconditioned residual is kept as its two
+parts :math:`z` and :math:`c = A_c^{-1} R r`, so
+:math:`r^\mathsf{T} M^{-1} r = r^\mathsf{T} z + (R r)^\mathsf{T} c` needs no extra pass.
+The sweeps and the coarse solve are independent: with two Numba threads or more
+(:data:`OVERLAP_COARSE`) a worker thread runs the sweeps while the calling thread
+solves the coarse system, with the same result bit for bit.
 
 Measured on the reduced Laplacians of ``bench/flow.py``'s packings (conductances
 spanning ~1e6 after clamping), one thread, loaded machine (load 6-10 on 2 cores), to a
