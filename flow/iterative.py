@@ -129,6 +129,50 @@ def aggregate_size(n):
 
 
 @njit(**JIT)
+def _count_lower(indptr, indices, inverse, out_indptr):
+    """Column pointers of the lower triangle of P A P^T (CSC) for the CSR ``A`` (no
+    duplicates) and ``inverse[i]``, the new index of row i: entry (i, k) lands in column
+    inverse[k] when inverse[i] >= inverse[k]."""
+    n = inverse.size
+    for k in range(n + 1):
+        out_indptr[k] = 0
+    for i in range(n):
+        ii = inverse[i]
+        for p in range(indptr[i], indptr[i + 1]):
+            kk = inverse[indices[p]]
+            if ii >= kk:
+                out_indptr[kk + 1] += 1
+    for k in range(n):
+        out_indptr[k + 1] += out_indptr[k]
+
+
+@njit(**JIT)
+def _fill_lower(indptr, indices, data, inverse, out_indptr, out_indices, out_data):
+    """Rows and values of :func:`_count_lower`'s columns, rows ascending in each."""
+    n = inverse.size
+    fill = out_indptr[:n].copy()
+    for i in range(n):
+        ii = inverse[i]
+        for p in range(indptr[i], indptr[i + 1]):
+            kk = inverse[indices[p]]
+            if ii >= kk:
+                q = fill[kk]
+                out_indices[q] = ii
+                out_data[q] = data[p]
+                fill[kk] = q + 1
+    for k in range(n):                      # insertion sort of each (short) column
+        for q in range(out_indptr[k] + 1, out_indptr[k + 1]):
+            row, value = out_indices[q], out_data[q]
+            t = q - 1
+            while t >= out_indptr[k] and out_indices[t] > row:
+                out_indices[t + 1] = out_indices[t]
+                out_data[t + 1] = out_data[t]
+                t -= 1
+            out_indices[t + 1] = row
+            out_data[t + 1] = value
+
+
+@njit(**JIT)
 def ic0_factor(n, indptr, indices, lower, out):
     """IC(0) of the matrix whose lower triangle is the CSC ``(indptr, indices, lower)``
     (rows sorted, the diagonal first in each column): fills ``out`` (same pattern) with
@@ -282,20 +326,19 @@ class Preconditioner:
         n = matrix.shape[0]
         self.n = n
         self.perm = reverse_cuthill_mckee(matrix, symmetric_mode=True).astype(np.int64)
-        # the lower triangle of P A P^T in CSC = the upper triangle in CSR, transposed
         inverse = np.empty(n, dtype=np.int64)
         inverse[self.perm] = np.arange(n)
-        coo = matrix.tocoo()
-        rows, cols = inverse[coo.row], inverse[coo.col]
-        keep = rows >= cols
-        low = sp.csc_matrix((coo.data[keep], (rows[keep], cols[keep])), shape=(n, n))
-        del coo, rows, cols, keep
-        low.sum_duplicates()
-        low.sort_indices()
-        self.indptr = low.indptr.astype(np.int64)
-        self.indices = low.indices.astype(np.int32 if n < 2 ** 31 else np.int64)
-        self.lower = np.ascontiguousarray(low.data, dtype=np.float64)
-        del low
+        if not matrix.has_canonical_format:          # duplicates summed, on a copy
+            matrix = matrix.copy()
+            matrix.sum_duplicates()
+        index = np.int32 if n < 2 ** 31 else np.int64
+        self.indptr = np.zeros(n + 1, dtype=np.int64)
+        _count_lower(matrix.indptr.astype(np.int64), matrix.indices, inverse, self.indptr)
+        self.indices = np.empty(self.indptr[n], dtype=index)
+        self.lower = np.empty(self.indptr[n])
+        _fill_lower(matrix.indptr.astype(np.int64), matrix.indices,
+                    np.ascontiguousarray(matrix.data, dtype=np.float64), inverse,
+                    self.indptr, self.indices, self.lower)
         first = self.indices[np.minimum(self.indptr[:-1], max(self.indptr[-1] - 1, 0))]
         missing = (np.diff(self.indptr) == 0) | (first != np.arange(n))
         if np.any(missing):

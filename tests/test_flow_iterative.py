@@ -214,3 +214,21 @@ def test_sweeps_beside_the_coarse_solve_give_the_same_bits(monkeypatch):
         runs[overlap] = pre.solve(rhs, rtol=1e-14, info=info), info["iterations"]
     np.testing.assert_array_equal(runs[True][0], runs[False][0])
     assert runs[True][1] == runs[False][1] > 0
+
+
+def test_stored_lower_triangle_is_that_of_the_reordered_matrix():
+    """The preconditioner stores the lower triangle of P A P^T (reverse Cuthill-McKee P)
+    in CSC with rows ascending and the diagonal first: entry for entry SciPy's tril of
+    the permuted matrix, also from a CSR input whose duplicates must be summed."""
+    a_uu, _, _ = reduced(random_network(seed=13))
+    csr = sp.csr_matrix(a_uu)
+    duplicated = sp.csr_matrix((np.repeat(csr.data / 2.0, 2), np.repeat(csr.indices, 2),
+                                2 * csr.indptr), shape=csr.shape)   # every entry split in two
+    assert not duplicated.has_canonical_format
+    for matrix in (a_uu, duplicated):
+        pre = Preconditioner(matrix)
+        ref = sp.tril(sp.csr_matrix(a_uu)[pre.perm][:, pre.perm]).tocsc()
+        ref.sort_indices()
+        np.testing.assert_array_equal(pre.indptr, ref.indptr)
+        np.testing.assert_array_equal(pre.indices, ref.indices)
+        np.testing.assert_allclose(pre.lower, ref.data, rtol=1e-15, atol=0)
