@@ -48,6 +48,12 @@ spheres (unknowns)  Jacobi CG          IC(0) CG             IC(0) + coarse CG
 1e6 (6 370 994)    --                 --                   366 it (97 336), rtol 1e-14
 =================  =================  ===================  ============================
 
+The last column is for 16-node aggregates. With :data:`AGGREGATE_NODES` = 24 and
+rtol 1e-14: 150 iterations at 1e4 (2 744 aggregates) and 184 at 1e5 (27 000); an
+iteration at 1e5 costs, in CPU time of one thread on the loaded machine, 6 ms for the
+product, 1 ms for the update, 11 ms for the two sweeps and 9 ms for the coarse solve
+(16 ms with 16-node aggregates), the last hidden behind the sweeps with two threads.
+
 At 1e6 spheres the setup took 38 s and the solve 373 s wall (136 s of CPU: the job had
 31 % of a core), the whole staged run peaked at 6.9 GB of resident memory.
 
