@@ -4,7 +4,8 @@ by an incomplete Cholesky factorisation and a coarse level of pore aggregates.
 :func:`solve_iterative` solves :math:`\mathsf{L}_{uu} x = b` for the symmetric positive
 definite reduced Laplacian of :mod:`flow.solver` when its direct factor would not fit in
 memory (:class:`~flow.solver.StokesSolver` ``method="auto"``). It stores the lower
-triangle once with two value arrays (20 bytes per entry) and a few vectors, against
+triangle once with two value arrays (20 bytes per entry), the full matrix by rows for
+the product (24 more) and a few vectors, against
 13-16 bytes per entry of a Cholesky factor with :math:`\sim 2.8\, n^{4/3}` entries
 (26 GB of factor for the 6.4e6 unknowns of 1e6 spheres).
 
@@ -26,8 +27,11 @@ aggregates' centroids); the preconditioner is the additive two-level
 IC(0) damps the local error; the piecewise-constant coarse space carries the smooth
 error that IC(0) leaves and whose share makes its iteration count grow with size.
 Conjugate gradients [2]_ run as a Python loop over three fused Numba kernels per
-iteration: the direction :math:`p = z + R^\mathsf{T} c + \beta p` formed inside the
-product :math:`q = A p` (which also returns :math:`p^\mathsf{T} q`); the updates of
+iteration: the direction :math:`p = z + R^\mathsf{T} c + \beta p` formed before the
+product :math:`q = A p` (which also returns :math:`p^\mathsf{T} q`; by rows of the full
+matrix kept in CSR, :data:`PRODUCT_BLOCKS` fixed row blocks on the Numba threads,
+:data:`THREADED_PRODUCT`, the same bits for any thread count; by rows it took 5.0 ms
+against 5.8 ms by the columns of the lower triangle at 1e5, one thread); the updates of
 :math:`x` and :math:`r` with the restriction :math:`R r`; the two IC(0) sweeps giving
 :math:`z` and :math:`r^\mathsf{T} z`. The preconditioned residual is kept as its two
 parts :math:`z` and :math:`c = A_c^{-1} R r`, so
@@ -91,7 +95,7 @@ import numpy as np
 import scipy.sparse as sp
 from scipy.sparse.csgraph import reverse_cuthill_mckee
 
-from coupling._jit import JIT, get_num_threads, njit
+from coupling._jit import JIT, JIT_PARALLEL, get_num_threads, njit, prange, set_num_threads
 
 logger = logging.getLogger("flow")
 
@@ -104,6 +108,12 @@ COARSE_MIN_UNKNOWNS = 2000
 #: run the IC(0) sweeps in a worker thread while the coarse system is solved (with two
 #: Numba threads or more); the result is the same either way
 OVERLAP_COARSE = True
+
+#: fixed row blocks of the threaded product (a multiple of the thread counts of interest)
+PRODUCT_BLOCKS = 16
+
+#: run the product on all Numba threads (else on one); the result is the same either way
+THREADED_PRODUCT = True
 
 #: nodes per aggregate: at 1e5 spheres (626 343 unknowns) 24 against 16 gave 184
 #: iterations against 175 and a coarse solve of 9 ms against 16 ms (27 000 against
@@ -243,28 +253,28 @@ def _sweeps(indptr, indices, factor, r, z):
     return rz
 
 
-@njit(**JIT)
-def _product(indptr, indices, lower, beta, z, coarse, aggregate, p, q):
-    """The CG direction and its product in one pass: p = z + coarse[aggregate] + beta p,
-    q = A p for A given by its lower triangle (CSC, diagonal first); returns p.q."""
-    n = p.size
-    for i in range(n):
+@njit(**JIT_PARALLEL)
+def _product(blocks, indptr, indices, data, beta, z, coarse, aggregate, p, q, part):
+    """The CG direction and its product: p = z + coarse[aggregate] + beta p, then
+    q = A p by rows of the full matrix (CSR), the fixed row `blocks` on the Numba
+    threads, each row summed in its stored order and p.q summed per block, then over the
+    blocks in order: the same bits for any number of threads. Returns p.q."""
+    for i in range(p.size):
         p[i] = z[i] + coarse[aggregate[i]] + beta * p[i]
-        q[i] = 0.0
-    pq = 0.0
-    for j in range(n):
-        s = indptr[j]
-        pj = p[j]
-        acc = lower[s] * pj
-        for k in range(s + 1, indptr[j + 1]):
-            i = indices[k]
-            v = lower[k]
-            acc += v * p[i]
-            q[i] += v * pj
-        qj = q[j] + acc
-        q[j] = qj
-        pq += pj * qj
-    return pq
+    n_blocks = blocks.size - 1
+    for b in prange(n_blocks):
+        pq = 0.0
+        for i in range(blocks[b], blocks[b + 1]):
+            acc = 0.0
+            for k in range(indptr[i], indptr[i + 1]):
+                acc += data[k] * p[indices[k]]
+            q[i] = acc
+            pq += p[i] * acc
+        part[b] = pq
+    total = 0.0
+    for b in range(n_blocks):
+        total += part[b]
+    return total
 
 
 @njit(**JIT)
@@ -374,6 +384,7 @@ class Preconditioner:
         # the kernels' view of "no coarse level": one aggregate whose correction is 0
         self._aggregate = self.aggregate if self._coarse is not None else np.zeros(n, np.int64)
         self._zero_coarse = np.zeros(max(self.n_coarse, 1))
+        self._rows()
 
     def _coarse_level(self, position):
         """Aggregates (cells of a grid over the bounding box of `position`, about
@@ -408,6 +419,35 @@ class Preconditioner:
     def name(self):
         """"ic0+coarse" with a coarse level, else "ic0"."""
         return "ic0" if self._coarse is None else "ic0+coarse"
+
+    def _rows(self):
+        """The full matrix by rows (CSR, int32 columns) and :data:`PRODUCT_BLOCKS` row
+        blocks of about equal entries, for :func:`_product`."""
+        n = self.n
+        lower = sp.csc_matrix((self.lower, self.indices, self.indptr), shape=(n, n))
+        full = (lower + sp.tril(lower, -1).T).tocsr()
+        full.sort_indices()
+        self._rows_indptr = full.indptr.astype(np.int64)
+        self._rows_indices = full.indices.astype(self.indices.dtype)
+        self._rows_data = np.ascontiguousarray(full.data, dtype=np.float64)
+        cut = np.searchsorted(self._rows_indptr[1:], np.linspace(0, self._rows_indptr[-1],
+                                                                   PRODUCT_BLOCKS + 1)[1:-1])
+        self._blocks = np.concatenate(([0], cut, [n])).astype(np.int64)
+        self._block_sums = np.zeros(PRODUCT_BLOCKS)
+
+    def _product(self, beta, z, coarse, p, q):
+        """:func:`_product` on the stored rows: the direction into `p`, A p into `q`;
+        returns p.q."""
+        args = (self._blocks, self._rows_indptr, self._rows_indices, self._rows_data,
+                beta, z, coarse, self._aggregate, p, q, self._block_sums)
+        threads = get_num_threads()
+        if THREADED_PRODUCT or threads == 1:
+            return _product(*args)
+        set_num_threads(1)
+        try:
+            return _product(*args)
+        finally:
+            set_num_threads(threads)
 
     def _restrict(self, r, restricted):
         """restricted = R r (the sums of `r` over the aggregates; one sum without a coarse
@@ -462,7 +502,7 @@ class Preconditioner:
             x[:] = 0.0
             out[:] = 0.0
             return True
-        _product(self.indptr, self.indices, self.lower, 0.0, x, self._zero_coarse, agg, p, q)
+        self._product(0.0, x, self._zero_coarse, p, q)
         np.subtract(b, q, out=r)
         self._restrict(r, restricted)
         coarse, rz = self._apply(r, z, restricted, pool)
@@ -471,7 +511,7 @@ class Preconditioner:
         beta = 0.0
         converged = rz <= target
         while not converged and it < maxiter:
-            pq = _product(self.indptr, self.indices, self.lower, beta, z, coarse, agg, p, q)
+            pq = self._product(beta, z, coarse, p, q)
             if not pq > 0.0:                    # lost positive definiteness to rounding
                 break
             _update(rz / pq, p, q, x, r, agg, restricted)

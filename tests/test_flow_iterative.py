@@ -232,3 +232,30 @@ def test_stored_lower_triangle_is_that_of_the_reordered_matrix():
         np.testing.assert_array_equal(pre.indptr, ref.indptr)
         np.testing.assert_array_equal(pre.indices, ref.indices)
         np.testing.assert_allclose(pre.lower, ref.data, rtol=1e-15, atol=0)
+
+
+def test_threaded_product_gives_the_bits_of_one_thread(monkeypatch):
+    """The product of CG runs on fixed row blocks (flow.iterative.PRODUCT_BLOCKS), each
+    row and each block's share of p.q summed in a fixed order: on all Numba threads
+    (up to 2 here) the pressures are bit for bit those of one thread."""
+    import numba
+
+    import flow.iterative as iterative
+
+    net = random_network(n=1200, seed=14)
+    a_uu, rhs, solver = reduced(net)
+    centre = net.geometry["centre"][net.cells][~solver._dirichlet()[0]]
+    pre = Preconditioner(a_uu, centre)
+    runs = {}
+    threads = numba.get_num_threads()
+    try:
+        for count in sorted({1, min(2, numba.config.NUMBA_NUM_THREADS)}):
+            numba.set_num_threads(count)
+            for threaded in (False, True):
+                monkeypatch.setattr(iterative, "THREADED_PRODUCT", threaded)
+                runs[count, threaded] = pre.solve(rhs, rtol=1e-14)
+    finally:
+        numba.set_num_threads(threads)
+    first = runs[1, False]
+    for x in runs.values():
+        np.testing.assert_array_equal(x, first)
