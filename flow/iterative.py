@@ -12,8 +12,8 @@ the product (24 more) and a few vectors, against
 Method
 ------
 :class:`Preconditioner`: the matrix is reordered by reverse Cuthill-McKee (locality of
-the sweeps); its lower triangle (CSC, int32 row indices) serves both the symmetric product
-and the incomplete factor, which has the same pattern (IC(0), [1]_: for the M-matrix of
+the sweeps); its lower triangle (CSC, int32 row indices) gives the incomplete factor,
+which has the same pattern (IC(0), [1]_: for the M-matrix of
 a conductance Laplacian it exists; a pivot lost to rounding is retried with the diagonal
 shifted by :data:`SHIFTS`). With node positions a coarse level is added [3]_: the nodes
 are grouped into aggregates (cells of a grid over their bounding box,
@@ -54,12 +54,13 @@ spheres (unknowns)  Jacobi CG          IC(0) CG             IC(0) + coarse CG
 
 The last column is for 16-node aggregates. With :data:`AGGREGATE_NODES` = 24 and
 rtol 1e-14: 150 iterations at 1e4 (2 744 aggregates) and 184 at 1e5 (27 000); an
-iteration at 1e5 costs, in CPU time of one thread on the loaded machine, 6 ms for the
+iteration at 1e5 costs, in CPU time of one thread on the loaded machine, 5 ms for the
 product, 1 ms for the update, 11 ms for the two sweeps and 9 ms for the coarse solve
 (16 ms with 16-node aggregates), the last hidden behind the sweeps with two threads.
 
 At 1e6 spheres the setup took 38 s and the solve 373 s wall (136 s of CPU: the job had
-31 % of a core), the whole staged run peaked at 6.9 GB of resident memory.
+31 % of a core), the whole staged run peaked at 6.9 GB of resident memory (before the
+rows of the full matrix were kept for the product: about 0.4 GB more at 1e6).
 
 pyamg 5.4.1 smoothed aggregation (symmetric strength 0.02, energy-minimised
 prolongation, symmetric Gauss-Seidel, as a CG preconditioner) took 58 (1e4) and 76
