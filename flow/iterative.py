@@ -97,6 +97,7 @@ import scipy.sparse as sp
 from scipy.sparse.csgraph import reverse_cuthill_mckee
 
 from coupling._jit import JIT, JIT_PARALLEL, get_num_threads, njit, prange, set_num_threads
+from coupling._jit import get_num_threads as _product_threads
 
 logger = logging.getLogger("flow")
 
@@ -113,8 +114,10 @@ OVERLAP_COARSE = True
 #: fixed row blocks of the threaded product (a multiple of the thread counts of interest)
 PRODUCT_BLOCKS = 16
 
-#: run the product on all Numba threads (else on one); the result is the same either way
-THREADED_PRODUCT = True
+#: run the product on all Numba threads (else on one); the result is the same either way.
+#: Off: with the second core busy (load 3.5-10 on 2 cores) the threaded product made the
+#: 2-thread solve at 1e5 spheres 1.4x slower; a quiet machine may gain from it
+THREADED_PRODUCT = False
 
 #: nodes per aggregate: at 1e5 spheres (626 343 unknowns) 24 against 16 gave 184
 #: iterations against 175 and a coarse solve of 9 ms against 16 ms (27 000 against
@@ -441,7 +444,7 @@ class Preconditioner:
         returns p.q."""
         args = (self._blocks, self._rows_indptr, self._rows_indices, self._rows_data,
                 beta, z, coarse, self._aggregate, p, q, self._block_sums)
-        threads = get_num_threads()
+        threads = _product_threads()
         if THREADED_PRODUCT or threads == 1:
             return _product(*args)
         set_num_threads(1)
