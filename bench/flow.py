@@ -27,7 +27,8 @@ Timed stages (best of ``--repeat`` runs, wall seconds):
   the factor above when it is METIS, else a new one) already re-solved
   :data:`flow.solver.THREADED_SOLVE_AFTER` + 1 times (the re-solve of a long coupled
   run, by the factor's copy with :data:`flow.solver.THREADED_SOLVE`);
-* ``cg``: the iterative fallback (Jacobi-preconditioned CG, rtol 1e-10)
+* ``cg``: the iterative path (:class:`flow.iterative.Preconditioner`: IC(0) + coarse
+  aggregates, rtol 1e-10)
   from a zero initial guess;
 * ``total_direct`` = triangulate + geometry + factorize + solve;
   ``total_cg`` = triangulate + geometry + cg;
