@@ -1568,6 +1568,33 @@ class Scene(ExtensionsMixin, CapillaryMixin):
         return float(porosity_in_box(self.particles.position, self.particles.radius,
                                      np.asarray(lo, float), np.asarray(hi, float)))
 
+    def gather(self, name: str, root: int | None = None) -> np.ndarray:
+        """A copy of the particle array `name` (a :class:`~dem_core.state.ParticleState` field).
+
+        The serial form of :meth:`dem_core.parallel.DistributedScene.gather`, so one script
+        reads the whole scene's arrays serially or under ``mpiexec``.
+
+        Parameters
+        ----------
+        name : str
+            ``"position"``, ``"velocity"``, ``"radius"``, ... (the field names).
+        root : int, optional
+            Accepted for the distributed form's signature: 0 or None on one rank.
+
+        Returns
+        -------
+        ndarray
+            A copy, in particle order (units of the field: [m], [m/s], ...).
+        """
+        names = tuple(ParticleState().arrays())
+        if not isinstance(name, str):
+            raise TypeError(f"name must be a str, the name of a particle array, got {name!r}")
+        if name not in names:
+            raise ValueError(f"no particle array {name!r}; valid: {', '.join(names)}")
+        if root is not None:
+            chk.integer("root", root, lo=0, hi=0)
+        return getattr(self.particles, name).copy()
+
     def unbalanced_force(self) -> float:
         """Mean resultant force on spheres over mean contact force (YADE's ``unbalancedForce``)."""
         ps = self.particles

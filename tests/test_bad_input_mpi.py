@@ -239,3 +239,24 @@ def test_distributed_scene_refuses_on_every_rank(bad_scene_output, name, error, 
     if name == "load_missing_on_rank_1":
         assert "failed on rank 1" in rows[0][1]
     assert bad_scene_output["still_working"] == {0: ("none", ""), 1: ("none", "")}
+
+
+def _one_sphere_scene():
+    from dem_core import Material, Scene
+
+    s = Scene()
+    s.add_spheres([[0.0, 0.0, 0.0]], [1e-3], Material(young=1e7, poisson=0.3, density=2500, friction=0.3))
+    return s
+
+
+@pytest.mark.parametrize("args, error, match", [
+    ((3,), TypeError, r"name must be a str.*got 3"),
+    (("posn",), ValueError, r"no particle array 'posn'; valid: position, velocity"),
+    (("position", 1), ValueError, r"root must be an integer in \[0, 0\], got 1"),
+    (("position", 0.5), TypeError, r"root must be an integer.*0.5"),
+])
+def test_serial_gather_refuses_what_the_distributed_one_refuses(args, error, match):
+    """Scene.gather, the one-rank form of DistributedScene.gather, checks its arguments alike."""
+    with pytest.raises(error, match=match):
+        _one_sphere_scene().gather(*args)
+

@@ -65,3 +65,19 @@ def test_world_with_mpi4py_is_comm_world():
 ])
 def test_under_mpiexec_reads_launcher_environment(environ, expected):
     assert under_mpiexec(environ) is expected
+
+
+def _one_sphere_scene():
+    from dem_core import Material, Scene
+
+    s = Scene()
+    s.add_spheres([[0.0, 0.0, 0.0]], [1e-3], Material(young=1e7, poisson=0.3, density=2500, friction=0.3))
+    return s
+
+
+def test_serial_gather_returns_a_copy():
+    """What a one-rank script reads through Scene.gather cannot change the scene."""
+    s = _one_sphere_scene()
+    x = s.gather("position", root=0)
+    x[:] = 1.0
+    assert np.array_equal(s.particles.position, np.zeros((1, 3)))
