@@ -57,7 +57,7 @@ Recorded per run (rank 0 collects every rank's figures):
 rank): the weak-scaling efficiency on 64 ranks of 10^5 and 10^6 spheres that the
 2-rank ghost layer and the per-step message sizes predict (:func:`weak_scaling`).
 
-Targets (issue text): ``speedup_2_ranks`` >= 1.7 at 64 000 and 10^6 spheres;
+Targets: ``speedup_2_ranks`` >= 1.7 at 64 000 and 10^6 spheres;
 ``memory_ratio`` <= 1.3. Results: a table on stdout and JSON (default
 ``bench/results/dem_mpi.json``, atomic replace).
 """
