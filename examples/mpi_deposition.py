@@ -68,9 +68,8 @@ def main():
     sim.write_vtk(OUT)
     sim.run(STEPS, dt, progress=False)
     sim.write_vtk(OUT)
-    force = float(sim.walls.force[bottom, 2])
-    # every sphere's position on every rank (a Scene holds them all)
-    position = sim.gather("position") if size > 1 else sim.particles.position
+    force = -float(sim.walls.force[bottom, 2])   # the bed pushes the bottom wall down (-z)
+    position = sim.gather("position")             # every sphere, serial order, on every rank
     top = float(np.max(position[:, 2]))
     core_lo = np.array([2, 2, 2]) * RADIUS_RANGE[1]
     core_hi = np.array([BOX_HI[0], BOX_HI[1], top]) - np.array([2, 2, 4]) * RADIUS_RANGE[1]
