@@ -218,3 +218,34 @@ def porosity_in_box(center, radius, lo, hi):
     center, radius, lo, hi = _inputs(center, radius, lo, hi)
     box_volume = float(np.prod(hi - lo))
     return 1.0 - float(np.sum(sphere_volume_in_box(center, radius, lo, hi))) / box_volume
+
+
+def mechanical_coordination(i, j, wall_touch, n: int) -> float:
+    """Mechanical coordination number of `n` spheres (Thornton 2000): rattlers removed.
+
+    Spheres with fewer than 2 contacts (walls counted) are removed with their contacts,
+    repeatedly, until none is left; the result is ``2 N_c / N_p`` of the rest.
+
+    Parameters
+    ----------
+    i, j : (c,) int arrays
+        The spheres of each touching sphere–sphere contact.
+    wall_touch : (n,) int array
+        Number of walls each sphere touches.
+    n : int
+        Number of spheres.
+
+    Returns
+    -------
+    float
+        Contacts per remaining sphere [-] (0 if none remains).
+    """
+    keep = np.ones(n, bool)
+    while True:
+        both = keep[i] & keep[j]
+        z = np.bincount(i[both], minlength=n) + np.bincount(j[both], minlength=n)
+        new = keep & (z + wall_touch >= 2)
+        if np.array_equal(new, keep):
+            break
+        keep = new
+    return 2.0 * (keep[i] & keep[j]).sum() / max(int(keep.sum()), 1)

@@ -1549,15 +1549,9 @@ class Scene(ExtensionsMixin, CapillaryMixin):
             wd = np.einsum("ij,ij->i", ps.position[cs.wall_particle] - self.walls.point[cs.wall_index],
                            self.walls.normal[cs.wall_index])
             np.add.at(wall_touch, cs.wall_particle[wd < ps.radius[cs.wall_particle]], 1)
-        keep = np.ones(ps.n, bool)
-        while True:
-            z = np.bincount(i[keep[i] & keep[j]], minlength=ps.n) + np.bincount(j[keep[i] & keep[j]], minlength=ps.n)
-            new = keep & (z + wall_touch >= 2)
-            if np.array_equal(new, keep):
-                break
-            keep = new
-        sel = keep[i] & keep[j]
-        return 2.0 * sel.sum() / max(int(keep.sum()), 1)
+        from .measures_geometry import mechanical_coordination
+
+        return mechanical_coordination(i, j, wall_touch, ps.n)
 
     def porosity(self, lo=None, hi=None) -> float:
         """Porosity of the box ``[lo, hi]`` (default: the first box), spheres cut at its faces."""

@@ -1435,15 +1435,9 @@ class DistributedScene:
         i, j = p[:, 0], p[:, 1]
         n = self.n
         wt = np.bincount(np.concatenate([x[1] for x in pieces]), minlength=n)
-        keep = np.ones(n, bool)
-        while True:
-            z = np.bincount(i[keep[i] & keep[j]], minlength=n) + np.bincount(j[keep[i] & keep[j]], minlength=n)
-            new = keep & (z + wt >= 2)
-            if np.array_equal(new, keep):
-                break
-            keep = new
-        sel2 = keep[i] & keep[j]
-        return 2.0 * sel2.sum() / max(int(keep.sum()), 1)
+        from ..measures_geometry import mechanical_coordination
+
+        return mechanical_coordination(i, j, wt, n)
 
     def porosity(self, lo=None, hi=None) -> float:
         """Porosity of the box ``[lo, hi]`` (default: the first box), spheres cut at its faces."""
